@@ -1,0 +1,98 @@
+//! The one error type for everything a user (or a device) can cause.
+
+use std::path::PathBuf;
+
+/// Errors wisp reports instead of panicking.
+#[derive(Debug, thiserror::Error)]
+pub enum WispError {
+    /// No adapter matched the request (backends from `WGPU_BACKEND`, name from
+    /// `WGPU_ADAPTER_NAME`).
+    #[error("no GPU adapter found ({detail}); install a Vulkan driver (e.g. Debian's mesa-vulkan-drivers for lavapipe) or use the CPU twin")]
+    NoAdapter { detail: String },
+
+    /// The adapter refused the device request.
+    #[error("could not create a device on adapter {adapter}: {message}")]
+    RequestDevice { adapter: String, message: String },
+
+    /// A WGSL source could not be assembled (bad include) or compiled.
+    #[error("shader {file}: {message}")]
+    Shader { file: String, message: String },
+
+    /// wgpu reported a validation error while building or running work.
+    #[error("GPU validation error in {context}: {message}")]
+    Validation { context: String, message: String },
+
+    /// The device ran out of memory.
+    #[error("out of device memory in {context}: {message}")]
+    OutOfMemory { context: String, message: String },
+
+    /// A request exceeds what the device (or wisp) supports.
+    #[error("{what} needs {needed} but the limit is {limit}")]
+    TooLarge {
+        what: String,
+        needed: u64,
+        limit: u64,
+    },
+
+    /// A parameter outside its valid range.
+    #[error("invalid parameter {name} = {value}: {allowed}")]
+    InvalidParameter {
+        name: String,
+        value: String,
+        allowed: String,
+    },
+
+    /// Reading back a buffer failed.
+    #[error("buffer map failed in {context}: {message}")]
+    Map { context: String, message: String },
+
+    /// A file could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+pub type Result<T, E = WispError> = std::result::Result<T, E>;
+
+impl WispError {
+    /// Classify a wgpu error captured by an error scope.
+    pub fn from_wgpu(context: &str, err: wgpu::Error) -> Self {
+        match err {
+            wgpu::Error::OutOfMemory { .. } => WispError::OutOfMemory {
+                context: context.to_string(),
+                message: err.to_string(),
+            },
+            other => WispError::Validation {
+                context: context.to_string(),
+                message: format_wgpu_error(&other),
+            },
+        }
+    }
+
+    pub(crate) fn invalid(name: &str, value: impl ToString, allowed: &str) -> Self {
+        WispError::InvalidParameter {
+            name: name.to_string(),
+            value: value.to_string(),
+            allowed: allowed.to_string(),
+        }
+    }
+}
+
+/// wgpu's Display stops at the outer message; the useful part is in the source chain.
+fn format_wgpu_error(err: &wgpu::Error) -> String {
+    use std::error::Error as _;
+    let mut s = err.to_string();
+    let mut src = err.source();
+    while let Some(e) = src {
+        let m = e.to_string();
+        if !s.contains(&m) {
+            s.push_str(": ");
+            s.push_str(&m);
+        }
+        src = e.source();
+    }
+    s
+}

@@ -1,0 +1,347 @@
+//! The GPU context: a caller's device and queue, or a headless one made here.
+
+use crate::error::{Result, WispError};
+use crate::shaders;
+use std::sync::Arc;
+
+/// Maximum workgroups per dispatch dimension (WebGPU's minimum-guaranteed limit,
+/// which lavapipe and most drivers also report).
+pub const MAX_WORKGROUPS_PER_DIM: u32 = 65_535;
+
+/// Features wisp uses when the adapter has them; none is required.
+pub const OPTIONAL_FEATURES: wgpu::Features = wgpu::Features::TIMESTAMP_QUERY
+    .union(wgpu::Features::SUBGROUP)
+    .union(wgpu::Features::SHADER_FLOAT32_ATOMIC);
+
+/// A device and queue wisp records into. Cheap to clone.
+#[derive(Clone, Debug)]
+pub struct GpuContext {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub info: wgpu::AdapterInfo,
+    inner: Arc<Caps>,
+}
+
+#[derive(Debug)]
+struct Caps {
+    limits: wgpu::Limits,
+    features: wgpu::Features,
+}
+
+impl GpuContext {
+    /// Wrap a caller's device and queue. wisp never needs the instance or adapter.
+    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue) -> Self {
+        let info = device.adapter_info();
+        let caps = Caps {
+            limits: device.limits(),
+            features: device.features(),
+        };
+        GpuContext {
+            device,
+            queue,
+            info,
+            inner: Arc::new(caps),
+        }
+    }
+
+    /// A headless device on the best adapter, honouring `WGPU_BACKEND` and
+    /// `WGPU_ADAPTER_NAME`; asks for the adapter's own limits so large marker
+    /// buffers fit, and for the optional features it has.
+    pub fn headless() -> Result<Self> {
+        pollster::block_on(Self::headless_async())
+    }
+
+    pub async fn headless_async() -> Result<Self> {
+        let instance = new_instance();
+        let adapter = choose_adapter(&instance).await?;
+        let info = adapter.get_info();
+        let features = adapter.features() & OPTIONAL_FEATURES;
+        let (device, queue) = adapter
+            .request_device(&wgpu::DeviceDescriptor {
+                label: Some("wisp"),
+                required_features: features,
+                required_limits: adapter.limits(),
+                ..Default::default()
+            })
+            .await
+            .map_err(|e| WispError::RequestDevice {
+                adapter: info.name.clone(),
+                message: e.to_string(),
+            })?;
+        Ok(Self::from_device(device, queue))
+    }
+
+    pub fn limits(&self) -> &wgpu::Limits {
+        &self.inner.limits
+    }
+
+    pub fn features(&self) -> wgpu::Features {
+        self.inner.features
+    }
+
+    pub fn has_timestamps(&self) -> bool {
+        self.features().contains(wgpu::Features::TIMESTAMP_QUERY)
+    }
+
+    /// Largest storage binding, in bytes (128 MiB on lavapipe).
+    pub fn max_binding(&self) -> u64 {
+        self.limits().max_storage_buffer_binding_size.min(self.limits().max_buffer_size)
+    }
+
+    /// Build a compute pipeline from an embedded kernel file under an error scope,
+    /// so a shader or validation error is returned, not panicked on.
+    pub fn compute_pipeline(
+        &self,
+        file: &str,
+        constants: &[(&str, f64)],
+    ) -> Result<wgpu::ComputePipeline> {
+        let src = shaders::assemble(file)?;
+        self.compute_pipeline_from_wgsl(file, &src, constants)
+    }
+
+    /// [`GpuContext::compute_pipeline`] from assembled WGSL text (entry point `main`).
+    pub fn compute_pipeline_from_wgsl(
+        &self,
+        file: &str,
+        src: &str,
+        constants: &[(&str, f64)],
+    ) -> Result<wgpu::ComputePipeline> {
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let module = self
+            .device
+            .create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(file),
+                source: wgpu::ShaderSource::Wgsl(std::borrow::Cow::Borrowed(src)),
+            });
+        let pipeline = self
+            .device
+            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(file),
+                layout: None,
+                module: &module,
+                entry_point: Some("main"),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants,
+                    zero_initialize_workgroup_memory: true,
+                },
+                cache: None,
+            });
+        let oom = pollster::block_on(oom.pop());
+        let err = pollster::block_on(scope.pop());
+        if let Some(e) = oom.or(err) {
+            return Err(WispError::Shader {
+                file: file.to_string(),
+                message: WispError::from_wgpu(file, e).to_string(),
+            });
+        }
+        Ok(pipeline)
+    }
+
+    /// Run `f` (which creates resources or records work) under validation and
+    /// out-of-memory error scopes, turning captured errors into [`WispError`].
+    pub fn checked<T>(&self, context: &str, f: impl FnOnce() -> T) -> Result<T> {
+        let v = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let m = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let out = f();
+        let m = pollster::block_on(m.pop());
+        let v = pollster::block_on(v.pop());
+        match m.or(v) {
+            Some(e) => Err(WispError::from_wgpu(context, e)),
+            None => Ok(out),
+        }
+    }
+
+    /// A storage buffer usable by every kernel, for copies and for readback.
+    pub fn storage_buffer(&self, label: &str, size: u64) -> Result<wgpu::Buffer> {
+        if size > self.limits().max_buffer_size {
+            return Err(WispError::TooLarge {
+                what: format!("buffer {label}"),
+                needed: size,
+                limit: self.limits().max_buffer_size,
+            });
+        }
+        self.checked(label, || {
+            self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size.max(16).next_multiple_of(4),
+                usage: wgpu::BufferUsages::STORAGE
+                    | wgpu::BufferUsages::COPY_SRC
+                    | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        })
+    }
+
+    /// A uniform buffer holding `value`, written once.
+    pub fn uniform<T: bytemuck::Pod>(&self, label: &str, value: &T) -> wgpu::Buffer {
+        let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: std::mem::size_of::<T>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        self.queue.write_buffer(&buf, 0, bytemuck::bytes_of(value));
+        buf
+    }
+
+    /// Bind buffers (whole, or as given ranges) to group 0 of `pipeline` in binding order.
+    pub fn bind(
+        &self,
+        label: &str,
+        pipeline: &wgpu::ComputePipeline,
+        buffers: &[wgpu::BufferBinding<'_>],
+    ) -> wgpu::BindGroup {
+        let layout = pipeline.get_bind_group_layout(0);
+        let entries: Vec<wgpu::BindGroupEntry> = buffers
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry {
+                binding: i as u32,
+                resource: wgpu::BindingResource::Buffer(b.clone()),
+            })
+            .collect();
+        self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(label),
+            layout: &layout,
+            entries: &entries,
+        })
+    }
+
+    /// Submit an encoder and wait for the device to finish it.
+    pub fn submit_and_wait(&self, encoder: wgpu::CommandEncoder) -> Result<()> {
+        let idx = self.queue.submit([encoder.finish()]);
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(idx),
+                timeout: None,
+            })
+            .map_err(|e| WispError::Validation {
+                context: "device poll".into(),
+                message: e.to_string(),
+            })?;
+        Ok(())
+    }
+
+    pub fn encoder(&self, label: &str) -> wgpu::CommandEncoder {
+        self.device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) })
+    }
+}
+
+/// Whole-buffer binding.
+pub fn whole(buf: &wgpu::Buffer) -> wgpu::BufferBinding<'_> {
+    buf.as_entire_buffer_binding()
+}
+
+/// A byte range of a buffer as a binding.
+pub fn range(buf: &wgpu::Buffer, offset: u64, size: u64) -> wgpu::BufferBinding<'_> {
+    wgpu::BufferBinding {
+        buffer: buf,
+        offset,
+        size: std::num::NonZeroU64::new(size),
+    }
+}
+
+/// Split `workgroups` over x and y so neither exceeds the per-dimension limit.
+/// Kernels rebuild the linear index as `wid.x + wid.y * num_workgroups.x`.
+pub fn dispatch_dims(workgroups: u32) -> (u32, u32) {
+    if workgroups <= MAX_WORKGROUPS_PER_DIM {
+        (workgroups.max(1), 1)
+    } else {
+        let y = workgroups.div_ceil(MAX_WORKGROUPS_PER_DIM);
+        (workgroups.div_ceil(y), y)
+    }
+}
+
+/// Record one labelled compute pass running `pipeline` over `workgroups` workgroups.
+pub fn dispatch(
+    encoder: &mut wgpu::CommandEncoder,
+    label: &str,
+    pipeline: &wgpu::ComputePipeline,
+    bind_group: &wgpu::BindGroup,
+    workgroups: u32,
+    timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
+) {
+    if workgroups == 0 {
+        return;
+    }
+    let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+        label: Some(label),
+        timestamp_writes: timestamps,
+    });
+    pass.set_pipeline(pipeline);
+    pass.set_bind_group(0, bind_group, &[]);
+    let (x, y) = dispatch_dims(workgroups);
+    pass.dispatch_workgroups(x, y, 1);
+}
+
+/// Backends from `WGPU_BACKEND`, else the primary ones (Vulkan, Metal, DX12).
+/// GL is opt-in (`WGPU_BACKEND=gl`): its compute support is too thin for wisp,
+/// and probing it headless floods stderr with windowing-system errors.
+pub fn backends() -> wgpu::Backends {
+    wgpu::Backends::from_env().unwrap_or(wgpu::Backends::PRIMARY)
+}
+
+/// The instance wisp uses headless.
+pub fn new_instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    desc.backends = backends();
+    wgpu::Instance::new(desc)
+}
+
+/// Every adapter the instance sees.
+pub async fn list_adapters(instance: &wgpu::Instance) -> Vec<wgpu::Adapter> {
+    instance.enumerate_adapters(backends()).await
+}
+
+/// Preference among adapters: a real GPU over a software one, Vulkan/Metal/DX12
+/// over GL (GL lacks much of what compute needs).
+pub fn adapter_rank(info: &wgpu::AdapterInfo) -> u32 {
+    let ty = match info.device_type {
+        wgpu::DeviceType::DiscreteGpu => 40,
+        wgpu::DeviceType::IntegratedGpu => 30,
+        wgpu::DeviceType::VirtualGpu => 20,
+        wgpu::DeviceType::Cpu => 10,
+        wgpu::DeviceType::Other => 5,
+    };
+    let be = match info.backend {
+        wgpu::Backend::Vulkan | wgpu::Backend::Metal | wgpu::Backend::Dx12 => 2,
+        wgpu::Backend::Gl => 1,
+        _ => 0,
+    };
+    ty * 4 + be
+}
+
+/// The adapter `headless` would use, or why there is none.
+pub async fn choose_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter> {
+    let adapters = list_adapters(instance).await;
+    let wanted = std::env::var("WGPU_ADAPTER_NAME")
+        .ok()
+        .map(|s| s.to_lowercase());
+    let seen: Vec<String> = adapters
+        .iter()
+        .map(|a| {
+            let i = a.get_info();
+            format!("{} ({:?})", i.name, i.backend)
+        })
+        .collect();
+    let best = adapters
+        .into_iter()
+        .filter(|a| match &wanted {
+            Some(w) => a.get_info().name.to_lowercase().contains(w),
+            None => true,
+        })
+        .max_by_key(|a| adapter_rank(&a.get_info()));
+    best.ok_or_else(|| {
+        let backends = std::env::var("WGPU_BACKEND").unwrap_or_else(|_| "vulkan,metal,dx12".into());
+        let detail = match (&wanted, seen.is_empty()) {
+            (_, true) => format!("no adapter on backends {backends}"),
+            (Some(w), false) => {
+                format!("WGPU_ADAPTER_NAME={w} matches none of: {}", seen.join(", "))
+            }
+            (None, false) => "no usable adapter".into(),
+        };
+        WispError::NoAdapter { detail }
+    })
+}

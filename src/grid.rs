@@ -1,0 +1,186 @@
+//! Grid geometry shared by every grid in a scene; twin of `wgsl/shared/grid.wgsl`.
+
+use crate::error::{Result, WispError};
+use glam::{UVec3, Vec3};
+
+/// An axis-aligned grid of cubic cells with values at cell centres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Grid {
+    pub origin: Vec3,
+    pub cell: f32,
+    pub dims: UVec3,
+}
+
+/// Mirrors WGSL `struct Grid` (wgsl/shared/grid.wgsl), 48 bytes.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GridGpu {
+    pub origin: [f32; 3],
+    pub cell: f32,
+    pub dims: [u32; 3],
+    pub n_cells: u32,
+    pub inv_cell: f32,
+    pub _pad: [u32; 3],
+}
+
+/// Largest grid wisp accepts per axis; keeps cell indices and fixed-point
+/// coordinates inside 32 bits.
+pub const MAX_DIM: u32 = 1024;
+
+impl Grid {
+    /// A grid; dims must be 1..=1024 per axis and the cell size positive and finite.
+    pub fn new(origin: Vec3, cell: f32, dims: UVec3) -> Result<Self> {
+        if !(cell.is_finite() && cell > 0.0) {
+            return Err(WispError::invalid(
+                "grid.cell",
+                cell,
+                "a positive finite size",
+            ));
+        }
+        if !origin.is_finite() {
+            return Err(WispError::invalid(
+                "grid.origin",
+                origin,
+                "finite coordinates",
+            ));
+        }
+        if dims.min_element() == 0 || dims.max_element() > MAX_DIM {
+            return Err(WispError::invalid(
+                "grid.dims",
+                dims,
+                "1 to 1024 cells per axis",
+            ));
+        }
+        Ok(Grid { origin, cell, dims })
+    }
+
+    /// A cube of `n`³ cells spanning [lo, lo + size]³.
+    pub fn cube(lo: f32, size: f32, n: u32) -> Result<Self> {
+        Grid::new(Vec3::splat(lo), size / n as f32, UVec3::splat(n))
+    }
+
+    pub fn n_cells(&self) -> usize {
+        (self.dims.x * self.dims.y * self.dims.z) as usize
+    }
+
+    pub fn inv_cell(&self) -> f32 {
+        1.0 / self.cell
+    }
+
+    pub fn gpu(&self) -> GridGpu {
+        GridGpu {
+            origin: self.origin.to_array(),
+            cell: self.cell,
+            dims: self.dims.to_array(),
+            n_cells: self.n_cells() as u32,
+            inv_cell: self.inv_cell(),
+            _pad: [0; 3],
+        }
+    }
+
+    pub fn index(&self, c: UVec3) -> usize {
+        (c.x + self.dims.x * (c.y + self.dims.y * c.z)) as usize
+    }
+
+    pub fn coord(&self, index: usize) -> UVec3 {
+        let i = index as u32;
+        let x = i % self.dims.x;
+        let yz = i / self.dims.x;
+        UVec3::new(x, yz % self.dims.y, yz / self.dims.y)
+    }
+
+    pub fn cell_centre(&self, c: UVec3) -> Vec3 {
+        self.origin + (c.as_vec3() + Vec3::splat(0.5)) * self.cell
+    }
+
+    pub fn max_corner(&self) -> Vec3 {
+        self.origin + self.dims.as_vec3() * self.cell
+    }
+
+    /// Cell containing `p`, or `n_cells` when outside or not finite (WGSL `grid_cell_of`).
+    pub fn cell_of(&self, p: Vec3) -> u32 {
+        let n = self.n_cells() as u32;
+        if !p.is_finite() {
+            return n;
+        }
+        let u = (p - self.origin) * self.inv_cell();
+        let lim = self.dims.as_vec3();
+        if u.cmplt(Vec3::ZERO).any() || u.cmpge(lim).any() {
+            return n;
+        }
+        let c = u.floor().as_uvec3().min(self.dims - UVec3::ONE);
+        self.index(c) as u32
+    }
+
+    /// Trilinear sample of cell-centred `values` at `p`; corners outside the
+    /// grid contribute zero (WGSL `grid_trilinear` + `grid_corner_weight`).
+    pub fn sample(&self, values: &[f32], p: Vec3) -> f32 {
+        let inv = self.inv_cell();
+        let u = (p - self.origin) * inv - Vec3::splat(0.5);
+        let lim = self.dims.as_vec3();
+        if !(p.is_finite() && u.cmpgt(Vec3::splat(-1.0)).all() && u.cmplt(lim).all()) {
+            return 0.0;
+        }
+        let fl = u.floor();
+        let base = fl.as_ivec3();
+        let f = u - fl;
+        let mut acc = 0.0f32;
+        for k in 0..8u32 {
+            let o = glam::IVec3::new((k & 1) as i32, ((k >> 1) & 1) as i32, ((k >> 2) & 1) as i32);
+            let c = base + o;
+            if c.cmplt(glam::IVec3::ZERO).any() || c.as_uvec3().cmpge(self.dims).any() {
+                continue;
+            }
+            let w = Vec3::select(o.cmpeq(glam::IVec3::ONE), f, Vec3::ONE - f);
+            acc += w.x * w.y * w.z * values[self.index(c.as_uvec3())];
+        }
+        acc
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn index_and_coord_round_trip() {
+        let g = Grid::new(Vec3::ZERO, 0.5, UVec3::new(3, 5, 7)).unwrap();
+        for i in 0..g.n_cells() {
+            assert_eq!(g.index(g.coord(i)), i);
+        }
+    }
+
+    #[test]
+    fn sample_reproduces_linear_fields_inside_and_is_zero_far_outside() {
+        let g = Grid::cube(-1.0, 2.0, 8).unwrap();
+        let f = |p: Vec3| 1.0 + 2.0 * p.x - 0.5 * p.y + 0.25 * p.z;
+        let vals: Vec<f32> = (0..g.n_cells())
+            .map(|i| f(g.cell_centre(g.coord(i))))
+            .collect();
+        for &p in &[Vec3::ZERO, Vec3::new(0.3, -0.2, 0.6), Vec3::splat(-0.7)] {
+            assert!((g.sample(&vals, p) - f(p)).abs() < 1e-5, "{p}");
+        }
+        assert_eq!(g.sample(&vals, Vec3::splat(5.0)), 0.0);
+        assert_eq!(g.sample(&vals, Vec3::new(f32::NAN, 0.0, 0.0)), 0.0);
+        // At a cell centre the sample is the cell's value.
+        let c = g.cell_centre(UVec3::new(2, 3, 4));
+        assert!((g.sample(&vals, c) - vals[g.index(UVec3::new(2, 3, 4))]).abs() < 1e-6);
+    }
+
+    #[test]
+    fn bad_grids_are_refused() {
+        assert!(Grid::new(Vec3::ZERO, 0.0, UVec3::ONE).is_err());
+        assert!(Grid::new(Vec3::ZERO, f32::NAN, UVec3::ONE).is_err());
+        assert!(Grid::new(Vec3::ZERO, 1.0, UVec3::new(0, 1, 1)).is_err());
+        assert!(Grid::new(Vec3::ZERO, 1.0, UVec3::new(2000, 1, 1)).is_err());
+    }
+
+    #[test]
+    fn cell_of_edges() {
+        let g = Grid::cube(0.0, 1.0, 4).unwrap();
+        assert_eq!(g.cell_of(Vec3::splat(0.0)), 0);
+        assert_eq!(g.cell_of(Vec3::splat(1.0)), 64);
+        assert_eq!(g.cell_of(Vec3::splat(-1e-7)), 64);
+        assert_eq!(g.cell_of(Vec3::splat(0.999_999)), 63);
+    }
+}

@@ -1,0 +1,21 @@
+//! wisp: target-driven smoke on the GPU, after Madill & Mould, "Target Particle
+//! Control of Smoke Simulation" (GI 2013). Every stage is a WGSL compute kernel
+//! with a CPU twin that the tests hold it to.
+//!
+//! The library takes the caller's `wgpu::Device`/`Queue` ([`GpuContext::from_device`]),
+//! records into the caller's encoder, and exposes the buffers it owns.
+
+pub mod error;
+pub mod gpu;
+pub mod grid;
+pub mod info;
+pub mod prims;
+pub mod rng;
+pub mod shaders;
+pub mod timing;
+pub mod twin;
+
+pub use error::{Result, WispError};
+pub use gpu::GpuContext;
+pub use grid::Grid;
+pub use prims::Primitives;

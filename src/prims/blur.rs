@@ -1,0 +1,163 @@
+//! Separable tent blur of an f32 grid: x, then y, then z. Kernel: `wgsl/tent_blur.wgsl`.
+//!
+//! Radius r (1 to 16 cells): weights (r + 1 − |k|)/(r + 1)² for |k| ≤ r, which
+//! sum to one; cells outside the grid count as zero.
+
+use super::{groups, Primitives, WORKGROUP as WG};
+use crate::error::{Result, WispError};
+use crate::gpu::{dispatch, whole};
+use glam::UVec3;
+
+pub const WORKGROUP: u32 = WG;
+pub const MAX_RADIUS: u32 = 16;
+
+/// Mirrors WGSL `struct BlurParams` (wgsl/tent_blur.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct BlurParams {
+    pub dims: [u32; 3],
+    pub axis: u32,
+    pub radius: u32,
+    pub n_cells: u32,
+    pub norm: f32,
+    pub _pad: u32,
+}
+
+impl BlurParams {
+    pub fn new(dims: UVec3, axis: u32, radius: u32) -> Result<Self> {
+        check_radius(radius)?;
+        let r1 = (radius + 1) as f32;
+        Ok(BlurParams {
+            dims: dims.to_array(),
+            axis,
+            radius,
+            n_cells: dims.x * dims.y * dims.z,
+            norm: 1.0 / (r1 * r1),
+            _pad: 0,
+        })
+    }
+}
+
+pub fn check_radius(radius: u32) -> Result<()> {
+    if radius == 0 || radius > MAX_RADIUS {
+        return Err(WispError::invalid("blur radius", radius, "1 to 16 cells"));
+    }
+    Ok(())
+}
+
+/// Twin of `tent_blur.wgsl` (one axis); buffers in binding order.
+pub fn tent_blur(params: &BlurParams, src: &[f32], dst: &mut [f32]) {
+    let [dx, dy, dz] = params.dims;
+    let r = params.radius as i32;
+    for i in 0..params.n_cells {
+        let c = [i % dx, (i / dx) % dy, i / (dx * dy)];
+        let (pos, len, stride) = match params.axis {
+            0 => (c[0] as i32, dx as i32, 1),
+            1 => (c[1] as i32, dy as i32, dx as i32),
+            _ => (c[2] as i32, dz as i32, (dx * dy) as i32),
+        };
+        let mut acc = 0.0f32;
+        for k in -r..=r {
+            let j = pos + k;
+            if j >= 0 && j < len {
+                acc += (r + 1 - k.abs()) as f32 * src[(i as i32 + k * stride) as usize];
+            }
+        }
+        dst[i as usize] = acc * params.norm;
+    }
+}
+
+/// The whole 3-D blur on the CPU: `src` → `out`, three passes like the GPU plan.
+pub fn tent_blur_3d(dims: UVec3, radius: u32, src: &[f32]) -> Result<Vec<f32>> {
+    let n = (dims.x * dims.y * dims.z) as usize;
+    let mut a = vec![0.0; n];
+    let mut b = vec![0.0; n];
+    tent_blur(&BlurParams::new(dims, 0, radius)?, src, &mut a);
+    tent_blur(&BlurParams::new(dims, 1, radius)?, &a, &mut b);
+    tent_blur(&BlurParams::new(dims, 2, radius)?, &b, &mut a);
+    Ok(a)
+}
+
+/// A 3-D blur from the caller's `src` grid into `out`, through a scratch grid
+/// this plan owns (x: src → out, y: out → scratch, z: scratch → out).
+#[derive(Debug)]
+pub struct BlurPlan {
+    pub dims: UVec3,
+    pub radius: u32,
+    pub scratch: wgpu::Buffer,
+    passes: [wgpu::BindGroup; 3],
+}
+
+impl BlurPlan {
+    pub fn new(
+        p: &Primitives,
+        dims: UVec3,
+        radius: u32,
+        src: &wgpu::Buffer,
+        out: &wgpu::Buffer,
+    ) -> Result<Self> {
+        let ctx = &p.ctx;
+        let n = (dims.x * dims.y * dims.z) as u64;
+        let scratch = ctx.storage_buffer("wisp.blur.scratch", n * 4)?;
+        let io = [(src, out), (out, &scratch), (&scratch, out)];
+        let mut passes = Vec::with_capacity(3);
+        for (axis, (a, b)) in io.into_iter().enumerate() {
+            let u = ctx.uniform(
+                "wisp.blur.params",
+                &BlurParams::new(dims, axis as u32, radius)?,
+            );
+            passes.push(ctx.bind(
+                "wisp.tent_blur",
+                &p.tent_blur,
+                &[whole(&u), whole(a), whole(b)],
+            ));
+        }
+        Ok(BlurPlan {
+            dims,
+            radius,
+            scratch,
+            passes: passes.try_into().expect("three passes"),
+        })
+    }
+
+    pub fn record(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {
+        let n = (self.dims.x * self.dims.y * self.dims.z) as usize;
+        for bg in &self.passes {
+            dispatch(
+                enc,
+                "wisp.tent_blur",
+                &p.tent_blur,
+                bg,
+                groups(n, WORKGROUP),
+                None,
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blur_preserves_mass_away_from_the_boundary_and_spreads_a_spike() {
+        let dims = UVec3::splat(16);
+        let n = 16 * 16 * 16;
+        let mut src = vec![0.0f32; n];
+        src[8 + 16 * (8 + 16 * 8)] = 1.0;
+        let out = tent_blur_3d(dims, 3, &src).unwrap();
+        let total: f32 = out.iter().sum();
+        assert!((total - 1.0).abs() < 1e-5, "{total}");
+        // Peak weight (1/4)^3 at the centre; zero beyond the radius.
+        assert!((out[8 + 16 * (8 + 16 * 8)] - 1.0 / 64.0).abs() < 1e-7);
+        assert_eq!(out[12 + 16 * (8 + 16 * 8)], 0.0);
+        assert!(out[11 + 16 * (8 + 16 * 8)] > 0.0);
+    }
+
+    #[test]
+    fn radius_is_checked() {
+        assert!(check_radius(0).is_err());
+        assert!(check_radius(17).is_err());
+        assert!(check_radius(16).is_ok());
+    }
+}

@@ -1,0 +1,345 @@
+//! Cloud-in-cell splat into a fixed-point `atomic<i32>` grid, and its
+//! conversion to f32. Kernels: `wgsl/splat.wgsl`, `wgsl/fixed_to_f32.wgsl`.
+//!
+//! **Bound.** A plan is built for at most `max_particles` particles. Each
+//! particle adds at most 2^s to any one cell, with s the largest integer (≤ 30)
+//! such that `max_particles · 2^s ≤ 2^31 − 1`; so no cell can overflow while the
+//! bound holds. Splatting more particles than the bound is refused by the plan;
+//! an add that would still pass `i32::MAX` (only possible through a caller's
+//! own dispatch) is counted in the status buffer rather than wrapped silently.
+
+use super::{groups, Primitives, WORKGROUP as WG};
+use crate::error::{Result, WispError};
+use crate::gpu::{dispatch, range, whole, GpuContext};
+use crate::grid::{Grid, GridGpu};
+use glam::{IVec3, Vec3, Vec4};
+
+pub const WORKGROUP: u32 = WG;
+/// Fractional bits of the fixed-point grid coordinate (WGSL `FRAC_BITS`).
+pub const FRAC_BITS: u32 = 10;
+const ONE: i32 = 1 << FRAC_BITS;
+
+/// The fixed-point scale of a splat grid: one particle's total weight is 2^bits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SplatScale {
+    pub bits: u32,
+}
+
+impl SplatScale {
+    /// The finest scale at which `max_particles` cannot overflow a cell.
+    pub fn for_particles(max_particles: u64) -> Result<Self> {
+        if max_particles == 0 || max_particles > i32::MAX as u64 {
+            return Err(WispError::invalid(
+                "max_particles",
+                max_particles,
+                "1 to 2^31 - 1 particles per splat",
+            ));
+        }
+        let ratio = i32::MAX as u64 / max_particles;
+        let bits = (63 - ratio.leading_zeros()).min(30);
+        Ok(SplatScale { bits })
+    }
+
+    pub fn shift(&self) -> u32 {
+        30 - self.bits
+    }
+
+    /// Fixed-point units per particle.
+    pub fn one(&self) -> f32 {
+        (1u64 << self.bits) as f32
+    }
+}
+
+/// Mirrors WGSL `struct SplatParams` (wgsl/splat.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct SplatParams {
+    pub grid: GridGpu,
+    pub n: u32,
+    pub shift: u32,
+    pub half: u32,
+    pub _pad0: u32,
+    pub qscale: f32,
+    pub _pad1: [u32; 3],
+}
+
+impl SplatParams {
+    pub fn new(grid: &Grid, n: u32, scale: SplatScale) -> Self {
+        let shift = scale.shift();
+        SplatParams {
+            grid: grid.gpu(),
+            n,
+            shift,
+            half: if shift > 0 { 1 << (shift - 1) } else { 0 },
+            _pad0: 0,
+            // Exact: a power of two times inv_cell.
+            qscale: ONE as f32 * grid.inv_cell(),
+            _pad1: [0; 3],
+        }
+    }
+}
+
+/// Twin of `splat.wgsl`: buffers in binding order. `grid` accumulates (the
+/// caller clears it); `status[0]` counts overflowing adds, `status[1]`
+/// particles skipped for a non-finite position.
+pub fn splat(params: &SplatParams, points: &[Vec4], grid: &mut [i32], status: &mut [u32; 2]) {
+    let g = &params.grid;
+    let origin = Vec3::from_array(g.origin);
+    let dims = IVec3::from_array(g.dims.map(|d| d as i32));
+    for p in &points[..params.n as usize] {
+        let p = p.truncate();
+        if !p.is_finite() {
+            status[1] += 1;
+            continue;
+        }
+        let u = (p - origin) * params.qscale;
+        let lim = dims.as_vec3() * ONE as f32 + ONE as f32;
+        if u.cmple(Vec3::splat(-(ONE as f32))).any() || u.cmpge(lim).any() {
+            continue;
+        }
+        let q = u.floor().as_ivec3() - IVec3::splat(ONE / 2);
+        let base = q >> FRAC_BITS as i32;
+        let f = q & IVec3::splat(ONE - 1);
+        for k in 0..8u32 {
+            let o = IVec3::new((k & 1) as i32, ((k >> 1) & 1) as i32, ((k >> 2) & 1) as i32);
+            let c = base + o;
+            if c.cmplt(IVec3::ZERO).any() || c.cmpge(dims).any() {
+                continue;
+            }
+            let w = IVec3::select(o.cmpeq(IVec3::ONE), f, IVec3::splat(ONE) - f).as_uvec3();
+            let contrib = (w.x * w.y * w.z + params.half) >> params.shift;
+            if contrib == 0 {
+                continue;
+            }
+            let idx = (c.x + dims.x * (c.y + dims.y * c.z)) as usize;
+            let old = grid[idx];
+            grid[idx] = old.wrapping_add(contrib as i32);
+            if old < 0 || old > i32::MAX - contrib as i32 {
+                status[0] += 1;
+            }
+        }
+    }
+}
+
+/// Mirrors WGSL `struct FixedParams` (wgsl/fixed_to_f32.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct FixedParams {
+    pub n: u32,
+    pub inv_scale: f32,
+    pub _pad: [u32; 2],
+}
+
+/// Twin of `fixed_to_f32.wgsl`.
+pub fn fixed_to_f32(params: &FixedParams, fixed: &[i32], out: &mut [f32]) {
+    for i in 0..params.n as usize {
+        out[i] = fixed[i] as f32 * params.inv_scale;
+    }
+}
+
+/// A splat of up to `max_particles` points (vec4, xyz used) from the caller's
+/// buffer into a fixed-point grid this plan owns, plus its f32 version.
+/// Points are bound in ranges no larger than the device's storage-binding
+/// limit, so the particle count is bounded by memory, not by one binding.
+#[derive(Debug)]
+pub struct SplatPlan {
+    pub grid: Grid,
+    pub scale: SplatScale,
+    /// `n_cells` i32, fixed point, 2^scale.bits per particle.
+    pub fixed: wgpu::Buffer,
+    /// `n_cells` f32, in particles (written by [`SplatPlan::record_to_f32`]).
+    pub density: wgpu::Buffer,
+    /// [overflowing adds, non-finite particles].
+    pub status: wgpu::Buffer,
+    n: u32,
+    splat_groups: Vec<(wgpu::BindGroup, u32)>,
+    to_f32: wgpu::BindGroup,
+}
+
+impl SplatPlan {
+    pub fn new(
+        p: &Primitives,
+        grid: &Grid,
+        points: &wgpu::Buffer,
+        n: u32,
+        max_particles: u32,
+    ) -> Result<Self> {
+        let ctx = &p.ctx;
+        if n > max_particles {
+            return Err(WispError::TooLarge {
+                what: "splat particle count".into(),
+                needed: n as u64,
+                limit: max_particles as u64,
+            });
+        }
+        let scale = SplatScale::for_particles(max_particles.max(1) as u64)?;
+        let cells = grid.n_cells() as u64;
+        let fixed = ctx.storage_buffer("wisp.splat.fixed", cells * 4)?;
+        let density = ctx.storage_buffer("wisp.splat.density", cells * 4)?;
+        let status = ctx.storage_buffer("wisp.splat.status", 8)?;
+        let splat_groups = point_ranges(ctx, n as u64, 16)
+            .into_iter()
+            .map(|(first, len)| {
+                let u = ctx.uniform(
+                    "wisp.splat.params",
+                    &SplatParams::new(grid, len as u32, scale),
+                );
+                let bg = ctx.bind(
+                    "wisp.splat",
+                    &p.splat,
+                    &[
+                        whole(&u),
+                        range(points, first * 16, len.max(1) * 16),
+                        whole(&fixed),
+                        whole(&status),
+                    ],
+                );
+                (bg, len as u32)
+            })
+            .collect();
+        let fp = FixedParams {
+            n: cells as u32,
+            inv_scale: 1.0 / scale.one(),
+            _pad: [0; 2],
+        };
+        let u = ctx.uniform("wisp.fixed_to_f32.params", &fp);
+        let to_f32 = ctx.bind(
+            "wisp.fixed_to_f32",
+            &p.fixed_to_f32,
+            &[whole(&u), whole(&fixed), whole(&density)],
+        );
+        Ok(SplatPlan {
+            grid: *grid,
+            scale,
+            fixed,
+            density,
+            status,
+            n,
+            splat_groups,
+            to_f32,
+        })
+    }
+
+    pub fn len(&self) -> u32 {
+        self.n
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Clear the grid and status, then splat every point.
+    pub fn record(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {
+        enc.clear_buffer(&self.fixed, 0, None);
+        enc.clear_buffer(&self.status, 0, None);
+        for (bg, len) in &self.splat_groups {
+            dispatch(
+                enc,
+                "wisp.splat",
+                &p.splat,
+                bg,
+                groups(*len as usize, WORKGROUP),
+                None,
+            );
+        }
+    }
+
+    /// Convert the fixed-point grid into `density` (f32 particles per cell).
+    pub fn record_to_f32(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {
+        dispatch(
+            enc,
+            "wisp.fixed_to_f32",
+            &p.fixed_to_f32,
+            &self.to_f32,
+            groups(self.grid.n_cells(), WORKGROUP),
+            None,
+        );
+    }
+}
+
+/// Split `n` elements of `elem_size` bytes into ranges (first, len) each within
+/// one storage binding, aligned to the device's offset alignment.
+pub fn point_ranges(ctx: &GpuContext, n: u64, elem_size: u64) -> Vec<(u64, u64)> {
+    let align = ctx.limits().min_storage_buffer_offset_alignment as u64;
+    let mut per = ctx.max_binding() / elem_size;
+    // Keep each range start aligned: a multiple of `align / gcd(align, elem_size)` elements.
+    let step = (align / gcd(align, elem_size)).max(1);
+    per = (per / step) * step;
+    // Keep per-range workgroup counts inside one 2-D dispatch comfortably.
+    per = per.min(1 << 28);
+    if n == 0 {
+        return Vec::new();
+    }
+    let mut out = Vec::new();
+    let mut first = 0;
+    while first < n {
+        let len = per.min(n - first);
+        out.push((first, len));
+        first += len;
+    }
+    out
+}
+
+fn gcd(a: u64, b: u64) -> u64 {
+    if b == 0 {
+        a
+    } else {
+        gcd(b, a % b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scale_bound_holds() {
+        for n in [1u64, 2, 3, 1000, 1_000_000, 4_000_000, i32::MAX as u64] {
+            let s = SplatScale::for_particles(n).unwrap();
+            assert!(n * (1u64 << s.bits) <= i32::MAX as u64, "{n}");
+            assert!(
+                s.bits == 30 || n * (1u64 << (s.bits + 1)) > i32::MAX as u64,
+                "{n}"
+            );
+        }
+        assert!(SplatScale::for_particles(0).is_err());
+        assert!(SplatScale::for_particles(1 << 31).is_err());
+    }
+
+    #[test]
+    fn one_particle_weighs_one_and_lands_on_its_cells() {
+        let g = Grid::cube(0.0, 1.0, 4).unwrap();
+        let scale = SplatScale::for_particles(10).unwrap();
+        // At a cell centre, everything goes to that one cell.
+        let c = g.cell_centre(glam::UVec3::new(1, 2, 3));
+        let mut grid = vec![0i32; g.n_cells()];
+        let mut st = [0u32; 2];
+        splat(
+            &SplatParams::new(&g, 1, scale),
+            &[c.extend(0.0)],
+            &mut grid,
+            &mut st,
+        );
+        assert_eq!(grid[g.index(glam::UVec3::new(1, 2, 3))], 1 << scale.bits);
+        assert_eq!(grid.iter().filter(|&&v| v != 0).count(), 1);
+        // Between centres, the weights still sum to one particle (up to rounding).
+        let mut grid = vec![0i32; g.n_cells()];
+        let p = Vec3::new(0.41, 0.52, 0.63).extend(0.0);
+        splat(&SplatParams::new(&g, 1, scale), &[p], &mut grid, &mut st);
+        let total: i64 = grid.iter().map(|&v| v as i64).sum();
+        assert!((total - (1i64 << scale.bits)).abs() <= 8, "{total}");
+        assert_eq!(st, [0, 0]);
+    }
+
+    #[test]
+    fn overflow_is_counted_not_silent() {
+        let g = Grid::cube(0.0, 1.0, 2).unwrap();
+        let scale = SplatScale::for_particles(4).unwrap();
+        let c = g.cell_centre(glam::UVec3::ZERO).extend(0.0);
+        let pts = vec![c; 8]; // twice the bound
+        let mut grid = vec![0i32; g.n_cells()];
+        let mut st = [0u32; 2];
+        splat(&SplatParams::new(&g, 8, scale), &pts, &mut grid, &mut st);
+        assert!(st[0] > 0);
+    }
+}

@@ -1,0 +1,52 @@
+//! Shared setup for GPU tests: one device per test binary, and the rule for
+//! a missing adapter (loud skip, or a failure under `WISP_REQUIRE_GPU=1`).
+#![allow(dead_code)]
+
+use std::io::Write as _;
+use std::sync::OnceLock;
+use wisp::{GpuContext, Primitives};
+
+pub struct Gpu {
+    pub ctx: GpuContext,
+    pub prims: Primitives,
+}
+
+static GPU: OnceLock<Result<Gpu, String>> = OnceLock::new();
+
+/// The shared device, or None (after saying so) when there is no adapter.
+/// With `WISP_REQUIRE_GPU=1`, no adapter is a test failure.
+pub fn gpu(test: &str) -> Option<&'static Gpu> {
+    let g = GPU.get_or_init(|| {
+        let ctx = GpuContext::headless().map_err(|e| e.to_string())?;
+        let prims = Primitives::new(&ctx).map_err(|e| format!("building pipelines: {e}"))?;
+        Ok(Gpu { ctx, prims })
+    });
+    match g {
+        Ok(g) => Some(g),
+        Err(e) => {
+            if std::env::var("WISP_REQUIRE_GPU").as_deref() == Ok("1") {
+                panic!("{test}: no GPU adapter found and WISP_REQUIRE_GPU=1: {e}");
+            }
+            // Straight to the process's stderr, past the test harness's capture.
+            let _ = writeln!(
+                std::io::stderr().lock(),
+                "{test}: SKIPPED (no GPU adapter): {e}"
+            );
+            None
+        }
+    }
+}
+
+/// Seeded random vec4 points in [lo, hi)³ (w = 0).
+pub fn points(seed: u32, n: usize, lo: f32, hi: f32) -> Vec<glam::Vec4> {
+    let mut s = wisp::rng::Stream::new(seed, wisp::rng::stage::TEST);
+    (0..n)
+        .map(|_| glam::Vec4::new(s.range(lo, hi), s.range(lo, hi), s.range(lo, hi), 0.0))
+        .collect()
+}
+
+/// Seeded random u32s.
+pub fn u32s(seed: u32, n: usize) -> Vec<u32> {
+    let mut s = wisp::rng::Stream::new(seed, wisp::rng::stage::TEST);
+    (0..n).map(|_| s.next_u32()).collect()
+}

@@ -1,0 +1,147 @@
+//! Every WGSL file parses and validates through naga with its includes, every
+//! kernel's workgroup size matches the Rust constant that dispatches it, and
+//! every shared struct's Rust size equals its WGSL size. No GPU needed.
+
+use naga::valid::{Capabilities, ValidationFlags, Validator};
+use std::collections::BTreeSet;
+
+fn module(name: &str) -> naga::Module {
+    let src = wisp::shaders::assemble(name).unwrap_or_else(|e| panic!("{e}"));
+    let m = naga::front::wgsl::parse_str(&src)
+        .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(&src)));
+    Validator::new(ValidationFlags::all(), Capabilities::all())
+        .validate(&m)
+        .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(&src)));
+    m
+}
+
+#[test]
+fn every_wgsl_file_is_embedded_and_validates() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/wgsl");
+    let mut on_disk = BTreeSet::new();
+    for sub in ["", "shared/"] {
+        for e in std::fs::read_dir(format!("{dir}/{sub}")).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "wgsl") {
+                on_disk.insert(format!("{sub}{}", p.file_name().unwrap().to_string_lossy()));
+            }
+        }
+    }
+    let embedded: BTreeSet<String> = wisp::shaders::SOURCES
+        .iter()
+        .map(|(n, _)| n.to_string())
+        .collect();
+    assert_eq!(on_disk, embedded, "wgsl/ and shaders::SOURCES disagree");
+    for name in &embedded {
+        module(name);
+    }
+}
+
+#[test]
+fn workgroup_sizes_match_dispatch_constants() {
+    let kernels: BTreeSet<&str> = wisp::prims::KERNELS.iter().map(|(f, _)| *f).collect();
+    for (name, _) in wisp::shaders::SOURCES {
+        if !name.starts_with("shared/") {
+            assert!(
+                kernels.contains(name),
+                "kernel {name} has no dispatch constant in prims::KERNELS"
+            );
+        }
+    }
+    for (file, wg) in wisp::prims::KERNELS {
+        let m = module(file);
+        let eps: Vec<_> = m
+            .entry_points
+            .iter()
+            .filter(|e| e.stage == naga::ShaderStage::Compute)
+            .collect();
+        assert_eq!(eps.len(), 1, "{file}: one kernel per file");
+        assert_eq!(eps[0].name, "main", "{file}");
+        assert_eq!(eps[0].workgroup_size, [*wg, 1, 1], "{file}");
+    }
+}
+
+fn wgsl_struct_size(file: &str, name: &str) -> u32 {
+    let m = module(file);
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(m.to_ctx()).unwrap();
+    let (h, _) = m
+        .types
+        .iter()
+        .find(|(_, t)| t.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("{file}: no struct {name}"));
+    layouter[h].size
+}
+
+#[test]
+fn shared_struct_sizes_match() {
+    use std::mem::size_of;
+    use wisp::prims::*;
+    let cases: &[(&str, &str, usize)] = &[
+        ("grid_sample.wgsl", "Grid", size_of::<wisp::grid::GridGpu>()),
+        (
+            "rng_fill.wgsl",
+            "RngParams",
+            size_of::<testing::RngParams>(),
+        ),
+        (
+            "grid_sample.wgsl",
+            "SampleParams",
+            size_of::<testing::SampleParams>(),
+        ),
+        ("splat.wgsl", "SplatParams", size_of::<splat::SplatParams>()),
+        (
+            "fixed_to_f32.wgsl",
+            "FixedParams",
+            size_of::<splat::FixedParams>(),
+        ),
+        (
+            "tent_blur.wgsl",
+            "BlurParams",
+            size_of::<blur::BlurParams>(),
+        ),
+        (
+            "scan_reduce.wgsl",
+            "ScanParams",
+            size_of::<scan::ScanParams>(),
+        ),
+        (
+            "scan_down.wgsl",
+            "ScanParams",
+            size_of::<scan::ScanParams>(),
+        ),
+        (
+            "radix_histogram.wgsl",
+            "RadixParams",
+            size_of::<sort::RadixParams>(),
+        ),
+        (
+            "radix_scatter.wgsl",
+            "RadixParams",
+            size_of::<sort::RadixParams>(),
+        ),
+        (
+            "float_keys.wgsl",
+            "FloatKeyParams",
+            size_of::<sort::FloatKeyParams>(),
+        ),
+        (
+            "bin_keys.wgsl",
+            "BinParams",
+            size_of::<binning::BinParams>(),
+        ),
+        (
+            "bin_ranges.wgsl",
+            "RangeParams",
+            size_of::<binning::RangeParams>(),
+        ),
+    ];
+    for &(file, name, rust) in cases {
+        assert_eq!(
+            wgsl_struct_size(file, name) as usize,
+            rust,
+            "{file}: struct {name}"
+        );
+    }
+    assert_eq!(size_of::<wisp::grid::GridGpu>(), 48);
+}
