@@ -68,14 +68,7 @@ fn time_cpu(mut f: impl FnMut()) -> f64 {
 fn random_points(n: usize, seed: u32) -> Vec<Vec4> {
     let mut s = wisp::rng::Stream::new(seed, wisp::rng::stage::TEST);
     (0..n)
-        .map(|_| {
-            Vec4::new(
-                s.range(-1.0, 1.0),
-                s.range(-1.0, 1.0),
-                s.range(-1.0, 1.0),
-                0.0,
-            )
-        })
+        .map(|_| Vec4::new(s.range(-1.0, 1.0), s.range(-1.0, 1.0), s.range(-1.0, 1.0), 0.0))
         .collect()
 }
 
@@ -88,11 +81,7 @@ fn main() {
     let sizes: Vec<usize> = std::env::var("WISP_BENCH_SIZES")
         .unwrap_or_else(|_| "1e5,1e6,4e6".into())
         .split(',')
-        .map(|s| {
-            s.trim()
-                .parse::<f64>()
-                .expect("WISP_BENCH_SIZES: numbers like 1e6") as usize
-        })
+        .map(|s| s.trim().parse::<f64>().expect("WISP_BENCH_SIZES: numbers like 1e6") as usize)
         .collect();
     let ctx = match GpuContext::headless() {
         Ok(c) => c,
@@ -132,10 +121,7 @@ fn main() {
         let side = (n as f64).cbrt().round() as u32;
         let dims = UVec3::splat(side);
         let cells = (side * side * side) as usize;
-        let src: Vec<f32> = random_u32(cells, 2)
-            .iter()
-            .map(|&h| wisp::rng::u01(h))
-            .collect();
+        let src: Vec<f32> = random_u32(cells, 2).iter().map(|&h| wisp::rng::u01(h)).collect();
         let sb = twin::upload(&ctx, "bench.src", &src).unwrap();
         let ob = ctx.storage_buffer("bench.out", cells as u64 * 4).unwrap();
         let bp = BlurPlan::new(&prims, dims, 3, &sb, &ob).unwrap();
@@ -212,15 +198,7 @@ fn main() {
     println!("CPU twins: single-threaded, as written loop-for-loop beside the kernels");
     println!(
         "{:<20} {:>9} {:<22} {:>10} {:>10} {:>10} {:>11} {:>11} {:>9}",
-        "primitive",
-        "n",
-        "detail",
-        "GPU ms",
-        "clock",
-        "CPU ms",
-        "GPU Mel/s",
-        "CPU Mel/s",
-        "CPU/GPU"
+        "primitive", "n", "detail", "GPU ms", "clock", "CPU ms", "GPU Mel/s", "CPU Mel/s", "CPU/GPU"
     );
     for r in rows {
         let tp = |ms: f64| r.n as f64 / (ms * 1e3);

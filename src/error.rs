@@ -28,11 +28,7 @@ pub enum WispError {
 
     /// A request exceeds what the device (or wisp) supports.
     #[error("{what} needs {needed} but the limit is {limit}")]
-    TooLarge {
-        what: String,
-        needed: u64,
-        limit: u64,
-    },
+    TooLarge { what: String, needed: u64, limit: u64 },
 
     /// A parameter outside its valid range.
     #[error("invalid parameter {name} = {value}: {allowed}")]
@@ -45,6 +41,16 @@ pub enum WispError {
     /// Reading back a buffer failed.
     #[error("buffer map failed in {context}: {message}")]
     Map { context: String, message: String },
+
+    /// A scene file that cannot be used: names the file, the key, where the
+    /// parser knows it the line and column, and what is allowed.
+    #[error("{}{}: {}{}", file.display(), line.map(|(l, c)| format!(":{l}:{c}")).unwrap_or_default(), if key.is_empty() { String::new() } else { format!("{key}: ") }, message)]
+    Scene {
+        file: PathBuf,
+        key: String,
+        line: Option<(usize, usize)>,
+        message: String,
+    },
 
     /// A file could not be read or written.
     #[error("{}: {source}", path.display())]
@@ -72,7 +78,7 @@ impl WispError {
         }
     }
 
-    pub(crate) fn invalid(name: &str, value: impl ToString, allowed: &str) -> Self {
+    pub fn invalid(name: &str, value: impl ToString, allowed: &str) -> Self {
         WispError::InvalidParameter {
             name: name.to_string(),
             value: value.to_string(),

@@ -26,6 +26,9 @@ pub struct GpuContext {
 struct Caps {
     limits: wgpu::Limits,
     features: wgpu::Features,
+    /// Every storage buffer made through this context (label, bytes), so that
+    /// `wisp plan` reports what a simulation really allocates.
+    allocations: std::sync::Mutex<Vec<(String, u64)>>,
 }
 
 impl GpuContext {
@@ -35,6 +38,7 @@ impl GpuContext {
         let caps = Caps {
             limits: device.limits(),
             features: device.features(),
+            allocations: Default::default(),
         };
         GpuContext {
             device,
@@ -79,22 +83,25 @@ impl GpuContext {
         self.inner.features
     }
 
+    /// Storage buffers allocated through this context so far (label, bytes).
+    pub fn allocations(&self) -> Vec<(String, u64)> {
+        self.inner.allocations.lock().map(|l| l.clone()).unwrap_or_default()
+    }
+
     pub fn has_timestamps(&self) -> bool {
         self.features().contains(wgpu::Features::TIMESTAMP_QUERY)
     }
 
     /// Largest storage binding, in bytes (128 MiB on lavapipe).
     pub fn max_binding(&self) -> u64 {
-        self.limits().max_storage_buffer_binding_size.min(self.limits().max_buffer_size)
+        self.limits()
+            .max_storage_buffer_binding_size
+            .min(self.limits().max_buffer_size)
     }
 
     /// Build a compute pipeline from an embedded kernel file under an error scope,
     /// so a shader or validation error is returned, not panicked on.
-    pub fn compute_pipeline(
-        &self,
-        file: &str,
-        constants: &[(&str, f64)],
-    ) -> Result<wgpu::ComputePipeline> {
+    pub fn compute_pipeline(&self, file: &str, constants: &[(&str, f64)]) -> Result<wgpu::ComputePipeline> {
         let src = shaders::assemble(file)?;
         self.compute_pipeline_from_wgsl(file, &src, constants)
     }
@@ -108,25 +115,21 @@ impl GpuContext {
     ) -> Result<wgpu::ComputePipeline> {
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let module = self
-            .device
-            .create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(file),
-                source: wgpu::ShaderSource::Wgsl(std::borrow::Cow::Borrowed(src)),
-            });
-        let pipeline = self
-            .device
-            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(file),
-                layout: None,
-                module: &module,
-                entry_point: Some("main"),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants,
-                    zero_initialize_workgroup_memory: true,
-                },
-                cache: None,
-            });
+        let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(file),
+            source: wgpu::ShaderSource::Wgsl(std::borrow::Cow::Borrowed(src)),
+        });
+        let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(file),
+            layout: None,
+            module: &module,
+            entry_point: Some("main"),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants,
+                zero_initialize_workgroup_memory: true,
+            },
+            cache: None,
+        });
         let oom = pollster::block_on(oom.pop());
         let err = pollster::block_on(scope.pop());
         if let Some(e) = oom.or(err) {
@@ -152,6 +155,12 @@ impl GpuContext {
         }
     }
 
+    /// [`GpuContext::checked`] for a fallible builder: errors wgpu raises while
+    /// `f` creates resources (bind groups, buffers) are returned, not panicked on.
+    pub fn scoped<T>(&self, context: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
+        self.checked(context, f)?
+    }
+
     /// A storage buffer usable by every kernel, for copies and for readback.
     pub fn storage_buffer(&self, label: &str, size: u64) -> Result<wgpu::Buffer> {
         if size > self.limits().max_buffer_size {
@@ -161,13 +170,15 @@ impl GpuContext {
                 limit: self.limits().max_buffer_size,
             });
         }
+        let size = size.max(16).next_multiple_of(4);
+        if let Ok(mut log) = self.inner.allocations.lock() {
+            log.push((label.to_string(), size));
+        }
         self.checked(label, || {
             self.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
-                size: size.max(16).next_multiple_of(4),
-                usage: wgpu::BufferUsages::STORAGE
-                    | wgpu::BufferUsages::COPY_SRC
-                    | wgpu::BufferUsages::COPY_DST,
+                size,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             })
         })
@@ -316,9 +327,7 @@ pub fn adapter_rank(info: &wgpu::AdapterInfo) -> u32 {
 /// The adapter `headless` would use, or why there is none.
 pub async fn choose_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter> {
     let adapters = list_adapters(instance).await;
-    let wanted = std::env::var("WGPU_ADAPTER_NAME")
-        .ok()
-        .map(|s| s.to_lowercase());
+    let wanted = std::env::var("WGPU_ADAPTER_NAME").ok().map(|s| s.to_lowercase());
     let seen: Vec<String> = adapters
         .iter()
         .map(|a| {

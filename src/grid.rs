@@ -31,25 +31,13 @@ impl Grid {
     /// A grid; dims must be 1..=1024 per axis and the cell size positive and finite.
     pub fn new(origin: Vec3, cell: f32, dims: UVec3) -> Result<Self> {
         if !(cell.is_finite() && cell > 0.0) {
-            return Err(WispError::invalid(
-                "grid.cell",
-                cell,
-                "a positive finite size",
-            ));
+            return Err(WispError::invalid("grid.cell", cell, "a positive finite size"));
         }
         if !origin.is_finite() {
-            return Err(WispError::invalid(
-                "grid.origin",
-                origin,
-                "finite coordinates",
-            ));
+            return Err(WispError::invalid("grid.origin", origin, "finite coordinates"));
         }
         if dims.min_element() == 0 || dims.max_element() > MAX_DIM {
-            return Err(WispError::invalid(
-                "grid.dims",
-                dims,
-                "1 to 1024 cells per axis",
-            ));
+            return Err(WispError::invalid("grid.dims", dims, "1 to 1024 cells per axis"));
         }
         Ok(Grid { origin, cell, dims })
     }
@@ -154,9 +142,7 @@ mod tests {
     fn sample_reproduces_linear_fields_inside_and_is_zero_far_outside() {
         let g = Grid::cube(-1.0, 2.0, 8).unwrap();
         let f = |p: Vec3| 1.0 + 2.0 * p.x - 0.5 * p.y + 0.25 * p.z;
-        let vals: Vec<f32> = (0..g.n_cells())
-            .map(|i| f(g.cell_centre(g.coord(i))))
-            .collect();
+        let vals: Vec<f32> = (0..g.n_cells()).map(|i| f(g.cell_centre(g.coord(i)))).collect();
         for &p in &[Vec3::ZERO, Vec3::new(0.3, -0.2, 0.6), Vec3::splat(-0.7)] {
             assert!((g.sample(&vals, p) - f(p)).abs() < 1e-5, "{p}");
         }

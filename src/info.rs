@@ -38,11 +38,7 @@ async fn report_async() -> String {
             let l = a.limits();
             let f = a.features();
             let yes = |b: bool| if b { "yes" } else { "no" };
-            let _ = writeln!(
-                s,
-                "wisp would use: {} ({:?}, {:?})",
-                i.name, i.backend, i.device_type
-            );
+            let _ = writeln!(s, "wisp would use: {} ({:?}, {:?})", i.name, i.backend, i.device_type);
             let _ = writeln!(
                 s,
                 "  max storage binding size : {} MiB ({} bytes)",

@@ -6,12 +6,15 @@
 //! records into the caller's encoder, and exposes the buffers it owns.
 
 pub mod error;
+pub mod export;
 pub mod gpu;
 pub mod grid;
 pub mod info;
 pub mod prims;
 pub mod rng;
+pub mod scene;
 pub mod shaders;
+pub mod sim;
 pub mod timing;
 pub mod twin;
 

@@ -1,7 +1,11 @@
 //! The `wisp` command line: a thin user of the library.
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use wisp::sim::{self, BackendKind, Simulation};
+use wisp::{export, GpuContext, WispError};
 
 #[derive(Parser)]
 #[command(
@@ -14,19 +18,327 @@ struct Cli {
     command: Command,
 }
 
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum BackendArg {
+    /// A GPU adapter when there is one, else the CPU twin.
+    Auto,
+    Gpu,
+    Cpu,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum ExportArg {
+    Ply,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// List the adapters wgpu finds, the one wisp would use, and the limits and
     /// features that matter to wisp.
     Info,
+    /// Run a scene: stats.jsonl (one JSON object per frame) and optional PLY point clouds.
+    Run {
+        scene: PathBuf,
+        /// Frames to run (default: the scene's `frames`).
+        #[arg(long)]
+        frames: Option<u32>,
+        #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+        backend: BackendArg,
+        /// Override the scene's seed.
+        #[arg(long)]
+        seed: Option<u32>,
+        /// Output directory (default: out/<scene file stem>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Write DIR/markers/NNNNN.ply and DIR/controls/NNNNN.ply.
+        #[arg(long, value_enum)]
+        export: Option<ExportArg>,
+        /// Export every K-th frame (and the last).
+        #[arg(long, default_value_t = 1, requires = "export")]
+        every: u32,
+        /// Per-stage times in stats.jsonl (GPU timestamps where available).
+        #[arg(long, default_value_t = true)]
+        timed: bool,
+    },
+    /// Without running: the stages the scene runs, each buffer and its size,
+    /// bytes per marker, total device memory, and whether the adapter holds it.
+    Plan { scene: PathBuf },
+}
+
+/// A failure and the exit status it maps to: 2 for what the user can fix
+/// (scene, arguments, output directory), 1 for the rest.
+struct Failure {
+    code: u8,
+    message: String,
+}
+
+impl From<WispError> for Failure {
+    fn from(e: WispError) -> Self {
+        let code = match e {
+            WispError::Scene { .. }
+            | WispError::InvalidParameter { .. }
+            | WispError::Io { .. }
+            | WispError::NoAdapter { .. } => 2,
+            _ => 1,
+        };
+        Failure {
+            code,
+            message: e.to_string(),
+        }
+    }
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match cli.command {
+    let r = match cli.command {
         Command::Info => {
             print!("{}", wisp::info::report());
-            ExitCode::SUCCESS
+            Ok(())
         }
+        Command::Run {
+            scene,
+            frames,
+            backend,
+            seed,
+            out,
+            export,
+            every,
+            timed,
+        } => run(&scene, frames, backend, seed, out, export, every.max(1), timed),
+        Command::Plan { scene } => plan(&scene),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("wisp: {}", f.message);
+            ExitCode::from(f.code)
+        }
+    }
+}
+
+fn load(path: &Path, seed: Option<u32>) -> Result<wisp::scene::Scene, Failure> {
+    let mut scene = wisp::scene::Scene::load(path)?;
+    if let Some(s) = seed {
+        scene.seed = s;
+    }
+    Ok(scene)
+}
+
+/// A simulation on the requested backend; says which on stderr.
+fn make_sim(scene: &wisp::scene::Scene, backend: BackendArg) -> Result<Simulation, Failure> {
+    let gpu = match backend {
+        BackendArg::Cpu => None,
+        BackendArg::Gpu => Some(GpuContext::headless()?),
+        BackendArg::Auto => match GpuContext::headless() {
+            Ok(c) => Some(c),
+            Err(e) => {
+                eprintln!("wisp: {e}; running on the CPU twin");
+                None
+            }
+        },
+    };
+    match gpu {
+        Some(ctx) => {
+            eprintln!(
+                "wisp: running on GPU adapter {} ({:?}, {:?})",
+                ctx.info.name, ctx.info.backend, ctx.info.device_type
+            );
+            Ok(Simulation::gpu(scene, &ctx)?)
+        }
+        None => {
+            eprintln!("wisp: running on the CPU twin");
+            Ok(Simulation::cpu(scene))
+        }
+    }
+}
+
+/// Create the output directory and prove it writable before any work.
+fn prepare_out(dir: &Path, export: bool) -> Result<(), Failure> {
+    let io = |p: &Path, e: std::io::Error| {
+        Failure::from(WispError::Io {
+            path: p.to_path_buf(),
+            source: e,
+        })
+    };
+    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    let probe = dir.join(".wisp-write-probe");
+    std::fs::write(&probe, b"").map_err(|e| io(dir, e))?;
+    let _ = std::fs::remove_file(&probe);
+    if export {
+        for sub in ["markers", "controls"] {
+            std::fs::create_dir_all(dir.join(sub)).map_err(|e| io(&dir.join(sub), e))?;
+        }
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run(
+    path: &Path,
+    frames: Option<u32>,
+    backend: BackendArg,
+    seed: Option<u32>,
+    out: Option<PathBuf>,
+    export_fmt: Option<ExportArg>,
+    every: u32,
+    timed: bool,
+) -> Result<(), Failure> {
+    let mut scene = load(path, seed)?;
+    if let Some(f) = frames {
+        if f == 0 {
+            return Err(WispError::invalid("--frames", f, "at least 1").into());
+        }
+        scene.frames = f;
+    }
+    let dir = out.unwrap_or_else(|| PathBuf::from("out").join(path.file_stem().unwrap_or_default()));
+    prepare_out(&dir, export_fmt.is_some())?;
+    let mut sim = make_sim(&scene, backend)?;
+    sim.set_timed(timed);
+    let bar = indicatif::ProgressBar::new(scene.frames as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} frame {pos}/{len} [{bar:30}] {per_sec} eta {eta} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    // stats.jsonl grows in a temporary file and is renamed whole at the end.
+    let stats_path = dir.join("stats.jsonl");
+    let tmp_path = dir.join(".stats.jsonl.tmp");
+    let io = |p: &Path, e: std::io::Error| {
+        Failure::from(WispError::Io {
+            path: p.to_path_buf(),
+            source: e,
+        })
+    };
+    let mut stats_file = std::io::BufWriter::new(std::fs::File::create(&tmp_path).map_err(|e| io(&tmp_path, e))?);
+    let result = (|| -> Result<(), Failure> {
+        for f in 0..scene.frames {
+            sim.step()?;
+            let s = sim.stats()?;
+            let line = serde_json::to_string(&s).map_err(|e| Failure {
+                code: 1,
+                message: e.to_string(),
+            })?;
+            writeln!(stats_file, "{line}").map_err(|e| io(&tmp_path, e))?;
+            if export_fmt.is_some() && (f % every == 0 || f + 1 == scene.frames) {
+                let markers = sim.markers()?;
+                export::write_atomic(&dir.join(format!("markers/{f:05}.ply")), &export::markers_ply(&markers))?;
+                let (c, t, a) = sim.controls()?;
+                export::write_atomic(
+                    &dir.join(format!("controls/{f:05}.ply")),
+                    &export::controls_ply(&c, &t, &a),
+                )?;
+            }
+            bar.set_message(format!("inside {:.3} energy {:.3}", s.inside_fraction, s.energy));
+            bar.inc(1);
+        }
+        Ok(())
+    })();
+    bar.finish_and_clear();
+    match result {
+        Ok(()) => {
+            stats_file.flush().map_err(|e| io(&tmp_path, e))?;
+            drop(stats_file);
+            std::fs::rename(&tmp_path, &stats_path).map_err(|e| io(&stats_path, e))?;
+            let backend = match sim.backend() {
+                BackendKind::Gpu => "GPU",
+                BackendKind::Cpu => "CPU twin",
+            };
+            eprintln!(
+                "wisp: {} frames on the {backend}; stats in {}",
+                scene.frames,
+                stats_path.display()
+            );
+            Ok(())
+        }
+        Err(e) => {
+            drop(stats_file);
+            let _ = std::fs::remove_file(&tmp_path);
+            Err(e)
+        }
+    }
+}
+
+fn plan(path: &Path) -> Result<(), Failure> {
+    let scene = load(path, None)?;
+    let grid = scene.grid();
+    println!(
+        "scene {} ({}): {} frames, {} markers, {} control particles, grid {}x{}x{} cells of {:.4}",
+        path.display(),
+        if scene.name.is_empty() { "unnamed" } else { &scene.name },
+        scene.frames,
+        scene.total_markers(),
+        scene.control.count,
+        grid.dims.x,
+        grid.dims.y,
+        grid.dims.z,
+        grid.cell
+    );
+    println!("stages, in frame order:");
+    for s in sim::schedule(&scene) {
+        println!("  {:<17} {:<45} {}", s.name, s.kernels.join(", "), s.when);
+    }
+    let ctx = match GpuContext::headless() {
+        Ok(c) => c,
+        Err(e) => {
+            println!("no GPU adapter ({e}): the CPU twin would run it");
+            return Ok(());
+        }
+    };
+    let before = ctx.allocations().len();
+    let built = Simulation::gpu(&scene, &ctx);
+    let allocs = ctx.allocations()[before..].to_vec();
+    let total: u64 = allocs.iter().map(|(_, b)| b).sum();
+    println!("device buffers on {} ({:?}):", ctx.info.name, ctx.info.backend);
+    let mut merged: Vec<(String, u64, u32)> = Vec::new();
+    for (l, b) in &allocs {
+        match merged.iter_mut().find(|(n, s, _)| n == l && *s == *b) {
+            Some(e) => e.2 += 1,
+            None => merged.push((l.clone(), *b, 1)),
+        }
+    }
+    for (l, b, k) in &merged {
+        let each = if *k > 1 {
+            format!(" ({k} x {})", human(*b))
+        } else {
+            String::new()
+        };
+        println!("  {:<32} {:>12}{each}", l, human(b * *k as u64));
+    }
+    let per_marker: u64 = allocs
+        .iter()
+        .filter(|(l, _)| l.starts_with("markers."))
+        .map(|(_, b)| b)
+        .sum();
+    let m = scene.total_markers().max(1);
+    println!(
+        "bytes per marker: {} (markers.pos + markers.prev_vel: position, previous velocity)",
+        per_marker / m
+    );
+    println!("total device memory: {}", human(total));
+    let limits = ctx.limits();
+    let biggest = allocs.iter().map(|(_, b)| *b).max().unwrap_or(0);
+    let fits = biggest <= limits.max_buffer_size;
+    println!(
+        "adapter limits: largest buffer {} of max {}; storage bindings {} (marker buffers are bound in ranges): {}",
+        human(biggest),
+        human(limits.max_buffer_size),
+        human(limits.max_storage_buffer_binding_size),
+        if fits && built.is_ok() { "fits" } else { "does NOT fit" }
+    );
+    if let Err(e) = built {
+        println!("building on this adapter failed: {e}");
+    }
+    Ok(())
+}
+
+fn human(b: u64) -> String {
+    if b >= 1 << 30 {
+        format!("{:.2} GiB", b as f64 / (1u64 << 30) as f64)
+    } else if b >= 1 << 20 {
+        format!("{:.2} MiB", b as f64 / (1u64 << 20) as f64)
+    } else if b >= 1 << 10 {
+        format!("{:.1} KiB", b as f64 / 1024.0)
+    } else {
+        format!("{b} B")
     }
 }

@@ -34,6 +34,23 @@ sources!(
     "float_keys.wgsl",
     "bin_keys.wgsl",
     "bin_ranges.wgsl",
+    "shared/sim.wgsl",
+    "emit.wgsl",
+    "place_potential.wgsl",
+    "place_darts.wgsl",
+    "place_commit.wgsl",
+    "place_count.wgsl",
+    "target_sdf.wgsl",
+    "target_pick.wgsl",
+    "target_pose.wgsl",
+    "swap.wgsl",
+    "attract.wgsl",
+    "shepard.wgsl",
+    "advect.wgsl",
+    "control_bounds.wgsl",
+    "redistribute.wgsl",
+    "marker_stats.wgsl",
+    "control_stats.wgsl",
 );
 
 /// The raw text of one embedded file.
@@ -127,9 +144,7 @@ mod tests {
         assert!(e.contains("cycle"), "{e}");
         let e = assemble_with("bad.wgsl", &fake).unwrap_err().to_string();
         assert!(e.contains("line 1"), "{e}");
-        let e = assemble_with("missing.wgsl", &fake)
-            .unwrap_err()
-            .to_string();
+        let e = assemble_with("missing.wgsl", &fake).unwrap_err().to_string();
         assert!(e.contains("nope.wgsl"), "{e}");
     }
 

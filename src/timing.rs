@@ -61,12 +61,7 @@ impl GpuTimer {
     }
 
     /// Time the work `f` records into `enc` as span `label`.
-    pub fn span(
-        &mut self,
-        enc: &mut wgpu::CommandEncoder,
-        label: &str,
-        f: impl FnOnce(&mut wgpu::CommandEncoder),
-    ) {
+    pub fn span(&mut self, enc: &mut wgpu::CommandEncoder, label: &str, f: impl FnOnce(&mut wgpu::CommandEncoder)) {
         self.mark(enc);
         f(enc);
         self.mark(enc);
@@ -74,11 +69,7 @@ impl GpuTimer {
     }
 
     /// Resolve and read back every span as (label, milliseconds); resets the timer.
-    pub fn finish(
-        &mut self,
-        ctx: &GpuContext,
-        mut enc: wgpu::CommandEncoder,
-    ) -> Result<Vec<(String, f64)>> {
+    pub fn finish(&mut self, ctx: &GpuContext, mut enc: wgpu::CommandEncoder) -> Result<Vec<(String, f64)>> {
         if self.next > 0 {
             enc.resolve_query_set(&self.queries, 0..self.next, &self.resolve, 0);
         }

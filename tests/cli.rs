@@ -12,10 +12,7 @@ fn info_names_an_adapter_or_says_there_is_none() {
     assert!(out.status.success());
     let s = String::from_utf8_lossy(&out.stdout);
     assert!(s.contains("wisp would use:"), "{s}");
-    assert!(
-        s.contains("max storage binding size") || s.contains("CPU twin"),
-        "{s}"
-    );
+    assert!(s.contains("max storage binding size") || s.contains("CPU twin"), "{s}");
     if std::env::var("WISP_REQUIRE_GPU").as_deref() == Ok("1") {
         assert!(
             s.contains("max storage binding size"),

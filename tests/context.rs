@@ -5,14 +5,15 @@ use wisp::{twin, GpuContext, Primitives, WispError};
 
 #[test]
 fn a_callers_device_with_default_limits_runs_the_primitives() {
-    let Some(g) = common::gpu("a_callers_device_with_default_limits_runs_the_primitives") else { return };
+    let Some(g) = common::gpu("a_callers_device_with_default_limits_runs_the_primitives") else {
+        return;
+    };
     // The caller makes its own device the ordinary way; wisp only wraps it.
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
     let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default()))
         .or_else(|_| pollster::block_on(wisp::gpu::choose_adapter(&instance)).map_err(|e| e.to_string()))
         .expect("an adapter exists: the shared context found one");
-    let (device, queue) =
-        pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor::default())).unwrap();
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor::default())).unwrap();
     let ctx = GpuContext::from_device(device, queue);
     assert_eq!(ctx.info.name, adapter.get_info().name);
     let prims = Primitives::new(&ctx).unwrap();
@@ -30,7 +31,9 @@ fn a_callers_device_with_default_limits_runs_the_primitives() {
 
 #[test]
 fn a_broken_shader_is_an_error_not_a_panic() {
-    let Some(g) = common::gpu("a_broken_shader_is_an_error_not_a_panic") else { return };
+    let Some(g) = common::gpu("a_broken_shader_is_an_error_not_a_panic") else {
+        return;
+    };
     let bad = "@compute @workgroup_size(64) fn main() { let x: u32 = 1.5; }";
     match g.ctx.compute_pipeline_from_wgsl("bad.wgsl", bad, &[]) {
         Err(WispError::Shader { file, message }) => {
@@ -40,13 +43,17 @@ fn a_broken_shader_is_an_error_not_a_panic() {
         other => panic!("expected a shader error, got {other:?}"),
     }
     // An override that does not exist is a validation error too.
-    let e = g.ctx.compute_pipeline("radix_scatter.wgsl", &[("NO_SUCH_CONSTANT", 1.0)]);
+    let e = g
+        .ctx
+        .compute_pipeline("radix_scatter.wgsl", &[("NO_SUCH_CONSTANT", 1.0)]);
     assert!(e.is_err());
 }
 
 #[test]
 fn oversized_requests_are_refused_with_the_limit() {
-    let Some(g) = common::gpu("oversized_requests_are_refused_with_the_limit") else { return };
+    let Some(g) = common::gpu("oversized_requests_are_refused_with_the_limit") else {
+        return;
+    };
     let e = g.ctx.storage_buffer("huge", u64::MAX / 2).unwrap_err();
     assert!(matches!(e, WispError::TooLarge { .. }), "{e}");
     let small = g.ctx.storage_buffer("small", 64).unwrap();

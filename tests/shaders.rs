@@ -6,13 +6,46 @@ use naga::valid::{Capabilities, ValidationFlags, Validator};
 use std::collections::BTreeSet;
 
 fn module(name: &str) -> naga::Module {
+    module_info(name).0
+}
+
+fn module_info(name: &str) -> (naga::Module, naga::valid::ModuleInfo) {
     let src = wisp::shaders::assemble(name).unwrap_or_else(|e| panic!("{e}"));
-    let m = naga::front::wgsl::parse_str(&src)
-        .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(&src)));
-    Validator::new(ValidationFlags::all(), Capabilities::all())
+    let m = naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(&src)));
+    let info = Validator::new(ValidationFlags::all(), Capabilities::all())
         .validate(&m)
         .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(&src)));
-    m
+    (m, info)
+}
+
+#[test]
+fn every_declared_binding_is_used_and_bindings_are_dense() {
+    // Pipelines use automatic layouts, which drop unused bindings; the Rust side
+    // binds buffers in binding order 0..n. So every kernel's bindings must be
+    // exactly 0..n and all used, or bind-group creation fails at run time.
+    for (file, _) in wisp::prims::KERNELS {
+        let (m, info) = module_info(file);
+        let ep = info.get_entry_point(0);
+        let mut bindings = Vec::new();
+        for (h, g) in m.global_variables.iter() {
+            if let Some(b) = &g.binding {
+                assert_eq!(b.group, 0, "{file}: group");
+                assert!(
+                    !ep[h].is_empty(),
+                    "{file}: binding {} ({:?}) is declared but never used",
+                    b.binding,
+                    g.name
+                );
+                bindings.push(b.binding);
+            }
+        }
+        bindings.sort();
+        assert_eq!(
+            bindings,
+            (0..bindings.len() as u32).collect::<Vec<_>>(),
+            "{file}: bindings must be 0..n"
+        );
+    }
 }
 
 #[test]
@@ -27,10 +60,7 @@ fn every_wgsl_file_is_embedded_and_validates() {
             }
         }
     }
-    let embedded: BTreeSet<String> = wisp::shaders::SOURCES
-        .iter()
-        .map(|(n, _)| n.to_string())
-        .collect();
+    let embedded: BTreeSet<String> = wisp::shaders::SOURCES.iter().map(|(n, _)| n.to_string()).collect();
     assert_eq!(on_disk, embedded, "wgsl/ and shaders::SOURCES disagree");
     for name in &embedded {
         module(name);
@@ -77,71 +107,35 @@ fn wgsl_struct_size(file: &str, name: &str) -> u32 {
 fn shared_struct_sizes_match() {
     use std::mem::size_of;
     use wisp::prims::*;
+    use wisp::sim::params as P;
     let cases: &[(&str, &str, usize)] = &[
         ("grid_sample.wgsl", "Grid", size_of::<wisp::grid::GridGpu>()),
-        (
-            "rng_fill.wgsl",
-            "RngParams",
-            size_of::<testing::RngParams>(),
-        ),
-        (
-            "grid_sample.wgsl",
-            "SampleParams",
-            size_of::<testing::SampleParams>(),
-        ),
+        ("rng_fill.wgsl", "RngParams", size_of::<testing::RngParams>()),
+        ("grid_sample.wgsl", "SampleParams", size_of::<testing::SampleParams>()),
         ("splat.wgsl", "SplatParams", size_of::<splat::SplatParams>()),
-        (
-            "fixed_to_f32.wgsl",
-            "FixedParams",
-            size_of::<splat::FixedParams>(),
-        ),
-        (
-            "tent_blur.wgsl",
-            "BlurParams",
-            size_of::<blur::BlurParams>(),
-        ),
-        (
-            "scan_reduce.wgsl",
-            "ScanParams",
-            size_of::<scan::ScanParams>(),
-        ),
-        (
-            "scan_down.wgsl",
-            "ScanParams",
-            size_of::<scan::ScanParams>(),
-        ),
-        (
-            "radix_histogram.wgsl",
-            "RadixParams",
-            size_of::<sort::RadixParams>(),
-        ),
-        (
-            "radix_scatter.wgsl",
-            "RadixParams",
-            size_of::<sort::RadixParams>(),
-        ),
-        (
-            "float_keys.wgsl",
-            "FloatKeyParams",
-            size_of::<sort::FloatKeyParams>(),
-        ),
-        (
-            "bin_keys.wgsl",
-            "BinParams",
-            size_of::<binning::BinParams>(),
-        ),
-        (
-            "bin_ranges.wgsl",
-            "RangeParams",
-            size_of::<binning::RangeParams>(),
-        ),
+        ("fixed_to_f32.wgsl", "FixedParams", size_of::<splat::FixedParams>()),
+        ("tent_blur.wgsl", "BlurParams", size_of::<blur::BlurParams>()),
+        ("scan_reduce.wgsl", "ScanParams", size_of::<scan::ScanParams>()),
+        ("scan_down.wgsl", "ScanParams", size_of::<scan::ScanParams>()),
+        ("radix_histogram.wgsl", "RadixParams", size_of::<sort::RadixParams>()),
+        ("radix_scatter.wgsl", "RadixParams", size_of::<sort::RadixParams>()),
+        ("float_keys.wgsl", "FloatKeyParams", size_of::<sort::FloatKeyParams>()),
+        ("bin_keys.wgsl", "BinParams", size_of::<binning::BinParams>()),
+        ("bin_ranges.wgsl", "RangeParams", size_of::<binning::RangeParams>()),
+        ("emit.wgsl", "SimParams", size_of::<P::SimParams>()),
+        ("emit.wgsl", "FrameParams", size_of::<P::FrameParams>()),
+        ("emit.wgsl", "TargetFrame", size_of::<P::TargetFrame>()),
+        ("emit.wgsl", "EmitterGpu", size_of::<P::EmitterGpu>()),
+        ("emit.wgsl", "RangeParams", size_of::<P::RangeParams>()),
+        ("advect.wgsl", "RangeParams", size_of::<P::RangeParams>()),
+        ("redistribute.wgsl", "RangeParams", size_of::<P::RangeParams>()),
+        ("marker_stats.wgsl", "RangeParams", size_of::<P::RangeParams>()),
+        ("place_darts.wgsl", "BatchParams", size_of::<P::BatchParams>()),
+        ("place_commit.wgsl", "BatchParams", size_of::<P::BatchParams>()),
+        ("swap.wgsl", "SwapParams", size_of::<P::SwapParams>()),
     ];
     for &(file, name, rust) in cases {
-        assert_eq!(
-            wgsl_struct_size(file, name) as usize,
-            rust,
-            "{file}: struct {name}"
-        );
+        assert_eq!(wgsl_struct_size(file, name) as usize, rust, "{file}: struct {name}");
     }
     assert_eq!(size_of::<wisp::grid::GridGpu>(), 48);
 }

@@ -16,18 +16,8 @@ fn hash_agrees_bit_for_bit_on_two_million_counters() {
         let mut ch = vec![0u32; n as usize];
         let mut cx = vec![0u32; n as usize];
         let mut cf = vec![0f32; n as usize];
-        testing::rng_fill(
-            &RngParams {
-                seed,
-                n,
-                _pad: [0; 2],
-            },
-            &mut ch,
-            &mut cx,
-            &mut cf,
-        );
-        let first_bad = (0..n as usize)
-            .find(|&i| h[i] != ch[i] || x[i] != cx[i] || f[i].to_bits() != cf[i].to_bits());
+        testing::rng_fill(&RngParams { seed, n, _pad: [0; 2] }, &mut ch, &mut cx, &mut cf);
+        let first_bad = (0..n as usize).find(|&i| h[i] != ch[i] || x[i] != cx[i] || f[i].to_bits() != cf[i].to_bits());
         assert_eq!(first_bad, None, "seed {seed}: first mismatch");
     }
 }
@@ -55,11 +45,7 @@ fn grid_sampling_and_cell_lookup_agree() {
     assert_eq!(gc, cc, "cell lookup must be exact");
     // Sampling is a weighted sum of values of either sign; error relative to
     // the largest value the weights mix.
-    let err = gs
-        .iter()
-        .zip(&cs)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
+    let err = gs.iter().zip(&cs).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     assert!(err < 1e-5, "max abs error {err}");
     assert!(gs.iter().all(|v| v.is_finite()));
     assert!(

@@ -39,18 +39,7 @@ fn scan_is_exact_at_odd_and_round_sizes() {
     let Some(g) = common::gpu("scan_is_exact_at_odd_and_round_sizes") else {
         return;
     };
-    for n in [
-        0usize,
-        1,
-        2,
-        255,
-        2047,
-        2048,
-        2049,
-        100_000,
-        1_000_003,
-        2048 * 2048 + 1,
-    ] {
+    for n in [0usize, 1, 2, 255, 2047, 2048, 2049, 100_000, 1_000_003, 2048 * 2048 + 1] {
         // Full-range values so the sum wraps: wrapping addition must be exact too.
         let data = common::u32s(n as u32, n);
         let want = reference_scan(&data);
@@ -88,19 +77,12 @@ fn hard_keys(n: usize, seed: u32) -> Vec<(&'static str, Vec<u32>)> {
         ("low bits only", r.iter().map(|x| x & 0x3).collect()),
         (
             "max and zero",
-            r.iter()
-                .map(|x| if x & 1 == 0 { u32::MAX } else { 0 })
-                .collect(),
+            r.iter().map(|x| if x & 1 == 0 { u32::MAX } else { 0 }).collect(),
         ),
     ]
 }
 
-fn gpu_sort(
-    g: &common::Gpu,
-    keys: &[u32],
-    values: Option<&[u32]>,
-    bits: u32,
-) -> (Vec<u32>, Option<Vec<u32>>) {
+fn gpu_sort(g: &common::Gpu, keys: &[u32], values: Option<&[u32]>, bits: u32) -> (Vec<u32>, Option<Vec<u32>>) {
     let n = keys.len();
     let kb = twin::upload(&g.ctx, "keys", keys).unwrap();
     let vb = values.map(|v| twin::upload(&g.ctx, "values", v).unwrap());
@@ -116,11 +98,7 @@ fn gpu_sort(
 
 fn check_sort(g: &common::Gpu, name: &str, keys: &[u32], bits: u32) {
     let n = keys.len();
-    let mask = if bits == 32 {
-        u32::MAX
-    } else {
-        (1u32 << bits) - 1
-    };
+    let mask = if bits == 32 { u32::MAX } else { (1u32 << bits) - 1 };
     let mut want: Vec<(u32, u32)> = keys.iter().copied().zip(0..n as u32).collect();
     want.sort_by_key(|&(k, _)| k & mask); // std's stable sort is the reference
     let vals: Vec<u32> = (0..n as u32).collect();
@@ -231,13 +209,9 @@ fn float_keys_sort_depths_in_order() {
         want.sort_by_key(|&i| ck[i as usize]);
         assert_eq!(idx, want);
         let sorted: Vec<f32> = idx.iter().map(|&i| vals[i as usize]).collect();
-        let ordered = sorted.windows(2).all(|w| {
-            if descending {
-                w[0] >= w[1]
-            } else {
-                w[0] <= w[1]
-            }
-        });
+        let ordered = sorted
+            .windows(2)
+            .all(|w| if descending { w[0] >= w[1] } else { w[0] <= w[1] });
         assert!(ordered, "descending = {descending}");
         assert!(keys.windows(2).all(|w| w[0] <= w[1]));
     }
@@ -248,12 +222,7 @@ fn binning_matches_twin_exactly() {
     let Some(g) = common::gpu("binning_matches_twin_exactly") else {
         return;
     };
-    let grid = Grid::new(
-        Vec3::new(-1.0, -1.0, -1.0),
-        2.0 / 64.0,
-        UVec3::new(64, 64, 64),
-    )
-    .unwrap();
+    let grid = Grid::new(Vec3::new(-1.0, -1.0, -1.0), 2.0 / 64.0, UVec3::new(64, 64, 64)).unwrap();
     for (n, lo, hi) in [
         (0usize, -1.0, 1.0),
         (1, -1.0, 1.0),

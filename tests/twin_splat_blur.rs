@@ -133,20 +133,11 @@ fn tent_blur_matches_twin_within_1e6_relative() {
         // Density-like input: non-negative, mostly small, some empty cells.
         let src: Vec<f32> = common::u32s(radius, n)
             .iter()
-            .map(|&h| {
-                if h % 7 == 0 {
-                    0.0
-                } else {
-                    wisp::rng::u01(h) * 50.0
-                }
-            })
+            .map(|&h| if h % 7 == 0 { 0.0 } else { wisp::rng::u01(h) * 50.0 })
             .collect();
         let (gpu, cpu) = blur_both(g, dims, radius, &src);
         let err = twin::max_rel_error(&gpu, &cpu, 1e-6);
-        assert!(
-            err <= 1e-6,
-            "dims {dims} radius {radius}: relative error {err}"
-        );
+        assert!(err <= 1e-6, "dims {dims} radius {radius}: relative error {err}");
     }
 }
 

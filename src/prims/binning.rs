@@ -28,13 +28,7 @@ pub struct RangeParams {
 }
 
 /// Twin of `bin_keys.wgsl`.
-pub fn bin_keys(
-    params: &BinParams,
-    grid: &Grid,
-    points: &[Vec4],
-    keys: &mut [u32],
-    values: &mut [u32],
-) {
+pub fn bin_keys(params: &BinParams, grid: &Grid, points: &[Vec4], keys: &mut [u32], values: &mut [u32]) {
     for i in 0..params.n as usize {
         keys[i] = grid.cell_of(points[i].truncate());
         values[i] = i as u32;
@@ -97,11 +91,7 @@ pub fn bin(grid: &Grid, points: &[Vec4]) -> Bins {
         &keys,
         &mut ranges,
     );
-    Bins {
-        keys,
-        order,
-        ranges,
-    }
+    Bins { keys, order, ranges }
 }
 
 /// Binning of the first `n` points (vec4, xyz) of a caller's buffer on `grid`.
@@ -122,6 +112,11 @@ pub struct BinPlan {
 
 impl BinPlan {
     pub fn new(p: &Primitives, grid: &Grid, points: &wgpu::Buffer, n: u32) -> Result<Self> {
+        let ctx = p.ctx.clone();
+        ctx.scoped("BinPlan::new", || Self::build(p, grid, points, n))
+    }
+
+    fn build(p: &Primitives, grid: &Grid, points: &wgpu::Buffer, n: u32) -> Result<Self> {
         let ctx = &p.ctx;
         let n_cells = grid.n_cells() as u32;
         let keys = ctx.storage_buffer("wisp.bin.keys", n as u64 * 4)?;
@@ -173,13 +168,6 @@ impl BinPlan {
         dispatch(enc, "wisp.bin_keys", &p.bin_keys, &self.keys_bg, g, None);
         self.sort.record(p, enc);
         enc.clear_buffer(&self.ranges, 0, None);
-        dispatch(
-            enc,
-            "wisp.bin_ranges",
-            &p.bin_ranges,
-            &self.ranges_bg,
-            g,
-            None,
-        );
+        dispatch(enc, "wisp.bin_ranges", &p.bin_ranges, &self.ranges_bg, g, None);
     }
 }

@@ -89,28 +89,20 @@ pub struct BlurPlan {
 }
 
 impl BlurPlan {
-    pub fn new(
-        p: &Primitives,
-        dims: UVec3,
-        radius: u32,
-        src: &wgpu::Buffer,
-        out: &wgpu::Buffer,
-    ) -> Result<Self> {
+    pub fn new(p: &Primitives, dims: UVec3, radius: u32, src: &wgpu::Buffer, out: &wgpu::Buffer) -> Result<Self> {
+        let ctx = p.ctx.clone();
+        ctx.scoped("BlurPlan::new", || Self::build(p, dims, radius, src, out))
+    }
+
+    fn build(p: &Primitives, dims: UVec3, radius: u32, src: &wgpu::Buffer, out: &wgpu::Buffer) -> Result<Self> {
         let ctx = &p.ctx;
         let n = (dims.x * dims.y * dims.z) as u64;
         let scratch = ctx.storage_buffer("wisp.blur.scratch", n * 4)?;
         let io = [(src, out), (out, &scratch), (&scratch, out)];
         let mut passes = Vec::with_capacity(3);
         for (axis, (a, b)) in io.into_iter().enumerate() {
-            let u = ctx.uniform(
-                "wisp.blur.params",
-                &BlurParams::new(dims, axis as u32, radius)?,
-            );
-            passes.push(ctx.bind(
-                "wisp.tent_blur",
-                &p.tent_blur,
-                &[whole(&u), whole(a), whole(b)],
-            ));
+            let u = ctx.uniform("wisp.blur.params", &BlurParams::new(dims, axis as u32, radius)?);
+            passes.push(ctx.bind("wisp.tent_blur", &p.tent_blur, &[whole(&u), whole(a), whole(b)]));
         }
         Ok(BlurPlan {
             dims,
@@ -123,14 +115,7 @@ impl BlurPlan {
     pub fn record(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {
         let n = (self.dims.x * self.dims.y * self.dims.z) as usize;
         for bg in &self.passes {
-            dispatch(
-                enc,
-                "wisp.tent_blur",
-                &p.tent_blur,
-                bg,
-                groups(n, WORKGROUP),
-                None,
-            );
+            dispatch(enc, "wisp.tent_blur", &p.tent_blur, bg, groups(n, WORKGROUP), None);
         }
     }
 }

@@ -33,6 +33,22 @@ pub const KERNELS: &[(&str, u32)] = &[
     ("float_keys.wgsl", WORKGROUP),
     ("bin_keys.wgsl", WORKGROUP),
     ("bin_ranges.wgsl", WORKGROUP),
+    ("emit.wgsl", WORKGROUP),
+    ("place_potential.wgsl", WORKGROUP),
+    ("place_darts.wgsl", WORKGROUP),
+    ("place_commit.wgsl", WORKGROUP),
+    ("place_count.wgsl", 1),
+    ("target_sdf.wgsl", WORKGROUP),
+    ("target_pick.wgsl", WORKGROUP),
+    ("target_pose.wgsl", WORKGROUP),
+    ("swap.wgsl", WORKGROUP),
+    ("attract.wgsl", WORKGROUP),
+    ("shepard.wgsl", WORKGROUP),
+    ("advect.wgsl", WORKGROUP),
+    ("control_bounds.wgsl", WORKGROUP),
+    ("redistribute.wgsl", WORKGROUP),
+    ("marker_stats.wgsl", WORKGROUP),
+    ("control_stats.wgsl", WORKGROUP),
 ];
 
 /// Workgroups for `n` items at `per_group` items each.
@@ -73,8 +89,7 @@ impl Primitives {
             scan_down: p("scan_down.wgsl")?,
             radix_histogram: p("radix_histogram.wgsl")?,
             radix_scatter: p("radix_scatter.wgsl")?,
-            radix_scatter_keys: ctx
-                .compute_pipeline("radix_scatter.wgsl", &[("WITH_VALUES", 0.0)])?,
+            radix_scatter_keys: ctx.compute_pipeline("radix_scatter.wgsl", &[("WITH_VALUES", 0.0)])?,
             float_keys: p("float_keys.wgsl")?,
             bin_keys: p("bin_keys.wgsl")?,
             bin_ranges: p("bin_ranges.wgsl")?,

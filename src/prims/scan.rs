@@ -32,8 +32,7 @@ pub fn scan_reduce(params: &ScanParams, data: &[u32], partials: &mut [u32]) {
     for (b, chunk) in data[..n].chunks(BLOCK as usize).enumerate() {
         // Per-thread sums then a tree: wrapping addition is associative, so the
         // plain sum is the same bits.
-        partials[params.block_base as usize + b] =
-            chunk.iter().fold(0u32, |a, &x| a.wrapping_add(x));
+        partials[params.block_base as usize + b] = chunk.iter().fold(0u32, |a, &x| a.wrapping_add(x));
     }
 }
 
@@ -93,6 +92,11 @@ pub struct ScanPlan {
 
 impl ScanPlan {
     pub fn new(p: &Primitives, data: &wgpu::Buffer, n: u64) -> Result<Self> {
+        let ctx = p.ctx.clone();
+        ctx.scoped("ScanPlan::new", || Self::build(p, data, n))
+    }
+
+    fn build(p: &Primitives, data: &wgpu::Buffer, n: u64) -> Result<Self> {
         let ctx = &p.ctx;
         if n > u32::MAX as u64 || n * 4 > data.size() {
             return Err(WispError::TooLarge {
@@ -176,16 +180,7 @@ mod tests {
 
     #[test]
     fn twin_matches_a_plain_scan() {
-        for n in [
-            0usize,
-            1,
-            2,
-            2047,
-            2048,
-            2049,
-            100_000,
-            (BLOCK * BLOCK + 5) as usize,
-        ] {
+        for n in [0usize, 1, 2, 2047, 2048, 2049, 100_000, (BLOCK * BLOCK + 5) as usize] {
             let mut s = crate::rng::Stream::new(n as u32, 0);
             let orig: Vec<u32> = (0..n).map(|_| s.next_u32()).collect();
             let mut d = orig.clone();

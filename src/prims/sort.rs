@@ -109,9 +109,7 @@ pub fn radix_scatter(
     let nb = params.n_blocks as usize;
     let n = params.n as usize;
     for block in 0..nb {
-        let mut base: Vec<u32> = (0..BUCKETS as usize)
-            .map(|d| offsets[d * nb + block])
-            .collect();
+        let mut base: Vec<u32> = (0..BUCKETS as usize).map(|d| offsets[d * nb + block]).collect();
         let end = ((block + 1) * BLOCK as usize).min(n);
         for i in block * BLOCK as usize..end {
             let k = keys_in[i];
@@ -182,15 +180,23 @@ impl SortPlan {
         n: u32,
         key_bits: u32,
     ) -> Result<Self> {
+        let ctx = p.ctx.clone();
+        ctx.scoped("SortPlan::new", || Self::build(p, keys, values, n, key_bits))
+    }
+
+    fn build(
+        p: &Primitives,
+        keys: &wgpu::Buffer,
+        values: Option<&wgpu::Buffer>,
+        n: u32,
+        key_bits: u32,
+    ) -> Result<Self> {
         let ctx = &p.ctx;
         if key_bits == 0 || key_bits > 32 {
             return Err(WispError::invalid("sort key_bits", key_bits, "1 to 32"));
         }
         let bytes = n as u64 * 4;
-        if bytes > ctx.max_binding()
-            || bytes > keys.size()
-            || values.is_some_and(|v| bytes > v.size())
-        {
+        if bytes > ctx.max_binding() || bytes > keys.size() || values.is_some_and(|v| bytes > v.size()) {
             return Err(WispError::TooLarge {
                 what: "radix sort keys (bytes)".into(),
                 needed: bytes,
@@ -303,13 +309,12 @@ pub struct FloatKeyPlan {
 }
 
 impl FloatKeyPlan {
-    pub fn new(
-        p: &Primitives,
-        values: &wgpu::Buffer,
-        keys: &wgpu::Buffer,
-        n: u32,
-        descending: bool,
-    ) -> Result<Self> {
+    pub fn new(p: &Primitives, values: &wgpu::Buffer, keys: &wgpu::Buffer, n: u32, descending: bool) -> Result<Self> {
+        let ctx = p.ctx.clone();
+        ctx.scoped("FloatKeyPlan::new", || Self::build(p, values, keys, n, descending))
+    }
+
+    fn build(p: &Primitives, values: &wgpu::Buffer, keys: &wgpu::Buffer, n: u32, descending: bool) -> Result<Self> {
         let u = p.ctx.uniform(
             "wisp.float_keys.params",
             &FloatKeyParams {
@@ -383,11 +388,7 @@ mod tests {
             let mut k = keys.clone();
             let mut v: Vec<u32> = (0..n as u32).collect();
             radix_sort(&mut k, Some(&mut v), bits);
-            let mask = if bits == 32 {
-                u32::MAX
-            } else {
-                (1 << bits) - 1
-            };
+            let mask = if bits == 32 { u32::MAX } else { (1 << bits) - 1 };
             let mut want: Vec<(u32, u32)> = keys.iter().copied().zip(0..).collect();
             want.sort_by_key(|&(k, _)| k & mask);
             let got: Vec<(u32, u32)> = k.into_iter().zip(v).collect();

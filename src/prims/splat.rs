@@ -157,13 +157,12 @@ pub struct SplatPlan {
 }
 
 impl SplatPlan {
-    pub fn new(
-        p: &Primitives,
-        grid: &Grid,
-        points: &wgpu::Buffer,
-        n: u32,
-        max_particles: u32,
-    ) -> Result<Self> {
+    pub fn new(p: &Primitives, grid: &Grid, points: &wgpu::Buffer, n: u32, max_particles: u32) -> Result<Self> {
+        let ctx = p.ctx.clone();
+        ctx.scoped("SplatPlan::new", || Self::build(p, grid, points, n, max_particles))
+    }
+
+    fn build(p: &Primitives, grid: &Grid, points: &wgpu::Buffer, n: u32, max_particles: u32) -> Result<Self> {
         let ctx = &p.ctx;
         if n > max_particles {
             return Err(WispError::TooLarge {
@@ -180,10 +179,7 @@ impl SplatPlan {
         let splat_groups = point_ranges(ctx, n as u64, 16)
             .into_iter()
             .map(|(first, len)| {
-                let u = ctx.uniform(
-                    "wisp.splat.params",
-                    &SplatParams::new(grid, len as u32, scale),
-                );
+                let u = ctx.uniform("wisp.splat.params", &SplatParams::new(grid, len as u32, scale));
                 let bg = ctx.bind(
                     "wisp.splat",
                     &p.splat,
@@ -233,14 +229,7 @@ impl SplatPlan {
         enc.clear_buffer(&self.fixed, 0, None);
         enc.clear_buffer(&self.status, 0, None);
         for (bg, len) in &self.splat_groups {
-            dispatch(
-                enc,
-                "wisp.splat",
-                &p.splat,
-                bg,
-                groups(*len as usize, WORKGROUP),
-                None,
-            );
+            dispatch(enc, "wisp.splat", &p.splat, bg, groups(*len as usize, WORKGROUP), None);
         }
     }
 
@@ -297,10 +286,7 @@ mod tests {
         for n in [1u64, 2, 3, 1000, 1_000_000, 4_000_000, i32::MAX as u64] {
             let s = SplatScale::for_particles(n).unwrap();
             assert!(n * (1u64 << s.bits) <= i32::MAX as u64, "{n}");
-            assert!(
-                s.bits == 30 || n * (1u64 << (s.bits + 1)) > i32::MAX as u64,
-                "{n}"
-            );
+            assert!(s.bits == 30 || n * (1u64 << (s.bits + 1)) > i32::MAX as u64, "{n}");
         }
         assert!(SplatScale::for_particles(0).is_err());
         assert!(SplatScale::for_particles(1 << 31).is_err());
@@ -314,12 +300,7 @@ mod tests {
         let c = g.cell_centre(glam::UVec3::new(1, 2, 3));
         let mut grid = vec![0i32; g.n_cells()];
         let mut st = [0u32; 2];
-        splat(
-            &SplatParams::new(&g, 1, scale),
-            &[c.extend(0.0)],
-            &mut grid,
-            &mut st,
-        );
+        splat(&SplatParams::new(&g, 1, scale), &[c.extend(0.0)], &mut grid, &mut st);
         assert_eq!(grid[g.index(glam::UVec3::new(1, 2, 3))], 1 << scale.bits);
         assert_eq!(grid.iter().filter(|&&v| v != 0).count(), 1);
         // Between centres, the weights still sum to one particle (up to rounding).

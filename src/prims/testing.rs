@@ -36,11 +36,7 @@ pub fn rng_fill(params: &RngParams, hashes: &mut [u32], nexts: &mut [u32], unit:
 /// Run `rng_fill.wgsl` on `n` counters; outputs poisoned first.
 pub fn rng_fill_gpu(p: &Primitives, seed: u32, n: u32) -> Result<(Vec<u32>, Vec<u32>, Vec<f32>)> {
     let ctx = &p.ctx;
-    let params = RngParams {
-        seed,
-        n,
-        _pad: [0; 2],
-    };
+    let params = RngParams { seed, n, _pad: [0; 2] };
     let u = ctx.uniform("rng.params", &params);
     let bytes = n as u64 * 4;
     let h = ctx.storage_buffer("rng.hashes", bytes)?;
@@ -49,11 +45,7 @@ pub fn rng_fill_gpu(p: &Primitives, seed: u32, n: u32) -> Result<(Vec<u32>, Vec<
     for b in [&h, &x, &f] {
         twin::poison(ctx, b);
     }
-    let bg = ctx.bind(
-        "rng_fill",
-        &p.rng_fill,
-        &[whole(&u), whole(&h), whole(&x), whole(&f)],
-    );
+    let bg = ctx.bind("rng_fill", &p.rng_fill, &[whole(&u), whole(&h), whole(&x), whole(&f)]);
     let mut enc = ctx.encoder("wisp.rng_fill");
     dispatch(
         &mut enc,
@@ -81,13 +73,7 @@ pub struct SampleParams {
 }
 
 /// Twin of `grid_sample.wgsl`; buffers in binding order.
-pub fn grid_sample(
-    grid: &Grid,
-    points: &[Vec4],
-    values: &[f32],
-    samples: &mut [f32],
-    cells: &mut [u32],
-) {
+pub fn grid_sample(grid: &Grid, points: &[Vec4], values: &[f32], samples: &mut [f32], cells: &mut [u32]) {
     for (i, p) in points.iter().enumerate() {
         samples[i] = grid.sample(values, p.truncate());
         cells[i] = grid.cell_of(p.truncate());
@@ -95,12 +81,7 @@ pub fn grid_sample(
 }
 
 /// Run `grid_sample.wgsl`; outputs poisoned first.
-pub fn grid_sample_gpu(
-    p: &Primitives,
-    grid: &Grid,
-    points: &[Vec4],
-    values: &[f32],
-) -> Result<(Vec<f32>, Vec<u32>)> {
+pub fn grid_sample_gpu(p: &Primitives, grid: &Grid, points: &[Vec4], values: &[f32]) -> Result<(Vec<f32>, Vec<u32>)> {
     let ctx = &p.ctx;
     let n = points.len();
     let params = SampleParams {

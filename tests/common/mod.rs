@@ -28,10 +28,7 @@ pub fn gpu(test: &str) -> Option<&'static Gpu> {
                 panic!("{test}: no GPU adapter found and WISP_REQUIRE_GPU=1: {e}");
             }
             // Straight to the process's stderr, past the test harness's capture.
-            let _ = writeln!(
-                std::io::stderr().lock(),
-                "{test}: SKIPPED (no GPU adapter): {e}"
-            );
+            let _ = writeln!(std::io::stderr().lock(), "{test}: SKIPPED (no GPU adapter): {e}");
             None
         }
     }

@@ -1,0 +1,525 @@
+//! Output files that are written whole or not at all.
+//!
+//! [`write_atomic`] writes into a temporary file beside the destination, syncs it
+//! and renames it over the destination, so a reader (or a crash) never sees half a
+//! file. The PLY writers produce `binary_little_endian 1.0` files, which Blender,
+//! Houdini and MeshLab open; their output depends only on their input (no
+//! timestamps), so identical inputs give byte-identical files.
+
+use std::fs::{self, File};
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+
+use glam::Vec4;
+
+use crate::error::{Result, WispError};
+
+/// Write `bytes` to `path` atomically: into `.{filename}.tmp-{pid}` in the same
+/// directory, flushed and synced, then renamed over `path`. On any error the
+/// temporary file is removed and [`WispError::Io`] names `path`.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let io_err = |source: io::Error| WispError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let tmp = temp_path(path).map_err(io_err)?;
+    match write_and_rename(&tmp, path, bytes) {
+        Ok(()) => {
+            sync_parent(path);
+            Ok(())
+        }
+        Err(source) => {
+            let _ = fs::remove_file(&tmp);
+            Err(io_err(source))
+        }
+    }
+}
+
+/// `.{filename}.tmp-{pid}` in the directory of `path`.
+fn temp_path(path: &Path) -> io::Result<PathBuf> {
+    let name = path
+        .file_name()
+        .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "destination has no file name"))?;
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    tmp_name.push(format!(".tmp-{}", std::process::id()));
+    Ok(path.with_file_name(tmp_name))
+}
+
+fn write_and_rename(tmp: &Path, path: &Path, bytes: &[u8]) -> io::Result<()> {
+    let mut file = File::create(tmp)?;
+    file.write_all(bytes)?;
+    file.flush()?;
+    file.sync_all()?;
+    drop(file);
+    fs::rename(tmp, path)
+}
+
+/// Best effort: make the rename itself durable by syncing the directory.
+fn sync_parent(path: &Path) {
+    #[cfg(unix)]
+    {
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        if let Ok(d) = File::open(dir) {
+            let _ = d.sync_all();
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = path;
+}
+
+/// Binary little-endian PLY of marker positions (xyz of each `Vec4`; every point
+/// given is written).
+pub fn markers_ply(positions: &[Vec4]) -> Vec<u8> {
+    let header = format!(
+        "ply\nformat binary_little_endian 1.0\ncomment wisp markers\n\
+         element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
+         end_header\n",
+        positions.len()
+    );
+    let mut out = Vec::with_capacity(header.len() + positions.len() * 12);
+    out.extend_from_slice(header.as_bytes());
+    for p in positions {
+        push_xyz(&mut out, *p);
+    }
+    out
+}
+
+/// Binary little-endian PLY of control particles (`kind` 0) followed by target
+/// particles (`kind` 1), with an edge from control `i` to target `assignment[i]`
+/// (vertex `controls.len() + assignment[i]`). Edges whose assignment is out of
+/// range (`>= targets.len()`), and assignments beyond `controls.len()`, are skipped.
+pub fn controls_ply(controls: &[Vec4], targets: &[Vec4], assignment: &[u32]) -> Vec<u8> {
+    let n_controls = controls.len();
+    let edges: Vec<(i32, i32)> = assignment
+        .iter()
+        .take(n_controls)
+        .enumerate()
+        .filter(|&(_, &a)| (a as usize) < targets.len())
+        .filter_map(|(i, &a)| {
+            let v1 = i32::try_from(i).ok()?;
+            let v2 = i32::try_from(n_controls + a as usize).ok()?;
+            Some((v1, v2))
+        })
+        .collect();
+    let header = format!(
+        "ply\nformat binary_little_endian 1.0\ncomment wisp controls and targets\n\
+         comment kind 0 = control, 1 = target; edge = control -> assigned target\n\
+         element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
+         property uchar kind\nelement edge {}\nproperty int vertex1\nproperty int vertex2\n\
+         end_header\n",
+        n_controls + targets.len(),
+        edges.len()
+    );
+    let mut out = Vec::with_capacity(header.len() + (n_controls + targets.len()) * 13 + edges.len() * 8);
+    out.extend_from_slice(header.as_bytes());
+    for (points, kind) in [(controls, 0u8), (targets, 1u8)] {
+        for p in points {
+            push_xyz(&mut out, *p);
+            out.push(kind);
+        }
+    }
+    for (v1, v2) in edges {
+        out.extend_from_slice(&v1.to_le_bytes());
+        out.extend_from_slice(&v2.to_le_bytes());
+    }
+    out
+}
+
+fn push_xyz(out: &mut Vec<u8>, p: Vec4) {
+    for c in [p.x, p.y, p.z] {
+        out.extend_from_slice(&c.to_le_bytes());
+    }
+}
+
+fn malformed(value: impl ToString, allowed: &str) -> WispError {
+    WispError::InvalidParameter {
+        name: "ply".to_string(),
+        value: value.to_string(),
+        allowed: allowed.to_string(),
+    }
+}
+
+/// Size in bytes of a PLY scalar type, `None` if unknown.
+fn scalar_size(ty: &str) -> Option<usize> {
+    Some(match ty {
+        "char" | "uchar" | "int8" | "uint8" => 1,
+        "short" | "ushort" | "int16" | "uint16" => 2,
+        "int" | "uint" | "float" | "int32" | "uint32" | "float32" => 4,
+        "double" | "float64" => 8,
+        _ => return None,
+    })
+}
+
+struct Element {
+    name: String,
+    count: usize,
+    /// (property name, type name)
+    props: Vec<(String, String)>,
+}
+
+/// Read the vertex positions of a binary little-endian PLY as written by
+/// [`markers_ply`] or [`controls_ply`] (other fixed-size vertex properties, such
+/// as `kind`, are skipped). Malformed input gives [`WispError::InvalidParameter`].
+pub fn read_ply_vertices(bytes: &[u8]) -> Result<Vec<[f32; 3]>> {
+    const END: &[u8] = b"end_header\n";
+    let header_len = bytes
+        .windows(END.len())
+        .position(|w| w == END)
+        .map(|i| i + END.len())
+        .ok_or_else(|| malformed("no end_header", "a PLY header ending in end_header"))?;
+    let header =
+        std::str::from_utf8(&bytes[..header_len]).map_err(|_| malformed("non-UTF-8 header", "an ASCII PLY header"))?;
+
+    let mut lines = header.lines();
+    if lines.next() != Some("ply") {
+        return Err(malformed("missing magic", "a file starting with 'ply'"));
+    }
+    let mut format_ok = false;
+    let mut elements: Vec<Element> = Vec::new();
+    for line in lines {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.as_slice() {
+            [] | ["comment", ..] | ["obj_info", ..] | ["end_header"] => {}
+            ["format", "binary_little_endian", "1.0"] => format_ok = true,
+            ["format", ..] => {
+                return Err(malformed(line, "format binary_little_endian 1.0"));
+            }
+            ["element", name, count] => {
+                let count = count
+                    .parse::<usize>()
+                    .map_err(|_| malformed(line, "element <name> <count>"))?;
+                elements.push(Element {
+                    name: name.to_string(),
+                    count,
+                    props: Vec::new(),
+                });
+            }
+            ["property", "list", ..] => {
+                return Err(malformed(line, "fixed-size (non-list) properties"));
+            }
+            ["property", ty, name] => {
+                if scalar_size(ty).is_none() {
+                    return Err(malformed(line, "a known PLY scalar type"));
+                }
+                let el = elements
+                    .last_mut()
+                    .ok_or_else(|| malformed(line, "property after an element line"))?;
+                el.props.push((name.to_string(), ty.to_string()));
+            }
+            _ => return Err(malformed(line, "a PLY header line")),
+        }
+    }
+    if !format_ok {
+        return Err(malformed("no format line", "format binary_little_endian 1.0"));
+    }
+
+    // Skip the elements that come before `vertex`.
+    let mut offset = header_len;
+    let mut vertex = None;
+    for el in &elements {
+        let stride: usize = el.props.iter().filter_map(|(_, t)| scalar_size(t)).sum();
+        if el.name == "vertex" {
+            vertex = Some((el, stride));
+            break;
+        }
+        offset = el
+            .count
+            .checked_mul(stride)
+            .and_then(|n| n.checked_add(offset))
+            .ok_or_else(|| malformed(&el.name, "element sizes that fit in memory"))?;
+    }
+    let (el, stride) = vertex.ok_or_else(|| malformed("no vertex element", "element vertex"))?;
+
+    let mut xyz = [None; 3];
+    let mut at = 0;
+    for (name, ty) in &el.props {
+        let slot = match name.as_str() {
+            "x" => Some(0),
+            "y" => Some(1),
+            "z" => Some(2),
+            _ => None,
+        };
+        if let Some(s) = slot {
+            if ty != "float" && ty != "float32" {
+                return Err(malformed(format!("{name}: {ty}"), "float x, y, z"));
+            }
+            xyz[s] = Some(at);
+        }
+        at += scalar_size(ty).unwrap_or(0);
+    }
+    let [Some(ox), Some(oy), Some(oz)] = xyz else {
+        return Err(malformed("vertex without x, y, z", "property float x, y and z"));
+    };
+
+    let body_len = el
+        .count
+        .checked_mul(stride)
+        .ok_or_else(|| malformed(el.count, "a vertex count that fits in memory"))?;
+    let body = offset
+        .checked_add(body_len)
+        .and_then(|end| bytes.get(offset..end))
+        .ok_or_else(|| {
+            malformed(
+                format!("{} bytes of vertex data", bytes.len().saturating_sub(offset)),
+                &format!("{body_len} bytes for {} vertices", el.count),
+            )
+        })?;
+
+    let f = |rec: &[u8], o: usize| f32::from_le_bytes([rec[o], rec[o + 1], rec[o + 2], rec[o + 3]]);
+    Ok(body
+        .chunks_exact(stride)
+        .map(|rec| [f(rec, ox), f(rec, oy), f(rec, oz)])
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header_of(bytes: &[u8]) -> &str {
+        let end = bytes
+            .windows(11)
+            .position(|w| w == b"end_header\n")
+            .expect("end_header")
+            + 11;
+        std::str::from_utf8(&bytes[..end]).expect("ascii header")
+    }
+
+    fn sample_points(n: usize) -> Vec<Vec4> {
+        (0..n)
+            .map(|i| {
+                let t = i as f32;
+                Vec4::new(t * 0.5 - 3.0, (t * 0.37).sin(), -t * 1.25e-3, 99.0)
+            })
+            .collect()
+    }
+
+    /// A fresh, empty directory under the system temp dir.
+    fn scratch_dir(tag: &str) -> PathBuf {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        static N: AtomicUsize = AtomicUsize::new(0);
+        let dir = std::env::temp_dir().join(format!(
+            "wisp-export-{tag}-{}-{}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        ));
+        let _ = fs::remove_dir_all(&dir);
+        fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    fn entries(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn markers_round_trip() {
+        let pts = sample_points(257);
+        let bytes = markers_ply(&pts);
+        let back = read_ply_vertices(&bytes).unwrap();
+        assert_eq!(back.len(), pts.len());
+        for (p, q) in pts.iter().zip(&back) {
+            assert_eq!([p.x, p.y, p.z], *q);
+        }
+        assert_eq!(bytes.len(), header_of(&bytes).len() + 12 * pts.len());
+    }
+
+    #[test]
+    fn markers_empty_round_trip() {
+        let bytes = markers_ply(&[]);
+        assert!(header_of(&bytes).contains("element vertex 0\n"));
+        assert!(read_ply_vertices(&bytes).unwrap().is_empty());
+    }
+
+    #[test]
+    fn markers_header() {
+        let bytes = markers_ply(&sample_points(5));
+        let h = header_of(&bytes);
+        assert!(h.starts_with("ply\nformat binary_little_endian 1.0\n"));
+        assert!(h.contains("comment wisp markers\n"));
+        assert!(h.contains("element vertex 5\nproperty float x\nproperty float y\nproperty float z\nend_header\n"));
+        assert!(!h.contains("element edge"));
+    }
+
+    #[test]
+    fn controls_header_and_edges() {
+        let controls = sample_points(4);
+        let targets: Vec<Vec4> = sample_points(3).iter().map(|p| *p + Vec4::ONE).collect();
+        // Control 2 points past the targets: its edge is skipped.
+        let assignment = [2u32, 0, 3, 1];
+        let bytes = controls_ply(&controls, &targets, &assignment);
+        let h = header_of(&bytes);
+        assert!(h.starts_with("ply\nformat binary_little_endian 1.0\n"));
+        assert!(h.contains(
+            "element vertex 7\nproperty float x\nproperty float y\nproperty float z\n\
+             property uchar kind\nelement edge 3\nproperty int vertex1\nproperty int vertex2\n\
+             end_header\n"
+        ));
+
+        // Body: 7 vertices of 13 bytes, then 3 edges of 8 bytes.
+        let body = &bytes[h.len()..];
+        assert_eq!(body.len(), 7 * 13 + 3 * 8);
+        let kinds: Vec<u8> = (0..7).map(|i| body[i * 13 + 12]).collect();
+        assert_eq!(kinds, [0, 0, 0, 0, 1, 1, 1]);
+        let edges: Vec<(i32, i32)> = body[7 * 13..]
+            .chunks_exact(8)
+            .map(|e| {
+                (
+                    i32::from_le_bytes(e[0..4].try_into().unwrap()),
+                    i32::from_le_bytes(e[4..8].try_into().unwrap()),
+                )
+            })
+            .collect();
+        assert_eq!(edges, [(0, 6), (1, 4), (3, 5)]);
+
+        // The reader skips `kind` and returns controls then targets.
+        let back = read_ply_vertices(&bytes).unwrap();
+        let want: Vec<[f32; 3]> = controls.iter().chain(&targets).map(|p| [p.x, p.y, p.z]).collect();
+        assert_eq!(back, want);
+    }
+
+    #[test]
+    fn controls_short_assignment() {
+        // Fewer assignments than controls: only those given become edges.
+        let bytes = controls_ply(&sample_points(3), &sample_points(2), &[1]);
+        assert!(header_of(&bytes).contains("element edge 1\n"));
+        assert_eq!(read_ply_vertices(&bytes).unwrap().len(), 5);
+    }
+
+    #[test]
+    fn output_is_deterministic() {
+        let pts = sample_points(100);
+        assert_eq!(markers_ply(&pts), markers_ply(&pts.clone()));
+        let targets = sample_points(50);
+        let assignment: Vec<u32> = (0..100).map(|i| (i * 7 % 60) as u32).collect();
+        assert_eq!(
+            controls_ply(&pts, &targets, &assignment),
+            controls_ply(&pts.clone(), &targets.clone(), &assignment.clone())
+        );
+    }
+
+    #[test]
+    fn reader_rejects_malformed_input() {
+        let good = markers_ply(&sample_points(4));
+        let h = header_of(&good).len();
+        let cases: Vec<Vec<u8>> = vec![
+            Vec::new(),
+            b"not a ply".to_vec(),
+            good[..h - 1].to_vec(),          // header cut short
+            good[..good.len() - 1].to_vec(), // body cut short
+            String::from_utf8_lossy(&good[..h])
+                .replace("binary_little_endian", "ascii")
+                .into_bytes(),
+            String::from_utf8_lossy(&good[..h])
+                .replace("vertex 4", "vertex lots")
+                .into_bytes(),
+            String::from_utf8_lossy(&good[..h])
+                .replace("vertex 4", "vertex 99999999999999999999")
+                .into_bytes(),
+            String::from_utf8_lossy(&good[..h])
+                .replace("float z", "double z")
+                .into_bytes(),
+            String::from_utf8_lossy(&good[..h])
+                .replace("property float y\n", "")
+                .into_bytes(),
+            b"ply\nformat binary_little_endian 1.0\nelement face 1\n\
+              property list uchar int vertex_indices\nend_header\n"
+                .to_vec(),
+            b"ply\nformat binary_little_endian 1.0\nelement vertex 18446744073709551615\n\
+              property float x\nproperty float y\nproperty float z\nend_header\n"
+                .to_vec(),
+        ];
+        for (i, bytes) in cases.iter().enumerate() {
+            match read_ply_vertices(bytes) {
+                Err(WispError::InvalidParameter { .. }) => {}
+                other => panic!("case {i}: expected InvalidParameter, got {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn write_atomic_writes_whole_file() {
+        let dir = scratch_dir("whole");
+        let path = dir.join("markers.ply");
+        let bytes = markers_ply(&sample_points(1000));
+        write_atomic(&path, &bytes).unwrap();
+        assert_eq!(fs::read(&path).unwrap(), bytes);
+        assert_eq!(entries(&dir), ["markers.ply"]);
+
+        // Overwriting replaces the old contents entirely.
+        let shorter = markers_ply(&sample_points(3));
+        write_atomic(&path, &shorter).unwrap();
+        assert_eq!(fs::read(&path).unwrap(), shorter);
+        assert_eq!(entries(&dir), ["markers.ply"]);
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn write_atomic_missing_dir_is_io_error() {
+        let dir = scratch_dir("missing");
+        let path = dir.join("no-such-dir").join("out.ply");
+        match write_atomic(&path, b"data") {
+            Err(WispError::Io { path: p, .. }) => assert_eq!(p, path),
+            other => panic!("expected Io error, got {other:?}"),
+        }
+        assert!(entries(&dir).is_empty());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn write_atomic_rename_failure_removes_temp() {
+        // The destination is a non-empty directory, so the rename fails after the
+        // temporary file was written: it must be cleaned up.
+        let dir = scratch_dir("rename");
+        let path = dir.join("out.ply");
+        fs::create_dir(&path).unwrap();
+        fs::write(path.join("keep"), b"x").unwrap();
+        match write_atomic(&path, b"data") {
+            Err(WispError::Io { path: p, .. }) => assert_eq!(p, path),
+            other => panic!("expected Io error, got {other:?}"),
+        }
+        assert_eq!(entries(&dir), ["out.ply"]);
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn write_atomic_read_only_dir_is_io_error() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = scratch_dir("readonly");
+        fs::set_permissions(&dir, fs::Permissions::from_mode(0o555)).unwrap();
+        // As root, permissions are not enforced: then there is nothing to test.
+        let probe = dir.join("probe");
+        let enforced = File::create(&probe).is_err();
+        let _ = fs::remove_file(&probe);
+        if enforced {
+            let path = dir.join("out.ply");
+            let res = write_atomic(&path, b"data");
+            let listing = entries(&dir);
+            fs::set_permissions(&dir, fs::Permissions::from_mode(0o755)).unwrap();
+            match res {
+                Err(WispError::Io { path: p, .. }) => assert_eq!(p, path),
+                other => panic!("expected Io error, got {other:?}"),
+            }
+            assert!(listing.is_empty(), "left behind: {listing:?}");
+        } else {
+            eprintln!("permissions not enforced (root?): skipping read-only assertion");
+            fs::set_permissions(&dir, fs::Permissions::from_mode(0o755)).unwrap();
+        }
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn write_atomic_path_without_file_name_is_io_error() {
+        assert!(matches!(write_atomic(Path::new("/"), b"x"), Err(WispError::Io { .. })));
+    }
+}

@@ -1,0 +1,242 @@
+//! The CPU backend: the same stages through their twins, in the same order,
+//! with the same batches and random numbers as the GPU.
+
+use super::params::*;
+use super::stages::*;
+use super::{FrameStats, StageTimes};
+use crate::prims::binning;
+use crate::prims::blur::tent_blur_3d;
+use crate::prims::scan::exclusive_scan;
+use crate::prims::sort::radix_sort;
+use crate::prims::splat::{self, SplatParams, SplatScale};
+use crate::scene::{Placement, Scene};
+use glam::Vec4;
+use std::time::Instant;
+
+#[derive(Debug)]
+pub struct CpuSim {
+    pub sim: SimParams,
+    placement: Placement,
+    marker_radius: u32,
+    batches: Vec<BatchParams>,
+    swaps: Vec<SwapParams>,
+    emitters: Vec<EmitterGpu>,
+    pub marker_pos: Vec<Vec4>,
+    pub marker_vel: Vec<Vec4>,
+    pub control_pos: Vec<Vec4>,
+    pub control_vel: Vec<Vec4>,
+    pub assignment: Vec<u32>,
+    pub target_local: Vec<Vec4>,
+    pub target_world: Vec<Vec4>,
+    pub velocity: Vec<Vec4>,
+    pub marker_density: Vec<f32>,
+    pub control_density: Vec<f32>,
+    pub counters: [u32; 4],
+    misses: u32,
+}
+
+fn density(grid: &crate::Grid, points: &[Vec4], radius: u32) -> Vec<f32> {
+    let scale = SplatScale::for_particles(points.len().max(1) as u64).expect("count checked by the scene");
+    let mut fixed = vec![0i32; grid.n_cells()];
+    let mut status = [0u32; 2];
+    splat::splat(
+        &SplatParams::new(grid, points.len() as u32, scale),
+        points,
+        &mut fixed,
+        &mut status,
+    );
+    let mut f = vec![0f32; grid.n_cells()];
+    let fp = splat::FixedParams {
+        n: grid.n_cells() as u32,
+        inv_scale: 1.0 / scale.one(),
+        _pad: [0; 2],
+    };
+    splat::fixed_to_f32(&fp, &fixed, &mut f);
+    tent_blur_3d(grid.dims, radius, &f).expect("radius checked by the scene")
+}
+
+impl CpuSim {
+    pub fn new(scene: &Scene) -> Self {
+        let sim = SimParams::from_scene(scene);
+        let grid = sim.grid();
+        let m = sim.n_markers as usize;
+        let n = sim.n_controls as usize;
+        let nan = Vec4::splat(f32::NAN);
+        let rounds = dart_rounds(&grid, sim.control_radius_cells, scene.control.darts);
+        CpuSim {
+            sim,
+            placement: scene.control.placement,
+            marker_radius: scene.radius_cells(scene.control.marker_radius),
+            batches: dart_batches(&grid, sim.control_radius_cells, rounds),
+            swaps: swap_batches(sim.n_controls, scene.control.swaps),
+            emitters: EmitterGpu::from_scene(scene),
+            marker_pos: vec![nan; m],
+            marker_vel: vec![Vec4::ZERO; m],
+            control_pos: vec![nan; n],
+            control_vel: vec![Vec4::ZERO; n],
+            assignment: super::gpu::initial_assignment(scene.seed, sim.n_controls),
+            target_local: vec![Vec4::ZERO; n],
+            target_world: vec![Vec4::ZERO; n],
+            velocity: vec![Vec4::ZERO; grid.n_cells()],
+            marker_density: vec![0.0; grid.n_cells()],
+            control_density: vec![0.0; grid.n_cells()],
+            counters: [0; 4],
+            misses: 0,
+        }
+    }
+
+    /// One frame; returns per-stage wall-clock milliseconds.
+    pub fn step(&mut self, scene: &Scene, fp: &FrameParams) -> StageTimes {
+        let mut times = Vec::new();
+        let mut t0 = Instant::now();
+        let mut lap = |name: &str, times: &mut StageTimes| {
+            times.push((name.to_string(), t0.elapsed().as_secs_f64() * 1e3));
+            t0 = Instant::now();
+        };
+        let sim = self.sim;
+        let grid = sim.grid();
+        let all = RangeParams {
+            first: 0,
+            len: sim.n_markers,
+            _pad: 0,
+            group_base: 0,
+        };
+        if fp.emit_count() > 0 {
+            emit(
+                &sim,
+                fp,
+                &all,
+                &self.emitters,
+                &mut self.marker_pos,
+                &mut self.marker_vel,
+            );
+            lap("emit", &mut times);
+        }
+        self.marker_density = density(&grid, &self.marker_pos, self.marker_radius);
+        self.control_density = density(&grid, &self.control_pos, sim.control_radius_cells);
+        lap("densities", &mut times);
+        let place = match self.placement {
+            Placement::Once => fp.emit_count() > 0,
+            Placement::EveryFrame => true,
+        };
+        if place {
+            let mut potential = vec![0i32; grid.n_cells()];
+            place_potential(&sim, &self.control_density, &mut potential);
+            let max = self.batches.iter().map(|b| b.count).max().unwrap_or(1) as usize;
+            let mut flags = vec![0u32; max];
+            let mut darts = vec![Vec4::ZERO; max];
+            for bp in &self.batches {
+                flags.fill(0);
+                place_darts(
+                    &sim,
+                    fp,
+                    bp,
+                    &self.marker_density,
+                    &potential,
+                    &self.counters,
+                    &mut flags,
+                    &mut darts,
+                );
+                let mut offsets = flags.clone();
+                let total = exclusive_scan(&mut offsets);
+                place_commit(
+                    &sim,
+                    bp,
+                    &flags,
+                    &offsets,
+                    &darts,
+                    &self.counters,
+                    &mut self.control_pos,
+                    &mut self.control_vel,
+                    &mut potential,
+                );
+                place_count(&sim, &[total], &mut self.counters);
+            }
+            lap("place", &mut times);
+        }
+        let resample = fp.frame == 0 || scene.targets.iter().any(|t| t.from_frame == fp.frame);
+        if resample {
+            let cells = grid.n_cells();
+            let (mut sdf, mut keys, mut tcells, mut inside) =
+                (vec![0f32; cells], vec![0u32; cells], vec![0u32; cells], [0u32; 1]);
+            target_sdf(&sim, fp, &mut sdf, &mut keys, &mut tcells, &mut inside);
+            radix_sort(&mut keys, Some(&mut tcells), 32);
+            target_pick(&sim, fp, &tcells, &inside, &mut self.target_local);
+        }
+        target_pose(&sim, fp, &self.target_local, &mut self.target_world);
+        lap("targets", &mut times);
+        for sp in &self.swaps {
+            swap(
+                &sim,
+                fp,
+                sp,
+                &self.counters,
+                &self.control_pos,
+                &self.target_world,
+                &mut self.assignment,
+            );
+        }
+        lap("correspondence", &mut times);
+        attract(
+            &sim,
+            &self.counters,
+            &self.target_world,
+            &self.assignment,
+            &mut self.control_pos,
+            &mut self.control_vel,
+        );
+        lap("attraction", &mut times);
+        let bins = binning::bin(&sim.bins(), &self.control_pos);
+        shepard(
+            &sim,
+            &bins.ranges,
+            &bins.order,
+            &self.control_pos,
+            &self.control_vel,
+            &mut self.velocity,
+        );
+        lap("control velocity", &mut times);
+        advect(&sim, &all, &self.velocity, &mut self.marker_pos, &mut self.marker_vel);
+        lap("advect", &mut times);
+        let mut misses = [0u32];
+        if fp.redistribute_count > 0 {
+            let mut bounds = [0u32; 6];
+            control_bounds(&sim, &self.counters, &self.control_pos, &mut bounds);
+            redistribute(
+                &sim,
+                fp,
+                &all,
+                &self.counters,
+                &self.control_density,
+                &bounds,
+                &mut self.marker_pos,
+                &mut self.marker_vel,
+                &mut misses,
+            );
+            lap("redistribute", &mut times);
+        }
+        self.misses = misses[0];
+        times
+    }
+
+    pub fn stats(&self, fp: &FrameParams) -> FrameStats {
+        let all = RangeParams {
+            first: 0,
+            len: self.sim.n_markers,
+            _pad: 0,
+            group_base: 0,
+        };
+        let mut mp = vec![Vec4::ZERO; self.sim.n_markers.div_ceil(256) as usize];
+        marker_stats(&self.sim, fp, &all, &self.marker_pos, &self.marker_vel, &mut mp);
+        let mut cp = vec![Vec4::ZERO; self.sim.n_controls.div_ceil(256) as usize];
+        control_stats(
+            &self.sim,
+            &self.counters,
+            &self.control_pos,
+            &self.target_world,
+            &self.assignment,
+            &mut cp,
+        );
+        super::summarise(fp, &mp, &cp, self.counters[0], self.misses)
+    }
+}

@@ -1,0 +1,297 @@
+//! The simulation: a scene run on the GPU (the caller's device) or on the CPU
+//! twin, behind one interface.
+
+pub mod cpu;
+pub mod gpu;
+pub mod params;
+pub mod stages;
+
+use crate::error::Result;
+use crate::gpu::GpuContext;
+use crate::scene::{Placement, Scene};
+use glam::Vec4;
+use params::FrameParams;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Per-stage milliseconds of one frame, in stage order.
+pub type StageTimes = Vec<(String, f64)>;
+
+/// One line of stats.jsonl.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct FrameStats {
+    pub frame: u32,
+    pub markers: u32,
+    pub controls: u32,
+    /// Σ |c − t_π(c)|² over live control particles.
+    pub energy: f64,
+    /// Markers whose target SDF is below one cell size, over markers emitted.
+    pub inside_fraction: f64,
+    pub mean_abs_sdf: f64,
+    pub nan_count: u64,
+    pub redistribute_misses: u32,
+    pub mean_marker_speed: f64,
+    /// Milliseconds per stage: GPU timestamps where the adapter has them, else
+    /// CPU wall clock (the CPU backend), empty when not measured.
+    pub stage_ms: BTreeMap<String, f64>,
+}
+
+/// Reduce the per-workgroup partials both backends produce.
+pub(crate) fn summarise(
+    fp: &FrameParams,
+    marker_partials: &[Vec4],
+    control_partials: &[Vec4],
+    controls: u32,
+    misses: u32,
+) -> FrameStats {
+    let mut m = [0f64; 4];
+    for p in marker_partials {
+        for (a, v) in m.iter_mut().zip(p.to_array()) {
+            *a += v as f64;
+        }
+    }
+    let energy: f64 = control_partials.iter().map(|p| p.x as f64).sum();
+    let live = (fp.n_emitted as f64 - m[1]).max(0.0);
+    FrameStats {
+        frame: fp.frame,
+        markers: fp.n_emitted,
+        controls,
+        energy,
+        inside_fraction: if fp.n_emitted > 0 {
+            m[0] / fp.n_emitted as f64
+        } else {
+            0.0
+        },
+        mean_abs_sdf: if live > 0.0 { m[2] / live } else { 0.0 },
+        nan_count: m[1] as u64,
+        redistribute_misses: misses,
+        mean_marker_speed: if live > 0.0 { m[3] / live } else { 0.0 },
+        stage_ms: BTreeMap::new(),
+    }
+}
+
+/// Which backend runs the stages.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BackendKind {
+    Gpu,
+    Cpu,
+}
+
+enum Imp {
+    Gpu(Box<gpu::GpuSim>),
+    Cpu(Box<cpu::CpuSim>),
+}
+
+/// A scene being simulated. `step` advances one frame; statistics and
+/// particle data are read back only when asked for.
+pub struct Simulation {
+    pub scene: Scene,
+    frame: u32,
+    imp: Imp,
+    last_times: StageTimes,
+    timed: bool,
+}
+
+impl Simulation {
+    /// On the caller's device.
+    pub fn gpu(scene: &Scene, ctx: &GpuContext) -> Result<Self> {
+        Ok(Simulation {
+            scene: scene.clone(),
+            frame: 0,
+            imp: Imp::Gpu(Box::new(gpu::GpuSim::new(ctx, scene)?)),
+            last_times: Vec::new(),
+            timed: false,
+        })
+    }
+
+    /// On the CPU twin.
+    pub fn cpu(scene: &Scene) -> Self {
+        Simulation {
+            scene: scene.clone(),
+            frame: 0,
+            imp: Imp::Cpu(Box::new(cpu::CpuSim::new(scene))),
+            last_times: Vec::new(),
+            timed: false,
+        }
+    }
+
+    pub fn backend(&self) -> BackendKind {
+        match self.imp {
+            Imp::Gpu(_) => BackendKind::Gpu,
+            Imp::Cpu(_) => BackendKind::Cpu,
+        }
+    }
+
+    /// The next frame to run.
+    pub fn frame(&self) -> u32 {
+        self.frame
+    }
+
+    /// Measure per-stage times (GPU timestamps or CPU wall clock) on each step.
+    pub fn set_timed(&mut self, timed: bool) {
+        self.timed = timed;
+    }
+
+    /// The GPU state, for a caller that binds wisp's buffers.
+    pub fn gpu_state(&self) -> Option<&gpu::GpuSim> {
+        match &self.imp {
+            Imp::Gpu(g) => Some(g),
+            Imp::Cpu(_) => None,
+        }
+    }
+
+    /// Record the next frame into the caller's encoder (GPU backend; on the CPU
+    /// backend the frame runs now and the encoder is untouched).
+    pub fn record_step(&mut self, enc: &mut wgpu::CommandEncoder) {
+        let fp = FrameParams::from_scene(&self.scene, self.frame);
+        match &mut self.imp {
+            Imp::Gpu(g) => g.record(&self.scene, &fp, enc, self.timed),
+            Imp::Cpu(c) => self.last_times = c.step(&self.scene, &fp),
+        }
+        self.frame += 1;
+    }
+
+    /// Run the next frame (GPU: records and submits without waiting).
+    pub fn step(&mut self) -> Result<()> {
+        match &self.imp {
+            Imp::Gpu(g) => {
+                let ctx = g.ctx.clone();
+                let mut enc = ctx.encoder("wisp.frame");
+                self.record_step(&mut enc);
+                ctx.checked("frame", || ctx.queue.submit([enc.finish()]))?;
+            }
+            Imp::Cpu(_) => {
+                let mut dummy = None;
+                self.cpu_step(&mut dummy);
+            }
+        }
+        Ok(())
+    }
+
+    fn cpu_step(&mut self, _unused: &mut Option<()>) {
+        let fp = FrameParams::from_scene(&self.scene, self.frame);
+        if let Imp::Cpu(c) = &mut self.imp {
+            self.last_times = c.step(&self.scene, &fp);
+        }
+        self.frame += 1;
+    }
+
+    /// Statistics of the last frame run.
+    pub fn stats(&mut self) -> Result<FrameStats> {
+        let last = self.frame.saturating_sub(1);
+        let fp = FrameParams::from_scene(&self.scene, last);
+        let (mut s, times) = match &mut self.imp {
+            Imp::Gpu(g) => g.stats(&fp)?,
+            Imp::Cpu(c) => (c.stats(&fp), std::mem::take(&mut self.last_times)),
+        };
+        if self.timed {
+            for (k, v) in times {
+                *s.stage_ms.entry(k).or_insert(0.0) += v;
+            }
+        }
+        Ok(s)
+    }
+
+    /// Positions of the markers emitted so far.
+    pub fn markers(&self) -> Result<Vec<Vec4>> {
+        let n = self.scene.emitted_through(self.frame.saturating_sub(1)) as usize;
+        match &self.imp {
+            Imp::Gpu(g) => g.read_markers(n as u32),
+            Imp::Cpu(c) => Ok(c.marker_pos[..n].to_vec()),
+        }
+    }
+
+    /// Live control particles, every target particle, and the assignment.
+    pub fn controls(&self) -> Result<(Vec<Vec4>, Vec<Vec4>, Vec<u32>)> {
+        match &self.imp {
+            Imp::Gpu(g) => g.read_controls(),
+            Imp::Cpu(c) => {
+                let k = c.counters[0] as usize;
+                Ok((
+                    c.control_pos[..k].to_vec(),
+                    c.target_world.clone(),
+                    c.assignment[..k].to_vec(),
+                ))
+            }
+        }
+    }
+}
+
+/// A stage the scene's schedule runs, and when.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StageInfo {
+    pub name: &'static str,
+    pub kernels: &'static [&'static str],
+    pub when: String,
+}
+
+/// The stages a scene runs, in frame order. Stages for effects the scene
+/// does not use are absent.
+pub fn schedule(scene: &Scene) -> Vec<StageInfo> {
+    let mut s = vec![
+        StageInfo {
+            name: "emit",
+            kernels: &["emit"],
+            when: "frames that emit markers".into(),
+        },
+        StageInfo {
+            name: "densities",
+            kernels: &["splat", "fixed_to_f32", "tent_blur"],
+            when: "every frame".into(),
+        },
+        StageInfo {
+            name: "place",
+            kernels: &[
+                "place_potential",
+                "place_darts",
+                "scan_reduce",
+                "scan_down",
+                "place_commit",
+                "place_count",
+            ],
+            when: match scene.control.placement {
+                Placement::Once => "frames that emit markers (policy once)".into(),
+                Placement::EveryFrame => "every frame until N control particles (policy every_frame)".into(),
+            },
+        },
+        StageInfo {
+            name: "targets",
+            kernels: &[
+                "target_sdf",
+                "radix_histogram",
+                "radix_scatter",
+                "target_pick",
+                "target_pose",
+            ],
+            when: "sampling on frame 0 and at each target change; pose every frame".into(),
+        },
+        StageInfo {
+            name: "correspondence",
+            kernels: &["swap"],
+            when: "every frame".into(),
+        },
+        StageInfo {
+            name: "attraction",
+            kernels: &["attract"],
+            when: "every frame".into(),
+        },
+        StageInfo {
+            name: "control velocity",
+            kernels: &["bin_keys", "radix_histogram", "radix_scatter", "bin_ranges", "shepard"],
+            when: "every frame".into(),
+        },
+        StageInfo {
+            name: "advect",
+            kernels: &["advect"],
+            when: "every frame".into(),
+        },
+    ];
+    if scene.redistribute.enabled && scene.redistribute.count > 0 {
+        s.push(StageInfo {
+            name: "redistribute",
+            kernels: &["control_bounds", "redistribute"],
+            when: "every frame".into(),
+        });
+    }
+    s
+}

@@ -1,0 +1,340 @@
+//! Host mirrors of `wgsl/shared/sim.wgsl`'s structs and the per-kernel
+//! parameter blocks, and how a scene fills them. Shared by both backends, so
+//! the GPU and the CPU twin get the same numbers.
+
+use crate::grid::{Grid, GridGpu};
+use crate::scene::{EmitterShape, Scene};
+use glam::{Mat3, UVec3, Vec3, Vec4};
+
+/// Fixed-point units per control particle in the dart-throwing potential.
+pub const POTENTIAL_SCALE: f32 = 65_536.0;
+/// Bits of the fixed-point positions the swap test compares (WGSL `QUANT_BITS`).
+pub const QUANT_BITS: u32 = 14;
+
+/// Mirrors WGSL `struct SimParams` (wgsl/shared/sim.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct SimParams {
+    pub grid: GridGpu,
+    pub bins: GridGpu,
+    pub n_markers: u32,
+    pub n_controls: u32,
+    pub seed: u32,
+    pub control_radius_cells: u32,
+    pub dt: f32,
+    pub attraction: f32,
+    pub attraction_offset: f32,
+    pub attraction_ramp: f32,
+    pub damping: f32,
+    pub velocity_radius: f32,
+    pub epsilon: f32,
+    pub tries: u32,
+    pub quant_scale: f32,
+    pub potential_scale: f32,
+    pub _pad: [u32; 2],
+}
+
+/// Mirrors WGSL `struct TargetFrame`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct TargetFrame {
+    pub rot_x: [f32; 4],
+    pub rot_y: [f32; 4],
+    pub rot_z: [f32; 4],
+    pub pos_scale: [f32; 4],
+    pub shape: [f32; 4],
+    pub kind: u32,
+    pub target_id: u32,
+    pub _pad: [u32; 2],
+}
+
+/// Mirrors WGSL `struct FrameParams`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct FrameParams {
+    pub target: TargetFrame,
+    pub frame: u32,
+    pub n_emitted: u32,
+    pub redistribute_count: u32,
+    pub place_threshold: f32,
+    pub emit: [[u32; 4]; 8],
+}
+
+/// Mirrors WGSL `struct EmitterGpu` (wgsl/emit.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct EmitterGpu {
+    pub center_kind: [f32; 4],
+    pub half: [f32; 4],
+}
+
+/// Mirrors WGSL `struct RangeParams` (emit, advect, redistribute, marker_stats).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct RangeParams {
+    pub first: u32,
+    pub len: u32,
+    pub _pad: u32,
+    pub group_base: u32,
+}
+
+/// Mirrors WGSL `struct BatchParams` (place_darts, place_commit).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct BatchParams {
+    pub coarse: [u32; 3],
+    pub size: u32,
+    pub colour: [u32; 3],
+    pub count: u32,
+    pub per_axis: [u32; 3],
+    pub batch: u32,
+}
+
+/// Mirrors WGSL `struct SwapParams` (swap.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct SwapParams {
+    pub pairs: u32,
+    pub batch: u32,
+    pub _pad: [u32; 2],
+}
+
+/// The Shepard bin grid: cells at least r_v wide over the domain.
+pub fn bin_grid(grid: &Grid, r_v: f32) -> Grid {
+    let ext = grid.max_corner() - grid.origin;
+    let dims = (ext / r_v)
+        .floor()
+        .max(Vec3::ONE)
+        .as_uvec3()
+        .min(UVec3::splat(crate::grid::MAX_DIM));
+    let cell = (ext / dims.as_vec3()).max_element();
+    Grid {
+        origin: grid.origin,
+        cell,
+        dims,
+    }
+}
+
+impl SimParams {
+    pub fn from_scene(scene: &Scene) -> Self {
+        let grid = scene.grid();
+        let c = &scene.control;
+        let extent = (grid.max_corner() - grid.origin).max_element();
+        SimParams {
+            grid: grid.gpu(),
+            bins: bin_grid(&grid, c.velocity_radius).gpu(),
+            n_markers: scene.total_markers() as u32,
+            n_controls: c.count,
+            seed: scene.seed,
+            control_radius_cells: scene.radius_cells(c.control_radius),
+            dt: scene.dt,
+            attraction: c.attraction,
+            attraction_offset: c.attraction_offset,
+            attraction_ramp: c.attraction_ramp,
+            damping: c.damping,
+            velocity_radius: c.velocity_radius,
+            epsilon: scene.redistribute.epsilon,
+            tries: scene.redistribute.tries,
+            quant_scale: (1u32 << QUANT_BITS) as f32 / extent,
+            potential_scale: POTENTIAL_SCALE,
+            _pad: [0; 2],
+        }
+    }
+
+    pub fn grid(&self) -> Grid {
+        grid_from(&self.grid)
+    }
+
+    pub fn bins(&self) -> Grid {
+        grid_from(&self.bins)
+    }
+}
+
+pub fn grid_from(g: &GridGpu) -> Grid {
+    Grid {
+        origin: Vec3::from_array(g.origin),
+        cell: g.cell,
+        dims: UVec3::from_array(g.dims),
+    }
+}
+
+impl TargetFrame {
+    pub fn from_scene(scene: &Scene, frame: u32) -> Self {
+        let id = scene.target_at(frame);
+        let t = &scene.targets[id];
+        let pose = t.pose(frame);
+        let m = Mat3::from_quat(pose.rotation);
+        let (kind, shape) = t.shape().gpu();
+        TargetFrame {
+            rot_x: m.x_axis.extend(0.0).to_array(),
+            rot_y: m.y_axis.extend(0.0).to_array(),
+            rot_z: m.z_axis.extend(0.0).to_array(),
+            pos_scale: pose.position.extend(pose.scale).to_array(),
+            shape,
+            kind,
+            target_id: id as u32,
+            _pad: [0; 2],
+        }
+    }
+
+    fn axes(&self) -> (Vec3, Vec3, Vec3, Vec3, f32) {
+        let v = |a: [f32; 4]| Vec4::from_array(a).truncate();
+        (
+            v(self.rot_x),
+            v(self.rot_y),
+            v(self.rot_z),
+            v(self.pos_scale),
+            self.pos_scale[3],
+        )
+    }
+
+    /// WGSL `target_to_local`.
+    pub fn to_local(&self, p: Vec3) -> Vec3 {
+        let (x, y, z, pos, s) = self.axes();
+        let d = p - pos;
+        Vec3::new(x.dot(d), y.dot(d), z.dot(d)) / s
+    }
+
+    /// WGSL `target_to_world`.
+    pub fn to_world(&self, l: Vec3) -> Vec3 {
+        let (x, y, z, pos, s) = self.axes();
+        let q = l * s;
+        pos + x * q.x + y * q.y + z * q.z
+    }
+
+    /// WGSL `target_sdf`.
+    pub fn sdf(&self, p: Vec3) -> f32 {
+        shape_sdf(self.kind, Vec4::from_array(self.shape), self.to_local(p)) * self.pos_scale[3]
+    }
+}
+
+/// WGSL `shape_sdf`.
+pub fn shape_sdf(kind: u32, s: Vec4, p: Vec3) -> f32 {
+    match kind {
+        0 => p.length() - s.x,
+        1 => {
+            let q = p.abs() - s.truncate();
+            q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
+        }
+        2 => glam::Vec2::new(glam::Vec2::new(p.x, p.z).length() - s.x, p.y).length() - s.y,
+        _ => {
+            let y = p.y.clamp(-s.x, s.x);
+            (p - Vec3::new(0.0, y, 0.0)).length() - s.y
+        }
+    }
+}
+
+impl FrameParams {
+    pub fn from_scene(scene: &Scene, frame: u32) -> Self {
+        let mut emit = [[0u32; 4]; 8];
+        for (e, slot) in emit.iter_mut().enumerate().take(scene.emitters.len()) {
+            let (first, count) = scene.emission(e, frame);
+            *slot = [first as u32, count as u32, e as u32, 0];
+        }
+        let n_emitted = scene.emitted_through(frame) as u32;
+        let redistribute_count = if scene.redistribute.enabled {
+            scene.redistribute.count.min(n_emitted)
+        } else {
+            0
+        };
+        let place_threshold = if n_emitted > 0 {
+            scene.control.density_ratio * (scene.control.count as f32 / n_emitted as f32) * POTENTIAL_SCALE
+        } else {
+            0.0
+        };
+        FrameParams {
+            target: TargetFrame::from_scene(scene, frame),
+            frame,
+            n_emitted,
+            redistribute_count,
+            place_threshold,
+            emit,
+        }
+    }
+
+    /// Markers this frame emits.
+    pub fn emit_count(&self) -> u32 {
+        self.emit.iter().map(|e| e[1]).sum()
+    }
+}
+
+impl EmitterGpu {
+    pub fn from_scene(scene: &Scene) -> Vec<Self> {
+        scene
+            .emitters
+            .iter()
+            .map(|e| {
+                let c = Vec3::from_array(e.center);
+                match e.shape {
+                    EmitterShape::Box => EmitterGpu {
+                        center_kind: c.extend(0.0).to_array(),
+                        half: (Vec3::from_array(e.size.unwrap_or([1.0; 3])) * 0.5)
+                            .extend(0.0)
+                            .to_array(),
+                    },
+                    EmitterShape::Sphere => EmitterGpu {
+                        center_kind: c.extend(1.0).to_array(),
+                        half: [e.radius.unwrap_or(0.5), 0.0, 0.0, 0.0],
+                    },
+                }
+            })
+            .collect()
+    }
+}
+
+/// The 8 batches (one per colour) of one round of dart throwing.
+pub fn dart_batches(grid: &Grid, control_radius_cells: u32, rounds: u32) -> Vec<BatchParams> {
+    let size = control_radius_cells + 1;
+    let coarse = (grid.dims + UVec3::splat(size - 1)) / size;
+    let mut out = Vec::new();
+    for round in 0..rounds {
+        for colour in 0..8u32 {
+            let c = UVec3::new(colour & 1, (colour >> 1) & 1, (colour >> 2) & 1);
+            // Coarse cells of this parity along each axis.
+            let per = (coarse + UVec3::ONE - c) / 2;
+            let count = per.x * per.y * per.z;
+            if count == 0 {
+                continue;
+            }
+            out.push(BatchParams {
+                coarse: coarse.to_array(),
+                size,
+                colour: c.to_array(),
+                count,
+                per_axis: per.to_array(),
+                batch: round * 8 + colour,
+            });
+        }
+    }
+    out
+}
+
+/// Rounds of dart throwing that make at least `darts` darts.
+pub fn dart_rounds(grid: &Grid, control_radius_cells: u32, darts: u32) -> u32 {
+    let size = control_radius_cells + 1;
+    let coarse = (grid.dims + UVec3::splat(size - 1)) / size;
+    let per_round = (coarse.x * coarse.y * coarse.z).max(1);
+    darts.div_ceil(per_round)
+}
+
+/// Swap batches of one frame: (pairs, batch) for `swaps` proposals over N slots.
+pub fn swap_batches(n_controls: u32, swaps: u32) -> Vec<SwapParams> {
+    let max_pairs = n_controls / 2;
+    if max_pairs == 0 {
+        return Vec::new();
+    }
+    let mut out = Vec::new();
+    let mut left = swaps;
+    let mut batch = 0;
+    while left > 0 {
+        let pairs = left.min(max_pairs);
+        out.push(SwapParams {
+            pairs,
+            batch,
+            _pad: [0; 2],
+        });
+        left -= pairs;
+        batch += 1;
+    }
+    out
+}

@@ -1,0 +1,139 @@
+// Simulation-wide structs shared by the stage kernels; twins in src/sim/params.rs.
+#include "shared/grid.wgsl"
+#include "shared/rng.wgsl"
+
+// Constant for a run (one uniform buffer, written once).
+struct SimParams {
+    grid: Grid,
+    // Coarse grid of Shepard bins (cell >= r_v, so a cell sees 3x3x3 bins).
+    bins: Grid,
+    n_markers: u32,     // marker capacity (every emitter's markers)
+    n_controls: u32,    // N: control capacity and target count
+    seed: u32,
+    control_radius_cells: u32,
+    dt: f32,
+    attraction: f32,
+    attraction_offset: f32,
+    attraction_ramp: f32,
+    damping: f32,
+    velocity_radius: f32,
+    epsilon: f32,
+    tries: u32,
+    // 2^QUANT_BITS / (largest domain extent): fixed-point positions for swap tests.
+    quant_scale: f32,
+    // Fixed-point units per control particle in the placement potential.
+    potential_scale: f32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+// The target's pose and shape on one frame.
+struct TargetFrame {
+    // Rotation matrix columns (xyz), and position (xyz) + uniform scale (w).
+    rot_x: vec4<f32>,
+    rot_y: vec4<f32>,
+    rot_z: vec4<f32>,
+    pos_scale: vec4<f32>,
+    // Shape parameters (see scene::Shape::gpu) and kind in `kind`.
+    shape: vec4<f32>,
+    kind: u32,
+    // Which entry of the scene's target sequence (hash stream of its samples).
+    target_id: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+// Varies per frame (copied from a host-written ring slot at the frame's start).
+struct FrameParams {
+    tgt: TargetFrame,
+    frame: u32,
+    // Markers emitted so far (through this frame's emission).
+    n_emitted: u32,
+    // Redistribution picks this frame (<= n_emitted).
+    redistribute_count: u32,
+    // Dart acceptance: density_ratio * (N / n_emitted) * potential_scale.
+    place_threshold: f32,
+    // (first marker, count, emitter, 0) per emitter this frame.
+    emit: array<vec4<u32>, 8>,
+}
+
+const QUANT_BITS: u32 = 14u;
+const QUANT_MAX: i32 = 16384;
+
+fn target_to_local(t: TargetFrame, p: vec3<f32>) -> vec3<f32> {
+    let d = p - t.pos_scale.xyz;
+    // Transpose of the rotation, then undo the scale.
+    return vec3<f32>(dot(t.rot_x.xyz, d), dot(t.rot_y.xyz, d), dot(t.rot_z.xyz, d)) / t.pos_scale.w;
+}
+
+fn target_to_world(t: TargetFrame, l: vec3<f32>) -> vec3<f32> {
+    let s = l * t.pos_scale.w;
+    return t.pos_scale.xyz + t.rot_x.xyz * s.x + t.rot_y.xyz * s.y + t.rot_z.xyz * s.z;
+}
+
+// Signed distance to the analytic shape in local coordinates.
+fn shape_sdf(kind: u32, s: vec4<f32>, p: vec3<f32>) -> f32 {
+    switch kind {
+        case 0u: { return length(p) - s.x; }
+        case 1u: {
+            let q = abs(p) - s.xyz;
+            return length(max(q, vec3<f32>(0.0))) + min(max(q.x, max(q.y, q.z)), 0.0);
+        }
+        case 2u: {
+            let q = vec2<f32>(length(p.xz) - s.x, p.y);
+            return length(q) - s.y;
+        }
+        default: {
+            let y = clamp(p.y, -s.x, s.x);
+            return length(p - vec3<f32>(0.0, y, 0.0)) - s.y;
+        }
+    }
+}
+
+// World-space signed distance to the posed target.
+fn target_sdf(t: TargetFrame, p: vec3<f32>) -> f32 {
+    return shape_sdf(t.kind, t.shape, target_to_local(t, p)) * t.pos_scale.w;
+}
+
+// Uniform integer in [0, n) for n <= 65536, exact in 32 bits.
+fn wisp_below(h: u32, n: u32) -> u32 {
+    return ((h >> 16u) * n) >> 16u;
+}
+
+// A keyed bijection of [0, n): a 4-round Feistel network on the smallest even
+// power of two >= n, cycle-walked into range. Every pair of indices can be
+// adjacent under some key, so batches of pairs drawn from it reach every pair.
+fn wisp_permute(x_in: u32, n: u32, key: u32) -> u32 {
+    var bits = 2u;
+    while ((1u << bits) < n) {
+        bits += 2u;
+    }
+    let half = bits / 2u;
+    let mask = (1u << half) - 1u;
+    var x = x_in;
+    loop {
+        var l = x >> half;
+        var r = x & mask;
+        for (var round = 0u; round < 4u; round++) {
+            let f = wisp_mix(r ^ wisp_next(key, round)) & mask;
+            let t = l ^ f;
+            l = r;
+            r = t;
+        }
+        x = (l << half) | r;
+        if (x < n) {
+            break;
+        }
+    }
+    return x;
+}
+
+fn quantize(g: Grid, scale: f32, p: vec3<f32>) -> vec3<i32> {
+    let u = floor((p - g.origin) * scale);
+    return vec3<i32>(clamp(u, vec3<f32>(0.0), vec3<f32>(f32(QUANT_MAX))));
+}
+
+fn dist2_q(a: vec3<i32>, b: vec3<i32>) -> u32 {
+    let d = vec3<u32>(abs(a - b));
+    return d.x * d.x + d.y * d.y + d.z * d.z;
+}
