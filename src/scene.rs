@@ -358,7 +358,7 @@ impl Scene {
     pub fn parse(text: &str, path: &Path) -> Result<Scene> {
         let mut scene: Scene = toml::from_str(text).map_err(|e| {
             let (line, col) = e.span().map(|s| line_col(text, s.start)).unwrap_or((0, 0));
-            let key = unknown_or_missing_key(e.message());
+            let key = error_key(e.message(), text, e.span().map(|s| s.start));
             WispError::Scene {
                 file: path.to_path_buf(),
                 key,
@@ -407,7 +407,7 @@ impl Scene {
             } else if em.rate == 0 {
                 em.markers
             } else {
-                ((f - em.start_frame) as u64 * em.rate).min(em.markers)
+                ((f - em.start_frame) as u64).saturating_mul(em.rate).min(em.markers)
             }
         };
         let a = done_before(frame);
@@ -664,7 +664,8 @@ impl Scene {
                     return Err(self.err(kk("frame"), "keyframes must be in increasing frame order"));
                 }
                 if !fin3(kf.position) || !fin3(kf.rotation) {
-                    return Err(self.err(kk("position"), "position and rotation must be finite"));
+                    let k = if fin3(kf.position) { "rotation" } else { "position" };
+                    return Err(self.err(kk(k), "position and rotation must be finite"));
                 }
                 if !(kf.scale.is_finite() && kf.scale > 0.0 && kf.scale <= 100.0) {
                     return Err(self.err(
@@ -689,8 +690,17 @@ impl Scene {
                     ));
                 }
                 if h.min_element() * 2.0 < grid.cell {
+                    let k = if kf.scale < 1.0 {
+                        kk("scale")
+                    } else {
+                        key(match t.shape {
+                            TargetShape::Box => "size",
+                            TargetShape::Sphere | TargetShape::Capsule => "radius",
+                            TargetShape::Torus => "minor_radius",
+                        })
+                    };
                     return Err(self.err(
-                        key("size"),
+                        k,
                         format!(
                             "the target is thinner than one grid cell ({} units): it has no inside to sample",
                             grid.cell
@@ -710,9 +720,25 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
     (line, col)
 }
 
-fn unknown_or_missing_key(msg: &str) -> String {
-    // serde's messages quote the key: "unknown field `x`", "missing field `y`".
-    msg.split('`').nth(1).map(str::to_string).unwrap_or_default()
+/// The key a parse error is about: serde names it for unknown and missing
+/// fields ("unknown field `x`"); for a bad value (wrong type, unknown variant,
+/// negative count) it is the key on the line the error points at.
+fn error_key(msg: &str, text: &str, offset: Option<usize>) -> String {
+    let m = msg.trim_start();
+    if m.starts_with("unknown field") || m.starts_with("missing field") {
+        return msg.split('`').nth(1).map(str::to_string).unwrap_or_default();
+    }
+    let Some(off) = offset else { return String::new() };
+    let off = off.min(text.len());
+    let start = text[..off].rfind('\n').map(|i| i + 1).unwrap_or(0);
+    let end = text[off..].find('\n').map(|i| off + i).unwrap_or(text.len());
+    let line = &text[start..end];
+    match line.split_once('=') {
+        Some((k, _)) if !k.trim().is_empty() && !k.trim_start().starts_with('[') => {
+            k.trim().trim_matches('"').to_string()
+        }
+        _ => String::new(),
+    }
 }
 
 #[cfg(test)]
@@ -1127,7 +1153,6 @@ position = [0.0, 1.0, 0.0]
     }
 
     #[test]
-    #[ignore = "bug: unknown_or_missing_key takes the first back-quoted word of every parse error as the key, so wrong types and unknown variants name the value (`cone`, `-1`) or nothing, not the key"]
     fn type_errors_name_the_key() {
         // Unknown enum variant: the key is `shape`, not the value `cone`.
         let m = err(&build(
@@ -1665,7 +1690,6 @@ position = [0.0, 1.0, 0.0]
     }
 
     #[test]
-    #[ignore = "bug: the thinner-than-a-cell check always names target[i].size, a key spheres, tori and capsules do not have"]
     fn target_thinner_than_a_cell_names_its_key() {
         let t = "[[target]]\nshape = \"sphere\"\nradius = 0.01\n";
         rejects(
@@ -1911,7 +1935,6 @@ position = [0.0, 1.0, 0.0]
     }
 
     #[test]
-    #[ignore = "bug: emitter rate has no range check and emission multiplies frames by rate without saturating, so a large rate overflows u64 (panics in debug builds)"]
     fn emission_with_a_huge_rate_does_not_overflow() {
         let e = "[[emitter]]\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 0.3\nmarkers = 20000\nrate = 9223372036854775807\n";
         match parse(&build("", DOMAIN, e, TARGET, "")) {

@@ -104,3 +104,51 @@ pub fn max_rel_error(gpu: &[f32], cpu: &[f32], floor: f32) -> f32 {
         })
         .fold(0.0, f32::max)
 }
+
+/// One binding of a kernel run by [`run_kernel`]: uniform bytes, or a buffer.
+pub enum Bind<'a> {
+    Uniform(&'a [u8]),
+    Buffer(&'a wgpu::Buffer),
+}
+
+/// Run one kernel once over `workgroups` workgroups with bindings in binding
+/// order, and wait. For twin tests and tools; stages record through their plans.
+pub fn run_kernel(
+    ctx: &GpuContext,
+    pipeline: &wgpu::ComputePipeline,
+    label: &str,
+    binds: &[Bind<'_>],
+    workgroups: u32,
+) -> Result<()> {
+    ctx.scoped(label, || {
+        let uniforms: Vec<Option<wgpu::Buffer>> = binds
+            .iter()
+            .map(|b| match b {
+                Bind::Uniform(bytes) => {
+                    let buf = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                        label: Some(label),
+                        size: (bytes.len() as u64).next_multiple_of(16),
+                        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                        mapped_at_creation: false,
+                    });
+                    ctx.queue.write_buffer(&buf, 0, bytes);
+                    Some(buf)
+                }
+                Bind::Buffer(_) => None,
+            })
+            .collect();
+        let entries: Vec<wgpu::BufferBinding> = binds
+            .iter()
+            .zip(&uniforms)
+            .map(|(b, u)| match (b, u) {
+                (_, Some(u)) => u.as_entire_buffer_binding(),
+                (Bind::Buffer(b), None) => b.as_entire_buffer_binding(),
+                (Bind::Uniform(_), None) => unreachable!("uniforms were made above"),
+            })
+            .collect();
+        let bg = ctx.bind(label, pipeline, &entries);
+        let mut enc = ctx.encoder(label);
+        crate::gpu::dispatch(&mut enc, label, pipeline, &bg, workgroups, None);
+        ctx.submit_and_wait(enc)
+    })
+}

@@ -204,14 +204,17 @@ impl SortPlan {
             });
         }
         let tmp_keys = ctx.storage_buffer("wisp.sort.tmp_keys", bytes)?;
-        let tmp_values = match values {
-            Some(_) => Some(ctx.storage_buffer("wisp.sort.tmp_values", bytes)?),
-            None => None,
+        // Value buffers of the two directions. A keys-only scatter still binds
+        // the value slots: two tiny placeholders (one buffer may not be bound
+        // read-only and writable in one dispatch).
+        let (val_a, val_b) = match values {
+            Some(v) => (v.clone(), ctx.storage_buffer("wisp.sort.tmp_values", bytes)?),
+            None => (
+                ctx.storage_buffer("wisp.sort.no_values_in", 16)?,
+                ctx.storage_buffer("wisp.sort.no_values_out", 16)?,
+            ),
         };
-        // A keys-only scatter still binds the value slots: tiny placeholders, two
-        // of them, as one buffer may not be bound read-only and writable at once.
-        let dummy_in = ctx.storage_buffer("wisp.sort.no_values_in", 16)?;
-        let dummy_out = ctx.storage_buffer("wisp.sort.no_values_out", 16)?;
+        let tmp_values = values.map(|_| val_b.clone());
         let n_blocks = n.div_ceil(BLOCK);
         let hist = ctx.storage_buffer("wisp.sort.hist", (BUCKETS * n_blocks.max(1)) as u64 * 4)?;
         let scan = ScanPlan::new(p, &hist, (BUCKETS * n_blocks) as u64)?;
@@ -228,11 +231,7 @@ impl SortPlan {
             } else {
                 (&tmp_keys, keys)
             };
-            let (vs, vd) = match (values, &tmp_values) {
-                (Some(v), Some(t)) if i % 2 == 0 => (v, t),
-                (Some(v), Some(t)) => (t, v),
-                _ => (&dummy_in, &dummy_out),
-            };
+            let (vs, vd) = if i % 2 == 0 { (&val_a, &val_b) } else { (&val_b, &val_a) };
             // The first n elements only: the caller's buffers may be larger than one binding.
             fn bound(b: &wgpu::Buffer, bytes: u64) -> wgpu::BufferBinding<'_> {
                 range(b, 0, bytes.max(4).min(b.size()))

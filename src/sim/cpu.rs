@@ -113,8 +113,7 @@ impl CpuSim {
             lap("emit", &mut times);
         }
         self.marker_density = density(&grid, &self.marker_pos, self.marker_radius);
-        self.control_density = density(&grid, &self.control_pos, sim.control_radius_cells);
-        lap("densities", &mut times);
+        lap("marker density", &mut times);
         let place = match self.placement {
             Placement::Once => fp.emit_count() > 0,
             Placement::EveryFrame => true,
@@ -186,6 +185,8 @@ impl CpuSim {
             &mut self.control_vel,
         );
         lap("attraction", &mut times);
+        self.control_density = density(&grid, &self.control_pos, sim.control_radius_cells);
+        lap("control density", &mut times);
         let bins = binning::bin(&sim.bins(), &self.control_pos);
         shepard(
             &sim,

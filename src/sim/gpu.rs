@@ -548,10 +548,7 @@ impl GpuSim {
                 }
             });
         }
-        stage(enc, "densities", &mut |enc| {
-            self.markers.record(pr, enc);
-            self.controls.record(pr, enc);
-        });
+        stage(enc, "marker density", &mut |enc| self.markers.record(pr, enc));
         let place = match self.placement {
             Placement::Once => emitting > 0,
             Placement::EveryFrame => true,
@@ -626,6 +623,9 @@ impl GpuSim {
                 None,
             );
         });
+        // After the control particles moved: redistribution uses it this
+        // frame, dart throwing the next.
+        stage(enc, "control density", &mut |enc| self.controls.record(pr, enc));
         stage(enc, "control velocity", &mut |enc| {
             self.bins.record(pr, enc);
             dispatch(

@@ -235,7 +235,7 @@ pub fn schedule(scene: &Scene) -> Vec<StageInfo> {
             when: "frames that emit markers".into(),
         },
         StageInfo {
-            name: "densities",
+            name: "marker density",
             kernels: &["splat", "fixed_to_f32", "tent_blur"],
             when: "every frame".into(),
         },
@@ -274,6 +274,11 @@ pub fn schedule(scene: &Scene) -> Vec<StageInfo> {
             name: "attraction",
             kernels: &["attract"],
             when: "every frame".into(),
+        },
+        StageInfo {
+            name: "control density",
+            kernels: &["splat", "fixed_to_f32", "tent_blur"],
+            when: "every frame, after the control particles move".into(),
         },
         StageInfo {
             name: "control velocity",

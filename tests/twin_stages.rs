@@ -1,0 +1,677 @@
+//! Every control-layer stage kernel against its CPU twin, on seeded random
+//! input at real sizes. Exact where the stage's decisions are integer
+//! (placement, sampling order, swaps, redistribution picks); relative error on
+//! float results.
+
+mod common;
+use glam::{Vec3, Vec4};
+use std::path::Path;
+use wisp::prims::scan::{exclusive_scan, ScanPlan};
+use wisp::prims::sort::{radix_sort, SortPlan};
+use wisp::scene::Scene;
+use wisp::sim::params::*;
+use wisp::sim::stages;
+use wisp::twin::{self, run_kernel, Bind, Bind::Buffer as B};
+
+fn u<T: bytemuck::Pod>(v: &T) -> Bind<'_> {
+    Bind::Uniform(bytemuck::bytes_of(v))
+}
+
+fn scene(extra: &str) -> Scene {
+    let text = format!(
+        r#"
+seed = 7
+frames = 50
+[domain]
+min = [-1.0, -1.0, -1.0]
+max = [1.0, 1.0, 1.0]
+cells = 64
+[[emitter]]
+shape = "box"
+center = [0.0, -0.4, 0.0]
+size = [1.2, 0.8, 1.2]
+markers = 300000
+rate = 120000
+[[emitter]]
+shape = "sphere"
+center = [0.3, 0.3, 0.2]
+radius = 0.3
+markers = 100000
+start_frame = 1
+{extra}
+[[target]]
+shape = "torus"
+major_radius = 0.5
+minor_radius = 0.18
+[[target.keyframe]]
+frame = 0
+position = [0.05, 0.1, -0.05]
+rotation = [30.0, 10.0, 0.0]
+"#
+    );
+    Scene::parse(&text, Path::new("test.toml")).unwrap()
+}
+
+fn max_abs(a: &[Vec4], b: &[Vec4]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (*x - *y).abs().max_element())
+        .fold(0.0, f32::max)
+}
+
+fn same_nan_pattern(a: &[Vec4], b: &[Vec4]) -> bool {
+    a.iter().zip(b).all(|(x, y)| x.x.is_nan() == y.x.is_nan())
+}
+
+#[test]
+fn emit_matches_twin() {
+    let Some(g) = common::gpu("emit_matches_twin") else {
+        return;
+    };
+    let sc = scene("");
+    let sim = SimParams::from_scene(&sc);
+    let pipe = g.ctx.compute_pipeline("emit.wgsl", &[]).unwrap();
+    let m = sim.n_markers as usize;
+    let nan = vec![Vec4::splat(f32::NAN); m];
+    let pos = twin::upload(&g.ctx, "pos", &nan).unwrap();
+    let vel = twin::upload(&g.ctx, "vel", &vec![Vec4::ONE; m]).unwrap();
+    let em = EmitterGpu::from_scene(&sc);
+    let emb = twin::upload(&g.ctx, "emitters", &em).unwrap();
+    let (mut cp, mut cv) = (nan.clone(), vec![Vec4::ONE; m]);
+    // Two ranges, as markers beyond one binding are processed.
+    let half = (m / 2) as u32;
+    for frame in 0..4 {
+        let fp = FrameParams::from_scene(&sc, frame);
+        for (first, len) in [(0, half), (half, m as u32 - half)] {
+            let rp = RangeParams {
+                first,
+                len,
+                _pad: 0,
+                group_base: 0,
+            };
+            let pr = g.ctx.storage_buffer("pos.range", len as u64 * 16).unwrap();
+            let vr = g.ctx.storage_buffer("vel.range", len as u64 * 16).unwrap();
+            let mut enc = g.ctx.encoder("copy");
+            enc.copy_buffer_to_buffer(&pos, first as u64 * 16, &pr, 0, len as u64 * 16);
+            enc.copy_buffer_to_buffer(&vel, first as u64 * 16, &vr, 0, len as u64 * 16);
+            g.ctx.submit_and_wait(enc).unwrap();
+            let groups = fp.emit_count().div_ceil(256);
+            run_kernel(
+                &g.ctx,
+                &pipe,
+                "emit",
+                &[u(&sim), u(&fp), u(&rp), B(&emb), B(&pr), B(&vr)],
+                groups,
+            )
+            .unwrap();
+            let mut enc = g.ctx.encoder("copy");
+            enc.copy_buffer_to_buffer(&pr, 0, &pos, first as u64 * 16, len as u64 * 16);
+            enc.copy_buffer_to_buffer(&vr, 0, &vel, first as u64 * 16, len as u64 * 16);
+            g.ctx.submit_and_wait(enc).unwrap();
+            let r = first as usize..(first + len) as usize;
+            stages::emit(&sim, &fp, &rp, &em, &mut cp[r.clone()], &mut cv[r]);
+        }
+    }
+    let gp: Vec<Vec4> = twin::read(&g.ctx, &pos, m).unwrap();
+    let gv: Vec<Vec4> = twin::read(&g.ctx, &vel, m).unwrap();
+    assert!(same_nan_pattern(&gp, &cp), "the same markers are emitted");
+    let emitted = cp.iter().filter(|p| p.x.is_finite()).count();
+    assert_eq!(emitted as u64, sc.emitted_through(3));
+    let live: Vec<usize> = (0..m).filter(|&i| cp[i].x.is_finite()).collect();
+    let err = live
+        .iter()
+        .map(|&i| (gp[i] - cp[i]).abs().max_element())
+        .fold(0.0, f32::max);
+    assert!(err < 1e-6, "position error {err}");
+    assert!(live.iter().all(|&i| gv[i] == Vec4::ZERO && cv[i] == Vec4::ZERO));
+    // Sphere markers are inside their sphere.
+    let c = Vec3::new(0.3, 0.3, 0.2);
+    assert!((300_000..300_000 + 100_000)
+        .filter(|&i| cp[i].x.is_finite())
+        .all(|i| (cp[i].truncate() - c).length() <= 0.3001));
+}
+
+/// A marker density with structure: a dense blob, a thin sheet, empty space.
+fn marker_density(sim: &SimParams) -> Vec<f32> {
+    let grid = sim.grid();
+    let mut pts = common::points(31, 150_000, -0.5, 0.4);
+    pts.extend(
+        common::points(32, 50_000, 0.2, 0.8)
+            .into_iter()
+            .map(|p| Vec4::new(p.x, 0.5, p.z, 0.0)),
+    );
+    let mut fixed = vec![0i32; grid.n_cells()];
+    let scale = wisp::prims::splat::SplatScale::for_particles(pts.len() as u64).unwrap();
+    wisp::prims::splat::splat(
+        &wisp::prims::splat::SplatParams::new(&grid, pts.len() as u32, scale),
+        &pts,
+        &mut fixed,
+        &mut [0; 2],
+    );
+    let f: Vec<f32> = fixed.iter().map(|&v| v as f32 / scale.one()).collect();
+    wisp::prims::blur::tent_blur_3d(grid.dims, 3, &f).unwrap()
+}
+
+#[test]
+fn dart_throwing_places_the_same_control_particles() {
+    let Some(g) = common::gpu("dart_throwing_places_the_same_control_particles") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let sc = scene("[control]\ncount = 6000\ncontrol_radius = 0.1\ndarts = 150000\n");
+    let sim = SimParams::from_scene(&sc);
+    let grid = sim.grid();
+    let fp = FrameParams::from_scene(&sc, 2);
+    let mdens = marker_density(&sim);
+    // Some control density already present (the every-frame policy's case).
+    let cdens: Vec<f32> = mdens.iter().map(|&m| m * 0.004).collect();
+    let n = sim.n_controls as usize;
+    let rounds = dart_rounds(&grid, sim.control_radius_cells, sc.control.darts);
+    let batches = dart_batches(&grid, sim.control_radius_cells, rounds);
+    let max = batches.iter().map(|b| b.count).max().unwrap() as usize;
+
+    let p_pot = ctx.compute_pipeline("place_potential.wgsl", &[]).unwrap();
+    let p_darts = ctx.compute_pipeline("place_darts.wgsl", &[]).unwrap();
+    let p_commit = ctx.compute_pipeline("place_commit.wgsl", &[]).unwrap();
+    let p_count = ctx.compute_pipeline("place_count.wgsl", &[]).unwrap();
+    let md = twin::upload(ctx, "mdens", &mdens).unwrap();
+    let cd = twin::upload(ctx, "cdens", &cdens).unwrap();
+    let pot = ctx.storage_buffer("pot", grid.n_cells() as u64 * 4).unwrap();
+    twin::poison(ctx, &pot);
+    let counters = twin::upload(ctx, "counters", &[0u32; 4]).unwrap();
+    let flags = ctx.storage_buffer("flags", max as u64 * 4).unwrap();
+    let offsets = ctx.storage_buffer("offsets", max as u64 * 4).unwrap();
+    let darts = ctx.storage_buffer("darts", max as u64 * 16).unwrap();
+    let cpos = twin::upload(ctx, "cpos", &vec![Vec4::splat(f32::NAN); n]).unwrap();
+    let cvel = twin::upload(ctx, "cvel", &vec![Vec4::ONE; n]).unwrap();
+    let scan = ScanPlan::new(&g.prims, &offsets, max as u64).unwrap();
+    run_kernel(
+        ctx,
+        &p_pot,
+        "pot",
+        &[u(&sim), B(&cd), B(&pot)],
+        grid.n_cells().div_ceil(256) as u32,
+    )
+    .unwrap();
+
+    let mut c_pot = vec![0i32; grid.n_cells()];
+    stages::place_potential(&sim, &cdens, &mut c_pot);
+    assert_eq!(
+        twin::read::<i32>(ctx, &pot, grid.n_cells()).unwrap(),
+        c_pot,
+        "potential"
+    );
+    let mut c_counters = [0u32; 4];
+    let (mut c_pos, mut c_vel) = (vec![Vec4::splat(f32::NAN); n], vec![Vec4::ONE; n]);
+    let mut c_flags = vec![0u32; max];
+    let mut c_darts = vec![Vec4::ZERO; max];
+    let mut counts = Vec::new();
+    for bp in &batches {
+        let wg = bp.count.div_ceil(256);
+        let mut enc = ctx.encoder("clear");
+        enc.clear_buffer(&flags, 0, None);
+        ctx.submit_and_wait(enc).unwrap();
+        let binds = [
+            u(&sim),
+            u(&fp),
+            u(bp),
+            B(&md),
+            B(&pot),
+            B(&counters),
+            B(&flags),
+            B(&darts),
+        ];
+        run_kernel(ctx, &p_darts, "darts", &binds, wg).unwrap();
+        let mut enc = ctx.encoder("scan");
+        enc.copy_buffer_to_buffer(&flags, 0, &offsets, 0, flags.size());
+        scan.record(&g.prims, &mut enc);
+        ctx.submit_and_wait(enc).unwrap();
+        let binds = [
+            u(&sim),
+            u(bp),
+            B(&flags),
+            B(&offsets),
+            B(&darts),
+            B(&counters),
+            B(&cpos),
+            B(&cvel),
+            B(&pot),
+        ];
+        run_kernel(ctx, &p_commit, "commit", &binds, wg).unwrap();
+        run_kernel(ctx, &p_count, "count", &[u(&sim), B(&scan.total), B(&counters)], 1).unwrap();
+
+        c_flags.fill(0);
+        stages::place_darts(&sim, &fp, bp, &mdens, &c_pot, &c_counters, &mut c_flags, &mut c_darts);
+        assert_eq!(
+            twin::read::<u32>(ctx, &flags, max).unwrap(),
+            c_flags,
+            "accepted darts of batch {}",
+            bp.batch
+        );
+        let mut off = c_flags.clone();
+        let total = exclusive_scan(&mut off);
+        stages::place_commit(
+            &sim,
+            bp,
+            &c_flags,
+            &off,
+            &c_darts,
+            &c_counters,
+            &mut c_pos,
+            &mut c_vel,
+            &mut c_pot,
+        );
+        stages::place_count(&sim, &[total], &mut c_counters);
+        counts.push(c_counters[0]);
+        assert_eq!(
+            twin::read::<u32>(ctx, &counters, 1).unwrap()[0],
+            c_counters[0],
+            "count after batch {}",
+            bp.batch
+        );
+    }
+    assert_eq!(
+        twin::read::<i32>(ctx, &pot, grid.n_cells()).unwrap(),
+        c_pot,
+        "potential after footprints"
+    );
+    let gp: Vec<Vec4> = twin::read(ctx, &cpos, n).unwrap();
+    assert!(same_nan_pattern(&gp, &c_pos));
+    assert!(max_abs(&gp[..c_counters[0] as usize], &c_pos[..c_counters[0] as usize]) < 1e-6);
+    // The test covers both acceptance and the cap.
+    assert!(counts[0] > 0, "first batch accepts darts: {counts:?}");
+    // Placed particles are where markers are.
+    for p in &c_pos[..c_counters[0] as usize] {
+        assert!(mdens[grid.cell_of(p.truncate()) as usize] > 0.0);
+    }
+}
+
+#[test]
+fn target_sampling_matches_twin_and_gives_exactly_n() {
+    let Some(g) = common::gpu("target_sampling_matches_twin_and_gives_exactly_n") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    // Many more inside cells than N, and fewer than N (a small target, large N).
+    for (extra, expect_fewer) in [
+        ("[control]\ncount = 5000\n", false),
+        ("[control]\ncount = 60000\n", true),
+    ] {
+        let sc = scene(extra);
+        let sim = SimParams::from_scene(&sc);
+        let grid = sim.grid();
+        let cells = grid.n_cells();
+        let n = sim.n_controls as usize;
+        let fp = FrameParams::from_scene(&sc, 0);
+        let p_sdf = ctx.compute_pipeline("target_sdf.wgsl", &[]).unwrap();
+        let p_pick = ctx.compute_pipeline("target_pick.wgsl", &[]).unwrap();
+        let p_pose = ctx.compute_pipeline("target_pose.wgsl", &[]).unwrap();
+        let sdf = ctx.storage_buffer("sdf", cells as u64 * 4).unwrap();
+        let keys = ctx.storage_buffer("keys", cells as u64 * 4).unwrap();
+        let tcells = ctx.storage_buffer("cells", cells as u64 * 4).unwrap();
+        let inside = twin::upload(ctx, "inside", &[0u32; 4]).unwrap();
+        let local = ctx.storage_buffer("local", n as u64 * 16).unwrap();
+        let world = ctx.storage_buffer("world", n as u64 * 16).unwrap();
+        for b in [&sdf, &keys, &tcells, &local, &world] {
+            twin::poison(ctx, b);
+        }
+        let wg = cells.div_ceil(256) as u32;
+        run_kernel(
+            ctx,
+            &p_sdf,
+            "sdf",
+            &[u(&sim), u(&fp), B(&sdf), B(&keys), B(&tcells), B(&inside)],
+            wg,
+        )
+        .unwrap();
+        let (mut cs, mut ck, mut cc, mut ci) = (vec![0f32; cells], vec![0u32; cells], vec![0u32; cells], [0u32]);
+        stages::target_sdf(&sim, &fp, &mut cs, &mut ck, &mut cc, &mut ci);
+        let gs: Vec<f32> = twin::read(ctx, &sdf, cells).unwrap();
+        let err = gs.iter().zip(&cs).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(err < 1e-5, "sdf error {err}");
+        assert_eq!(twin::read::<u32>(ctx, &inside, 1).unwrap()[0], ci[0], "inside cells");
+        assert_eq!(twin::read::<u32>(ctx, &keys, cells).unwrap(), ck, "sort keys");
+        assert_eq!(ci[0] < n as u32, expect_fewer, "inside {} vs N {n}", ci[0]);
+        let sort = SortPlan::new(&g.prims, &keys, Some(&tcells), cells as u32, 32).unwrap();
+        let mut enc = ctx.encoder("sort");
+        sort.record(&g.prims, &mut enc);
+        ctx.submit_and_wait(enc).unwrap();
+        radix_sort(&mut ck, Some(&mut cc), 32);
+        assert_eq!(
+            twin::read::<u32>(ctx, &tcells, cells).unwrap(),
+            cc,
+            "random order of inside cells"
+        );
+        let wn = n.div_ceil(256) as u32;
+        run_kernel(
+            ctx,
+            &p_pick,
+            "pick",
+            &[u(&sim), u(&fp), B(&tcells), B(&inside), B(&local)],
+            wn,
+        )
+        .unwrap();
+        run_kernel(ctx, &p_pose, "pose", &[u(&sim), u(&fp), B(&local), B(&world)], wn).unwrap();
+        let mut cl = vec![Vec4::ZERO; n];
+        let mut cw = vec![Vec4::ZERO; n];
+        stages::target_pick(&sim, &fp, &cc, &ci, &mut cl);
+        stages::target_pose(&sim, &fp, &cl, &mut cw);
+        let gw: Vec<Vec4> = twin::read(ctx, &world, n).unwrap();
+        assert!(max_abs(&twin::read::<Vec4>(ctx, &local, n).unwrap(), &cl) < 1e-5);
+        assert!(max_abs(&gw, &cw) < 1e-5);
+        // Exactly N samples, all inside the shape (within a jittered half cell).
+        assert_eq!(gw.len(), n);
+        let worst = cw.iter().map(|p| fp.target.sdf(p.truncate())).fold(f32::MIN, f32::max);
+        assert!(worst < grid.cell, "a sample is {worst} outside");
+        // Stratified: with more inside cells than N, no two samples share a cell.
+        if !expect_fewer {
+            let mut used: Vec<u32> = cw.iter().map(|p| grid.cell_of(p.truncate())).collect();
+            used.sort();
+            used.dedup();
+            assert_eq!(used.len(), n);
+        }
+    }
+}
+
+#[test]
+fn swaps_reach_the_same_assignment_after_100_frames() {
+    let Some(g) = common::gpu("swaps_reach_the_same_assignment_after_100_frames") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let sc = scene("[control]\ncount = 10000\nswaps = 50000\n");
+    let sim = SimParams::from_scene(&sc);
+    let n = sim.n_controls as usize;
+    let cp = common::points(41, n, -0.9, 0.9);
+    let tp = common::points(42, n, -0.5, 0.5);
+    let assign0 = wisp::sim::gpu::initial_assignment(sc.seed, n as u32);
+    let p_swap = ctx.compute_pipeline("swap.wgsl", &[]).unwrap();
+    let counters = twin::upload(ctx, "counters", &[n as u32, 0, 0, 0]).unwrap();
+    let cpos = twin::upload(ctx, "cpos", &cp).unwrap();
+    let tpos = twin::upload(ctx, "tpos", &tp).unwrap();
+    let assign = twin::upload(ctx, "assign", &assign0).unwrap();
+    let batches = swap_batches(n as u32, sc.control.swaps);
+    assert_eq!(batches.iter().map(|b| b.pairs).sum::<u32>(), 50_000);
+    let mut ca = assign0.clone();
+    let energy = |a: &[u32]| -> f64 {
+        (0..n)
+            .map(|i| (cp[i] - tp[a[i] as usize]).length_squared() as f64)
+            .sum()
+    };
+    let e0 = energy(&ca);
+    for frame in 0..100 {
+        let mut fp = FrameParams::from_scene(&sc, 0);
+        fp.frame = frame;
+        for sp in &batches {
+            let binds = [u(&sim), u(&fp), u(sp), B(&counters), B(&cpos), B(&tpos), B(&assign)];
+            run_kernel(ctx, &p_swap, "swap", &binds, sp.pairs.div_ceil(256)).unwrap();
+            stages::swap(&sim, &fp, sp, &[n as u32], &cp, &tp, &mut ca);
+        }
+    }
+    let ga: Vec<u32> = twin::read(ctx, &assign, n).unwrap();
+    assert!(ga == ca, "GPU and twin assignments differ after 100 frames");
+    let mut sorted = ga.clone();
+    sorted.sort();
+    assert_eq!(sorted, (0..n as u32).collect::<Vec<_>>(), "still a permutation");
+    assert!(energy(&ca) < 0.2 * e0, "energy {} from {e0}", energy(&ca));
+}
+
+#[test]
+fn keyed_permutation_is_a_bijection() {
+    for n in [1u32, 2, 3, 17, 1000, 65_537, 400_000] {
+        let key = wisp::rng::hash(1, 2, 3, n);
+        let mut v: Vec<u32> = (0..n).map(|x| stages::permute(x, n, key)).collect();
+        v.sort();
+        assert_eq!(v, (0..n).collect::<Vec<_>>(), "n = {n}");
+    }
+}
+
+#[test]
+fn attraction_matches_twin() {
+    let Some(g) = common::gpu("attraction_matches_twin") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let sc = scene("[control]\ncount = 50000\nattraction_offset = 0.05\n");
+    let sim = SimParams::from_scene(&sc);
+    let n = sim.n_controls as usize;
+    let live = n - 123;
+    let mut cp = common::points(51, n, -0.9, 0.9);
+    cp[5] = Vec4::ZERO; // exactly on its target below
+    let cv: Vec<Vec4> = common::points(52, n, -1.0, 1.0);
+    let mut tp = common::points(53, n, -0.5, 0.5);
+    let assign: Vec<u32> = (0..n as u32).rev().collect();
+    tp[assign[5] as usize] = Vec4::ZERO;
+    let p = ctx.compute_pipeline("attract.wgsl", &[]).unwrap();
+    let counters = twin::upload(ctx, "counters", &[live as u32, 0, 0, 0]).unwrap();
+    let (tb, ab) = (
+        twin::upload(ctx, "t", &tp).unwrap(),
+        twin::upload(ctx, "a", &assign).unwrap(),
+    );
+    let (pb, vb) = (
+        twin::upload(ctx, "p", &cp).unwrap(),
+        twin::upload(ctx, "v", &cv).unwrap(),
+    );
+    run_kernel(
+        ctx,
+        &p,
+        "attract",
+        &[u(&sim), B(&counters), B(&tb), B(&ab), B(&pb), B(&vb)],
+        n.div_ceil(256) as u32,
+    )
+    .unwrap();
+    let (mut c_p, mut c_v) = (cp.clone(), cv.clone());
+    stages::attract(&sim, &[live as u32], &tp, &assign, &mut c_p, &mut c_v);
+    let (gp, gv): (Vec<Vec4>, Vec<Vec4>) = (twin::read(ctx, &pb, n).unwrap(), twin::read(ctx, &vb, n).unwrap());
+    assert!(max_abs(&gp, &c_p) < 1e-5 && max_abs(&gv, &c_v) < 1e-4);
+    assert!(gp[live..] == cp[live..], "dead particles untouched");
+    assert!(gv.iter().all(|v| v.is_finite()), "d = 0 gives no force, not NaN");
+}
+
+#[test]
+fn shepard_gather_matches_twin() {
+    let Some(g) = common::gpu("shepard_gather_matches_twin") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let sc = scene("[control]\ncount = 20000\nvelocity_radius = 0.15\n");
+    let sim = SimParams::from_scene(&sc);
+    let n = sim.n_controls as usize;
+    let mut cp = common::points(61, n, -0.6, 0.5);
+    for p in cp.iter_mut().skip(n - 500) {
+        *p = Vec4::splat(f32::NAN); // not yet placed
+    }
+    let cv = common::points(62, n, -2.0, 2.0);
+    let pb = twin::upload(ctx, "p", &cp).unwrap();
+    let vb = twin::upload(ctx, "v", &cv).unwrap();
+    let bins = wisp::prims::binning::BinPlan::new(&g.prims, &sim.bins(), &pb, n as u32).unwrap();
+    let vel = ctx.storage_buffer("vel", sim.grid().n_cells() as u64 * 16).unwrap();
+    twin::poison(ctx, &vel);
+    let mut enc = ctx.encoder("bin");
+    bins.record(&g.prims, &mut enc);
+    ctx.submit_and_wait(enc).unwrap();
+    let p = ctx.compute_pipeline("shepard.wgsl", &[]).unwrap();
+    let binds = [u(&sim), B(&bins.ranges), B(&bins.order), B(&pb), B(&vb), B(&vel)];
+    run_kernel(ctx, &p, "shepard", &binds, sim.grid().n_cells().div_ceil(256) as u32).unwrap();
+    let cb = wisp::prims::binning::bin(&sim.bins(), &cp);
+    let mut cvel = vec![Vec4::ZERO; sim.grid().n_cells()];
+    stages::shepard(&sim, &cb.ranges, &cb.order, &cp, &cv, &mut cvel);
+    let gvel: Vec<Vec4> = twin::read(ctx, &vel, cvel.len()).unwrap();
+    let err = max_abs(&gvel, &cvel);
+    assert!(err < 1e-4, "velocity error {err} (velocities up to 2)");
+    let nonzero = cvel.iter().filter(|v| **v != Vec4::ZERO).count();
+    assert!(
+        nonzero > 10_000 && nonzero < cvel.len(),
+        "covers filled and empty cells: {nonzero}"
+    );
+}
+
+#[test]
+fn advection_in_ranges_matches_twin() {
+    let Some(g) = common::gpu("advection_in_ranges_matches_twin") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let sc = scene("");
+    let sim = SimParams::from_scene(&sc);
+    let grid = sim.grid();
+    let m = 1_000_000usize;
+    let mut pos = common::points(71, m, -1.1, 1.1);
+    for p in pos.iter_mut().step_by(97) {
+        *p = Vec4::splat(f32::NAN);
+    }
+    // A smooth swirling field.
+    let vel: Vec<Vec4> = (0..grid.n_cells())
+        .map(|i| {
+            let x = grid.cell_centre(grid.coord(i));
+            Vec4::new(-x.y, x.x, 0.3 * (3.0 * x.x).sin(), 0.0)
+        })
+        .collect();
+    let vb = twin::upload(ctx, "vel", &vel).unwrap();
+    let p = ctx.compute_pipeline("advect.wgsl", &[]).unwrap();
+    let ranges = [(0usize, 400_000usize), (400_000, 600_000)];
+    let bufs: Vec<_> = ranges
+        .iter()
+        .map(|&(f, l)| {
+            (
+                twin::upload(ctx, "pos", &pos[f..f + l]).unwrap(),
+                twin::upload(ctx, "prev", &vec![Vec4::ZERO; l]).unwrap(),
+            )
+        })
+        .collect();
+    let mut cp = pos.clone();
+    let mut cv = vec![Vec4::ZERO; m];
+    for _step in 0..3 {
+        for (&(f, l), (pb, qb)) in ranges.iter().zip(&bufs) {
+            let rp = RangeParams {
+                first: f as u32,
+                len: l as u32,
+                _pad: 0,
+                group_base: 0,
+            };
+            run_kernel(
+                ctx,
+                &p,
+                "advect",
+                &[u(&sim), u(&rp), B(&vb), B(pb), B(qb)],
+                l.div_ceil(256) as u32,
+            )
+            .unwrap();
+            stages::advect(&sim, &rp, &vel, &mut cp[f..f + l], &mut cv[f..f + l]);
+        }
+    }
+    let mut gp = Vec::new();
+    for (&(_, l), (pb, _)) in ranges.iter().zip(&bufs) {
+        gp.extend(twin::read::<Vec4>(ctx, pb, l).unwrap());
+    }
+    assert!(same_nan_pattern(&gp, &cp));
+    let live: Vec<usize> = (0..m).filter(|&i| cp[i].x.is_finite()).collect();
+    let err = live
+        .iter()
+        .map(|&i| (gp[i] - cp[i]).abs().max_element())
+        .fold(0.0, f32::max);
+    assert!(err < 1e-5, "position error {err}");
+    // Moved inside the grid, still outside it far away (zero velocity there).
+    let far = live
+        .iter()
+        .filter(|&&i| pos[i].truncate().abs().max_element() > 1.02)
+        .count();
+    assert!(live
+        .iter()
+        .filter(|&&i| pos[i].truncate().abs().max_element() > 1.02)
+        .all(|&i| cp[i].truncate() == pos[i].truncate()));
+    assert!(far > 1000);
+}
+
+#[test]
+fn redistribution_moves_the_same_markers() {
+    let Some(g) = common::gpu("redistribution_moves_the_same_markers") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let sc = scene("[control]\ncount = 5000\n[redistribute]\ncount = 300000\nepsilon = 0.05\ntries = 4\n");
+    let sim = SimParams::from_scene(&sc);
+    let grid = sim.grid();
+    let fp = FrameParams::from_scene(&sc, 3);
+    let m = sim.n_markers as usize;
+    let n = sim.n_controls as usize;
+    let cdens = marker_density(&sim).iter().map(|d| d * 0.05).collect::<Vec<_>>();
+    let cp = common::points(81, n, -0.5, 0.45);
+    let mut pos = common::points(82, m, -1.0, 1.0);
+    for p in pos.iter_mut().skip(fp.n_emitted as usize) {
+        *p = Vec4::splat(f32::NAN);
+    }
+    let counters = twin::upload(ctx, "counters", &[n as u32 - 7, 0, 0, 0]).unwrap();
+    let cpb = twin::upload(ctx, "cp", &cp).unwrap();
+    let db = twin::upload(ctx, "dens", &cdens).unwrap();
+    let bounds = twin::upload(ctx, "bounds", &[0u32; 8]).unwrap();
+    let misses = twin::upload(ctx, "misses", &[0u32; 4]).unwrap();
+    let pb = twin::upload(ctx, "pos", &pos).unwrap();
+    let vb = twin::upload(ctx, "vel", &vec![Vec4::ONE; m]).unwrap();
+    let p_b = ctx.compute_pipeline("control_bounds.wgsl", &[]).unwrap();
+    let p_r = ctx.compute_pipeline("redistribute.wgsl", &[]).unwrap();
+    run_kernel(
+        ctx,
+        &p_b,
+        "bounds",
+        &[u(&sim), B(&counters), B(&cpb), B(&bounds)],
+        n.div_ceil(256) as u32,
+    )
+    .unwrap();
+    let rp = RangeParams {
+        first: 0,
+        len: m as u32,
+        _pad: 0,
+        group_base: 0,
+    };
+    let binds = [
+        u(&sim),
+        u(&fp),
+        u(&rp),
+        B(&counters),
+        B(&db),
+        B(&bounds),
+        B(&pb),
+        B(&vb),
+        B(&misses),
+    ];
+    run_kernel(ctx, &p_r, "redistribute", &binds, fp.redistribute_count.div_ceil(256)).unwrap();
+    let mut cb = [0u32; 6];
+    stages::control_bounds(&sim, &[n as u32 - 7], &cp, &mut cb);
+    assert_eq!(twin::read::<u32>(ctx, &bounds, 6).unwrap(), cb, "bounding box");
+    let (mut c_pos, mut c_vel, mut c_miss) = (pos.clone(), vec![Vec4::ONE; m], [0u32]);
+    stages::redistribute(
+        &sim,
+        &fp,
+        &rp,
+        &[n as u32 - 7],
+        &cdens,
+        &cb,
+        &mut c_pos,
+        &mut c_vel,
+        &mut c_miss,
+    );
+    let gp: Vec<Vec4> = twin::read(ctx, &pb, m).unwrap();
+    let moved_g: Vec<usize> = (0..m)
+        .filter(|&i| gp[i].to_array().map(f32::to_bits) != pos[i].to_array().map(f32::to_bits))
+        .collect();
+    let moved_c: Vec<usize> = (0..m)
+        .filter(|&i| c_pos[i].to_array().map(f32::to_bits) != pos[i].to_array().map(f32::to_bits))
+        .collect();
+    assert_eq!(moved_g, moved_c, "the same markers move");
+    assert_eq!(twin::read::<u32>(ctx, &misses, 1).unwrap()[0], c_miss[0], "misses");
+    assert!(
+        moved_c.len() > 1000 && c_miss[0] > 0,
+        "covers moves and misses: {} moved, {} missed",
+        moved_c.len(),
+        c_miss[0]
+    );
+    assert!(max_abs(&gp, &c_pos) < 1e-6);
+    for &i in &moved_c {
+        assert!(cdens[grid.cell_of(c_pos[i].truncate()) as usize] >= sim.epsilon);
+    }
+    assert!(
+        moved_c.iter().all(|&i| i < fp.n_emitted as usize),
+        "only emitted markers are picked"
+    );
+}
