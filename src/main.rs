@@ -27,6 +27,12 @@ enum BackendArg {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum BenchBackend {
+    Gpu,
+    Cpu,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum ExportArg {
     Ply,
 }
@@ -59,6 +65,22 @@ enum Command {
         /// Per-stage times in stats.jsonl (GPU timestamps where available).
         #[arg(long, default_value_t = true)]
         timed: bool,
+    },
+    /// Per-stage milliseconds for each backend and marker count, and the GPU/CPU ratio.
+    Bench {
+        scene: PathBuf,
+        /// Marker counts (the scene's emitters scaled to each, all emitted on frame 0).
+        #[arg(long, value_delimiter = ',', default_value = "1e5,1e6,4e6")]
+        markers: Vec<String>,
+        /// Backends to time.
+        #[arg(long, value_delimiter = ',', default_value = "gpu,cpu")]
+        backend: Vec<BenchBackend>,
+        /// Frames run before timing (placement and sampling happen on frame 0).
+        #[arg(long, default_value_t = 2)]
+        warmup: u32,
+        /// Frames timed (per-stage times are their mean).
+        #[arg(long, default_value_t = 3)]
+        frames: u32,
     },
     /// Without running: the stages the scene runs, each buffer and its size,
     /// bytes per marker, total device memory, and whether the adapter holds it.
@@ -106,6 +128,13 @@ fn main() -> ExitCode {
             timed,
         } => run(&scene, frames, backend, seed, out, export, every.max(1), timed),
         Command::Plan { scene } => plan(&scene),
+        Command::Bench {
+            scene,
+            markers,
+            backend,
+            warmup,
+            frames,
+        } => bench(&scene, &markers, &backend, warmup, frames),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -341,4 +370,127 @@ fn human(b: u64) -> String {
     } else {
         format!("{b} B")
     }
+}
+
+/// The scene with its emitters scaled to `total` markers, all emitted on frame 0.
+fn scaled(scene: &wisp::scene::Scene, total: u64) -> wisp::scene::Scene {
+    let mut s = scene.clone();
+    let have = s.total_markers().max(1);
+    let mut left = total;
+    let n = s.emitters.len();
+    for (i, e) in s.emitters.iter_mut().enumerate() {
+        let m = if i + 1 == n {
+            left
+        } else {
+            (e.markers as u128 * total as u128 / have as u128) as u64
+        };
+        e.markers = m.max(1);
+        left = left.saturating_sub(m);
+        e.rate = 0;
+        e.start_frame = 0;
+    }
+    s.control.count = s.control.count.min(s.total_markers() as u32);
+    s
+}
+
+fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32, frames: u32) -> Result<(), Failure> {
+    let scene = load(path, None)?;
+    let mut counts = Vec::new();
+    for m in markers {
+        let v: f64 = m
+            .trim()
+            .parse()
+            .map_err(|_| Failure::from(WispError::invalid("--markers", m, "numbers like 1e5,1e6,4e6")))?;
+        if !(v >= 1.0 && v <= wisp::scene::MAX_MARKERS as f64) {
+            return Err(WispError::invalid("--markers", m, "1 to 2^28 markers").into());
+        }
+        counts.push(v as u64);
+    }
+    if frames == 0 {
+        return Err(WispError::invalid("--frames", 0, "at least 1").into());
+    }
+    let ctx = if backends.contains(&BenchBackend::Gpu) {
+        Some(GpuContext::headless()?)
+    } else {
+        None
+    };
+    if let Some(c) = &ctx {
+        let clock = if c.has_timestamps() {
+            "timestamp queries"
+        } else {
+            "no timestamps: GPU stage times unavailable"
+        };
+        println!(
+            "GPU: {} ({:?}, {:?}); {clock}",
+            c.info.name, c.info.backend, c.info.device_type
+        );
+    }
+    println!("CPU: the CPU twins, single-threaded; wall clock");
+    println!(
+        "scene {}: warm-up {warmup} frames, mean of {frames} timed frames",
+        path.display()
+    );
+    // (backend, markers) -> stage -> ms
+    let mut table: Vec<(u64, std::collections::BTreeMap<String, (f64, f64)>)> = Vec::new();
+    for &m in &counts {
+        let sc = scaled(&scene, m);
+        let mut rows: std::collections::BTreeMap<String, (f64, f64)> = Default::default();
+        for b in backends {
+            let mut sim = match (b, &ctx) {
+                (BenchBackend::Gpu, Some(c)) => Simulation::gpu(&sc, c)?,
+                _ => Simulation::cpu(&sc),
+            };
+            for _ in 0..warmup {
+                sim.step()?;
+                sim.stats()?;
+            }
+            sim.set_timed(true);
+            for _ in 0..frames {
+                sim.step()?;
+                let s = sim.stats()?;
+                for (k, v) in s.stage_ms {
+                    let e = rows.entry(k).or_insert((f64::NAN, f64::NAN));
+                    let slot = if *b == BenchBackend::Gpu { &mut e.0 } else { &mut e.1 };
+                    *slot = if slot.is_nan() {
+                        v / frames as f64
+                    } else {
+                        *slot + v / frames as f64
+                    };
+                }
+            }
+            eprint!(".");
+        }
+        table.push((m, rows));
+    }
+    eprintln!();
+    println!(
+        "{:<18} {:>10} {:>12} {:>12} {:>9}",
+        "stage", "markers", "GPU ms", "CPU ms", "CPU/GPU"
+    );
+    let order: Vec<&str> = sim::schedule(&scene).iter().map(|s| s.name).collect();
+    let rank = |k: &str| order.iter().position(|o| *o == k).unwrap_or(usize::MAX);
+    for (m, rows) in &table {
+        let mut tg = 0.0;
+        let mut tc = 0.0;
+        let mut rows: Vec<_> = rows.iter().collect();
+        rows.sort_by_key(|(k, _)| rank(k));
+        for (stage, (g, c)) in rows {
+            println!("{:<18} {:>10} {:>12.3} {:>12.3} {:>9.2}", stage, m, g, c, c / g);
+            if g.is_finite() {
+                tg += g;
+            }
+            if c.is_finite() {
+                tc += c;
+            }
+        }
+        println!(
+            "{:<18} {:>10} {:>12.3} {:>12.3} {:>9.2}",
+            "frame total",
+            m,
+            tg,
+            tc,
+            tc / tg
+        );
+    }
+    Ok(())
 }
