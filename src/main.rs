@@ -430,11 +430,12 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
         "scene {}: warm-up {warmup} frames, mean of {frames} timed frames",
         path.display()
     );
-    // (backend, markers) -> stage -> ms
-    let mut table: Vec<(u64, std::collections::BTreeMap<String, (f64, f64)>)> = Vec::new();
+    // Per marker count: stage -> (GPU ms, CPU ms).
+    type Rows = std::collections::BTreeMap<String, (f64, f64)>;
+    let mut table: Vec<(u64, Rows)> = Vec::new();
     for &m in &counts {
         let sc = scaled(&scene, m);
-        let mut rows: std::collections::BTreeMap<String, (f64, f64)> = Default::default();
+        let mut rows = Rows::default();
         for b in backends {
             let mut sim = match (b, &ctx) {
                 (BenchBackend::Gpu, Some(c)) => Simulation::gpu(&sc, c)?,
