@@ -33,6 +33,9 @@ pub struct Scene {
     pub control: Control,
     #[serde(default)]
     pub redistribute: Redistribute,
+    /// Vortex turbulence; absent: no vortex stage runs and no vortex buffer exists.
+    #[serde(default)]
+    pub turbulence: Option<Turbulence>,
     #[serde(rename = "target")]
     pub targets: Vec<Target>,
     /// The file it was read from (for messages), not a key.
@@ -155,6 +158,64 @@ impl Default for Redistribute {
         }
     }
 }
+
+/// The `[turbulence]` table: vortex particles (paper §5).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Turbulence {
+    /// Most vortex particles alive at once.
+    pub capacity: u32,
+    /// Mean vortex radius σ (domain units) and its relative spread (σ is drawn
+    /// uniformly in mean · (1 ± spread)).
+    pub radius: f32,
+    pub radius_spread: f32,
+    /// Mean vorticity magnitude |ω| and its relative spread.
+    pub magnitude: f32,
+    pub magnitude_spread: f32,
+    /// |ω| above this is clamped to it (and counted in stats).
+    pub max_magnitude: f32,
+    /// Darts thrown per frame to spawn vortices.
+    pub spawn_darts: u32,
+    /// A dart spawns where marker density (markers per cell) is above this...
+    pub spawn_density: f32,
+    /// ...and turbulent energy (½|u_v|² of the vortex velocity) is below this.
+    pub spawn_energy: f32,
+    /// A vortex is removed where marker density falls below this (it left the smoke)...
+    pub remove_density: f32,
+    /// ...or when |ω| fades below this.
+    pub remove_magnitude: f32,
+    /// Particle strength exchange: υ and d_max (domain units).
+    pub pse_strength: f32,
+    pub pse_distance: f32,
+    /// Spinning (vortex stretching by the velocity Jacobian).
+    pub spinning: bool,
+}
+
+impl Default for Turbulence {
+    fn default() -> Self {
+        Turbulence {
+            capacity: 2000,
+            radius: 0.1,
+            radius_spread: 0.3,
+            magnitude: 4.0,
+            magnitude_spread: 0.3,
+            max_magnitude: 16.0,
+            spawn_darts: 500,
+            spawn_density: 0.5,
+            spawn_energy: 0.02,
+            remove_density: 0.05,
+            remove_magnitude: 0.05,
+            pse_strength: 0.1,
+            pse_distance: 0.2,
+            spinning: true,
+        }
+    }
+}
+
+/// Largest vortex radius in cells: bounds the splat footprint and the
+/// fixed-point range (see sim::vortex).
+pub const MAX_VORTEX_RADIUS_CELLS: f32 = 8.0;
+pub const MAX_VORTICES: u32 = 1 << 20;
 
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
@@ -590,6 +651,39 @@ impl Scene {
         }
         if c.swaps > 100_000_000 {
             return Err(self.err("control.swaps", format!("{} is out of range: 0 to 100000000", c.swaps)));
+        }
+        if let Some(t) = self.turbulence.clone() {
+            if t.capacity == 0 || t.capacity > MAX_VORTICES {
+                return Err(self.err(
+                    "turbulence.capacity",
+                    format!("{} is out of range: 1 to {MAX_VORTICES}", t.capacity),
+                ));
+            }
+            let max_r = grid.cell * MAX_VORTEX_RADIUS_CELLS / (1.0 + t.radius_spread.max(0.0));
+            let checks: [(&str, f32, f32, f32); 12] = [
+                ("turbulence.radius", t.radius, grid.cell * 0.5, max_r),
+                ("turbulence.radius_spread", t.radius_spread, 0.0, 0.9),
+                ("turbulence.magnitude", t.magnitude, 0.0, 1e3),
+                ("turbulence.magnitude_spread", t.magnitude_spread, 0.0, 1.0),
+                (
+                    "turbulence.max_magnitude",
+                    t.max_magnitude,
+                    t.magnitude * (1.0 + t.magnitude_spread),
+                    256.0,
+                ),
+                ("turbulence.spawn_density", t.spawn_density, 0.0, 1e6),
+                ("turbulence.spawn_energy", t.spawn_energy, 0.0, 1e6),
+                ("turbulence.remove_density", t.remove_density, 0.0, 1e6),
+                ("turbulence.remove_magnitude", t.remove_magnitude, 0.0, t.max_magnitude),
+                ("turbulence.pse_strength", t.pse_strength, 0.0, 10.0),
+                ("turbulence.pse_distance", t.pse_distance, grid.cell * 0.5, extent * 0.5),
+                ("turbulence.spawn_darts", t.spawn_darts as f32, 0.0, 1e7),
+            ];
+            for (k, v, lo_, hi_) in checks {
+                if !(v.is_finite() && v >= lo_ && v <= hi_) {
+                    return Err(self.err(k, format!("{v} is out of range: {lo_} to {hi_}")));
+                }
+            }
         }
         let r = &self.redistribute;
         if !(r.epsilon.is_finite() && (0.0..=1000.0).contains(&r.epsilon)) {

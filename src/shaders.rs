@@ -39,7 +39,7 @@ sources!(
     "place_potential.wgsl",
     "place_darts.wgsl",
     "place_commit.wgsl",
-    "place_count.wgsl",
+    "count_add.wgsl",
     "target_sdf.wgsl",
     "target_pick.wgsl",
     "target_pose.wgsl",
@@ -51,6 +51,15 @@ sources!(
     "redistribute.wgsl",
     "marker_stats.wgsl",
     "control_stats.wgsl",
+    "shared/vortex.wgsl",
+    "vortex_spawn.wgsl",
+    "vortex_commit.wgsl",
+    "vortex_splat.wgsl",
+    "combine.wgsl",
+    "vortex_pse.wgsl",
+    "vortex_spin.wgsl",
+    "vortex_keep.wgsl",
+    "vortex_compact.wgsl",
 );
 
 /// The raw text of one embedded file.

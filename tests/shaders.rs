@@ -133,6 +133,12 @@ fn shared_struct_sizes_match() {
         ("place_darts.wgsl", "BatchParams", size_of::<P::BatchParams>()),
         ("place_commit.wgsl", "BatchParams", size_of::<P::BatchParams>()),
         ("swap.wgsl", "SwapParams", size_of::<P::SwapParams>()),
+        ("count_add.wgsl", "CountParams", size_of::<P::CountParams>()),
+        (
+            "vortex_splat.wgsl",
+            "VortexParams",
+            size_of::<wisp::sim::vortex::VortexParams>(),
+        ),
     ];
     for &(file, name, rust) in cases {
         assert_eq!(wgsl_struct_size(file, name) as usize, rust, "{file}: struct {name}");

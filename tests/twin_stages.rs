@@ -173,7 +173,8 @@ fn dart_throwing_places_the_same_control_particles() {
     let p_pot = ctx.compute_pipeline("place_potential.wgsl", &[]).unwrap();
     let p_darts = ctx.compute_pipeline("place_darts.wgsl", &[]).unwrap();
     let p_commit = ctx.compute_pipeline("place_commit.wgsl", &[]).unwrap();
-    let p_count = ctx.compute_pipeline("place_count.wgsl", &[]).unwrap();
+    let p_count = ctx.compute_pipeline("count_add.wgsl", &[]).unwrap();
+    let cparams = stages::control_count(&sim);
     let md = twin::upload(ctx, "mdens", &mdens).unwrap();
     let cd = twin::upload(ctx, "cdens", &cdens).unwrap();
     let pot = ctx.storage_buffer("pot", grid.n_cells() as u64 * 4).unwrap();
@@ -238,7 +239,7 @@ fn dart_throwing_places_the_same_control_particles() {
             B(&pot),
         ];
         run_kernel(ctx, &p_commit, "commit", &binds, wg).unwrap();
-        run_kernel(ctx, &p_count, "count", &[u(&sim), B(&scan.total), B(&counters)], 1).unwrap();
+        run_kernel(ctx, &p_count, "count", &[u(&cparams), B(&scan.total), B(&counters)], 1).unwrap();
 
         c_flags.fill(0);
         stages::place_darts(&sim, &fp, bp, &mdens, &c_pot, &c_counters, &mut c_flags, &mut c_darts);
@@ -261,7 +262,7 @@ fn dart_throwing_places_the_same_control_particles() {
             &mut c_vel,
             &mut c_pot,
         );
-        stages::place_count(&sim, &[total], &mut c_counters);
+        stages::count_add(&cparams, &[total], &mut c_counters);
         counts.push(c_counters[0]);
         assert_eq!(
             twin::read::<u32>(ctx, &counters, 1).unwrap()[0],

@@ -37,7 +37,7 @@ pub const KERNELS: &[(&str, u32)] = &[
     ("place_potential.wgsl", WORKGROUP),
     ("place_darts.wgsl", WORKGROUP),
     ("place_commit.wgsl", WORKGROUP),
-    ("place_count.wgsl", 1),
+    ("count_add.wgsl", 1),
     ("target_sdf.wgsl", WORKGROUP),
     ("target_pick.wgsl", WORKGROUP),
     ("target_pose.wgsl", WORKGROUP),
@@ -49,6 +49,14 @@ pub const KERNELS: &[(&str, u32)] = &[
     ("redistribute.wgsl", WORKGROUP),
     ("marker_stats.wgsl", WORKGROUP),
     ("control_stats.wgsl", WORKGROUP),
+    ("vortex_spawn.wgsl", WORKGROUP),
+    ("vortex_commit.wgsl", WORKGROUP),
+    ("vortex_splat.wgsl", WORKGROUP),
+    ("combine.wgsl", WORKGROUP),
+    ("vortex_pse.wgsl", WORKGROUP),
+    ("vortex_spin.wgsl", WORKGROUP),
+    ("vortex_keep.wgsl", WORKGROUP),
+    ("vortex_compact.wgsl", WORKGROUP),
 ];
 
 /// Workgroups for `n` items at `per_group` items each.

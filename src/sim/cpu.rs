@@ -3,6 +3,7 @@
 
 use super::params::*;
 use super::stages::*;
+use super::vortex::*;
 use super::{FrameStats, StageTimes};
 use crate::prims::binning;
 use crate::prims::blur::tent_blur_3d;
@@ -33,6 +34,129 @@ pub struct CpuSim {
     pub control_density: Vec<f32>,
     pub counters: [u32; 4],
     misses: u32,
+    pub vortex: Option<VortexCpu>,
+}
+
+/// The vortex layer's state on the CPU (scenes with `[turbulence]` only).
+#[derive(Debug)]
+pub struct VortexCpu {
+    pub vp: VortexParams,
+    pub pos: Vec<Vec4>,
+    pub omega: Vec<Vec4>,
+    pub prev: Vec<Vec4>,
+    pub vgrid: Vec<i32>,
+    pub energy: Vec<f32>,
+    pub combined: Vec<Vec4>,
+    pub energy_partials: Vec<f32>,
+}
+
+impl VortexCpu {
+    fn new(sim: &SimParams, vp: VortexParams) -> Self {
+        let cap = vp.capacity as usize;
+        let cells = sim.grid.n_cells as usize;
+        VortexCpu {
+            vp,
+            pos: vec![Vec4::splat(f32::NAN); cap],
+            omega: vec![Vec4::ZERO; cap],
+            prev: vec![Vec4::ZERO; cap],
+            vgrid: vec![0; cells * 3],
+            energy: vec![0.0; cells],
+            combined: vec![Vec4::ZERO; cells],
+            energy_partials: vec![0.0; cells.div_ceil(256)],
+        }
+    }
+
+    /// Spawn, splat, combine, exchange, spin (the GPU's `record_field`).
+    fn field(
+        &mut self,
+        sim: &SimParams,
+        fp: &FrameParams,
+        marker_density: &[f32],
+        control_velocity: &[Vec4],
+        counters: &mut [u32; 4],
+    ) {
+        let vp = self.vp;
+        counters[2] = 0;
+        counters[3] = 0;
+        if vp.spawn_darts > 0 {
+            let d = vp.spawn_darts as usize;
+            let (mut flags, mut dp, mut dw) = (vec![0u32; d], vec![Vec4::ZERO; d], vec![Vec4::ZERO; d]);
+            vortex_spawn(
+                sim,
+                fp,
+                &vp,
+                marker_density,
+                &self.energy,
+                counters,
+                &mut flags,
+                &mut dp,
+                &mut dw,
+            );
+            let mut offsets = flags.clone();
+            let total = exclusive_scan(&mut offsets);
+            vortex_commit(
+                &vp,
+                &flags,
+                &offsets,
+                &dp,
+                &dw,
+                counters,
+                &mut self.pos,
+                &mut self.omega,
+                &mut self.prev,
+            );
+            count_add(&vortex_count(&vp, true), &[total], counters);
+        }
+        self.vgrid.fill(0);
+        vortex_splat(sim, &vp, counters, &self.pos, &self.omega, &mut self.vgrid);
+        combine(
+            sim,
+            &vp,
+            control_velocity,
+            &self.vgrid,
+            &mut self.combined,
+            &mut self.energy,
+            &mut self.energy_partials,
+        );
+        let bins = binning::bin(&vp.bins(), &self.pos);
+        let mut out = self.omega.clone();
+        vortex_pse(
+            &vp,
+            counters,
+            &bins.ranges,
+            &bins.order,
+            &self.pos,
+            &self.omega,
+            &mut out,
+        );
+        self.omega = out;
+        vortex_spin(sim, &vp, counters, &self.combined, &self.pos, &mut self.omega);
+    }
+
+    fn removal(&mut self, sim: &SimParams, marker_density: &[f32], counters: &mut [u32; 4]) {
+        let vp = self.vp;
+        let cap = vp.capacity as usize;
+        let mut flags = vec![0u32; cap];
+        vortex_keep(sim, &vp, counters, marker_density, &self.pos, &self.omega, &mut flags);
+        let mut offsets = flags;
+        let total = exclusive_scan(&mut offsets);
+        let (mut op, mut ow, mut ov) = (vec![Vec4::ZERO; cap], vec![Vec4::ZERO; cap], vec![Vec4::ZERO; cap]);
+        vortex_compact(
+            &vp,
+            &offsets,
+            &[total],
+            &self.pos,
+            &self.omega,
+            &self.prev,
+            &mut op,
+            &mut ow,
+            &mut ov,
+        );
+        count_add(&vortex_count(&vp, false), &[total], counters);
+        self.pos = op;
+        self.omega = ow;
+        self.prev = ov;
+    }
 }
 
 fn density(grid: &crate::Grid, points: &[Vec4], radius: u32) -> Vec<f32> {
@@ -82,6 +206,10 @@ impl CpuSim {
             control_density: vec![0.0; grid.n_cells()],
             counters: [0; 4],
             misses: 0,
+            vortex: scene
+                .turbulence
+                .as_ref()
+                .map(|t| VortexCpu::new(&sim, VortexParams::from_scene(scene, t))),
         }
     }
 
@@ -149,7 +277,7 @@ impl CpuSim {
                     &mut self.control_vel,
                     &mut potential,
                 );
-                place_count(&sim, &[total], &mut self.counters);
+                count_add(&control_count(&sim), &[total], &mut self.counters);
             }
             lap("place", &mut times);
         }
@@ -197,8 +325,28 @@ impl CpuSim {
             &mut self.velocity,
         );
         lap("control velocity", &mut times);
-        advect(&sim, &all, &self.velocity, &mut self.marker_pos, &mut self.marker_vel);
+        if let Some(v) = &mut self.vortex {
+            v.field(&sim, fp, &self.marker_density, &self.velocity, &mut self.counters);
+            lap("vortices", &mut times);
+        }
+        match &mut self.vortex {
+            Some(v) => {
+                let vr = RangeParams {
+                    first: 0,
+                    len: v.vp.capacity,
+                    _pad: 0,
+                    group_base: 0,
+                };
+                advect(&sim, &vr, &v.combined, &mut v.pos, &mut v.prev);
+                advect(&sim, &all, &v.combined, &mut self.marker_pos, &mut self.marker_vel);
+            }
+            None => advect(&sim, &all, &self.velocity, &mut self.marker_pos, &mut self.marker_vel),
+        }
         lap("advect", &mut times);
+        if let Some(v) = &mut self.vortex {
+            v.removal(&sim, &self.marker_density, &mut self.counters);
+            lap("vortex removal", &mut times);
+        }
         let mut misses = [0u32];
         if fp.redistribute_count > 0 {
             let mut bounds = [0u32; 6];
@@ -238,6 +386,10 @@ impl CpuSim {
             &self.assignment,
             &mut cp,
         );
-        super::summarise(fp, &mp, &cp, self.counters[0], self.misses)
+        let mut s = super::summarise(fp, &mp, &cp, self.counters[0], self.misses);
+        if let Some(v) = &self.vortex {
+            super::add_vortex_stats(&mut s, &self.counters, &v.omega, &v.energy_partials, self.sim.grid.cell);
+        }
+        s
     }
 }

@@ -11,6 +11,8 @@ use crate::prims::sort::SortPlan;
 use crate::prims::splat::{point_ranges, SplatPlan};
 use crate::prims::{groups, Primitives, WORKGROUP};
 use crate::scene::{Placement, Scene};
+use crate::sim::vortex::VortexParams;
+use crate::sim::vortex_gpu::{Shared, VortexGpu};
 use crate::timing::GpuTimer;
 use crate::twin;
 use glam::Vec4;
@@ -27,7 +29,7 @@ pub struct StagePipelines {
     place_potential: wgpu::ComputePipeline,
     place_darts: wgpu::ComputePipeline,
     place_commit: wgpu::ComputePipeline,
-    place_count: wgpu::ComputePipeline,
+    count_add: wgpu::ComputePipeline,
     target_sdf: wgpu::ComputePipeline,
     target_pick: wgpu::ComputePipeline,
     target_pose: wgpu::ComputePipeline,
@@ -50,7 +52,7 @@ impl StagePipelines {
             place_potential: p("place_potential.wgsl")?,
             place_darts: p("place_darts.wgsl")?,
             place_commit: p("place_commit.wgsl")?,
-            place_count: p("place_count.wgsl")?,
+            count_add: p("count_add.wgsl")?,
             target_sdf: p("target_sdf.wgsl")?,
             target_pick: p("target_pick.wgsl")?,
             target_pose: p("target_pose.wgsl")?,
@@ -161,6 +163,8 @@ pub struct GpuSim {
     control_stats_bg: wgpu::BindGroup,
     timer: Option<GpuTimer>,
     pending_times: bool,
+    /// The vortex layer, for scenes with `[turbulence]` only.
+    pub vortex: Option<VortexGpu>,
 }
 
 impl GpuSim {
@@ -188,6 +192,14 @@ impl GpuSim {
         let target_local = sb("targets.local", n as u64 * 16)?;
         let target_world = sb("targets.world", n as u64 * 16)?;
         let velocity = sb("grid.velocity", cells * 16)?;
+        // With turbulence, markers and vortices move on u_c + u_v; without it
+        // there is no combined grid and they read u_c directly.
+        let vortex_params = scene.turbulence.as_ref().map(|t| VortexParams::from_scene(scene, t));
+        let combined = match vortex_params {
+            Some(_) => Some(sb("grid.combined", cells * 16)?),
+            None => None,
+        };
+        let advect_velocity = combined.clone().unwrap_or_else(|| velocity.clone());
         let counters = sb("counters", 16)?;
         let emitters = twin::upload(ctx, "emitters", &EmitterGpu::from_scene(scene))?;
         let ring = ctx.checked("frame ring", || {
@@ -257,7 +269,13 @@ impl GpuSim {
             let advect = ctx.bind(
                 "wisp.advect",
                 &pipes.advect,
-                &[whole(&simu), whole(&ru), whole(&velocity), pos.clone(), vel.clone()],
+                &[
+                    whole(&simu),
+                    whole(&ru),
+                    whole(&advect_velocity),
+                    pos.clone(),
+                    vel.clone(),
+                ],
             );
             let redistribute = redistribute_on.then(|| {
                 ctx.bind(
@@ -347,10 +365,11 @@ impl GpuSim {
                 (b.count, darts_bg, commit_bg)
             })
             .collect();
+        let cu = ctx.uniform("wisp.control_count", &super::stages::control_count(&sim));
         let count_bg = ctx.bind(
-            "wisp.place_count",
-            &pipes.place_count,
-            &[whole(&simu), whole(&scan.total), whole(&counters)],
+            "wisp.count_add",
+            &pipes.count_add,
+            &[whole(&cu), whole(&scan.total), whole(&counters)],
         );
         let placer = Placer {
             flags,
@@ -470,6 +489,24 @@ impl GpuSim {
                 whole(&control_partials),
             ],
         );
+        let vortex = match (vortex_params, &combined) {
+            (Some(vp), Some(comb)) => Some(VortexGpu::new(
+                ctx,
+                pr,
+                vp,
+                &Shared {
+                    sim: &sim,
+                    sim_uniform: &simu,
+                    frame_uniform: &frame_uniform,
+                    counters: &counters,
+                    marker_density: &markers.blurred,
+                    control_velocity: &velocity,
+                    combined: comb,
+                    advect: &pipes.advect,
+                },
+            )?),
+            _ => None,
+        };
         let timer = GpuTimer::new(ctx, 16);
         // Surface any validation error from building now, not at the first step.
         ctx.checked("simulation setup", || ())?;
@@ -506,6 +543,7 @@ impl GpuSim {
             control_stats_bg,
             timer,
             pending_times: false,
+            vortex,
         })
     }
 
@@ -571,7 +609,7 @@ impl GpuSim {
                     enc.copy_buffer_to_buffer(&pl.flags, 0, &pl.offsets, 0, pl.flags.size());
                     pl.scan.record(pr, enc);
                     dispatch(enc, "wisp.place_commit", &p.place_commit, commit, g, None);
-                    dispatch(enc, "wisp.place_count", &p.place_count, &pl.count_bg, 1, None);
+                    dispatch(enc, "wisp.count_add", &p.count_add, &pl.count_bg, 1, None);
                 }
             });
         }
@@ -637,7 +675,13 @@ impl GpuSim {
                 None,
             );
         });
+        if let Some(v) = &self.vortex {
+            stage(enc, "vortices", &mut |enc| v.record_field(pr, &self.counters, enc));
+        }
         stage(enc, "advect", &mut |enc| {
+            if let Some(v) = &self.vortex {
+                v.record_advect(&p.advect, enc);
+            }
             for r in &self.ranges {
                 dispatch(
                     enc,
@@ -649,6 +693,9 @@ impl GpuSim {
                 );
             }
         });
+        if let Some(v) = &self.vortex {
+            stage(enc, "vortex removal", &mut |enc| v.record_removal(pr, enc));
+        }
         if fp.redistribute_count > 0 {
             stage(enc, "redistribute", &mut |enc| {
                 enc.clear_buffer(&self.bounds, 0, None);
@@ -723,9 +770,14 @@ impl GpuSim {
             &self.control_partials,
             self.sim.n_controls.div_ceil(WORKGROUP) as usize,
         )?;
-        let counters: Vec<u32> = twin::read(&ctx, &self.counters, 1)?;
+        let counters: Vec<u32> = twin::read(&ctx, &self.counters, 4)?;
         let misses: Vec<u32> = twin::read(&ctx, &self.misses, 1)?;
-        Ok((super::summarise(fp, &mp, &cp, counters[0], misses[0]), times))
+        let mut s = super::summarise(fp, &mp, &cp, counters[0], misses[0]);
+        if let Some(v) = &self.vortex {
+            let (omega, energy) = v.read_stats(&ctx)?;
+            super::add_vortex_stats(&mut s, &counters, &omega, &energy, self.sim.grid.cell);
+        }
+        Ok((s, times))
     }
 
     /// Positions of the emitted markers (xyz; w = 1 after the first step).

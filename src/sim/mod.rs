@@ -5,6 +5,8 @@ pub mod cpu;
 pub mod gpu;
 pub mod params;
 pub mod stages;
+pub mod vortex;
+pub mod vortex_gpu;
 
 use crate::error::Result;
 use crate::gpu::GpuContext;
@@ -31,6 +33,20 @@ pub struct FrameStats {
     pub nan_count: u64,
     pub redistribute_misses: u32,
     pub mean_marker_speed: f64,
+    /// The vortex layer (scenes with `[turbulence]` only): live vortices, their
+    /// mean |ω|, the kinetic energy of the vortex velocity grid (Σ ½|u_v|² · cell³),
+    /// fixed-point splat adds that would have overflowed, and vortices whose |ω|
+    /// was clamped to `max_magnitude` this frame.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vortices: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mean_vorticity: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vortex_energy: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub splat_overflows: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vortex_clamped: Option<u32>,
     /// Milliseconds per stage: GPU timestamps where the adapter has them, else
     /// CPU wall clock (the CPU backend), empty when not measured.
     pub stage_ms: BTreeMap<String, f64>,
@@ -66,8 +82,29 @@ pub(crate) fn summarise(
         nan_count: m[1] as u64,
         redistribute_misses: misses,
         mean_marker_speed: if live > 0.0 { m[3] / live } else { 0.0 },
+        vortices: None,
+        mean_vorticity: None,
+        vortex_energy: None,
+        splat_overflows: None,
+        vortex_clamped: None,
         stage_ms: BTreeMap::new(),
     }
+}
+
+/// Fill the vortex fields from counters [controls, vortices, overflows, clamped].
+pub(crate) fn add_vortex_stats(
+    s: &mut FrameStats,
+    counters: &[u32],
+    omega: &[Vec4],
+    energy_partials: &[f32],
+    cell: f32,
+) {
+    let (n, mean, e) = vortex::vortex_stats(counters, omega, energy_partials, cell);
+    s.vortices = Some(n);
+    s.mean_vorticity = Some(mean);
+    s.vortex_energy = Some(e);
+    s.splat_overflows = Some(counters[2]);
+    s.vortex_clamped = Some(counters[3]);
 }
 
 /// Which backend runs the stages.
@@ -247,7 +284,7 @@ pub fn schedule(scene: &Scene) -> Vec<StageInfo> {
                 "scan_reduce",
                 "scan_down",
                 "place_commit",
-                "place_count",
+                "count_add",
             ],
             when: match scene.control.placement {
                 Placement::Once => "frames that emit markers (policy once)".into(),
@@ -291,6 +328,35 @@ pub fn schedule(scene: &Scene) -> Vec<StageInfo> {
             when: "every frame".into(),
         },
     ];
+    if scene.turbulence.is_some() {
+        s.insert(
+            s.len() - 1,
+            StageInfo {
+                name: "vortices",
+                kernels: &[
+                    "vortex_spawn",
+                    "scan_reduce",
+                    "scan_down",
+                    "vortex_commit",
+                    "count_add",
+                    "vortex_splat",
+                    "combine",
+                    "bin_keys",
+                    "radix_histogram",
+                    "radix_scatter",
+                    "bin_ranges",
+                    "vortex_pse",
+                    "vortex_spin",
+                ],
+                when: "every frame".into(),
+            },
+        );
+        s.push(StageInfo {
+            name: "vortex removal",
+            kernels: &["vortex_keep", "scan_reduce", "scan_down", "vortex_compact", "count_add"],
+            when: "every frame".into(),
+        });
+    }
     if scene.redistribute.enabled && scene.redistribute.count > 0 {
         s.push(StageInfo {
             name: "redistribute",

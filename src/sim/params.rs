@@ -90,6 +90,17 @@ pub struct BatchParams {
     pub batch: u32,
 }
 
+/// Mirrors WGSL `struct CountParams` (count_add.wgsl): counters[slot] =
+/// min(cap, (add ? counters[slot] : 0) + total).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct CountParams {
+    pub slot: u32,
+    pub cap: u32,
+    pub add: u32,
+    pub _pad: u32,
+}
+
 /// Mirrors WGSL `struct SwapParams` (swap.wgsl).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]

@@ -193,9 +193,20 @@ pub fn place_commit(
     }
 }
 
-/// Twin of `place_count.wgsl`.
-pub fn place_count(sim: &SimParams, total: &[u32], counters: &mut [u32]) {
-    counters[0] = sim.n_controls.min(counters[0] + total[0]);
+/// Twin of `count_add.wgsl`.
+pub fn count_add(cp: &CountParams, total: &[u32], counters: &mut [u32]) {
+    let base = if cp.add != 0 { counters[cp.slot as usize] } else { 0 };
+    counters[cp.slot as usize] = cp.cap.min(base + total[0]);
+}
+
+/// Count parameters for the control-particle count (slot 0).
+pub fn control_count(sim: &SimParams) -> CountParams {
+    CountParams {
+        slot: 0,
+        cap: sim.n_controls,
+        add: 1,
+        _pad: 0,
+    }
 }
 
 /// Twin of `target_sdf.wgsl`.
