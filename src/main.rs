@@ -431,7 +431,8 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
         path.display()
     );
     // Per marker count: stage -> (GPU ms, CPU ms).
-    type Rows = std::collections::BTreeMap<String, (f64, f64)>;
+    // (GPU ms, CPU ms, ran only in warm-up)
+    type Rows = std::collections::BTreeMap<String, (f64, f64, bool)>;
     let mut table: Vec<(u64, Rows)> = Vec::new();
     for &m in &counts {
         let sc = scaled(&scene, m);
@@ -441,22 +442,35 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
                 (BenchBackend::Gpu, Some(c)) => Simulation::gpu(&sc, c)?,
                 _ => Simulation::cpu(&sc),
             };
-            for _ in 0..warmup {
-                sim.step()?;
-                sim.stats()?;
-            }
+            // Every frame is timed; a stage is reported as its mean over the
+            // timed frames, or, for stages that ran only during warm-up
+            // (emission, placement, target sampling on frame 0), over those.
             sim.set_timed(true);
-            for _ in 0..frames {
+            let mut warm: std::collections::BTreeMap<String, Vec<f64>> = Default::default();
+            let mut timed: std::collections::BTreeMap<String, Vec<f64>> = Default::default();
+            for f in 0..warmup + frames {
                 sim.step()?;
                 let s = sim.stats()?;
+                let into = if f < warmup { &mut warm } else { &mut timed };
                 for (k, v) in s.stage_ms {
-                    let e = rows.entry(k).or_insert((f64::NAN, f64::NAN));
-                    let slot = if *b == BenchBackend::Gpu { &mut e.0 } else { &mut e.1 };
-                    *slot = if slot.is_nan() {
-                        v / frames as f64
-                    } else {
-                        *slot + v / frames as f64
-                    };
+                    into.entry(k).or_default().push(v);
+                }
+            }
+            let mut warm_only = std::collections::BTreeSet::new();
+            for (k, v) in warm {
+                if let std::collections::btree_map::Entry::Vacant(e) = timed.entry(k.clone()) {
+                    warm_only.insert(k);
+                    e.insert(v);
+                }
+            }
+            for (k, v) in timed {
+                let w = warm_only.contains(&k);
+                let e = rows.entry(k).or_insert((f64::NAN, f64::NAN, w));
+                let mean = v.iter().sum::<f64>() / v.len() as f64;
+                if *b == BenchBackend::Gpu {
+                    e.0 = mean;
+                } else {
+                    e.1 = mean;
                 }
             }
             eprint!(".");
@@ -465,7 +479,7 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
     }
     eprintln!();
     println!(
-        "{:<18} {:>10} {:>12} {:>12} {:>9}",
+        "{:<26} {:>10} {:>12} {:>12} {:>9}",
         "stage", "markers", "GPU ms", "CPU ms", "CPU/GPU"
     );
     let order: Vec<&str> = sim::schedule(&scene).iter().map(|s| s.name).collect();
@@ -475,8 +489,19 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
         let mut tc = 0.0;
         let mut rows: Vec<_> = rows.iter().collect();
         rows.sort_by_key(|(k, _)| rank(k));
-        for (stage, (g, c)) in rows {
-            println!("{:<18} {:>10} {:>12.3} {:>12.3} {:>9.2}", stage, m, g, c, c / g);
+        for (stage, (g, c, warm_only)) in rows {
+            let mark = if *warm_only { " (frame 0)" } else { "" };
+            println!(
+                "{:<26} {:>10} {:>12.3} {:>12.3} {:>9.2}",
+                format!("{stage}{mark}"),
+                m,
+                g,
+                c,
+                c / g
+            );
+            if *warm_only {
+                continue;
+            }
             if g.is_finite() {
                 tg += g;
             }
@@ -485,13 +510,14 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
             }
         }
         println!(
-            "{:<18} {:>10} {:>12.3} {:>12.3} {:>9.2}",
+            "{:<26} {:>10} {:>12.3} {:>12.3} {:>9.2}",
             "frame total",
             m,
             tg,
             tc,
             tc / tg
         );
+        println!("  (stages marked frame 0 ran only in warm-up: their row is that frame, left out of the total)");
     }
     Ok(())
 }

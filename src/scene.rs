@@ -1183,10 +1183,10 @@ position = [0.0, 1.0, 0.0]
             "spin",
             &["unknown field", "`rotation`"],
         );
-        // Tables that later work adds are not accepted yet.
+        // Unknown keys inside [turbulence] are named too.
         rejects(
             &with("", "[turbulence]\nvortices = 10\n"),
-            "turbulence",
+            "vortices",
             &["unknown field"],
         );
         rejects(&with("", "[render]\nwidth = 640\n"), "render", &["unknown field"]);
@@ -2068,7 +2068,7 @@ position = [0.0, 1.0, 0.0]
     #[test]
     fn the_documented_examples_parse() {
         let blocks = doc_blocks();
-        assert_eq!(blocks.len(), 2, "a minimal and a full example");
+        assert_eq!(blocks.len(), 3, "a minimal, a full and a turbulent example");
         for b in &blocks {
             if let Err(e) = Scene::parse(b, Path::new("x.toml")) {
                 panic!("documented example rejected: {e}\n{b}");
@@ -2083,14 +2083,19 @@ position = [0.0, 1.0, 0.0]
     }
 
     #[test]
-    fn turbulence_and_render_are_not_accepted_yet() {
+    fn render_is_not_accepted_yet_and_turbulence_is() {
         let minimal = &doc_blocks()[0];
-        for table in ["turbulence", "render"] {
-            let m = Scene::parse(&format!("{minimal}\n[{table}]\n"), Path::new("x.toml"))
-                .expect_err("not accepted yet")
-                .to_string();
-            assert!(m.starts_with("x.toml:"), "{m}");
-            assert!(m.contains(&format!("unknown field `{table}`")), "{m}");
-        }
+        let s = Scene::parse(&format!("{minimal}\n[turbulence]\n"), Path::new("x.toml")).unwrap();
+        assert_eq!(
+            s.turbulence,
+            Some(Turbulence::default()),
+            "an empty table means the defaults"
+        );
+        assert!(Scene::parse(minimal, Path::new("x.toml")).unwrap().turbulence.is_none());
+        let m = Scene::parse(&format!("{minimal}\n[render]\n"), Path::new("x.toml"))
+            .expect_err("not accepted yet")
+            .to_string();
+        assert!(m.starts_with("x.toml:"), "{m}");
+        assert!(m.contains("unknown field `render`"), "{m}");
     }
 }

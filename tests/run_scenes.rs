@@ -337,3 +337,88 @@ fn unwritable_output_is_exit_2_and_leaves_nothing_half_written() {
     assert_eq!(stats(&good).len(), 3);
     let _ = std::fs::remove_dir_all(&d);
 }
+
+fn mean_over(s: &[serde_json::Value], key: &str, from: usize) -> f64 {
+    let v: Vec<f64> = s[from..].iter().map(|x| x[key].as_f64().unwrap()).collect();
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+#[test]
+fn turbulent_sphere_holds_its_shape_and_keeps_rolling_on_both_backends() {
+    let gpu = common::gpu("turbulent_sphere_holds_its_shape_and_keeps_rolling_on_both_backends").is_some();
+    let backends: &[&str] = if gpu { &["gpu", "cpu"] } else { &["cpu"] };
+    for b in backends {
+        let (t, c) = (tmp(&format!("turb-{b}")), tmp(&format!("calm-{b}")));
+        run_ok(&[
+            "run",
+            "scenes/sphere-turbulent.toml",
+            "--backend",
+            b,
+            "--out",
+            t.to_str().unwrap(),
+        ]);
+        run_ok(&[
+            "run",
+            "scenes/sphere.toml",
+            "--backend",
+            b,
+            "--frames",
+            "150",
+            "--out",
+            c.to_str().unwrap(),
+        ]);
+        let (st, sc) = (stats(&t), stats(&c));
+        assert_eq!(st.len(), 150);
+        for key in [
+            "vortices",
+            "mean_vorticity",
+            "vortex_energy",
+            "splat_overflows",
+            "mean_marker_speed",
+        ] {
+            assert!(st[0].get(key).is_some(), "stats.jsonl lacks {key}");
+        }
+        assert!(sc[0].get("vortices").is_none(), "no vortex stats without turbulence");
+        // After convergence (frames 100..150): the shape holds...
+        for s in &st[100..] {
+            assert!(s["inside_fraction"].as_f64().unwrap() >= 0.8, "{b}: {s}");
+            assert_eq!(s["nan_count"].as_u64(), Some(0));
+            assert_eq!(s["splat_overflows"].as_u64(), Some(0));
+        }
+        // ...and the smoke keeps moving, where without turbulence it settles.
+        let (vt, vc) = (
+            mean_over(&st, "mean_marker_speed", 100),
+            mean_over(&sc, "mean_marker_speed", 100),
+        );
+        assert!(
+            vt >= 5.0 * vc,
+            "{b}: mean marker speed {vt} with turbulence vs {vc} without"
+        );
+        assert!(st[149]["vortices"].as_u64().unwrap() > 100);
+        let _ = std::fs::remove_dir_all(&t);
+        let _ = std::fs::remove_dir_all(&c);
+    }
+}
+
+#[test]
+fn plan_of_a_turbulent_scene_lists_the_vortex_layer() {
+    let out = wisp().args(["plan", "scenes/sphere-turbulent.toml"]).output().unwrap();
+    assert!(out.status.success());
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        s.contains("  vortices ") && s.contains("vortex_splat") && s.contains("  vortex removal "),
+        "{s}"
+    );
+    if common::gpu("plan_of_a_turbulent_scene_lists_the_vortex_layer").is_some() {
+        assert!(
+            s.contains("vortex.pos") && s.contains("grid.vortex_velocity") && s.contains("grid.combined"),
+            "{s}"
+        );
+    }
+    let out = wisp().args(["plan", "scenes/sphere.toml"]).output().unwrap();
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        !s.contains("vortex") && !s.contains("grid.combined"),
+        "no vortex stage or buffer without turbulence: {s}"
+    );
+}

@@ -676,3 +676,69 @@ fn redistribution_moves_the_same_markers() {
         "only emitted markers are picked"
     );
 }
+
+#[test]
+fn a_moving_target_carries_its_samples_and_the_smoke_follows() {
+    let text = r#"
+seed = 5
+frames = 60
+[domain]
+min = [-1.0, -1.0, -1.0]
+max = [1.0, 1.0, 1.0]
+cells = 48
+[[emitter]]
+shape = "sphere"
+center = [-0.4, 0.0, 0.0]
+radius = 0.3
+markers = 40000
+[control]
+count = 2000
+[[target]]
+shape = "capsule"
+radius = 0.2
+half_length = 0.25
+[[target.keyframe]]
+frame = 0
+position = [-0.4, 0.0, 0.0]
+[[target.keyframe]]
+frame = 60
+position = [0.4, 0.1, 0.0]
+rotation = [0.0, 0.0, 90.0]
+scale = 1.2
+"#;
+    let sc = Scene::parse(text, Path::new("moving.toml")).unwrap();
+    let mut sims = vec![wisp::sim::Simulation::cpu(&sc)];
+    if let Some(g) = common::gpu("a_moving_target_carries_its_samples_and_the_smoke_follows") {
+        sims.push(wisp::sim::Simulation::gpu(&sc, &g.ctx).unwrap());
+    }
+    for sim in &mut sims {
+        let mut local0: Option<Vec<Vec4>> = None;
+        for f in 0..60u32 {
+            sim.step().unwrap();
+            let (_, targets, _) = sim.controls().unwrap();
+            let t = FrameParams::from_scene(&sc, f).target;
+            // Samples are fixed in the target's frame: the rigid motion moves them.
+            let local: Vec<Vec4> = targets.iter().map(|p| t.to_local(p.truncate()).extend(0.0)).collect();
+            match &local0 {
+                None => local0 = Some(local),
+                Some(l0) => assert!(
+                    max_abs(&local, l0) < 1e-4,
+                    "frame {f}: targets slid in the target's frame"
+                ),
+            }
+            let centroid = targets.iter().map(|p| p.truncate()).sum::<Vec3>() / targets.len() as f32;
+            let pose = sc.targets[0].pose(f).position;
+            assert!(
+                (centroid - pose).length() < 0.03,
+                "frame {f}: target centroid {centroid} vs pose {pose}"
+            );
+        }
+        let markers = sim.markers().unwrap();
+        let mc = markers.iter().map(|p| p.truncate()).sum::<Vec3>() / markers.len() as f32;
+        assert!(
+            (mc - Vec3::new(0.4, 0.1, 0.0)).length() < 0.15,
+            "the smoke followed: centroid {mc}"
+        );
+        assert!(sim.stats().unwrap().inside_fraction > 0.8);
+    }
+}
