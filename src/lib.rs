@@ -11,6 +11,7 @@ pub mod gpu;
 pub mod grid;
 pub mod info;
 pub mod prims;
+pub mod render;
 pub mod rng;
 pub mod scene;
 pub mod shaders;

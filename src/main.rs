@@ -65,6 +65,12 @@ enum Command {
         /// Per-stage times in stats.jsonl (GPU timestamps where available).
         #[arg(long, default_value_t = true)]
         timed: bool,
+        /// With [render]: also DIR/contact-sheet.png, a grid of evenly spaced frames.
+        #[arg(long)]
+        contact_sheet: bool,
+        /// With [render]: also an animated GIF preview at this path.
+        #[arg(long)]
+        preview: Option<PathBuf>,
     },
     /// Per-stage milliseconds for each backend and marker count, and the GPU/CPU ratio.
     Bench {
@@ -85,6 +91,12 @@ enum Command {
     /// Without running: the stages the scene runs, each buffer and its size,
     /// bytes per marker, total device memory, and whether the adapter holds it.
     Plan { scene: PathBuf },
+}
+
+/// Which extra images `wisp run` writes for a scene with `[render]`.
+struct Images {
+    contact_sheet: bool,
+    preview: Option<PathBuf>,
 }
 
 /// A failure and the exit status it maps to: 2 for what the user can fix
@@ -126,7 +138,19 @@ fn main() -> ExitCode {
             export,
             every,
             timed,
-        } => run(&scene, frames, backend, seed, out, export, every.max(1), timed),
+            contact_sheet,
+            preview,
+        } => run(
+            &scene,
+            frames,
+            backend,
+            seed,
+            out,
+            export,
+            every.max(1),
+            timed,
+            Images { contact_sheet, preview },
+        ),
         Command::Plan { scene } => plan(&scene),
         Command::Bench {
             scene,
@@ -211,8 +235,17 @@ fn run(
     export_fmt: Option<ExportArg>,
     every: u32,
     timed: bool,
+    images: Images,
 ) -> Result<(), Failure> {
     let mut scene = load(path, seed)?;
+    if (images.contact_sheet || images.preview.is_some()) && scene.render.is_none() {
+        return Err(WispError::invalid(
+            "--contact-sheet/--preview",
+            path.display(),
+            "a scene with a [render] table",
+        )
+        .into());
+    }
     if let Some(f) = frames {
         if f == 0 {
             return Err(WispError::invalid("--frames", f, "at least 1").into());
@@ -221,6 +254,36 @@ fn run(
     }
     let dir = out.unwrap_or_else(|| PathBuf::from("out").join(path.file_stem().unwrap_or_default()));
     prepare_out(&dir, export_fmt.is_some())?;
+    if scene.render.is_some() {
+        let f = dir.join("frames");
+        std::fs::create_dir_all(&f).map_err(|e| {
+            Failure::from(WispError::Io {
+                path: f.clone(),
+                source: e,
+            })
+        })?;
+    }
+    if let Some(p) = &images.preview {
+        let parent = p
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        std::fs::create_dir_all(parent).map_err(|e| {
+            Failure::from(WispError::Io {
+                path: parent.to_path_buf(),
+                source: e,
+            })
+        })?;
+    }
+    // Evenly spaced frames for the contact sheet (12), and up to 60 for the preview.
+    let n = scene.frames;
+    let count = 12.min(n);
+    let sheet_frames: Vec<u32> = (0..count)
+        .map(|k| if count > 1 { k * (n - 1) / (count - 1) } else { 0 })
+        .collect();
+    let preview_every = n.div_ceil(60).max(1);
+    let mut sheet = Vec::new();
+    let mut gif_frames = Vec::new();
     let mut sim = make_sim(&scene, backend)?;
     sim.set_timed(timed);
     let bar = indicatif::ProgressBar::new(scene.frames as u64);
@@ -257,6 +320,15 @@ fn run(
                     &export::controls_ply(&c, &t, &a),
                 )?;
             }
+            if let Some(img) = sim.image()? {
+                export::write_atomic(&dir.join(format!("frames/{f:05}.png")), &img.png()?)?;
+                if images.contact_sheet && sheet_frames.contains(&f) {
+                    sheet.push(img.shrink(2));
+                }
+                if images.preview.is_some() && (f % preview_every == 0 || f + 1 == n) {
+                    gif_frames.push(img.shrink(2));
+                }
+            }
             bar.set_message(format!("inside {:.3} energy {:.3}", s.inside_fraction, s.energy));
             bar.inc(1);
         }
@@ -268,6 +340,12 @@ fn run(
             stats_file.flush().map_err(|e| io(&tmp_path, e))?;
             drop(stats_file);
             std::fs::rename(&tmp_path, &stats_path).map_err(|e| io(&stats_path, e))?;
+            if let Some(sheet) = wisp::render::contact_sheet(&sheet, 4) {
+                export::write_atomic(&dir.join("contact-sheet.png"), &sheet.png()?)?;
+            }
+            if let Some(p) = &images.preview {
+                export::write_atomic(p, &wisp::render::gif(&gif_frames, 8)?)?;
+            }
             let backend = match sim.backend() {
                 BackendKind::Gpu => "GPU",
                 BackendKind::Cpu => "CPU twin",

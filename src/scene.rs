@@ -36,6 +36,9 @@ pub struct Scene {
     /// Vortex turbulence; absent: no vortex stage runs and no vortex buffer exists.
     #[serde(default)]
     pub turbulence: Option<Turbulence>,
+    /// Frames to render; absent: no render stage runs and no render buffer exists.
+    #[serde(default)]
+    pub render: Option<Render>,
     #[serde(rename = "target")]
     pub targets: Vec<Target>,
     /// The file it was read from (for messages), not a key.
@@ -208,6 +211,56 @@ impl Default for Turbulence {
             pse_strength: 0.1,
             pse_distance: 0.2,
             spinning: true,
+        }
+    }
+}
+
+/// The `[render]` table: stochastic shadow mapping, depth sort and
+/// back-to-front compositing of the markers (paper §7.1).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Render {
+    pub width: u32,
+    pub height: u32,
+    pub camera_position: [f32; 3],
+    pub camera_look_at: [f32; 3],
+    /// Vertical field of view, degrees.
+    pub camera_fov: f32,
+    /// The direction the light travels (from the light into the scene).
+    pub light_direction: [f32; 3],
+    /// Shadow-map texels per side: a power of two, 64 to 4096.
+    pub shadow_resolution: u32,
+    /// K of the K×K occlusion neighbourhood: odd, 1 to 15.
+    pub shadow_kernel: u32,
+    /// Temporal smoothing of each marker's shadow: s ← a·s + (1 − a)·new, 0 ≤ a < 1.
+    pub shadow_smoothing: f32,
+    /// How dark a fully shadowed marker is (0: no shadows, 1: black).
+    pub shadow_strength: f32,
+    /// Particle radius in domain units (a sprite's size on screen follows perspective).
+    pub particle_size: f32,
+    /// Each particle's peak opacity.
+    pub opacity: f32,
+    pub color: [f32; 3],
+    pub background: [f32; 3],
+}
+
+impl Default for Render {
+    fn default() -> Self {
+        Render {
+            width: 640,
+            height: 480,
+            camera_position: [0.0, 0.4, 3.4],
+            camera_look_at: [0.0, 0.0, 0.0],
+            camera_fov: 40.0,
+            light_direction: [-0.5, -1.0, -0.4],
+            shadow_resolution: 1024,
+            shadow_kernel: 7,
+            shadow_smoothing: 0.6,
+            shadow_strength: 0.85,
+            particle_size: 0.008,
+            opacity: 0.25,
+            color: [0.92, 0.92, 0.95],
+            background: [0.04, 0.05, 0.07],
         }
     }
 }
@@ -682,6 +735,68 @@ impl Scene {
             for (k, v, lo_, hi_) in checks {
                 if !(v.is_finite() && v >= lo_ && v <= hi_) {
                     return Err(self.err(k, format!("{v} is out of range: {lo_} to {hi_}")));
+                }
+            }
+        }
+        if let Some(r) = self.render.clone() {
+            let key = |k: &str| format!("render.{k}");
+            if !(16..=8192).contains(&r.width) {
+                return Err(self.err(key("width"), format!("{} is out of range: 16 to 8192 pixels", r.width)));
+            }
+            if !(16..=8192).contains(&r.height) {
+                return Err(self.err(
+                    key("height"),
+                    format!("{} is out of range: 16 to 8192 pixels", r.height),
+                ));
+            }
+            if !fin3(r.camera_position) || !fin3(r.camera_look_at) {
+                return Err(self.err(
+                    key("camera_position"),
+                    "camera_position and camera_look_at must be finite",
+                ));
+            }
+            let view = Vec3::from_array(r.camera_look_at) - Vec3::from_array(r.camera_position);
+            if view.length() < 1e-6 {
+                return Err(self.err(
+                    key("camera_look_at"),
+                    "equals camera_position: the camera looks nowhere (zero-length view direction)",
+                ));
+            }
+            if !(r.camera_fov.is_finite() && r.camera_fov >= 1.0 && r.camera_fov <= 170.0) {
+                return Err(self.err(
+                    key("camera_fov"),
+                    format!("{} is out of range: 1 to 170 degrees", r.camera_fov),
+                ));
+            }
+            if !fin3(r.light_direction) || Vec3::from_array(r.light_direction).length() < 1e-6 {
+                return Err(self.err(key("light_direction"), "must be a finite, non-zero direction"));
+            }
+            if !(r.shadow_resolution.is_power_of_two() && (64..=4096).contains(&r.shadow_resolution)) {
+                return Err(self.err(
+                    key("shadow_resolution"),
+                    format!("{} is not allowed: a power of two from 64 to 4096", r.shadow_resolution),
+                ));
+            }
+            if r.shadow_kernel % 2 == 0 || !(1..=15).contains(&r.shadow_kernel) {
+                return Err(self.err(
+                    key("shadow_kernel"),
+                    format!("{} is not allowed: an odd number from 1 to 15", r.shadow_kernel),
+                ));
+            }
+            let unit: [(&str, f32, f32, f32); 4] = [
+                ("shadow_smoothing", r.shadow_smoothing, 0.0, 0.99),
+                ("shadow_strength", r.shadow_strength, 0.0, 1.0),
+                ("opacity", r.opacity, 0.001, 1.0),
+                ("particle_size", r.particle_size, 1e-5, extent * 0.1),
+            ];
+            for (k, v, lo_, hi_) in unit {
+                if !(v.is_finite() && v >= lo_ && v <= hi_) {
+                    return Err(self.err(key(k), format!("{v} is out of range: {lo_} to {hi_}")));
+                }
+            }
+            for (k, c) in [("color", r.color), ("background", r.background)] {
+                if !c.iter().all(|x| x.is_finite() && (0.0..=1.0).contains(x)) {
+                    return Err(self.err(key(k), format!("{c:?}: each channel 0 to 1")));
                 }
             }
         }
@@ -1189,7 +1304,11 @@ position = [0.0, 1.0, 0.0]
             "vortices",
             &["unknown field"],
         );
-        rejects(&with("", "[render]\nwidth = 640\n"), "render", &["unknown field"]);
+        rejects(
+            &with("", "[render]\nwidht = 640\n"),
+            "widht",
+            &["unknown field", "`width`"],
+        );
     }
 
     #[test]
@@ -2083,19 +2202,16 @@ position = [0.0, 1.0, 0.0]
     }
 
     #[test]
-    fn render_is_not_accepted_yet_and_turbulence_is() {
+    fn turbulence_and_render_tables_are_optional() {
         let minimal = &doc_blocks()[0];
-        let s = Scene::parse(&format!("{minimal}\n[turbulence]\n"), Path::new("x.toml")).unwrap();
+        let s = Scene::parse(&format!("{minimal}\n[turbulence]\n[render]\n"), Path::new("x.toml")).unwrap();
         assert_eq!(
             s.turbulence,
             Some(Turbulence::default()),
             "an empty table means the defaults"
         );
-        assert!(Scene::parse(minimal, Path::new("x.toml")).unwrap().turbulence.is_none());
-        let m = Scene::parse(&format!("{minimal}\n[render]\n"), Path::new("x.toml"))
-            .expect_err("not accepted yet")
-            .to_string();
-        assert!(m.starts_with("x.toml:"), "{m}");
-        assert!(m.contains("unknown field `render`"), "{m}");
+        assert_eq!(s.render, Some(Render::default()));
+        let s = Scene::parse(minimal, Path::new("x.toml")).unwrap();
+        assert!(s.turbulence.is_none() && s.render.is_none());
     }
 }

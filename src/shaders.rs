@@ -60,7 +60,15 @@ sources!(
     "vortex_spin.wgsl",
     "vortex_keep.wgsl",
     "vortex_compact.wgsl",
+    "shared/render.wgsl",
+    "shadow_map.wgsl",
+    "occlusion.wgsl",
+    "depth_keys.wgsl",
+    "composite.wgsl",
 );
+
+/// Files with vertex and fragment entry points (render pipelines), not compute kernels.
+pub const RENDER_SHADERS: &[&str] = &["composite.wgsl"];
 
 /// The raw text of one embedded file.
 pub fn source(name: &str) -> Option<&'static str> {

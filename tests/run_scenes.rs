@@ -422,3 +422,95 @@ fn plan_of_a_turbulent_scene_lists_the_vortex_layer() {
         "no vortex stage or buffer without turbulence: {s}"
     );
 }
+
+fn decode_png(p: &Path) -> wisp::render::Image {
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(p).unwrap()));
+    let mut r = dec.read_info().unwrap();
+    let mut buf = vec![0u8; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    wisp::render::Image {
+        width: info.width,
+        height: info.height,
+        rgba: buf,
+    }
+}
+
+#[test]
+fn rendered_frames_contact_sheet_and_preview() {
+    let gpu = common::gpu("rendered_frames_contact_sheet_and_preview").is_some();
+    let backends: &[&str] = if gpu { &["gpu", "cpu"] } else { &["cpu"] };
+    let mut last = Vec::new();
+    for b in backends {
+        let d = tmp(&format!("render-{b}"));
+        let gif = d.join("preview.gif");
+        run_ok(&[
+            "run",
+            "scenes/sphere.toml",
+            "--backend",
+            b,
+            "--frames",
+            "12",
+            "--contact-sheet",
+            "--preview",
+            gif.to_str().unwrap(),
+            "--out",
+            d.to_str().unwrap(),
+        ]);
+        for f in 0..12 {
+            let img = decode_png(&d.join(format!("frames/{f:05}.png")));
+            assert_eq!((img.width, img.height), (640, 480));
+        }
+        let sheet = decode_png(&d.join("contact-sheet.png"));
+        assert!(
+            sheet.width > 640 && sheet.height > 240,
+            "{}x{}",
+            sheet.width,
+            sheet.height
+        );
+        let g = std::fs::read(&gif).unwrap();
+        assert!(g.starts_with(b"GIF89a") && g.len() > 10_000);
+        let names: Vec<String> = std::fs::read_dir(d.join("frames"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+            .collect();
+        assert!(
+            names.iter().all(|n| n.ends_with(".png") && !n.starts_with('.')),
+            "no temporary files: {names:?}"
+        );
+        last.push(decode_png(&d.join("frames/00011.png")));
+        let _ = std::fs::remove_dir_all(&d);
+    }
+    let img = &last[0];
+    // The smoke is visible: many pixels well above the background.
+    let bright = img.rgba.chunks(4).filter(|p| p[0] > 80).count();
+    assert!(bright > 5_000, "{bright} bright pixels");
+    if last.len() == 2 {
+        let diff = last[0].mean_abs_diff(&last[1]);
+        assert!(
+            diff <= 1.0,
+            "GPU and CPU frames differ by {diff}/255 mean absolute per channel"
+        );
+    }
+}
+
+#[test]
+fn render_flags_need_a_render_table() {
+    let d = tmp("norender");
+    let p = write_scene(&d, "good.toml", GOOD);
+    let out = wisp()
+        .args([
+            "run",
+            p.to_str().unwrap(),
+            "--backend",
+            "cpu",
+            "--contact-sheet",
+            "--out",
+            d.join("o").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("[render]"));
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -23,18 +23,21 @@ fn every_declared_binding_is_used_and_bindings_are_dense() {
     // Pipelines use automatic layouts, which drop unused bindings; the Rust side
     // binds buffers in binding order 0..n. So every kernel's bindings must be
     // exactly 0..n and all used, or bind-group creation fails at run time.
-    for (file, _) in wisp::prims::KERNELS {
+    let files = wisp::prims::KERNELS
+        .iter()
+        .map(|(f, _)| *f)
+        .chain(wisp::shaders::RENDER_SHADERS.iter().copied());
+    for file in files {
         let (m, info) = module_info(file);
-        let ep = info.get_entry_point(0);
         let mut bindings = Vec::new();
         for (h, g) in m.global_variables.iter() {
             if let Some(b) = &g.binding {
                 assert_eq!(b.group, 0, "{file}: group");
+                let used = (0..m.entry_points.len()).any(|e| !info.get_entry_point(e)[h].is_empty());
                 assert!(
-                    !ep[h].is_empty(),
+                    used,
                     "{file}: binding {} ({:?}) is declared but never used",
-                    b.binding,
-                    g.name
+                    b.binding, g.name
                 );
                 bindings.push(b.binding);
             }
@@ -71,7 +74,7 @@ fn every_wgsl_file_is_embedded_and_validates() {
 fn workgroup_sizes_match_dispatch_constants() {
     let kernels: BTreeSet<&str> = wisp::prims::KERNELS.iter().map(|(f, _)| *f).collect();
     for (name, _) in wisp::shaders::SOURCES {
-        if !name.starts_with("shared/") {
+        if !name.starts_with("shared/") && !wisp::shaders::RENDER_SHADERS.contains(name) {
             assert!(
                 kernels.contains(name),
                 "kernel {name} has no dispatch constant in prims::KERNELS"

@@ -57,6 +57,9 @@ pub const KERNELS: &[(&str, u32)] = &[
     ("vortex_spin.wgsl", WORKGROUP),
     ("vortex_keep.wgsl", WORKGROUP),
     ("vortex_compact.wgsl", WORKGROUP),
+    ("shadow_map.wgsl", WORKGROUP),
+    ("occlusion.wgsl", WORKGROUP),
+    ("depth_keys.wgsl", WORKGROUP),
 ];
 
 /// Workgroups for `n` items at `per_group` items each.

@@ -35,6 +35,15 @@ pub struct CpuSim {
     pub counters: [u32; 4],
     misses: u32,
     pub vortex: Option<VortexCpu>,
+    pub render: Option<RenderCpu>,
+}
+
+/// The render stages' state on the CPU (scenes with `[render]` only).
+#[derive(Debug)]
+pub struct RenderCpu {
+    pub rp: crate::render::RenderParams,
+    pub shade: Vec<f32>,
+    pub image: Option<crate::render::Image>,
 }
 
 /// The vortex layer's state on the CPU (scenes with `[turbulence]` only).
@@ -210,6 +219,11 @@ impl CpuSim {
                 .turbulence
                 .as_ref()
                 .map(|t| VortexCpu::new(&sim, VortexParams::from_scene(scene, t))),
+            render: scene.render.as_ref().map(|r| RenderCpu {
+                rp: crate::render::RenderParams::from_scene(scene, r),
+                shade: vec![f32::NAN; m],
+                image: None,
+            }),
         }
     }
 
@@ -365,6 +379,34 @@ impl CpuSim {
             lap("redistribute", &mut times);
         }
         self.misses = misses[0];
+        if let Some(r) = &mut self.render {
+            use crate::render as rd;
+            let rp = r.rp;
+            let m = rp.n_markers as usize;
+            let mut shadow = vec![0u32; (rp.shadow_res * rp.shadow_res) as usize];
+            rd::shadow_map(&sim, fp, &rp, &self.marker_pos, &mut shadow);
+            lap("shadow map", &mut times);
+            let mut occluders = vec![0u32; m];
+            rd::occlusion(&sim, fp, &rp, &self.marker_pos, &shadow, &mut occluders, &mut r.shade);
+            lap("occlusion", &mut times);
+            let (mut keys, mut order) = (vec![0u32; m], vec![0u32; m]);
+            rd::depth_keys(fp, &rp, &self.marker_pos, &mut keys, &mut order);
+            radix_sort(&mut keys, Some(&mut order), 32);
+            lap("depth sort", &mut times);
+            let rgba = rd::composite(
+                &rp,
+                &order,
+                &self.marker_pos,
+                &r.shade,
+                fp.n_emitted.min(rp.n_markers) as usize,
+            );
+            r.image = Some(rd::Image {
+                width: rp.width,
+                height: rp.height,
+                rgba,
+            });
+            lap("composite", &mut times);
+        }
         times
     }
 

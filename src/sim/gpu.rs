@@ -10,6 +10,7 @@ use crate::prims::scan::ScanPlan;
 use crate::prims::sort::SortPlan;
 use crate::prims::splat::{point_ranges, SplatPlan};
 use crate::prims::{groups, Primitives, WORKGROUP};
+use crate::render::{RenderGpu, RenderInputs, RenderParams};
 use crate::scene::{Placement, Scene};
 use crate::sim::vortex::VortexParams;
 use crate::sim::vortex_gpu::{Shared, VortexGpu};
@@ -165,6 +166,10 @@ pub struct GpuSim {
     pending_times: bool,
     /// The vortex layer, for scenes with `[turbulence]` only.
     pub vortex: Option<VortexGpu>,
+    /// The render stages, for scenes with `[render]` only.
+    pub render: Option<RenderGpu>,
+    /// A caller's Rgba8Unorm view to composite into instead of wisp's target.
+    pub target_view: Option<wgpu::TextureView>,
 }
 
 impl GpuSim {
@@ -507,7 +512,20 @@ impl GpuSim {
             )?),
             _ => None,
         };
-        let timer = GpuTimer::new(ctx, 16);
+        let render = match &scene.render {
+            Some(r) => Some(RenderGpu::new(
+                ctx,
+                pr,
+                RenderParams::from_scene(scene, r),
+                &RenderInputs {
+                    sim_uniform: &simu,
+                    frame_uniform: &frame_uniform,
+                    positions: &marker_pos,
+                },
+            )?),
+            None => None,
+        };
+        let timer = GpuTimer::new(ctx, 32);
         // Surface any validation error from building now, not at the first step.
         ctx.checked("simulation setup", || ())?;
         Ok(GpuSim {
@@ -544,6 +562,8 @@ impl GpuSim {
             timer,
             pending_times: false,
             vortex,
+            render,
+            target_view: None,
         })
     }
 
@@ -723,6 +743,15 @@ impl GpuSim {
             });
         } else {
             enc.clear_buffer(&self.misses, 0, None);
+        }
+        if let Some(r) = &self.render {
+            let n = fp.n_emitted;
+            stage(enc, "shadow map", &mut |enc| r.record_shadow_map(enc, n));
+            stage(enc, "occlusion", &mut |enc| r.record_occlusion(enc, n));
+            stage(enc, "depth sort", &mut |enc| r.record_sort(pr, enc));
+            stage(enc, "composite", &mut |enc| {
+                r.record_composite(enc, n, self.target_view.as_ref())
+            });
         }
         if timed {
             self.pending_times = timer.is_some();

@@ -238,6 +238,25 @@ impl Simulation {
         }
     }
 
+    /// The last frame's image (scenes with `[render]`; reads back on the GPU).
+    pub fn image(&self) -> Result<Option<crate::render::Image>> {
+        match &self.imp {
+            Imp::Gpu(g) => match &g.render {
+                Some(r) => Ok(Some(r.read_image(&g.ctx)?)),
+                None => Ok(None),
+            },
+            Imp::Cpu(c) => Ok(c.render.as_ref().and_then(|r| r.image.clone())),
+        }
+    }
+
+    /// Composite into the caller's Rgba8Unorm view (of the scene's render size)
+    /// instead of wisp's own target (GPU backend).
+    pub fn set_render_target(&mut self, view: Option<wgpu::TextureView>) {
+        if let Imp::Gpu(g) = &mut self.imp {
+            g.target_view = view;
+        }
+    }
+
     /// Live control particles, every target particle, and the assignment.
     pub fn controls(&self) -> Result<(Vec<Vec4>, Vec<Vec4>, Vec<u32>)> {
         match &self.imp {
@@ -361,6 +380,28 @@ pub fn schedule(scene: &Scene) -> Vec<StageInfo> {
         s.push(StageInfo {
             name: "redistribute",
             kernels: &["control_bounds", "redistribute"],
+            when: "every frame".into(),
+        });
+    }
+    if scene.render.is_some() {
+        s.push(StageInfo {
+            name: "shadow map",
+            kernels: &["shadow_map"],
+            when: "every frame".into(),
+        });
+        s.push(StageInfo {
+            name: "occlusion",
+            kernels: &["occlusion"],
+            when: "every frame".into(),
+        });
+        s.push(StageInfo {
+            name: "depth sort",
+            kernels: &["depth_keys", "radix_histogram", "radix_scatter"],
+            when: "every frame".into(),
+        });
+        s.push(StageInfo {
+            name: "composite",
+            kernels: &["composite (render pass)"],
             when: "every frame".into(),
         });
     }

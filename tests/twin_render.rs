@@ -1,0 +1,225 @@
+//! Render stages against their CPU twins: shadow map, occlusion and depth sort
+//! exactly; compositing within a mean absolute difference of 1/255 per channel.
+
+mod common;
+use glam::Vec4;
+use std::path::Path;
+use wisp::render::{self as rd, RenderGpu, RenderInputs, RenderParams};
+use wisp::scene::Scene;
+use wisp::sim::params::*;
+use wisp::twin;
+
+const SCENE: &str = r#"
+seed = 3
+frames = 10
+[domain]
+min = [-1.0, -1.0, -1.0]
+max = [1.0, 1.0, 1.0]
+cells = 32
+[[emitter]]
+shape = "sphere"
+center = [0.0, 0.0, 0.0]
+radius = 0.5
+markers = 300000
+[control]
+count = 1000
+[[target]]
+shape = "sphere"
+radius = 0.5
+[render]
+width = 320
+height = 240
+camera_position = [0.3, 0.4, 2.6]
+light_direction = [-0.6, -1.0, -0.35]
+shadow_resolution = 512
+shadow_kernel = 5
+particle_size = 0.01
+opacity = 0.2
+"#;
+
+fn setup() -> (Scene, SimParams, FrameParams, RenderParams, Vec<Vec4>) {
+    let sc = Scene::parse(SCENE, Path::new("render-test.toml")).unwrap();
+    let sim = SimParams::from_scene(&sc);
+    let mut fp = FrameParams::from_scene(&sc, 0);
+    fp.frame = 5;
+    fp.n_emitted = 290_000; // the tail is not emitted yet
+    let rp = RenderParams::from_scene(&sc, sc.render.as_ref().unwrap());
+    // A dense ball, a sheet, and some markers far outside.
+    let mut pos = common::points(1, 200_000, -0.45, 0.45);
+    pos.retain(|p| p.truncate().length() < 0.45);
+    pos.extend(
+        common::points(2, 300_000 - pos.len() - 1000, -0.9, 0.9)
+            .into_iter()
+            .map(|p| Vec4::new(p.x, -0.6, p.z, 0.0)),
+    );
+    pos.extend(common::points(3, 1000, -3.0, 3.0));
+    pos[10] = Vec4::splat(f32::NAN);
+    (sc, sim, fp, rp, pos)
+}
+
+#[test]
+fn render_stages_match_twins() {
+    let Some(g) = common::gpu("render_stages_match_twins") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let (_sc, sim, fp, rp, pos) = setup();
+    let n = pos.len();
+    let simu = ctx.uniform("sim", &sim);
+    let frameu = ctx.uniform("frame", &fp);
+    let pb = twin::upload(ctx, "pos", &pos).unwrap();
+    let r = RenderGpu::new(
+        ctx,
+        &g.prims,
+        rp,
+        &RenderInputs {
+            sim_uniform: &simu,
+            frame_uniform: &frameu,
+            positions: &pb,
+        },
+    )
+    .unwrap();
+    for b in [&r.occluders, &r.keys, &r.order] {
+        twin::poison(ctx, b);
+    }
+    // Two frames, so the temporal smoothing runs from a previous shade.
+    let mut c_shade = vec![f32::NAN; n];
+    let mut shadow = vec![0u32; (rp.shadow_res * rp.shadow_res) as usize];
+    let mut occ = vec![0u32; n];
+    for frame in [5u32, 6] {
+        let mut f = fp;
+        f.frame = frame;
+        twin::write(ctx, &frameu, std::slice::from_ref(&f));
+        let mut enc = ctx.encoder("render");
+        r.record_shadow_map(&mut enc, f.n_emitted);
+        r.record_occlusion(&mut enc, f.n_emitted);
+        ctx.submit_and_wait(enc).unwrap();
+        shadow.fill(0);
+        rd::shadow_map(&sim, &f, &rp, &pos, &mut shadow);
+        rd::occlusion(&sim, &f, &rp, &pos, &shadow, &mut occ, &mut c_shade);
+        assert_eq!(
+            twin::read::<u32>(ctx, &r.shadow, shadow.len()).unwrap(),
+            shadow,
+            "shadow map, frame {frame}"
+        );
+    }
+    let live = fp.n_emitted as usize;
+    let g_occ: Vec<u32> = twin::read(ctx, &r.occluders, n).unwrap();
+    let bad = (0..live).filter(|&i| pos[i].is_finite() && g_occ[i] != occ[i]).count();
+    let first = (0..live).find(|&i| pos[i].is_finite() && g_occ[i] != occ[i]);
+    assert_eq!(bad, 0, "occluder counts differ; first at {first:?}");
+    assert!(
+        occ.contains(&0) && occ.contains(&25),
+        "some markers lit, some fully shadowed"
+    );
+    let g_shade: Vec<f32> = twin::read(ctx, &r.shade, n).unwrap();
+    let err = g_shade[..live]
+        .iter()
+        .zip(&c_shade[..live])
+        .filter(|(a, _)| a.is_finite())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(err < 1e-6, "shade error {err}");
+    assert!(
+        g_shade[live..].iter().all(|s| s.is_nan()),
+        "markers not yet emitted keep no shade"
+    );
+
+    // Depth keys and the back-to-front sort.
+    let mut f = fp;
+    f.frame = 6;
+    let mut enc = ctx.encoder("sort");
+    r.record_sort(&g.prims, &mut enc);
+    ctx.submit_and_wait(enc).unwrap();
+    let (mut keys, mut order) = (vec![0u32; n], vec![0u32; n]);
+    rd::depth_keys(&f, &rp, &pos, &mut keys, &mut order);
+    wisp::prims::sort::radix_sort(&mut keys, Some(&mut order), 32);
+    assert_eq!(twin::read::<u32>(ctx, &r.keys, n).unwrap(), keys, "sorted depth keys");
+    let g_order: Vec<u32> = twin::read(ctx, &r.order, n).unwrap();
+    assert_eq!(g_order, order, "back-to-front order");
+    // Back to front along the camera's forward axis.
+    let fwd = (glam::Vec3::from_array(_sc_look(&_sc)) - glam::Vec3::new(0.3, 0.4, 2.6)).normalize();
+    let depth = |i: u32| pos[i as usize].truncate().dot(fwd);
+    let drawn: Vec<u32> = order[..live]
+        .iter()
+        .copied()
+        .filter(|&i| pos[i as usize].is_finite())
+        .collect();
+    assert!(drawn.windows(2).all(|w| depth(w[0]) >= depth(w[1]) - 1e-3));
+
+    // Compositing: GPU rasterisation against the CPU rasteriser.
+    let mut enc = ctx.encoder("composite");
+    r.record_composite(&mut enc, f.n_emitted, None);
+    ctx.submit_and_wait(enc).unwrap();
+    let gi = r.read_image(ctx).unwrap();
+    let ci = rd::Image {
+        width: rp.width,
+        height: rp.height,
+        rgba: rd::composite(&rp, &order, &pos, &g_shade, live),
+    };
+    let diff = gi.mean_abs_diff(&ci);
+    assert!(diff <= 1.0, "mean absolute difference {diff}/255 per channel");
+    let lit = ci.rgba.chunks(4).filter(|p| p[0] > 60).count();
+    assert!(lit > 5_000, "the test image is not empty: {lit} bright pixels");
+    // PNG round trip.
+    let png = gi.png().unwrap();
+    let dec = png::Decoder::new(std::io::Cursor::new(png)).read_info().unwrap();
+    assert_eq!((dec.info().width, dec.info().height), (rp.width, rp.height));
+}
+
+fn _sc_look(sc: &Scene) -> [f32; 3] {
+    sc.render.as_ref().unwrap().camera_look_at
+}
+
+#[test]
+fn image_larger_than_the_adapter_allows_is_an_error_naming_the_key() {
+    let Some(g) = common::gpu("image_larger_than_the_adapter_allows_is_an_error_naming_the_key") else {
+        return;
+    };
+    let (_sc, sim, fp, mut rp, pos) = setup();
+    rp.width = g.ctx.limits().max_texture_dimension_2d + 1;
+    let simu = g.ctx.uniform("sim", &sim);
+    let frameu = g.ctx.uniform("frame", &fp);
+    let pb = twin::upload(&g.ctx, "pos", &pos).unwrap();
+    let e = RenderGpu::new(
+        &g.ctx,
+        &g.prims,
+        rp,
+        &RenderInputs {
+            sim_uniform: &simu,
+            frame_uniform: &frameu,
+            positions: &pb,
+        },
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("render.width"), "{e}");
+}
+
+#[test]
+fn bad_render_tables_are_refused() {
+    let cases = [
+        ("shadow_kernel = 4", "render.shadow_kernel", "odd"),
+        ("shadow_kernel = 17", "render.shadow_kernel", "odd"),
+        ("shadow_resolution = 1000", "render.shadow_resolution", "power of two"),
+        ("shadow_resolution = 8192", "render.shadow_resolution", "4096"),
+        (
+            "camera_look_at = [0.3, 0.4, 2.6]",
+            "render.camera_look_at",
+            "looks nowhere",
+        ),
+        (
+            "light_direction = [0.0, 0.0, 0.0]",
+            "render.light_direction",
+            "non-zero",
+        ),
+        ("width = 100000", "render.width", "8192"),
+        ("opacity = 0.0", "render.opacity", "out of range"),
+        ("shadow_depth = 3", "shadow_depth", "unknown field"),
+    ];
+    let base = &SCENE[..SCENE.find("[render]").unwrap()];
+    for (line, key, needle) in cases {
+        let text = format!("{base}[render]\ncamera_position = [0.3, 0.4, 2.6]\n{line}\n");
+        let e = Scene::parse(&text, Path::new("r.toml")).unwrap_err().to_string();
+        assert!(e.contains(key) && e.contains(needle), "{line}: {e}");
+    }
+}
