@@ -12,11 +12,13 @@ const VORTEX_ENERGY_BOUND: f64 = 0.15;
 
 #[test]
 fn two_thousand_turbulent_frames_stay_finite_and_bounded() {
-    let scene = Scene::load(Path::new(concat!(
+    let mut scene = Scene::load(Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/scenes/sphere-turbulent.toml"
     )))
     .unwrap();
+    // Stability of the simulation is the question here, not pictures.
+    scene.render = None;
     let mut sim = match common::gpu("two_thousand_turbulent_frames_stay_finite_and_bounded") {
         Some(g) => Simulation::gpu(&scene, &g.ctx).unwrap(),
         None => Simulation::cpu(&scene),
