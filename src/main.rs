@@ -71,6 +71,9 @@ enum Command {
         /// With [render]: also an animated GIF preview at this path.
         #[arg(long)]
         preview: Option<PathBuf>,
+        /// Simulate only: ignore the scene's [render] table.
+        #[arg(long, conflicts_with_all = ["contact_sheet", "preview"])]
+        no_render: bool,
     },
     /// Per-stage milliseconds for each backend and marker count, and the GPU/CPU ratio.
     Bench {
@@ -97,6 +100,7 @@ enum Command {
 struct Images {
     contact_sheet: bool,
     preview: Option<PathBuf>,
+    no_render: bool,
 }
 
 /// A failure and the exit status it maps to: 2 for what the user can fix
@@ -140,6 +144,7 @@ fn main() -> ExitCode {
             timed,
             contact_sheet,
             preview,
+            no_render,
         } => run(
             &scene,
             frames,
@@ -149,7 +154,11 @@ fn main() -> ExitCode {
             export,
             every.max(1),
             timed,
-            Images { contact_sheet, preview },
+            Images {
+                contact_sheet,
+                preview,
+                no_render,
+            },
         ),
         Command::Plan { scene } => plan(&scene),
         Command::Bench {
@@ -238,6 +247,9 @@ fn run(
     images: Images,
 ) -> Result<(), Failure> {
     let mut scene = load(path, seed)?;
+    if images.no_render {
+        scene.render = None;
+    }
     if (images.contact_sheet || images.preview.is_some()) && scene.render.is_none() {
         return Err(WispError::invalid(
             "--contact-sheet/--preview",

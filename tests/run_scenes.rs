@@ -41,6 +41,7 @@ fn sphere_forms_on_both_backends_and_their_energies_agree() {
         "scenes/sphere.toml",
         "--backend",
         "gpu",
+        "--no-render",
         "--out",
         g.to_str().unwrap(),
     ]);
@@ -50,6 +51,7 @@ fn sphere_forms_on_both_backends_and_their_energies_agree() {
         "scenes/sphere.toml",
         "--backend",
         "cpu",
+        "--no-render",
         "--out",
         c.to_str().unwrap(),
     ]);
@@ -103,6 +105,7 @@ fn two_gpu_runs_with_one_seed_write_identical_ply() {
             "scenes/torus.toml",
             "--backend",
             "gpu",
+            "--no-render",
             "--frames",
             "12",
             "--seed",
@@ -155,6 +158,7 @@ fn morph_changes_target_and_follows_it() {
         "scenes/morph.toml",
         "--backend",
         "cpu",
+        "--no-render",
         "--out",
         d.to_str().unwrap(),
     ]);
@@ -354,6 +358,7 @@ fn turbulent_sphere_holds_its_shape_and_keeps_rolling_on_both_backends() {
             "scenes/sphere-turbulent.toml",
             "--backend",
             b,
+            "--no-render",
             "--out",
             t.to_str().unwrap(),
         ]);
@@ -362,6 +367,7 @@ fn turbulent_sphere_holds_its_shape_and_keeps_rolling_on_both_backends() {
             "scenes/sphere.toml",
             "--backend",
             b,
+            "--no-render",
             "--frames",
             "150",
             "--out",
