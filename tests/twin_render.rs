@@ -161,6 +161,56 @@ fn render_stages_match_twins() {
     assert!(diff <= 1.0, "mean absolute difference {diff}/255 per channel");
     let lit = ci.rgba.chunks(4).filter(|p| p[0] > 60).count();
     assert!(lit > 5_000, "the test image is not empty: {lit} bright pixels");
+    // A caller's own Rgba8Unorm view gets the same picture.
+    let tex = ctx.device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("caller target"),
+        size: wgpu::Extent3d {
+            width: rp.width,
+            height: rp.height,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: rd::FORMAT,
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        view_formats: &[],
+    });
+    let view = tex.create_view(&Default::default());
+    let mut enc = ctx.encoder("caller composite");
+    r.record_composite(&mut enc, f.n_emitted, Some(&view));
+    let row = (rp.width * 4).next_multiple_of(256);
+    let out = ctx.storage_buffer("caller readback", (row * rp.height) as u64).unwrap();
+    enc.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo {
+            texture: &tex,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        wgpu::TexelCopyBufferInfo {
+            buffer: &out,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(row),
+                rows_per_image: Some(rp.height),
+            },
+        },
+        wgpu::Extent3d {
+            width: rp.width,
+            height: rp.height,
+            depth_or_array_layers: 1,
+        },
+    );
+    ctx.submit_and_wait(enc).unwrap();
+    let raw: Vec<u8> = twin::read(ctx, &out, (row * rp.height) as usize).unwrap();
+    let caller: Vec<u8> = (0..rp.height as usize)
+        .flat_map(|y| raw[y * row as usize..y * row as usize + rp.width as usize * 4].to_vec())
+        .collect();
+    assert!(
+        caller == gi.rgba,
+        "compositing into a caller's view gives wisp's own image"
+    );
     // PNG round trip.
     let png = gi.png().unwrap();
     let dec = png::Decoder::new(std::io::Cursor::new(png)).read_info().unwrap();
