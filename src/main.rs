@@ -505,10 +505,10 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
         None
     };
     if let Some(c) = &ctx {
-        let clock = if c.has_timestamps() {
-            "timestamp queries"
+        let clock = if c.info.device_type == wgpu::DeviceType::Cpu || !c.has_timestamps() {
+            "wall clock around a waited submit per stage (software adapter or no timestamps)"
         } else {
-            "no timestamps: GPU stage times unavailable"
+            "timestamp queries"
         };
         println!(
             "GPU: {} ({:?}, {:?}); {clock}",

@@ -52,10 +52,13 @@ impl GpuTimer {
         self.next += 1;
         let _ = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("wisp.timer"),
+            // End-of-pass writes happen once all earlier work has finished
+            // (bottom of pipe); a beginning-of-pass write may happen as soon
+            // as the command is reached, before earlier dispatches complete.
             timestamp_writes: Some(wgpu::ComputePassTimestampWrites {
                 query_set: &self.queries,
-                beginning_of_pass_write_index: Some(index),
-                end_of_pass_write_index: None,
+                beginning_of_pass_write_index: None,
+                end_of_pass_write_index: Some(index),
             }),
         });
     }

@@ -170,6 +170,8 @@ pub struct GpuSim {
     pub render: Option<RenderGpu>,
     /// A caller's Rgba8Unorm view to composite into instead of wisp's target.
     pub target_view: Option<wgpu::TextureView>,
+    /// Stage times of the last timed frame on a software adapter (wall clock).
+    wall_times: StageTimes,
 }
 
 impl GpuSim {
@@ -564,6 +566,7 @@ impl GpuSim {
             vortex,
             render,
             target_view: None,
+            wall_times: Vec::new(),
         })
     }
 
@@ -580,14 +583,32 @@ impl GpuSim {
             0,
             std::mem::size_of::<FrameParams>() as u64,
         );
-        let mut timer = if timed { self.timer.take() } else { None };
-        let mut stage =
-            |enc: &mut wgpu::CommandEncoder, name: &str, f: &mut dyn FnMut(&mut wgpu::CommandEncoder)| match timer
-                .as_mut()
-            {
+        // Software adapters (lavapipe) run dispatches on worker threads and
+        // write timestamps when the command is reached, so their timestamps
+        // do not bracket the work: there, a timed frame submits and waits
+        // around every stage and reads the wall clock instead.
+        let wall = timed && (self.ctx.info.device_type == wgpu::DeviceType::Cpu || self.timer.is_none());
+        let mut timer = if timed && !wall { self.timer.take() } else { None };
+        let ctx = self.ctx.clone();
+        let mut wall_times: StageTimes = Vec::new();
+        let mut stage = |enc: &mut wgpu::CommandEncoder, name: &str, f: &mut dyn FnMut(&mut wgpu::CommandEncoder)| {
+            if wall {
+                let before = std::mem::replace(enc, ctx.encoder("wisp.stage"));
+                ctx.queue.submit([before.finish()]);
+                let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+                let t0 = std::time::Instant::now();
+                f(enc);
+                let work = std::mem::replace(enc, ctx.encoder("wisp.frame"));
+                ctx.queue.submit([work.finish()]);
+                let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+                wall_times.push((name.to_string(), t0.elapsed().as_secs_f64() * 1e3));
+                return;
+            }
+            match timer.as_mut() {
                 Some(t) => t.span(enc, name, |e| f(e)),
                 None => f(enc),
-            };
+            }
+        };
         let p = &self.pipes;
         let pr = &p.prims;
 
@@ -753,10 +774,11 @@ impl GpuSim {
                 r.record_composite(enc, n, self.target_view.as_ref())
             });
         }
-        if timed {
+        if timed && !wall {
             self.pending_times = timer.is_some();
             self.timer = timer;
         }
+        self.wall_times = wall_times;
     }
 
     /// Read back this frame's statistics (stalls; for stats, not the frame loop).
@@ -785,7 +807,7 @@ impl GpuSim {
             (true, Some(t)) => t.finish(&ctx, enc)?,
             _ => {
                 ctx.submit_and_wait(enc)?;
-                Vec::new()
+                std::mem::take(&mut self.wall_times)
             }
         };
         self.pending_times = false;

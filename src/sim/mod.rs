@@ -47,8 +47,9 @@ pub struct FrameStats {
     pub splat_overflows: Option<u32>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vortex_clamped: Option<u32>,
-    /// Milliseconds per stage: GPU timestamps where the adapter has them, else
-    /// CPU wall clock (the CPU backend), empty when not measured.
+    /// Milliseconds per stage: GPU timestamps on hardware adapters; on a
+    /// software adapter (lavapipe) the wall clock around a waited submit per
+    /// stage; CPU wall clock on the CPU backend; empty when not measured.
     pub stage_ms: BTreeMap<String, f64>,
 }
 
