@@ -99,6 +99,32 @@ impl GpuContext {
             .min(self.limits().max_buffer_size)
     }
 
+    /// Split `n` elements of `elem_size` bytes into ranges (first, len), each
+    /// within one storage binding, each starting at a multiple of `multiple`
+    /// elements and at an offset the device accepts for a binding.
+    pub fn binding_ranges(&self, n: u64, elem_size: u64, multiple: u64) -> Vec<(u64, u64)> {
+        fn gcd(a: u64, b: u64) -> u64 {
+            if b == 0 {
+                a
+            } else {
+                gcd(b, a % b)
+            }
+        }
+        let align = self.limits().min_storage_buffer_offset_alignment as u64;
+        let a = (align / gcd(align, elem_size)).max(1);
+        let m = multiple.max(1);
+        let step = a / gcd(a, m) * m;
+        let per = ((self.max_binding() / elem_size) / step).max(1) * step;
+        let mut out = Vec::new();
+        let mut first = 0;
+        while first < n {
+            let len = per.min(n - first);
+            out.push((first, len));
+            first += len;
+        }
+        out
+    }
+
     /// Build a compute pipeline from an embedded kernel file under an error scope,
     /// so a shader or validation error is returned, not panicked on.
     pub fn compute_pipeline(&self, file: &str, constants: &[(&str, f64)]) -> Result<wgpu::ComputePipeline> {

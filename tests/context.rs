@@ -61,3 +61,30 @@ fn oversized_requests_are_refused_with_the_limit() {
     assert!(e.to_string().contains("radix sort"), "{e}");
     assert!(wisp::prims::blur::BlurPlan::new(&g.prims, glam::UVec3::splat(8), 17, &small, &small).is_err());
 }
+
+#[test]
+fn binding_ranges_cover_everything_within_the_limits() {
+    let Some(g) = common::gpu("binding_ranges_cover_everything_within_the_limits") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let align = ctx.limits().min_storage_buffer_offset_alignment as u64;
+    for (n, size, multiple) in [
+        (0u64, 16u64, 1u64),
+        (1, 16, 1),
+        (20_000_000, 16, 1),
+        (1 << 26, 4, 2048),
+        (12_345_679, 12, 256),
+    ] {
+        let r = ctx.binding_ranges(n, size, multiple);
+        assert_eq!(r.iter().map(|x| x.1).sum::<u64>(), n);
+        let mut at = 0;
+        for &(first, len) in &r {
+            assert_eq!(first, at);
+            assert!(len * size <= ctx.max_binding());
+            assert_eq!((first * size) % align, 0, "binding offset alignment");
+            assert_eq!(first % multiple, 0);
+            at += len;
+        }
+    }
+}

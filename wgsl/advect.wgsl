@@ -6,15 +6,6 @@
 // Twin: sim::stages::advect.
 #include "shared/sim.wgsl"
 
-struct RangeParams {
-    // Global index of the first particle bound, and how many are bound.
-    first: u32,
-    len: u32,
-    _pad: u32,
-    // Index of this range's first workgroup in partials (marker_stats).
-    group_base: u32,
-}
-
 @group(0) @binding(0) var<uniform> sim: SimParams;
 @group(0) @binding(1) var<uniform> rp: RangeParams;
 @group(0) @binding(2) var<storage, read> velocity: array<vec4<f32>>;

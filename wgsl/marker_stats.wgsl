@@ -4,15 +4,6 @@
 // Twin: sim::stages::marker_stats.
 #include "shared/sim.wgsl"
 
-struct RangeParams {
-    // Global index of the first particle bound, and how many are bound.
-    first: u32,
-    len: u32,
-    _pad: u32,
-    // Index of this range's first workgroup in partials (marker_stats).
-    group_base: u32,
-}
-
 @group(0) @binding(0) var<uniform> sim: SimParams;
 @group(0) @binding(1) var<uniform> frame: FrameParams;
 @group(0) @binding(2) var<uniform> rp: RangeParams;

@@ -4,15 +4,6 @@
 // sums do not depend on order. Twin: sim::stages::place_commit.
 #include "shared/sim.wgsl"
 
-struct BatchParams {
-    coarse: vec3<u32>,
-    size: u32,
-    colour: vec3<u32>,
-    count: u32,
-    per_axis: vec3<u32>,
-    batch: u32,
-}
-
 @group(0) @binding(0) var<uniform> sim: SimParams;
 @group(0) @binding(1) var<uniform> bp: BatchParams;
 @group(0) @binding(2) var<storage, read> flags: array<u32>;

@@ -8,20 +8,6 @@
 // Twin: sim::stages::place_darts.
 #include "shared/sim.wgsl"
 
-struct BatchParams {
-    // Coarse grid dims and the coarse cell size in fine cells.
-    coarse: vec3<u32>,
-    size: u32,
-    // Parity of this batch's colour per axis.
-    colour: vec3<u32>,
-    // Coarse cells of this colour (threads).
-    count: u32,
-    // Coarse cells of this colour along each axis.
-    per_axis: vec3<u32>,
-    // Index of this batch within the placement (a hash stream of its own).
-    batch: u32,
-}
-
 @group(0) @binding(0) var<uniform> sim: SimParams;
 @group(0) @binding(1) var<uniform> frame: FrameParams;
 @group(0) @binding(2) var<uniform> bp: BatchParams;

@@ -163,15 +163,7 @@ impl ScanPlan {
 
 /// Ranges (first, count) of at most one storage binding each, in whole blocks.
 fn block_ranges(ctx: &GpuContext, n: u64) -> Vec<(u64, u64)> {
-    let per = (ctx.max_binding() / 4 / BLOCK as u64).max(1) * BLOCK as u64;
-    let mut out = Vec::new();
-    let mut first = 0;
-    while first < n {
-        let count = per.min(n - first);
-        out.push((first, count));
-        first += count;
-    }
-    out
+    ctx.binding_ranges(n, 4, BLOCK as u64)
 }
 
 #[cfg(test)]

@@ -246,35 +246,9 @@ impl SplatPlan {
     }
 }
 
-/// Split `n` elements of `elem_size` bytes into ranges (first, len) each within
-/// one storage binding, aligned to the device's offset alignment.
+/// Ranges (first, len) of `n` points of `elem_size` bytes, each within one storage binding.
 pub fn point_ranges(ctx: &GpuContext, n: u64, elem_size: u64) -> Vec<(u64, u64)> {
-    let align = ctx.limits().min_storage_buffer_offset_alignment as u64;
-    let mut per = ctx.max_binding() / elem_size;
-    // Keep each range start aligned: a multiple of `align / gcd(align, elem_size)` elements.
-    let step = (align / gcd(align, elem_size)).max(1);
-    per = (per / step) * step;
-    // Keep per-range workgroup counts inside one 2-D dispatch comfortably.
-    per = per.min(1 << 28);
-    if n == 0 {
-        return Vec::new();
-    }
-    let mut out = Vec::new();
-    let mut first = 0;
-    while first < n {
-        let len = per.min(n - first);
-        out.push((first, len));
-        first += len;
-    }
-    out
-}
-
-fn gcd(a: u64, b: u64) -> u64 {
-    if b == 0 {
-        a
-    } else {
-        gcd(b, a % b)
-    }
+    ctx.binding_ranges(n, elem_size, 1)
 }
 
 #[cfg(test)]

@@ -57,6 +57,33 @@ struct FrameParams {
     emit: array<vec4<u32>, 8>,
 }
 
+// The particle range one dispatch may touch (particle buffers are bound in
+// ranges no larger than a storage binding); emit, advect, redistribute and
+// marker_stats.
+struct RangeParams {
+    // Global index of the first particle bound, and how many are bound.
+    first: u32,
+    len: u32,
+    _pad: u32,
+    // Index of this range's first workgroup in partials (marker_stats).
+    group_base: u32,
+}
+
+// One batch of dart throwing (place_darts, place_commit).
+struct BatchParams {
+    // Coarse grid dims and the coarse cell size in fine cells.
+    coarse: vec3<u32>,
+    size: u32,
+    // Parity of this batch's colour per axis.
+    colour: vec3<u32>,
+    // Coarse cells of this colour (threads).
+    count: u32,
+    // Coarse cells of this colour along each axis.
+    per_axis: vec3<u32>,
+    // Index of this batch within the placement (a hash stream of its own).
+    batch: u32,
+}
+
 const QUANT_BITS: u32 = 14u;
 const QUANT_MAX: i32 = 16384;
 
