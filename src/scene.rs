@@ -858,6 +858,27 @@ impl Scene {
                     pos("half_length", t.half_length, true)?;
                 }
             }
+            // A key of another shape is a mistake (a sphere has no size).
+            let own: &[&str] = match t.shape {
+                TargetShape::Sphere => &["radius"],
+                TargetShape::Box => &["size"],
+                TargetShape::Torus => &["major_radius", "minor_radius"],
+                TargetShape::Capsule => &["radius", "half_length"],
+            };
+            let given = [
+                ("radius", t.radius.is_some()),
+                ("size", t.size.is_some()),
+                ("major_radius", t.major_radius.is_some()),
+                ("minor_radius", t.minor_radius.is_some()),
+                ("half_length", t.half_length.is_some()),
+            ];
+            if let Some((k, _)) = given.iter().find(|(k, g)| *g && !own.contains(k)) {
+                let shape = format!("{:?}", t.shape).to_lowercase();
+                return Err(self.err(
+                    key(k),
+                    format!("a {shape} target has no {k}; its keys are {}", own.join(", ")),
+                ));
+            }
             if t.keyframes.is_empty() {
                 self.targets[i].keyframes.push(Keyframe {
                     frame: 0,
@@ -913,6 +934,30 @@ impl Scene {
                         format!(
                             "the target is thinner than one grid cell ({} units): it has no inside to sample",
                             grid.cell
+                        ),
+                    ));
+                }
+            }
+            // Between keyframes a turning shape can reach further than at
+            // either end: check every frame the target is active.
+            let end = self
+                .targets
+                .get(i + 1)
+                .map(|n| n.from_frame)
+                .unwrap_or(self.frames)
+                .min(self.frames);
+            for f in t.from_frame..end {
+                let pose = t.pose(f);
+                let rot = Mat3::from_quat(pose.rotation);
+                let abs = Mat3::from_cols(rot.x_axis.abs(), rot.y_axis.abs(), rot.z_axis.abs());
+                let world_half = abs * (t.shape().half_extents() * pose.scale);
+                if (pose.position - world_half).cmplt(lo).any() || (pose.position + world_half).cmpgt(hi).any() {
+                    return Err(self.err(
+                        format!("target[{i}].keyframe"),
+                        format!(
+                            "at frame {f}, between keyframes, the target reaches outside the domain {lo} .. {hi} (its box is {} .. {}); leave room or add a keyframe",
+                            pose.position - world_half,
+                            pose.position + world_half
                         ),
                     ));
                 }
@@ -2213,5 +2258,27 @@ position = [0.0, 1.0, 0.0]
         assert_eq!(s.render, Some(Render::default()));
         let s = Scene::parse(minimal, Path::new("x.toml")).unwrap();
         assert!(s.turbulence.is_none() && s.render.is_none());
+    }
+
+    #[test]
+    fn keys_of_another_shape_are_refused() {
+        let text = "frames = 10\n[domain]\nmin = [-1.0, -1.0, -1.0]\nmax = [1.0, 1.0, 1.0]\n[[emitter]]\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 0.3\nmarkers = 5000\n[control]\ncount = 100\n[[target]]\nshape = \"sphere\"\nradius = 0.4\nsize = [1.0, 1.0, 1.0]\n";
+        let e = Scene::parse(text, Path::new("x.toml")).unwrap_err().to_string();
+        assert!(
+            e.contains("target[0].size") && e.contains("sphere target has no size"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn poses_between_keyframes_are_checked() {
+        let base = "frames = 30\n[domain]\nmin = [-1.0, -1.0, -1.0]\nmax = [1.0, 1.0, 1.0]\n[[emitter]]\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 0.3\nmarkers = 5000\n[control]\ncount = 100\n[[target]]\nshape = \"box\"\nsize = [1.5, 1.5, 0.2]\n[[target.keyframe]]\nframe = 0\n[[target.keyframe]]\nframe = 20\nrotation = [0.0, 0.0, 90.0]\n";
+        // Square across: fits at 0 and 90 degrees, not at 45.
+        let e = Scene::parse(base, Path::new("x.toml")).unwrap_err().to_string();
+        assert!(
+            e.contains("target[0].keyframe") && e.contains("between keyframes") && e.contains("at frame"),
+            "{e}"
+        );
+        assert!(Scene::parse(&base.replace("[1.5, 1.5, 0.2]", "[1.3, 1.3, 0.2]"), Path::new("x.toml")).is_ok());
     }
 }
