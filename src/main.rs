@@ -62,9 +62,10 @@ enum Command {
         /// Export every K-th frame (and the last).
         #[arg(long, default_value_t = 1, requires = "export")]
         every: u32,
-        /// Per-stage times in stats.jsonl (GPU timestamps where available).
-        #[arg(long, default_value_t = true)]
-        timed: bool,
+        /// Leave per-stage times out of stats.jsonl (on a software adapter,
+        /// timing waits for the device around every stage).
+        #[arg(long)]
+        no_timing: bool,
         /// With [render]: also DIR/contact-sheet.png, a grid of evenly spaced frames.
         #[arg(long)]
         contact_sheet: bool,
@@ -141,7 +142,7 @@ fn main() -> ExitCode {
             out,
             export,
             every,
-            timed,
+            no_timing,
             contact_sheet,
             preview,
             no_render,
@@ -153,7 +154,7 @@ fn main() -> ExitCode {
             out,
             export,
             every.max(1),
-            timed,
+            !no_timing,
             Images {
                 contact_sheet,
                 preview,
