@@ -52,6 +52,10 @@ pub enum WispError {
         message: String,
     },
 
+    /// A mesh file that cannot be a target (names the file and why).
+    #[error("{}: {message}", file.display())]
+    Mesh { file: PathBuf, message: String },
+
     /// A file could not be read or written.
     #[error("{}: {source}", path.display())]
     Io {

@@ -10,6 +10,7 @@ pub mod export;
 pub mod gpu;
 pub mod grid;
 pub mod info;
+pub mod mesh;
 pub mod prims;
 pub mod render;
 pub mod rng;

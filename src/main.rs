@@ -115,6 +115,7 @@ impl From<WispError> for Failure {
     fn from(e: WispError) -> Self {
         let code = match e {
             WispError::Scene { .. }
+            | WispError::Mesh { .. }
             | WispError::InvalidParameter { .. }
             | WispError::Io { .. }
             | WispError::NoAdapter { .. } => 2,
@@ -210,7 +211,7 @@ fn make_sim(scene: &wisp::scene::Scene, backend: BackendArg) -> Result<Simulatio
         }
         None => {
             eprintln!("wisp: running on the CPU twin");
-            Ok(Simulation::cpu(scene))
+            Ok(Simulation::cpu(scene)?)
         }
     }
 }
@@ -531,7 +532,7 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
         for b in backends {
             let mut sim = match (b, &ctx) {
                 (BenchBackend::Gpu, Some(c)) => Simulation::gpu(&sc, c)?,
-                _ => Simulation::cpu(&sc),
+                _ => Simulation::cpu(&sc)?,
             };
             // Every frame is timed; a stage is reported as its mean over the
             // timed frames, or, for stages that ran only during warm-up

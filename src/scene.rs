@@ -277,6 +277,16 @@ pub enum TargetShape {
     Box,
     Torus,
     Capsule,
+    Mesh,
+}
+
+/// A mesh target's vertex positions at a frame: an OBJ file with the rest
+/// mesh's topology.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MeshKeyframe {
+    pub frame: u32,
+    pub file: PathBuf,
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -300,8 +310,17 @@ pub struct Target {
     /// Capsule: half length of the segment along local y.
     #[serde(default)]
     pub half_length: Option<f32>,
+    /// Mesh targets: the OBJ file of the rest pose (relative to the scene file).
+    #[serde(default)]
+    pub mesh: Option<PathBuf>,
+    /// Mesh targets: keyframed vertex positions (deforming targets).
+    #[serde(default, rename = "mesh_keyframe")]
+    pub mesh_keyframes: Vec<MeshKeyframe>,
     #[serde(default, rename = "keyframe")]
     pub keyframes: Vec<Keyframe>,
+    /// The loaded mesh (mesh targets), filled in by the scene check.
+    #[serde(skip)]
+    pub loaded: Option<std::sync::Arc<crate::mesh::target::TargetMesh>>,
 }
 
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
@@ -417,6 +436,23 @@ impl Target {
                 half_length: self.half_length.unwrap_or(0.3),
                 radius: self.radius.unwrap_or(0.2),
             },
+            // A mesh's distance is a grid, not a formula; its box stands in.
+            TargetShape::Mesh => {
+                let (lo, hi) = self.local_box();
+                Shape::Box { half: (hi - lo) * 0.5 }
+            }
+        }
+    }
+
+    /// The local bounding box (a mesh's over its rest pose and keyframes).
+    pub fn local_box(&self) -> (Vec3, Vec3) {
+        match (&self.shape, &self.loaded) {
+            (TargetShape::Mesh, Some(m)) => m.local_bounds(),
+            (TargetShape::Mesh, None) => (Vec3::ZERO, Vec3::ZERO),
+            _ => {
+                let h = self.shape().half_extents();
+                (-h, h)
+            }
         }
     }
 
@@ -857,6 +893,7 @@ impl Scene {
                     pos("radius", t.radius, true)?;
                     pos("half_length", t.half_length, true)?;
                 }
+                TargetShape::Mesh => {}
             }
             // A key of another shape is a mistake (a sphere has no size).
             let own: &[&str] = match t.shape {
@@ -864,6 +901,7 @@ impl Scene {
                 TargetShape::Box => &["size"],
                 TargetShape::Torus => &["major_radius", "minor_radius"],
                 TargetShape::Capsule => &["radius", "half_length"],
+                TargetShape::Mesh => &["mesh", "mesh_keyframe"],
             };
             let given = [
                 ("radius", t.radius.is_some()),
@@ -871,6 +909,8 @@ impl Scene {
                 ("major_radius", t.major_radius.is_some()),
                 ("minor_radius", t.minor_radius.is_some()),
                 ("half_length", t.half_length.is_some()),
+                ("mesh", t.mesh.is_some()),
+                ("mesh_keyframe", !t.mesh_keyframes.is_empty()),
             ];
             if let Some((k, _)) = given.iter().find(|(k, g)| *g && !own.contains(k)) {
                 let shape = format!("{:?}", t.shape).to_lowercase();
@@ -878,6 +918,10 @@ impl Scene {
                     key(k),
                     format!("a {shape} target has no {k}; its keys are {}", own.join(", ")),
                 ));
+            }
+            if t.shape == TargetShape::Mesh {
+                let loaded = self.load_mesh(i)?;
+                self.targets[i].loaded = Some(std::sync::Arc::new(loaded));
             }
             if t.keyframes.is_empty() {
                 self.targets[i].keyframes.push(Keyframe {
@@ -905,10 +949,11 @@ impl Scene {
                 }
                 // The posed shape's bounding box must lie in the domain.
                 let rot = Mat3::from_quat(euler_deg(kf.rotation));
-                let h = t.shape().half_extents() * kf.scale;
+                let (blo, bhi) = t.local_box();
+                let h = (bhi - blo) * 0.5 * kf.scale;
                 let abs = Mat3::from_cols(rot.x_axis.abs(), rot.y_axis.abs(), rot.z_axis.abs());
                 let world_half = abs * h;
-                let p = Vec3::from_array(kf.position);
+                let p = Vec3::from_array(kf.position) + rot * ((blo + bhi) * 0.5 * kf.scale);
                 if (p - world_half).cmplt(lo).any() || (p + world_half).cmpgt(hi).any() {
                     return Err(self.err(
                         kk("position"),
@@ -927,6 +972,7 @@ impl Scene {
                             TargetShape::Box => "size",
                             TargetShape::Sphere | TargetShape::Capsule => "radius",
                             TargetShape::Torus => "minor_radius",
+                            TargetShape::Mesh => "mesh",
                         })
                     };
                     return Err(self.err(
@@ -950,20 +996,73 @@ impl Scene {
                 let pose = t.pose(f);
                 let rot = Mat3::from_quat(pose.rotation);
                 let abs = Mat3::from_cols(rot.x_axis.abs(), rot.y_axis.abs(), rot.z_axis.abs());
-                let world_half = abs * (t.shape().half_extents() * pose.scale);
-                if (pose.position - world_half).cmplt(lo).any() || (pose.position + world_half).cmpgt(hi).any() {
+                let (blo, bhi) = t.local_box();
+                let world_half = abs * ((bhi - blo) * 0.5 * pose.scale);
+                let centre = pose.to_world((blo + bhi) * 0.5);
+                if (centre - world_half).cmplt(lo).any() || (centre + world_half).cmpgt(hi).any() {
                     return Err(self.err(
                         format!("target[{i}].keyframe"),
                         format!(
                             "at frame {f}, between keyframes, the target reaches outside the domain {lo} .. {hi} (its box is {} .. {}); leave room or add a keyframe",
-                            pose.position - world_half,
-                            pose.position + world_half
+                            centre - world_half,
+                            centre + world_half
                         ),
                     ));
                 }
             }
         }
         Ok(())
+    }
+}
+
+impl Scene {
+    /// A path in the scene file, relative to the file's directory.
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.path.parent().unwrap_or(Path::new(".")).join(p)
+        }
+    }
+
+    /// Load target `i`'s mesh and keyframes; errors name the key and the file.
+    fn load_mesh(&self, i: usize) -> Result<crate::mesh::target::TargetMesh> {
+        let t = &self.targets[i];
+        let key = |k: &str| format!("target[{i}].{k}");
+        let Some(rel) = &t.mesh else {
+            return Err(self.err(
+                key("mesh"),
+                "a mesh target needs mesh = \"file.obj\" (relative to the scene file)",
+            ));
+        };
+        let mut keys = Vec::new();
+        for (j, k) in t.mesh_keyframes.iter().enumerate() {
+            if j > 0 && k.frame <= t.mesh_keyframes[j - 1].frame {
+                return Err(self.err(
+                    key(&format!("mesh_keyframe[{j}].frame")),
+                    "mesh keyframes must be in increasing frame order",
+                ));
+            }
+            keys.push((k.frame, self.resolve(&k.file)));
+        }
+        let as_scene = |k: String, e: WispError| match e {
+            WispError::Io { path, source } => self.err(k, format!("cannot read {}: {source}", path.display())),
+            other => self.err(k, other.to_string()),
+        };
+        let path = self.resolve(rel);
+        // Name the keyframe whose file failed, else the mesh key.
+        crate::mesh::target::TargetMesh::load(&path, &keys).map_err(|e| {
+            let bad = match &e {
+                WispError::Io { path: p, .. } | WispError::Mesh { file: p, .. } => {
+                    keys.iter().position(|(_, k)| k == p)
+                }
+                _ => None,
+            };
+            match bad {
+                Some(j) => as_scene(key(&format!("mesh_keyframe[{j}].file")), e),
+                None => as_scene(key("mesh"), e),
+            }
+        })
     }
 }
 
@@ -1334,9 +1433,14 @@ position = [0.0, 1.0, 0.0]
             &["unknown field", "`epsilon`"],
         );
         rejects(
-            &build("", DOMAIN, EMITTER, &format!("{TARGET}mesh = \"a.obj\"\n"), ""),
-            "mesh",
+            &build("", DOMAIN, EMITTER, &format!("{TARGET}texture = \"a.png\"\n"), ""),
+            "texture",
             &["unknown field", "`from_frame`"],
+        );
+        rejects(
+            &build("", DOMAIN, EMITTER, &format!("{TARGET}mesh = \"a.obj\"\n"), ""),
+            "target[0].mesh",
+            &["a sphere target has no mesh"],
         );
         rejects(
             &with("", "[[target.keyframe]]\nframe = 0\nspin = 1\n"),

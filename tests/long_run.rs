@@ -21,7 +21,7 @@ fn two_thousand_turbulent_frames_stay_finite_and_bounded() {
     scene.render = None;
     let mut sim = match common::gpu("two_thousand_turbulent_frames_stay_finite_and_bounded") {
         Some(g) => Simulation::gpu(&scene, &g.ctx).unwrap(),
-        None => Simulation::cpu(&scene),
+        None => Simulation::cpu(&scene).unwrap(),
     };
     let mut peak = 0.0f64;
     for f in 0..2000 {

@@ -1,5 +1,5 @@
 // Target sampling, step 1: the posed target's signed distance at every cell
-// centre, and a sort key per cell: inside cells get a random 31-bit key (so a
+// centre (a mesh target's was written by mesh_sdf.wgsl just before), and a sort key per cell: inside cells get a random 31-bit key (so a
 // sort puts them first, in random order), outside cells 0xffffffff.
 // Twin: sim::stages::target_sdf.
 #include "shared/sim.wgsl"
@@ -19,8 +19,13 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     if (i >= g.n_cells) {
         return;
     }
-    let d = target_sdf(frame.tgt, grid_cell_centre(g, grid_coord(g, i)));
-    sdf[i] = d;
+    var d = 0.0;
+    if (frame.tgt.kind == TARGET_MESH) {
+        d = sdf[i];
+    } else {
+        d = target_sdf(frame.tgt, grid_cell_centre(g, grid_coord(g, i)));
+        sdf[i] = d;
+    }
     cells[i] = i;
     if (d < 0.0) {
         keys[i] = wisp_hash(sim.seed, frame.tgt.target_id, 3u, i) >> 1u;

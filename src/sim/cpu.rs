@@ -36,6 +36,77 @@ pub struct CpuSim {
     misses: u32,
     pub vortex: Option<VortexCpu>,
     pub render: Option<RenderCpu>,
+    /// The current target's signed distance on the grid.
+    pub sdf: Vec<f32>,
+    /// Per target of the scene: its mesh state (mesh targets only).
+    pub meshes: Vec<Option<MeshCpu>>,
+    /// Which target pose `sdf` holds (mesh targets; see `sdf_tag`).
+    sdf_tag: Option<Vec<u8>>,
+}
+
+/// A mesh target's state on the CPU: vertex slots, posed vertices, the tree
+/// and, for deforming meshes, the tetrahedra and each sample's embedding.
+#[derive(Debug)]
+pub struct MeshCpu {
+    pub keys: Vec<Vec4>,
+    pub posed: Vec<Vec4>,
+    pub bvh: crate::mesh::bvh::Bvh,
+    pub nodes: Vec<crate::mesh::bvh::BvhNode>,
+    pub n_verts: u32,
+    pub tets: Option<crate::mesh::target::Tets>,
+    pub embed_tet: Vec<u32>,
+    pub embed_bary: Vec<Vec4>,
+}
+
+impl MeshCpu {
+    pub fn new(m: &crate::mesh::target::TargetMesh, n: usize) -> crate::Result<Self> {
+        let bvh = crate::mesh::bvh::Bvh::build(&m.mesh.positions, &m.mesh.triangles);
+        let tets = if m.deforming() { Some(m.tetrahedralize()?) } else { None };
+        Ok(MeshCpu {
+            keys: m.slots(),
+            posed: vec![Vec4::ZERO; m.mesh.positions.len()],
+            nodes: vec![Default::default(); bvh.topo.len()],
+            bvh,
+            n_verts: m.mesh.positions.len() as u32,
+            embed_tet: if tets.is_some() { vec![u32::MAX; n] } else { Vec::new() },
+            embed_bary: if tets.is_some() {
+                vec![Vec4::ZERO; n]
+            } else {
+                Vec::new()
+            },
+            tets,
+        })
+    }
+
+    fn params(&self, rest: bool) -> crate::mesh::bvh::MeshParams {
+        crate::mesh::bvh::MeshParams {
+            n_verts: self.n_verts,
+            n_tris: self.bvh.tris.len() as u32,
+            n_nodes: self.bvh.topo.len() as u32,
+            rest: rest as u32,
+            ..Default::default()
+        }
+    }
+
+    /// mesh_pose, then mesh_refit level by level (deepest first), then mesh_sdf.
+    pub fn sdf(&mut self, sim: &SimParams, fp: &FrameParams, rest: bool, sdf: &mut [f32]) {
+        use crate::mesh::bvh::*;
+        let mp = self.params(rest);
+        mesh_pose(&mp, fp, &self.keys, &mut self.posed);
+        for &(first, count) in self.bvh.levels.iter().rev() {
+            let lp = MeshParams { first, count, ..mp };
+            mesh_refit(&lp, &self.posed, &self.bvh.tris, &self.bvh.topo, &mut self.nodes);
+        }
+        mesh_sdf(sim, &mp, &self.posed, &self.bvh.tris, &self.bvh.topo, &self.nodes, sdf);
+    }
+}
+
+/// Which pose an SDF grid of a mesh target was computed for: the target,
+/// its frame parameters, and rest (sampling) or animated (statistics) vertices.
+pub fn sdf_tag(fp: &FrameParams, rest: bool, deforming: bool) -> Vec<u8> {
+    let mut t = bytemuck::bytes_of(&fp.target).to_vec();
+    t.push((rest || !deforming) as u8);
+    t
 }
 
 /// The render stages' state on the CPU (scenes with `[render]` only).
@@ -189,14 +260,19 @@ fn density(grid: &crate::Grid, points: &[Vec4], radius: u32) -> Vec<f32> {
 }
 
 impl CpuSim {
-    pub fn new(scene: &Scene) -> Self {
+    pub fn new(scene: &Scene) -> crate::Result<Self> {
         let sim = SimParams::from_scene(scene);
         let grid = sim.grid();
         let m = sim.n_markers as usize;
         let n = sim.n_controls as usize;
         let nan = Vec4::splat(f32::NAN);
         let rounds = dart_rounds(&grid, sim.control_radius_cells, scene.control.darts);
-        CpuSim {
+        let meshes = scene
+            .targets
+            .iter()
+            .map(|t| t.loaded.as_ref().map(|m| MeshCpu::new(m, n)).transpose())
+            .collect::<crate::Result<Vec<_>>>()?;
+        Ok(CpuSim {
             sim,
             placement: scene.control.placement,
             marker_radius: scene.radius_cells(scene.control.marker_radius),
@@ -224,7 +300,10 @@ impl CpuSim {
                 shade: vec![f32::NAN; m],
                 image: None,
             }),
-        }
+            sdf: vec![0.0; grid.n_cells()],
+            meshes,
+            sdf_tag: None,
+        })
     }
 
     /// One frame; returns per-stage wall-clock milliseconds.
@@ -296,15 +375,52 @@ impl CpuSim {
             lap("place", &mut times);
         }
         let resample = fp.frame == 0 || scene.targets.iter().any(|t| t.from_frame == fp.frame);
+        let tid = fp.target.target_id as usize;
         if resample {
             let cells = grid.n_cells();
-            let (mut sdf, mut keys, mut tcells, mut inside) =
-                (vec![0f32; cells], vec![0u32; cells], vec![0u32; cells], [0u32; 1]);
-            target_sdf(&sim, fp, &mut sdf, &mut keys, &mut tcells, &mut inside);
+            let (mut keys, mut tcells, mut inside) = (vec![0u32; cells], vec![0u32; cells], [0u32; 1]);
+            if let Some(m) = self.meshes[tid].as_mut() {
+                // Sampled at the rest shape (in this frame's rigid pose): the
+                // embedding is in rest coordinates.
+                m.sdf(&sim, fp, true, &mut self.sdf);
+                self.sdf_tag = Some(sdf_tag(fp, true, m.tets.is_some()));
+            }
+            target_sdf(&sim, fp, &mut self.sdf, &mut keys, &mut tcells, &mut inside);
             radix_sort(&mut keys, Some(&mut tcells), 32);
             target_pick(&sim, fp, &tcells, &inside, &mut self.target_local);
+            if let Some(m) = self.meshes[tid].as_mut() {
+                if let Some(t) = &m.tets {
+                    let l = &t.locator;
+                    target_embed(
+                        &sim,
+                        &t.gpu_locator(),
+                        &m.keys,
+                        &t.tets,
+                        &l.offsets,
+                        &l.items,
+                        &self.target_local,
+                        &mut m.embed_tet,
+                        &mut m.embed_bary,
+                    );
+                }
+            }
         }
-        target_pose(&sim, fp, &self.target_local, &mut self.target_world);
+        match self.meshes[tid].as_mut() {
+            Some(m) if m.tets.is_some() => {
+                let mp = m.params(false);
+                crate::mesh::bvh::mesh_pose(&mp, fp, &m.keys, &mut m.posed);
+                let t = m.tets.as_ref().expect("checked");
+                target_pose_mesh(
+                    &sim,
+                    &t.tets,
+                    &m.embed_tet,
+                    &m.embed_bary,
+                    &m.posed,
+                    &mut self.target_world,
+                );
+            }
+            _ => target_pose(&sim, fp, &self.target_local, &mut self.target_world),
+        }
         lap("targets", &mut times);
         for sp in &self.swaps {
             swap(
@@ -410,7 +526,16 @@ impl CpuSim {
         times
     }
 
-    pub fn stats(&self, fp: &FrameParams) -> FrameStats {
+    pub fn stats(&mut self, fp: &FrameParams) -> FrameStats {
+        // A mesh target's distance grid follows its animated pose.
+        let sim = self.sim;
+        if let Some(m) = self.meshes[fp.target.target_id as usize].as_mut() {
+            let want = sdf_tag(fp, false, m.tets.is_some());
+            if self.sdf_tag.as_ref() != Some(&want) {
+                m.sdf(&sim, fp, m.tets.is_none(), &mut self.sdf);
+                self.sdf_tag = Some(want);
+            }
+        }
         let all = RangeParams {
             first: 0,
             len: self.sim.n_markers,
@@ -418,7 +543,15 @@ impl CpuSim {
             group_base: 0,
         };
         let mut mp = vec![Vec4::ZERO; self.sim.n_markers.div_ceil(256) as usize];
-        marker_stats(&self.sim, fp, &all, &self.marker_pos, &self.marker_vel, &mut mp);
+        marker_stats(
+            &self.sim,
+            fp,
+            &all,
+            &self.marker_pos,
+            &self.marker_vel,
+            &mut mp,
+            &self.sdf,
+        );
         let mut cp = vec![Vec4::ZERO; self.sim.n_controls.div_ceil(256) as usize];
         control_stats(
             &self.sim,

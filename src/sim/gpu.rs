@@ -12,6 +12,7 @@ use crate::prims::splat::{point_ranges, SplatPlan};
 use crate::prims::{groups, Primitives, WORKGROUP};
 use crate::render::{RenderGpu, RenderInputs, RenderParams};
 use crate::scene::{Placement, Scene};
+use crate::sim::mesh_gpu::{MeshGpu, MeshPipelines, MeshShared};
 use crate::sim::vortex::VortexParams;
 use crate::sim::vortex_gpu::{Shared, VortexGpu};
 use crate::timing::GpuTimer;
@@ -152,6 +153,13 @@ pub struct GpuSim {
     placer: Placer,
     sampler: TargetSampler,
     pose_bg: wgpu::BindGroup,
+    /// The current target's signed distance on the grid.
+    pub sdf: wgpu::Buffer,
+    /// Mesh kernels and per-target mesh state (scenes with a mesh target only).
+    mesh_pipes: Option<MeshPipelines>,
+    pub meshes: Vec<Option<MeshGpu>>,
+    /// Which pose `sdf` holds for a mesh target (see cpu::sdf_tag).
+    sdf_tag: Option<Vec<u8>>,
     swaps: Vec<(u32, wgpu::BindGroup)>,
     attract_bg: wgpu::BindGroup,
     bins: BinPlan,
@@ -243,6 +251,7 @@ impl GpuSim {
             sim.control_radius_cells,
         )?;
 
+        let sdf = sb("target.sdf", cells * 4)?;
         let bounds = sb("redistribute.bounds", 32)?;
         let misses = sb("redistribute.misses", 16)?;
         let redistribute_on = scene.redistribute.enabled && scene.redistribute.count > 0;
@@ -311,6 +320,7 @@ impl GpuSim {
                     pos,
                     vel,
                     whole(&marker_partials),
+                    whole(&sdf),
                 ],
             );
             ranges.push(MarkerRange {
@@ -388,7 +398,6 @@ impl GpuSim {
         };
 
         // Target sampling.
-        let sdf = sb("target.sdf", cells * 4)?;
         let keys = sb("target.keys", cells * 4)?;
         let tcells = sb("target.cells", cells * 4)?;
         let inside = sb("target.inside", 16)?;
@@ -432,6 +441,33 @@ impl GpuSim {
                 whole(&target_world),
             ],
         );
+
+        let mesh_pipes = match scene.targets.iter().any(|t| t.loaded.is_some()) {
+            true => Some(MeshPipelines::new(ctx)?),
+            false => None,
+        };
+        let meshes = scene
+            .targets
+            .iter()
+            .map(|t| match (&t.loaded, &mesh_pipes) {
+                (Some(m), Some(mp)) => MeshGpu::new(
+                    ctx,
+                    mp,
+                    m,
+                    &MeshShared {
+                        sim_uniform: &simu,
+                        frame_uniform: &frame_uniform,
+                        sdf: &sdf,
+                        target_local: &target_local,
+                        target_world: &target_world,
+                        n_cells: cells as u32,
+                        n_controls: n,
+                    },
+                )
+                .map(Some),
+                _ => Ok(None),
+            })
+            .collect::<Result<Vec<_>>>()?;
 
         let swaps = swap_batches(n, scene.control.swaps)
             .iter()
@@ -551,6 +587,10 @@ impl GpuSim {
             placer,
             sampler,
             pose_bg,
+            sdf,
+            mesh_pipes,
+            meshes,
+            sdf_tag: None,
             swaps,
             attract_bg,
             bins,
@@ -656,9 +696,23 @@ impl GpuSim {
         }
         let resample = fp.frame == 0 || scene.targets.iter().any(|t| t.from_frame == fp.frame);
         let n = self.sim.n_controls as usize;
+        let tid = fp.target.target_id as usize;
+        let mesh = match (&self.mesh_pipes, self.meshes.get(tid)) {
+            (Some(mp), Some(Some(m))) => Some((mp, m)),
+            _ => None,
+        };
+        if resample {
+            if let Some((_, m)) = mesh {
+                self.sdf_tag = Some(super::cpu::sdf_tag(fp, true, m.deforming()));
+            }
+        }
         stage(enc, "targets", &mut |enc| {
             if resample {
                 let s = &self.sampler;
+                if let Some((mp, m)) = mesh {
+                    // Sampled at the rest shape in this frame's rigid pose.
+                    m.record_sdf(mp, enc, true);
+                }
                 enc.clear_buffer(&s.inside, 0, None);
                 dispatch(
                     enc,
@@ -677,15 +731,21 @@ impl GpuSim {
                     groups(n, WORKGROUP),
                     None,
                 );
+                if let Some((mp, m)) = mesh {
+                    m.record_embed(mp, enc);
+                }
             }
-            dispatch(
-                enc,
-                "wisp.target_pose",
-                &p.target_pose,
-                &self.pose_bg,
-                groups(n, WORKGROUP),
-                None,
-            );
+            match mesh {
+                Some((mp, m)) if m.deforming() => m.record_pose(mp, enc),
+                _ => dispatch(
+                    enc,
+                    "wisp.target_pose",
+                    &p.target_pose,
+                    &self.pose_bg,
+                    groups(n, WORKGROUP),
+                    None,
+                ),
+            }
         });
         stage(enc, "correspondence", &mut |enc| {
             for (pairs, bg) in &self.swaps {
@@ -785,6 +845,15 @@ impl GpuSim {
     pub fn stats(&mut self, fp: &FrameParams) -> Result<(FrameStats, StageTimes)> {
         let ctx = self.ctx.clone();
         let mut enc = ctx.encoder("wisp.stats");
+        // A mesh target's distance grid follows its animated pose.
+        let tid = fp.target.target_id as usize;
+        if let (Some(mp), Some(Some(m))) = (&self.mesh_pipes, self.meshes.get(tid)) {
+            let want = super::cpu::sdf_tag(fp, false, m.deforming());
+            if self.sdf_tag.as_ref() != Some(&want) {
+                m.record_sdf(mp, &mut enc, !m.deforming());
+                self.sdf_tag = Some(want);
+            }
+        }
         for r in &self.ranges {
             dispatch(
                 &mut enc,

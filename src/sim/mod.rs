@@ -3,6 +3,7 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod mesh_gpu;
 pub mod params;
 pub mod stages;
 pub mod vortex;
@@ -143,14 +144,14 @@ impl Simulation {
     }
 
     /// On the CPU twin.
-    pub fn cpu(scene: &Scene) -> Self {
-        Simulation {
+    pub fn cpu(scene: &Scene) -> Result<Self> {
+        Ok(Simulation {
             scene: scene.clone(),
             frame: 0,
-            imp: Imp::Cpu(Box::new(cpu::CpuSim::new(scene))),
+            imp: Imp::Cpu(Box::new(cpu::CpuSim::new(scene)?)),
             last_times: Vec::new(),
             timed: false,
-        }
+        })
     }
 
     pub fn backend(&self) -> BackendKind {

@@ -34,6 +34,9 @@ pub struct SimParams {
     pub _pad: [u32; 2],
 }
 
+/// WGSL `TARGET_MESH`: the kind of a mesh target (its SDF is a grid).
+pub const TARGET_MESH: u32 = 4;
+
 /// Mirrors WGSL `struct TargetFrame`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
@@ -175,7 +178,14 @@ impl TargetFrame {
         let t = &scene.targets[id];
         let pose = t.pose(frame);
         let m = Mat3::from_quat(pose.rotation);
-        let (kind, shape) = t.shape().gpu();
+        let (kind, shape) = match &t.loaded {
+            // Mesh targets: the keyframe blend (weight, slot a, slot b) in `shape`.
+            Some(m) => {
+                let (a, b, w) = m.blend(frame);
+                (TARGET_MESH, [w, a as f32, b as f32, 0.0])
+            }
+            None => t.shape().gpu(),
+        };
         TargetFrame {
             rot_x: m.x_axis.extend(0.0).to_array(),
             rot_y: m.y_axis.extend(0.0).to_array(),

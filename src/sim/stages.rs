@@ -4,6 +4,7 @@
 
 use super::params::*;
 use crate::grid::Grid;
+use crate::mesh::LocatorGpu;
 use crate::prims::sort::{float_to_key, key_to_float};
 use crate::rng::{hash, mix, next, u01};
 use glam::{IVec3, UVec3, Vec3, Vec4};
@@ -220,8 +221,13 @@ pub fn target_sdf(
 ) {
     let g = sim.grid();
     for i in 0..g.n_cells() {
-        let d = frame.target.sdf(g.cell_centre(g.coord(i)));
-        sdf[i] = d;
+        let d = if frame.target.kind == TARGET_MESH {
+            sdf[i]
+        } else {
+            let d = frame.target.sdf(g.cell_centre(g.coord(i)));
+            sdf[i] = d;
+            d
+        };
         cells[i] = i as u32;
         if d < 0.0 {
             keys[i] = hash(sim.seed, frame.target.target_id, 3, i as u32) >> 1;
@@ -258,6 +264,87 @@ pub fn target_pose(sim: &SimParams, frame: &FrameParams, local_pos: &[Vec4], wor
     for j in 0..sim.n_controls as usize {
         world_pos[j] = frame.target.to_world(local_pos[j].truncate()).extend(0.0);
     }
+}
+
+/// Twin of `target_embed.wgsl`: each sample's tetrahedron (best of its
+/// locator cell's list: the largest smallest barycentric coordinate, first on
+/// ties) and barycentric coordinates, in the rest mesh's local frame.
+#[allow(clippy::too_many_arguments)]
+pub fn target_embed(
+    sim: &SimParams,
+    loc: &LocatorGpu,
+    rest: &[Vec4],
+    tets: &[[u32; 4]],
+    offsets: &[u32],
+    items: &[u32],
+    local_pos: &[Vec4],
+    embed_tet: &mut [u32],
+    embed_bary: &mut [Vec4],
+) {
+    let origin = Vec3::from_array(loc.origin);
+    let dims = glam::UVec3::from_array(loc.dims);
+    for j in 0..sim.n_controls as usize {
+        let p = v3(local_pos[j]);
+        let u = ((p - origin) / loc.cell).floor();
+        let c = u.clamp(Vec3::ZERO, (dims - glam::UVec3::ONE).as_vec3()).as_uvec3();
+        let ci = (c.x + dims.x * (c.y + dims.y * c.z)) as usize;
+        let (mut best, mut best_min, mut best_l) = (u32::MAX, -3.0e38f32, [0.0f32; 4]);
+        for &t in &items[offsets[ci] as usize..offsets[ci + 1] as usize] {
+            let v = tets[t as usize].map(|k| v3(rest[k as usize]));
+            let l = crate::mesh::tetra::barycentric(v[0], v[1], v[2], v[3], p);
+            let m = l[0].min(l[1]).min(l[2].min(l[3]));
+            if m > best_min {
+                best_min = m;
+                best = t;
+                best_l = l;
+            }
+        }
+        embed_tet[j] = best;
+        embed_bary[j] = Vec4::from_array(best_l);
+    }
+}
+
+/// Twin of `target_pose_mesh.wgsl`.
+pub fn target_pose_mesh(
+    sim: &SimParams,
+    tets: &[[u32; 4]],
+    embed_tet: &[u32],
+    embed_bary: &[Vec4],
+    posed: &[Vec4],
+    world_pos: &mut [Vec4],
+) {
+    for j in 0..sim.n_controls as usize {
+        let t = embed_tet[j];
+        if t == u32::MAX {
+            world_pos[j] = Vec4::ZERO;
+            continue;
+        }
+        let v = tets[t as usize].map(|k| v3(posed[k as usize]));
+        let l = embed_bary[j];
+        let p = v[0] * l.x + v[1] * l.y + v[2] * l.z + v[3] * l.w;
+        world_pos[j] = p.extend(0.0);
+    }
+}
+
+/// WGSL `sdf_sample` (marker_stats.wgsl): trilinear in the SDF grid at p
+/// clamped to the cell centres, plus the distance from p to the clamped point.
+pub fn sdf_sample(g: &Grid, sdf: &[f32], p: Vec3) -> f32 {
+    let lo = g.cell_centre(glam::UVec3::ZERO);
+    let hi = g.cell_centre(g.dims - glam::UVec3::ONE);
+    let q = p.clamp(lo, hi);
+    let u = (q - g.origin) * g.inv_cell() - Vec3::splat(0.5);
+    let top = (g.dims - glam::UVec3::ONE).as_vec3();
+    let b = u.floor().min((top - Vec3::ONE).max(Vec3::ZERO));
+    let f = (u - b).clamp(Vec3::ZERO, Vec3::ONE);
+    let base = b.as_uvec3();
+    let mut s = 0.0f32;
+    for k in 0..8u32 {
+        let o = glam::UVec3::new(k & 1, (k >> 1) & 1, (k >> 2) & 1);
+        let c = (base + o).min(g.dims - glam::UVec3::ONE);
+        let w = Vec3::select(o.cmpeq(glam::UVec3::ONE), f, Vec3::ONE - f);
+        s += sdf[g.index(c)] * (w.x * w.y * w.z);
+    }
+    s + (p - q).length()
 }
 
 /// Twin of `swap.wgsl`.
@@ -487,6 +574,7 @@ pub fn redistribute(
 }
 
 /// Twin of `marker_stats.wgsl` over one range: one partial per 256 markers.
+#[allow(clippy::too_many_arguments)]
 pub fn marker_stats(
     sim: &SimParams,
     frame: &FrameParams,
@@ -494,6 +582,7 @@ pub fn marker_stats(
     positions: &[Vec4],
     prev_vel: &[Vec4],
     partials: &mut [Vec4],
+    sdf: &[f32],
 ) {
     let groups = rp.len.div_ceil(256);
     for wg in 0..groups {
@@ -503,7 +592,11 @@ pub fn marker_stats(
             if i < rp.len && rp.first + i < frame.n_emitted {
                 let p = positions[i as usize].truncate();
                 acc += if p.is_finite() {
-                    let d = frame.target.sdf(p);
+                    let d = if frame.target.kind == TARGET_MESH {
+                        sdf_sample(&sim.grid(), sdf, p)
+                    } else {
+                        frame.target.sdf(p)
+                    };
                     Vec4::new(
                         if d < sim.grid.cell { 1.0 } else { 0.0 },
                         0.0,

@@ -98,6 +98,9 @@ fn target_to_world(t: TargetFrame, l: vec3<f32>) -> vec3<f32> {
     return t.pos_scale.xyz + t.rot_x.xyz * s.x + t.rot_y.xyz * s.y + t.rot_z.xyz * s.z;
 }
 
+// Kind of a mesh target: its signed distance is a grid (mesh_sdf.wgsl), not a formula.
+const TARGET_MESH: u32 = 4u;
+
 // Signed distance to the analytic shape in local coordinates.
 fn shape_sdf(kind: u32, s: vec4<f32>, p: vec3<f32>) -> f32 {
     switch kind {

@@ -1,0 +1,471 @@
+//! Triangle meshes as targets: OBJ loading (tobj), cleaning, a report of what
+//! was found, and consistent orientation. Meshes from scans are rarely clean:
+//! open boundaries, duplicated and degenerate faces and mixed winding are
+//! repaired or reported, and only what cannot be a target is refused.
+
+pub mod bvh;
+pub mod target;
+pub mod tetra;
+
+use crate::error::{Result, WispError};
+use glam::Vec3;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// What loading a mesh found (printed by `wisp run` and `wisp plan`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct MeshReport {
+    pub objects: usize,
+    pub vertices: usize,
+    /// Faces in the file (triangles, quads, larger polygons).
+    pub faces: usize,
+    /// Faces with more than three corners (triangulated as fans).
+    pub polygons: usize,
+    /// Triangles kept.
+    pub triangles: usize,
+    /// Triangles dropped: repeated corners or zero area.
+    pub degenerate: usize,
+    /// Triangles dropped: the same three corners as an earlier one.
+    pub duplicate: usize,
+    /// Edges with one triangle (the rims of holes and open surfaces).
+    pub boundary_edges: usize,
+    /// Closed loops of boundary edges (holes).
+    pub holes: usize,
+    /// Edges shared by more than two triangles.
+    pub nonmanifold_edges: usize,
+    /// Triangles flipped to agree with their neighbours' winding.
+    pub flipped: usize,
+    /// Connected pieces.
+    pub components: usize,
+    pub min: Vec3,
+    pub max: Vec3,
+}
+
+impl std::fmt::Display for MeshReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} object(s), {} vertices, {} faces ({} polygons triangulated), {} triangles kept; \
+             {} degenerate and {} duplicate dropped, {} flipped to a consistent winding; \
+             {} piece(s), {} boundary edges in {} hole(s), {} non-manifold edges; box {} .. {}",
+            self.objects,
+            self.vertices,
+            self.faces,
+            self.polygons,
+            self.triangles,
+            self.degenerate,
+            self.duplicate,
+            self.flipped,
+            self.components,
+            self.boundary_edges,
+            self.holes,
+            self.nonmanifold_edges,
+            self.min,
+            self.max
+        )
+    }
+}
+
+/// A cleaned triangle mesh. `positions` keeps the file's vertex order (so
+/// keyframe files with the same topology line up); `triangles` index it.
+#[derive(Clone, Debug)]
+pub struct TriMesh {
+    pub path: PathBuf,
+    pub positions: Vec<Vec3>,
+    pub triangles: Vec<[u32; 3]>,
+    /// The faces exactly as read (fan-triangulated), for topology comparison.
+    pub raw_triangles: Vec<[u32; 3]>,
+    pub report: MeshReport,
+}
+
+/// Mirrors WGSL `struct Locator` (shared/mesh.wgsl): a [`tetra::TetLocator`]'s grid.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct LocatorGpu {
+    pub origin: [f32; 3],
+    pub cell: f32,
+    pub dims: [u32; 3],
+    pub n_tets: u32,
+}
+
+fn mesh_err(path: &Path, message: impl Into<String>) -> WispError {
+    WispError::Mesh {
+        file: path.to_path_buf(),
+        message: message.into(),
+    }
+}
+
+/// Positions, fan-triangulated faces, and (objects, faces, polygons) of an OBJ file.
+pub type ObjContents = (Vec<Vec3>, Vec<[u32; 3]>, (usize, usize, usize));
+
+/// Read an OBJ file's vertices and faces (every object, in file order).
+pub fn read_obj(path: &Path) -> Result<ObjContents> {
+    let bytes = std::fs::read(path).map_err(|e| WispError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    })?;
+    let text = std::str::from_utf8(&bytes).map_err(|_| {
+        mesh_err(
+            path,
+            "not an OBJ file: it is not text (OBJ is a text format of v and f lines)",
+        )
+    })?;
+    let vertex_lines = text.lines().filter(|l| l.trim_start().starts_with("v ")).count();
+    if vertex_lines == 0 {
+        return Err(mesh_err(path, "not an OBJ file: it has no vertex lines (\"v x y z\")"));
+    }
+    let opts = tobj::LoadOptions {
+        triangulate: false,
+        single_index: false,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    let mut reader = std::io::BufReader::new(text.as_bytes());
+    let (models, _materials) = tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
+        .map_err(|e| mesh_err(path, format!("not a readable OBJ file: {e}")))?;
+    let mut positions = Vec::new();
+    let mut tris = Vec::new();
+    let (mut faces, mut polygons) = (0usize, 0usize);
+    let mut objects = 0;
+    for m in &models {
+        let mesh = &m.mesh;
+        if mesh.indices.is_empty() {
+            continue;
+        }
+        objects += 1;
+        let base = positions.len() as u32;
+        for p in mesh.positions.chunks_exact(3) {
+            positions.push(Vec3::new(p[0], p[1], p[2]));
+        }
+        let arities: Vec<u32> = if mesh.face_arities.is_empty() {
+            vec![3; mesh.indices.len() / 3]
+        } else {
+            mesh.face_arities.clone()
+        };
+        let mut at = 0usize;
+        for &k in &arities {
+            let k = k as usize;
+            if at + k > mesh.indices.len() {
+                return Err(mesh_err(path, "a face refers past the end of its object's indices"));
+            }
+            faces += 1;
+            if k > 3 {
+                polygons += 1;
+            }
+            let f = &mesh.indices[at..at + k];
+            for j in 1..k.saturating_sub(1) {
+                tris.push([base + f[0], base + f[j], base + f[j + 1]]);
+            }
+            at += k;
+        }
+    }
+    if let Some(bad) = positions.iter().position(|p| !p.is_finite()) {
+        return Err(mesh_err(
+            path,
+            format!("vertex {} has a coordinate that is not a finite number", bad + 1),
+        ));
+    }
+    if tris.is_empty() {
+        return Err(mesh_err(
+            path,
+            "the OBJ has no faces (\"f\" lines with three or more corners): nothing to fill",
+        ));
+    }
+    if let Some(t) = tris.iter().find(|t| t.iter().any(|&i| i as usize >= positions.len())) {
+        return Err(mesh_err(
+            path,
+            format!(
+                "a face uses vertex {} of {}",
+                t.iter().max().unwrap() + 1,
+                positions.len()
+            ),
+        ));
+    }
+    Ok((positions, tris, (objects, faces, polygons)))
+}
+
+impl TriMesh {
+    /// Load, clean and orient an OBJ mesh.
+    pub fn load(path: &Path) -> Result<TriMesh> {
+        let (positions, raw, (objects, faces, polygons)) = read_obj(path)?;
+        TriMesh::from_parts(path, positions, raw, objects, faces, polygons)
+    }
+
+    /// Clean and orient triangles over `positions`.
+    pub fn from_parts(
+        path: &Path,
+        positions: Vec<Vec3>,
+        raw: Vec<[u32; 3]>,
+        objects: usize,
+        faces: usize,
+        polygons: usize,
+    ) -> Result<TriMesh> {
+        // Weld exact duplicate positions for topology (scans often repeat vertices).
+        let mut weld: HashMap<[u32; 3], u32> = HashMap::new();
+        let canon: Vec<u32> = positions
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                *weld
+                    .entry(p.to_array().map(|x| (x + 0.0).to_bits()))
+                    .or_insert(i as u32)
+            })
+            .collect();
+        let mut report = MeshReport {
+            objects,
+            vertices: positions.len(),
+            faces,
+            polygons,
+            ..Default::default()
+        };
+        let mut seen: HashMap<[u32; 3], ()> = HashMap::new();
+        let mut tris = Vec::with_capacity(raw.len());
+        for t in &raw {
+            let c = t.map(|i| canon[i as usize]);
+            let [a, b, d] = c.map(|i| positions[i as usize]);
+            let area2 = (b - a).cross(d - a).length();
+            if c[0] == c[1] || c[1] == c[2] || c[0] == c[2] || area2 <= 0.0 || !area2.is_finite() {
+                report.degenerate += 1;
+                continue;
+            }
+            let mut k = c;
+            k.sort_unstable();
+            if seen.insert(k, ()).is_some() {
+                report.duplicate += 1;
+                continue;
+            }
+            tris.push(c);
+        }
+        if tris.is_empty() {
+            return Err(mesh_err(
+                path,
+                format!(
+                    "all {} triangles are degenerate (zero area): nothing to fill",
+                    raw.len()
+                ),
+            ));
+        }
+        report.flipped = orient(&positions, &mut tris, &mut report);
+        report.triangles = tris.len();
+        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        for t in &tris {
+            for &i in t {
+                lo = lo.min(positions[i as usize]);
+                hi = hi.max(positions[i as usize]);
+            }
+        }
+        report.min = lo;
+        report.max = hi;
+        Ok(TriMesh {
+            path: path.to_path_buf(),
+            positions,
+            triangles: tris,
+            raw_triangles: raw,
+            report,
+        })
+    }
+
+    /// Bounding box of the triangles' corners.
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        (self.report.min, self.report.max)
+    }
+}
+
+fn edge_key(a: u32, b: u32) -> (u32, u32) {
+    (a.min(b), a.max(b))
+}
+
+/// Make neighbouring triangles agree in winding (a shared edge traversed in
+/// opposite directions), piece by piece, then turn each closed-ish piece so
+/// its signed volume is positive (outward). A generalized winding number
+/// tolerates holes but not mixed winding, so this is what makes scans usable.
+/// Fills the edge counts of `report`; returns the number of triangles flipped.
+fn orient(positions: &[Vec3], tris: &mut [[u32; 3]], report: &mut MeshReport) -> usize {
+    let mut edges: HashMap<(u32, u32), Vec<u32>> = HashMap::new();
+    for (t, tri) in tris.iter().enumerate() {
+        for k in 0..3 {
+            edges
+                .entry(edge_key(tri[k], tri[(k + 1) % 3]))
+                .or_default()
+                .push(t as u32);
+        }
+    }
+    // Boundary loops: count connected groups of boundary edges.
+    let mut boundary: Vec<(u32, u32)> = edges.iter().filter(|(_, v)| v.len() == 1).map(|(k, _)| *k).collect();
+    boundary.sort_unstable();
+    report.boundary_edges = boundary.len();
+    report.nonmanifold_edges = edges.values().filter(|v| v.len() > 2).count();
+    {
+        let mut parent: HashMap<u32, u32> = HashMap::new();
+        fn find(p: &mut HashMap<u32, u32>, x: u32) -> u32 {
+            let mut r = x;
+            while let Some(&q) = p.get(&r) {
+                if q == r {
+                    break;
+                }
+                r = q;
+            }
+            p.insert(x, r);
+            r
+        }
+        for &(a, b) in &boundary {
+            parent.entry(a).or_insert(a);
+            parent.entry(b).or_insert(b);
+            let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+            if ra != rb {
+                parent.insert(ra.max(rb), ra.min(rb));
+            }
+        }
+        let keys: Vec<u32> = parent.keys().copied().collect();
+        let mut roots: Vec<u32> = keys.iter().map(|&k| find(&mut parent, k)).collect();
+        roots.sort_unstable();
+        roots.dedup();
+        report.holes = roots.len();
+    }
+    // Breadth-first over manifold edges, in triangle order (deterministic).
+    let n = tris.len();
+    let mut flip = vec![false; n];
+    let mut comp = vec![u32::MAX; n];
+    let mut components = 0u32;
+    let mut queue = std::collections::VecDeque::new();
+    let directed = |t: &[u32; 3], f: bool, a: u32, b: u32| -> bool {
+        // Whether triangle t (flipped if f) traverses a -> b.
+        let fwd = (0..3).any(|k| t[k] == a && t[(k + 1) % 3] == b);
+        fwd != f
+    };
+    for start in 0..n {
+        if comp[start] != u32::MAX {
+            continue;
+        }
+        comp[start] = components;
+        queue.push_back(start);
+        while let Some(t) = queue.pop_front() {
+            let tri = tris[t];
+            for k in 0..3 {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                let users = &edges[&edge_key(a, b)];
+                if users.len() != 2 {
+                    continue;
+                }
+                let o = if users[0] as usize == t { users[1] } else { users[0] } as usize;
+                if comp[o] != u32::MAX {
+                    continue;
+                }
+                // t traverses a->b (after its own flip); o must traverse b->a.
+                let t_ab = directed(&tri, flip[t], a, b);
+                let o_ab = directed(&tris[o], false, a, b);
+                flip[o] = o_ab == t_ab;
+                comp[o] = components;
+                queue.push_back(o);
+            }
+        }
+        components += 1;
+    }
+    report.components = components as usize;
+    // Signed volume per piece: outward pieces have positive volume.
+    let mut vol = vec![0f64; components as usize];
+    for t in 0..n {
+        let [a, b, c] = tris[t].map(|i| positions[i as usize].as_dvec3());
+        let v = a.dot(b.cross(c)) / 6.0;
+        vol[comp[t] as usize] += if flip[t] { -v } else { v };
+    }
+    let mut flipped = 0;
+    for t in 0..n {
+        let f = flip[t] != (vol[comp[t] as usize] < 0.0);
+        if f {
+            tris[t].swap(1, 2);
+            flipped += 1;
+        }
+    }
+    flipped
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(name: &str, text: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("wisp-mesh-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    const CUBE: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
+        f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
+
+    fn volume(m: &TriMesh) -> f64 {
+        m.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| m.positions[i as usize].as_dvec3());
+                a.dot(b.cross(c)) / 6.0
+            })
+            .sum()
+    }
+
+    #[test]
+    fn quads_are_triangulated_and_outward() {
+        let m = TriMesh::load(&write("cube.obj", CUBE)).unwrap();
+        assert_eq!(m.report.faces, 6);
+        assert_eq!(m.report.polygons, 6);
+        assert_eq!(m.report.triangles, 12);
+        assert_eq!(m.report.boundary_edges, 0);
+        assert_eq!(m.report.holes, 0);
+        assert_eq!(m.report.flipped, 0);
+        assert!((volume(&m) - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn mixed_winding_inside_out_and_duplicates_are_repaired() {
+        // Every face reversed, one face in the original order, one duplicated,
+        // one degenerate, and a second object.
+        let text = "o a\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
+            f 2 3 4 1\nf 8 7 6 5\nf 5 6 2 1\nf 6 7 3 2\nf 7 8 4 3\nf 4 1 5 8\nf 8 7 6 5\nf 1 1 2\n\
+            o b\nv 3 0 0\nv 4 0 0\nv 3 1 0\nv 3 0 1\nf 9 11 10\nf 9 10 12\nf 10 11 12\nf 9 12 11\n";
+        let m = TriMesh::load(&write("mixed.obj", text)).unwrap();
+        assert_eq!(m.report.objects, 2);
+        // The repeated quad is two repeated triangles.
+        assert_eq!(m.report.duplicate, 2);
+        assert_eq!(m.report.degenerate, 1);
+        assert_eq!(m.report.components, 2);
+        assert!(m.report.flipped > 0);
+        assert!((volume(&m) - (1.0 + 1.0 / 6.0)).abs() < 1e-6, "{}", volume(&m));
+    }
+
+    #[test]
+    fn holes_are_counted() {
+        // The cube without its top: one hole of four edges.
+        let text = CUBE.replace("f 5 6 7 8\n", "");
+        let m = TriMesh::load(&write("open.obj", &text)).unwrap();
+        assert_eq!(m.report.boundary_edges, 4);
+        assert_eq!(m.report.holes, 1);
+    }
+
+    #[test]
+    fn what_cannot_be_a_target_is_refused() {
+        let e = TriMesh::load(Path::new("/nonexistent/x.obj")).unwrap_err().to_string();
+        assert!(e.contains("/nonexistent/x.obj"), "{e}");
+        let e = TriMesh::load(&write("nofaces.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no faces"), "{e}");
+        let e = TriMesh::load(&write("toml.obj", "[domain]\nmin = [0, 0, 0]\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not an OBJ"), "{e}");
+        let p = write("bin.obj", "");
+        std::fs::write(&p, [0u8, 159, 146, 150, 255]).unwrap();
+        let e = TriMesh::load(&p).unwrap_err().to_string();
+        assert!(e.contains("not an OBJ"), "{e}");
+        let e = TriMesh::load(&write("flat.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("degenerate"), "{e}");
+        let e = TriMesh::load(&write("nan.obj", "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("finite"), "{e}");
+    }
+}

@@ -1,0 +1,139 @@
+//! A mesh used as a target: the rest mesh, its keyframed vertex positions
+//! (OBJ files with the same topology), and what the simulation derives from
+//! them (the tree for the SDF, the tetrahedralization for deforming meshes).
+
+use super::tetra::{self, TetLocator};
+use super::TriMesh;
+use crate::error::{Result, WispError};
+use glam::{Vec3, Vec4};
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Debug)]
+pub struct TargetMesh {
+    pub mesh: TriMesh,
+    /// (frame, vertex positions in file order) per keyframe, frames increasing.
+    pub keyframes: Vec<(u32, Vec<Vec3>)>,
+}
+
+/// The rest mesh's tetrahedralization and its locator grid.
+#[derive(Clone, Debug)]
+pub struct Tets {
+    pub tets: Vec<[u32; 4]>,
+    pub locator: TetLocator,
+}
+
+impl TargetMesh {
+    /// Load the rest mesh and its keyframes; a keyframe must have the rest
+    /// mesh's vertex count and faces (only positions may change).
+    pub fn load(rest: &Path, keys: &[(u32, PathBuf)]) -> Result<TargetMesh> {
+        let mesh = TriMesh::load(rest)?;
+        let mut keyframes = Vec::with_capacity(keys.len());
+        for (frame, path) in keys {
+            let (pos, raw, _) = super::read_obj(path)?;
+            if pos.len() != mesh.positions.len() || raw != mesh.raw_triangles {
+                return Err(WispError::Mesh {
+                    file: path.clone(),
+                    message: format!(
+                        "{} vertices and {} triangles, but the rest mesh {} has {} and {}{}: \
+                         a keyframe must keep the mesh's topology (only positions change)",
+                        pos.len(),
+                        raw.len(),
+                        rest.display(),
+                        mesh.positions.len(),
+                        mesh.raw_triangles.len(),
+                        if pos.len() == mesh.positions.len() && raw.len() == mesh.raw_triangles.len() {
+                            " (same counts, different faces)"
+                        } else {
+                            ""
+                        }
+                    ),
+                });
+            }
+            keyframes.push((*frame, pos));
+        }
+        Ok(TargetMesh { mesh, keyframes })
+    }
+
+    /// Whether the vertices move (keyframes given), so samples need the embedding.
+    pub fn deforming(&self) -> bool {
+        !self.keyframes.is_empty()
+    }
+
+    /// Vertex slots: 0 is the rest mesh, k + 1 keyframe k.
+    pub fn slots(&self) -> Vec<Vec4> {
+        let mut v: Vec<Vec4> = self.mesh.positions.iter().map(|p| p.extend(0.0)).collect();
+        for (_, k) in &self.keyframes {
+            v.extend(k.iter().map(|p| p.extend(0.0)));
+        }
+        v
+    }
+
+    /// The two slots and the blend weight at `frame` (linear between keyframes,
+    /// held before the first and after the last).
+    pub fn blend(&self, frame: u32) -> (u32, u32, f32) {
+        let k = &self.keyframes;
+        if k.is_empty() {
+            return (0, 0, 0.0);
+        }
+        if frame <= k[0].0 {
+            return (1, 1, 0.0);
+        }
+        for (i, w) in k.windows(2).enumerate() {
+            if frame <= w[1].0 {
+                let t = (frame - w[0].0) as f32 / (w[1].0 - w[0].0) as f32;
+                return (i as u32 + 1, i as u32 + 2, t);
+            }
+        }
+        let last = k.len() as u32;
+        (last, last, 0.0)
+    }
+
+    /// Local bounding box over the rest mesh and every keyframe (the used vertices).
+    pub fn local_bounds(&self) -> (Vec3, Vec3) {
+        let (mut lo, mut hi) = self.mesh.bounds();
+        let used = self.used();
+        for (_, k) in &self.keyframes {
+            for &i in &used {
+                lo = lo.min(k[i]);
+                hi = hi.max(k[i]);
+            }
+        }
+        (lo, hi)
+    }
+
+    fn used(&self) -> Vec<usize> {
+        let mut used = vec![false; self.mesh.positions.len()];
+        for t in &self.mesh.triangles {
+            for &i in t {
+                used[i as usize] = true;
+            }
+        }
+        (0..used.len()).filter(|&i| used[i]).collect()
+    }
+
+    /// Delaunay tetrahedralization of the rest mesh's vertices (those the
+    /// triangles use), indices into the mesh's positions.
+    pub fn tetrahedralize(&self) -> Result<Tets> {
+        let used = self.used();
+        let pts: Vec<Vec3> = used.iter().map(|&i| self.mesh.positions[i]).collect();
+        let local = tetra::delaunay(&pts).map_err(|m| WispError::Mesh {
+            file: self.mesh.path.clone(),
+            message: format!("cannot tetrahedralize the rest mesh: {m}"),
+        })?;
+        let tets: Vec<[u32; 4]> = local.iter().map(|t| t.map(|k| used[k as usize] as u32)).collect();
+        let locator = TetLocator::new(&self.mesh.positions, &tets);
+        Ok(Tets { tets, locator })
+    }
+}
+
+impl Tets {
+    pub fn gpu_locator(&self) -> super::LocatorGpu {
+        let l = &self.locator;
+        super::LocatorGpu {
+            origin: l.origin.to_array(),
+            cell: l.cell,
+            dims: l.dims.to_array(),
+            n_tets: self.tets.len() as u32,
+        }
+    }
+}

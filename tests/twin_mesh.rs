@@ -1,0 +1,287 @@
+//! GPU-vs-CPU tests of the mesh-target kernels (mesh_pose, mesh_refit,
+//! mesh_sdf, target_embed, target_pose_mesh) on the shipped meshes at the
+//! simulation's grid size, and the tree-based SDF against brute force.
+
+mod common;
+
+use glam::{Vec3, Vec4, Vec4Swizzles};
+use std::path::Path;
+use wisp::mesh::bvh::{self, Bvh, BvhNode, MeshParams};
+use wisp::scene::Scene;
+use wisp::sim::params::*;
+use wisp::sim::stages;
+use wisp::twin::{self, run_kernel, Bind, Bind::Buffer as B};
+
+fn u<T: bytemuck::Pod>(v: &T) -> Bind<'_> {
+    Bind::Uniform(bytemuck::bytes_of(v))
+}
+
+fn scene(name: &str) -> Scene {
+    Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name)).unwrap()
+}
+
+fn max_rel(a: &[Vec4], b: &[Vec4], floor: f32) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (*x - *y).abs().max_element() / y.abs().max_element().max(floor))
+        .fold(0.0, f32::max)
+}
+
+/// Pose, refit and SDF kernels against their twins, each fed the twin's
+/// input so a difference is that kernel's own.
+fn sdf_twin(scene_name: &str, frame: u32) {
+    let Some(g) = common::gpu(&format!("mesh_sdf_twin({scene_name})")) else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let sc = scene(scene_name);
+    let sim = SimParams::from_scene(&sc);
+    let fp = FrameParams::from_scene(&sc, frame);
+    let m = sc.targets[sc.target_at(frame)].loaded.clone().expect("a mesh target");
+    let b = Bvh::build(&m.mesh.positions, &m.mesh.triangles);
+    let keys = m.slots();
+    let nv = m.mesh.positions.len();
+    let mp = MeshParams {
+        n_verts: nv as u32,
+        n_tris: b.tris.len() as u32,
+        n_nodes: b.topo.len() as u32,
+        rest: 1,
+        ..Default::default()
+    };
+    let wg = |n: usize, per: usize| n.div_ceil(per) as u32;
+
+    // mesh_pose
+    let kb = twin::upload(ctx, "keys", &keys).unwrap();
+    let posed = ctx.storage_buffer("posed", nv as u64 * 16).unwrap();
+    twin::poison(ctx, &posed);
+    let p_pose = ctx.compute_pipeline("mesh_pose.wgsl", &[]).unwrap();
+    run_kernel(ctx, &p_pose, "pose", &[u(&mp), u(&fp), B(&kb), B(&posed)], wg(nv, 256)).unwrap();
+    let mut cp = vec![Vec4::ZERO; nv];
+    bvh::mesh_pose(&mp, &fp, &keys, &mut cp);
+    let gp: Vec<Vec4> = twin::read(ctx, &posed, nv).unwrap();
+    let e = max_rel(&gp, &cp, 1.0);
+    assert!(e < 1e-6, "{scene_name}: posed vertices differ by {e}");
+
+    // mesh_refit, level by level from the twin's posed vertices.
+    twin::write(ctx, &posed, &cp);
+    let tris = twin::upload(ctx, "tris", &b.tris).unwrap();
+    let topo = twin::upload(ctx, "topo", &b.topo).unwrap();
+    let nodes = ctx
+        .storage_buffer("nodes", (b.topo.len() * std::mem::size_of::<BvhNode>()) as u64)
+        .unwrap();
+    twin::poison(ctx, &nodes);
+    let p_refit = ctx.compute_pipeline("mesh_refit.wgsl", &[]).unwrap();
+    let mut cn = vec![BvhNode::default(); b.topo.len()];
+    for &(first, count) in b.levels.iter().rev() {
+        let lp = MeshParams { first, count, ..mp };
+        run_kernel(
+            ctx,
+            &p_refit,
+            "refit",
+            &[u(&lp), B(&posed), B(&tris), B(&topo), B(&nodes)],
+            wg(count as usize, 256),
+        )
+        .unwrap();
+        bvh::mesh_refit(&lp, &cp, &b.tris, &b.topo, &mut cn);
+    }
+    let gn: Vec<BvhNode> = twin::read(ctx, &nodes, b.topo.len()).unwrap();
+    let flat = |v: &[BvhNode]| -> Vec<Vec4> {
+        v.iter()
+            .flat_map(|n| [n.lo, n.hi, n.dipole, n.centre].map(Vec4::from_array))
+            .collect()
+    };
+    let e = max_rel(&flat(&gn), &flat(&cn), 1e-3);
+    assert!(e < 1e-4, "{scene_name}: refitted nodes differ by {e}");
+
+    // mesh_sdf from the twin's nodes.
+    twin::write(ctx, &nodes, &cn);
+    let cells = sim.grid().n_cells();
+    let sdf = ctx.storage_buffer("sdf", cells as u64 * 4).unwrap();
+    twin::poison(ctx, &sdf);
+    let p_sdf = ctx.compute_pipeline("mesh_sdf.wgsl", &[]).unwrap();
+    run_kernel(
+        ctx,
+        &p_sdf,
+        "sdf",
+        &[u(&sim), u(&mp), B(&posed), B(&tris), B(&topo), B(&nodes), B(&sdf)],
+        wg(cells, bvh::SDF_WORKGROUP as usize),
+    )
+    .unwrap();
+    let mut cs = vec![0f32; cells];
+    bvh::mesh_sdf(&sim, &mp, &cp, &b.tris, &b.topo, &cn, &mut cs);
+    let gs: Vec<f32> = twin::read(ctx, &sdf, cells).unwrap();
+    let grid = sim.grid();
+    let (mut flips, mut inside) = (0, 0);
+    for i in 0..cells {
+        let q = grid.cell_centre(grid.coord(i));
+        let w = bvh::winding(q, &cp, &b.tris, &b.topo, &cn);
+        inside += (cs[i] < 0.0) as usize;
+        let (a, c) = (gs[i], cs[i]);
+        assert!(
+            (a.abs() - c.abs()).abs() <= 1e-4 * c.abs().max(grid.cell),
+            "{scene_name} cell {i}: |sdf| {a} vs {c}"
+        );
+        if (a < 0.0) != (c < 0.0) {
+            // Only where the winding number is within rounding of 1/2.
+            assert!(
+                (w - 0.5).abs() < 1e-4,
+                "{scene_name} cell {i}: sign differs at winding {w}"
+            );
+            flips += 1;
+        }
+    }
+    assert!(inside > 1000, "{scene_name}: only {inside} inside cells");
+    assert!(flips * 10000 <= cells, "{scene_name}: {flips} sign flips");
+}
+
+#[test]
+fn mesh_sdf_matches_twin_on_a_scan() {
+    sdf_twin("bunny.toml", 40);
+}
+
+#[test]
+fn mesh_sdf_matches_twin_on_an_open_mesh() {
+    sdf_twin("teapot.toml", 0);
+}
+
+/// The tree (dipole far field, branch-and-bound distance) against every
+/// triangle for every cell, on the open teapot: the same inside away from
+/// the surface, the same distance.
+#[test]
+fn tree_sdf_matches_brute_force() {
+    let sc = scene("teapot.toml");
+    let m = sc.targets[0].loaded.clone().unwrap();
+    let pose = sc.targets[0].pose(0);
+    let world: Vec<Vec3> = m.mesh.positions.iter().map(|&p| pose.to_world(p)).collect();
+    let grid = wisp::Grid::new(Vec3::splat(-1.0), 2.0 / 40.0, glam::UVec3::splat(40)).unwrap();
+    let brute = bvh::mesh_sdf_brute(&grid, &world, &m.mesh.triangles);
+    let b = Bvh::build(&world, &m.mesh.triangles);
+    let posed: Vec<Vec4> = world.iter().map(|p| p.extend(0.0)).collect();
+    let nodes = bvh::refit_all(&b, &posed);
+    let mut disagree = 0;
+    for (i, &(w, d2)) in brute.iter().enumerate() {
+        let q = grid.cell_centre(grid.coord(i));
+        let wt = bvh::winding(q, &posed, &b.tris, &b.topo, &nodes);
+        let dt = bvh::nearest2(q, &posed, &b.tris, &b.topo, &nodes);
+        assert!(
+            (dt - d2).abs() <= 1e-5 * d2.max(1e-4),
+            "cell {i}: distance² {dt} vs {d2}"
+        );
+        if (wt > 0.5) != (w > 0.5) && (w - 0.5).abs() > 0.05 {
+            disagree += 1;
+        }
+    }
+    assert_eq!(
+        disagree, 0,
+        "inside differs from the exact winding number away from 1/2"
+    );
+}
+
+/// target_embed and target_pose_mesh against their twins on the creature:
+/// samples inside the rest mesh, embedded, then posed at a keyframe blend.
+#[test]
+fn embedding_and_deformed_pose_match_twins() {
+    let Some(g) = common::gpu("embedding_and_deformed_pose_match_twins") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let sc = scene("creature.toml");
+    let sim = SimParams::from_scene(&sc);
+    let m = sc.targets[0].loaded.clone().unwrap();
+    let t = m.tetrahedralize().unwrap();
+    let keys = m.slots();
+    let n = sim.n_controls as usize;
+    // Samples: random points in the rest mesh's box, kept where the rest mesh's winding number says inside.
+    let b = Bvh::build(&m.mesh.positions, &m.mesh.triangles);
+    let rest: Vec<Vec4> = m.mesh.positions.iter().map(|p| p.extend(0.0)).collect();
+    let nodes = bvh::refit_all(&b, &rest);
+    let (lo, hi) = m.mesh.bounds();
+    let mut s = wisp::rng::Stream::new(5, wisp::rng::stage::TEST);
+    let mut local = Vec::with_capacity(n);
+    while local.len() < n {
+        let p = lo + (hi - lo) * Vec3::new(s.f32(), s.f32(), s.f32());
+        if bvh::winding(p, &rest, &b.tris, &b.topo, &nodes) > 0.5 {
+            local.push(p.extend(0.0));
+        }
+    }
+    let loc = t.gpu_locator();
+    let kb = twin::upload(ctx, "keys", &keys).unwrap();
+    let tb = twin::upload(ctx, "tets", &t.tets).unwrap();
+    let ob = twin::upload(ctx, "offsets", &t.locator.offsets).unwrap();
+    let ib = twin::upload(ctx, "items", &t.locator.items).unwrap();
+    let lb = twin::upload(ctx, "local", &local).unwrap();
+    let et = ctx.storage_buffer("embed_tet", n as u64 * 4).unwrap();
+    let eb = ctx.storage_buffer("embed_bary", n as u64 * 16).unwrap();
+    twin::poison(ctx, &et);
+    twin::poison(ctx, &eb);
+    let p_embed = ctx.compute_pipeline("target_embed.wgsl", &[]).unwrap();
+    let wn = n.div_ceil(256) as u32;
+    run_kernel(
+        ctx,
+        &p_embed,
+        "embed",
+        &[u(&sim), u(&loc), B(&kb), B(&tb), B(&ob), B(&ib), B(&lb), B(&et), B(&eb)],
+        wn,
+    )
+    .unwrap();
+    let (mut ct, mut cb) = (vec![0u32; n], vec![Vec4::ZERO; n]);
+    stages::target_embed(
+        &sim,
+        &loc,
+        &keys,
+        &t.tets,
+        &t.locator.offsets,
+        &t.locator.items,
+        &local,
+        &mut ct,
+        &mut cb,
+    );
+    let gt: Vec<u32> = twin::read(ctx, &et, n).unwrap();
+    let gb: Vec<Vec4> = twin::read(ctx, &eb, n).unwrap();
+    let same = gt.iter().zip(&ct).filter(|(a, b)| a == b).count();
+    // Ties at shared faces may pick a neighbour; positions agree either way.
+    assert!(
+        same * 1000 >= n * 999,
+        "only {same} of {n} samples chose the twin's tetrahedron"
+    );
+    for j in 0..n {
+        assert_ne!(ct[j], u32::MAX, "sample {j} found no tetrahedron");
+        let v = t.tets[ct[j] as usize].map(|k| m.mesh.positions[k as usize]);
+        let l = cb[j];
+        let back = v[0] * l.x + v[1] * l.y + v[2] * l.z + v[3] * l.w;
+        assert!(
+            (back - local[j].xyz()).length() < 1e-4,
+            "sample {j}: embedding does not reproduce it"
+        );
+        assert!(l.min_element() > -1e-4, "sample {j} lies outside its tetrahedron: {l}");
+    }
+    // Pose at a frame between two keyframes.
+    let fp = FrameParams::from_scene(&sc, 25);
+    assert!(fp.target.shape[0] > 0.0 && fp.target.shape[1] != fp.target.shape[2]);
+    let mut posed = vec![Vec4::ZERO; keys.len() / (m.keyframes.len() + 1)];
+    let mp = MeshParams {
+        n_verts: posed.len() as u32,
+        ..Default::default()
+    };
+    bvh::mesh_pose(&mp, &fp, &keys, &mut posed);
+    let pb = twin::upload(ctx, "posed", &posed).unwrap();
+    twin::write(ctx, &et, &ct);
+    twin::write(ctx, &eb, &cb);
+    let world = ctx.storage_buffer("world", n as u64 * 16).unwrap();
+    twin::poison(ctx, &world);
+    let p_pm = ctx.compute_pipeline("target_pose_mesh.wgsl", &[]).unwrap();
+    run_kernel(
+        ctx,
+        &p_pm,
+        "pose_mesh",
+        &[u(&sim), B(&tb), B(&et), B(&eb), B(&pb), B(&world)],
+        wn,
+    )
+    .unwrap();
+    let mut cw = vec![Vec4::ZERO; n];
+    stages::target_pose_mesh(&sim, &t.tets, &ct, &cb, &posed, &mut cw);
+    let gw: Vec<Vec4> = twin::read(ctx, &world, n).unwrap();
+    let e = max_rel(&gw, &cw, 1.0);
+    assert!(e < 1e-5, "deformed targets differ by {e}");
+    let _ = gb;
+}
