@@ -185,6 +185,16 @@ fn load(path: &Path, seed: Option<u32>) -> Result<wisp::scene::Scene, Failure> {
     if let Some(s) = seed {
         scene.seed = s;
     }
+    // What each mesh target's file held (holes, repairs), so a surprise shows.
+    for (i, t) in scene.targets.iter().enumerate() {
+        if let Some(m) = &t.loaded {
+            let kf = match m.keyframes.len() {
+                0 => String::new(),
+                k => format!("; {k} vertex keyframes (deforming: tetrahedral embedding)"),
+            };
+            eprintln!("wisp: target[{i}] {}: {}{kf}", m.mesh.path.display(), m.mesh.report);
+        }
+    }
     Ok(scene)
 }
 

@@ -323,6 +323,32 @@ pub fn schedule(scene: &Scene) -> Vec<StageInfo> {
             ],
             when: "sampling on frame 0 and at each target change; pose every frame".into(),
         },
+    ];
+    let meshes = scene.targets.iter().filter(|t| t.loaded.is_some()).count();
+    let deforming = scene
+        .targets
+        .iter()
+        .filter(|t| t.loaded.as_ref().is_some_and(|m| m.deforming()))
+        .count();
+    if meshes > 0 {
+        s.push(StageInfo {
+            name: "mesh targets",
+            kernels: &["mesh_pose", "mesh_refit", "mesh_sdf"],
+            when: format!(
+                "{meshes} mesh target(s): SDF when sampled, and for stats when the mesh moved (before marker_stats)"
+            ),
+        });
+    }
+    if deforming > 0 {
+        s.push(StageInfo {
+            name: "deforming",
+            kernels: &["target_embed", "mesh_pose", "target_pose_mesh"],
+            when: format!(
+                "{deforming} deforming target(s): embed after sampling; pose every frame instead of target_pose"
+            ),
+        });
+    }
+    s.extend([
         StageInfo {
             name: "correspondence",
             kernels: &["swap"],
@@ -348,7 +374,7 @@ pub fn schedule(scene: &Scene) -> Vec<StageInfo> {
             kernels: &["advect"],
             when: "every frame".into(),
         },
-    ];
+    ]);
     if scene.turbulence.is_some() {
         s.insert(
             s.len() - 1,
