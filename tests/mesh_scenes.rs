@@ -14,6 +14,44 @@ fn load(name: &str) -> Scene {
     Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name)).unwrap()
 }
 
+/// The deforming path (tetrahedral embedding, posed vertices, SDF for the
+/// stats) on both backends: the same energies and inside fractions.
+#[test]
+fn the_creature_runs_alike_on_both_backends() {
+    let mut sc = lighter(load("creature.toml"), 20_000);
+    sc.frames = 24;
+    // Vortices make the runs chaotic, so the backends drift apart in the last bits; the mesh path is the question.
+    sc.turbulence = None;
+    let Some(g) = common::gpu("the_creature_runs_alike_on_both_backends") else {
+        return;
+    };
+    let mut a = Simulation::gpu(&sc, &g.ctx).unwrap();
+    let mut b = Simulation::cpu(&sc).unwrap();
+    for f in 0..sc.frames {
+        a.step().unwrap();
+        b.step().unwrap();
+        if f % 6 == 5 {
+            let (x, y) = (a.stats().unwrap(), b.stats().unwrap());
+            let rel = (x.energy - y.energy).abs() / y.energy.max(1e-12);
+            assert!(rel < 1e-3, "frame {f}: energy GPU {} CPU {}", x.energy, y.energy);
+            assert!(
+                (x.inside_fraction - y.inside_fraction).abs() < 2e-3,
+                "frame {f}: inside GPU {} CPU {}",
+                x.inside_fraction,
+                y.inside_fraction
+            );
+            let (_, ta, _) = a.controls().unwrap();
+            let (_, tb, _) = b.controls().unwrap();
+            let d = ta
+                .iter()
+                .zip(&tb)
+                .map(|(p, q)| (*p - *q).abs().max_element())
+                .fold(0.0f32, f32::max);
+            assert!(d < 1e-4, "frame {f}: target particles differ by {d}");
+        }
+    }
+}
+
 fn sim(scene: &Scene, test: &str) -> Simulation {
     match common::gpu(test) {
         Some(g) => Simulation::gpu(scene, &g.ctx).unwrap(),
@@ -143,11 +181,38 @@ fn psi_turns_into_omega() {
             break;
         }
     }
-    // The frame after the switch: the assignment carries on; its energy is
-    // that of the current controls against the new samples, not a reset.
+    // Across the switch the control particles stay where they are and keep
+    // their assignment (no re-placement, no fresh random permutation): the
+    // swaps carry on from there and bring the energy down again.
+    let (c0, _, a0) = s.controls().unwrap();
     s.step().unwrap();
-    let after = s.stats().unwrap();
-    assert!(after.energy.is_finite() && energy_before.is_finite());
+    let (c1, _, a1) = s.controls().unwrap();
+    let jump = c0
+        .iter()
+        .zip(&c1)
+        .map(|(a, b)| (a.xyz() - b.xyz()).length())
+        .fold(0.0f32, f32::max);
+    assert!(jump < 0.05, "a control particle jumped {jump} at the switch");
+    let kept = a0.iter().zip(&a1).filter(|(x, y)| x == y).count();
+    assert!(
+        kept * 2 > a0.len(),
+        "only {kept} of {} assignments survived the switch frame",
+        a0.len()
+    );
+    let at_switch = s.stats().unwrap().energy;
+    for _ in 0..40 {
+        s.step().unwrap();
+    }
+    let settled = s.stats().unwrap().energy;
+    eprintln!("energy: {energy_before} before the switch, {at_switch} just after, {settled} 40 frames on");
+    assert!(
+        at_switch > 10.0 * energy_before.max(1e-9),
+        "the new target did not take over"
+    );
+    assert!(
+        settled < 0.05 * at_switch,
+        "the correspondence did not converge on Omega"
+    );
     while s.frame() < sc.frames {
         s.step().unwrap();
     }
