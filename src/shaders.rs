@@ -51,6 +51,8 @@ sources!(
     "redistribute.wgsl",
     "marker_stats.wgsl",
     "control_stats.wgsl",
+    "switch_keys.wgsl",
+    "switch_assign.wgsl",
     "shared/mesh.wgsl",
     "mesh_pose.wgsl",
     "mesh_refit.wgsl",

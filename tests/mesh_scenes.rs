@@ -186,20 +186,31 @@ fn psi_turns_into_omega() {
     // swaps carry on from there and bring the energy down again.
     let (c0, _, a0) = s.controls().unwrap();
     s.step().unwrap();
-    let (c1, _, a1) = s.controls().unwrap();
+    let (c1, t1, a1) = s.controls().unwrap();
     let jump = c0
         .iter()
         .zip(&c1)
         .map(|(a, b)| (a.xyz() - b.xyz()).length())
         .fold(0.0f32, f32::max);
     assert!(jump < 0.05, "a control particle jumped {jump} at the switch");
-    let kept = a0.iter().zip(&a1).filter(|(x, y)| x == y).count();
-    assert!(
-        kept * 2 > a0.len(),
-        "only {kept} of {} assignments survived the switch frame",
-        a0.len()
-    );
+    // Not reset to the run's initial random permutation: the swaps of the
+    // switch frame start from a0 and improve it against the new samples.
+    let initial = wisp::sim::gpu::initial_assignment(sc.seed, sc.control.count);
+    let back = a1.iter().zip(&initial).filter(|(x, y)| x == y).count();
+    assert!(back * 10 < a1.len(), "{back} assignments back at their initial value");
+    assert_ne!(a0, a1, "no swaps against the new target");
     let at_switch = s.stats().unwrap().energy;
+    // Against what a random correspondence with the new samples would cost.
+    let random: f64 = c1
+        .iter()
+        .zip(&initial)
+        .map(|(c, &j)| (c.xyz() - t1[j as usize].xyz()).length_squared() as f64)
+        .sum();
+    eprintln!("just after the switch: energy {at_switch}, a random assignment's {random}");
+    assert!(
+        at_switch < 0.25 * random,
+        "the switch started near random: {at_switch} vs {random}"
+    );
     for _ in 0..40 {
         s.step().unwrap();
     }

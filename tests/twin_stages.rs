@@ -417,6 +417,115 @@ fn swaps_reach_the_same_assignment_after_100_frames() {
     assert!(energy(&ca) < 0.2 * e0, "energy {} from {e0}", energy(&ca));
 }
 
+/// The warm start at a target switch: Morton keys (exact), both sorts, and
+/// the rank matching give the twin's assignment bit for bit, a permutation,
+/// and a far lower energy than the random one it replaces.
+#[test]
+fn target_switch_matching_matches_twin() {
+    let Some(g) = common::gpu("target_switch_matching_matches_twin") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let sc = scene("[control]\ncount = 100000\n");
+    let sim = SimParams::from_scene(&sc);
+    let n = sim.n_controls as usize;
+    let live = n as u32 * 7 / 10;
+    let cp = common::points(51, n, -0.9, 0.9);
+    let tp = common::points(52, n, -0.6, 0.6);
+    let counters = twin::upload(ctx, "counters", &[live, 0, 0, 0]).unwrap();
+    let cpos = twin::upload(ctx, "cpos", &cp).unwrap();
+    let tpos = twin::upload(ctx, "tpos", &tp).unwrap();
+    let bufs: Vec<_> = (0..4).map(|_| ctx.storage_buffer("k", n as u64 * 4).unwrap()).collect();
+    for b in &bufs {
+        twin::poison(ctx, b);
+    }
+    let assign0 = wisp::sim::gpu::initial_assignment(sc.seed, n as u32);
+    let assign = twin::upload(ctx, "assign", &assign0).unwrap();
+    let p_keys = ctx.compute_pipeline("switch_keys.wgsl", &[]).unwrap();
+    let p_assign = ctx.compute_pipeline("switch_assign.wgsl", &[]).unwrap();
+    let wg = n.div_ceil(256) as u32;
+    run_kernel(
+        ctx,
+        &p_keys,
+        "keys",
+        &[
+            u(&sim),
+            B(&counters),
+            B(&cpos),
+            B(&tpos),
+            B(&bufs[0]),
+            B(&bufs[1]),
+            B(&bufs[2]),
+            B(&bufs[3]),
+        ],
+        wg,
+    )
+    .unwrap();
+    let mut c: Vec<Vec<u32>> = vec![vec![0u32; n]; 4];
+    let [ck, cv, tk, tv] = &mut c[..] else { unreachable!() };
+    stages::switch_keys(&sim, &[live], &cp, &tp, ck, cv, tk, tv);
+    for (b, want) in bufs.iter().zip(&c) {
+        assert_eq!(&twin::read::<u32>(ctx, b, n).unwrap(), want, "Morton keys");
+    }
+    let cs = SortPlan::new(&g.prims, &bufs[0], Some(&bufs[1]), n as u32, 32).unwrap();
+    let ts = SortPlan::new(&g.prims, &bufs[2], Some(&bufs[3]), n as u32, 32).unwrap();
+    let mut enc = ctx.encoder("sorts");
+    cs.record(&g.prims, &mut enc);
+    ts.record(&g.prims, &mut enc);
+    ctx.submit_and_wait(enc).unwrap();
+    let [ck, cv, tk, tv] = &mut c[..] else { unreachable!() };
+    radix_sort(ck, Some(cv), 32);
+    radix_sort(tk, Some(tv), 32);
+    run_kernel(
+        ctx,
+        &p_assign,
+        "assign",
+        &[u(&sim), B(&counters), B(&bufs[1]), B(&bufs[3]), B(&assign)],
+        wg,
+    )
+    .unwrap();
+    let mut ca = assign0.clone();
+    stages::switch_assign(&sim, &[live], &c[1], &c[3], &mut ca);
+    let ga: Vec<u32> = twin::read(ctx, &assign, n).unwrap();
+    assert!(ga == ca, "GPU and twin assignments differ");
+    let mut sorted = ga.clone();
+    sorted.sort();
+    assert_eq!(sorted, (0..n as u32).collect::<Vec<_>>(), "a permutation");
+    let energy = |a: &[u32]| -> f64 {
+        (0..live as usize)
+            .map(|i| (cp[i] - tp[a[i] as usize]).length_squared() as f64)
+            .sum()
+    };
+    let (e0, e1) = (energy(&assign0), energy(&ga));
+    assert!(e1 < 0.5 * e0, "matching energy {e1}, random {e0}");
+    // The rank matching is a bijection for every live count, dead controls included.
+    for (l, m) in [
+        (0u32, 7u32),
+        (1, 7),
+        (3, 7),
+        (7, 7),
+        (999, 1000),
+        (1 << 19, (1 << 20) - 1),
+        (12345, 1 << 20),
+    ] {
+        let sm = SimParams { n_controls: m, ..sim };
+        let ord: Vec<u32> = (0..m).collect();
+        let mut a = vec![u32::MAX; m as usize];
+        stages::switch_assign(&sm, &[l], &ord, &ord, &mut a);
+        let mut s = a.clone();
+        s.sort();
+        assert_eq!(s, ord, "not a permutation for {l} live of {m}");
+        // Live ranks get an even subsample: target rank floor(k m / l).
+        for k in (0..l).step_by((l as usize / 50).max(1)) {
+            assert_eq!(
+                a[k as usize] as u64,
+                k as u64 * m as u64 / l as u64,
+                "{l} of {m}, rank {k}"
+            );
+        }
+    }
+}
+
 #[test]
 fn keyed_permutation_is_a_bijection() {
     for n in [1u32, 2, 3, 17, 1000, 65_537, 400_000] {

@@ -49,6 +49,8 @@ pub const KERNELS: &[(&str, u32)] = &[
     ("redistribute.wgsl", WORKGROUP),
     ("marker_stats.wgsl", WORKGROUP),
     ("control_stats.wgsl", WORKGROUP),
+    ("switch_keys.wgsl", WORKGROUP),
+    ("switch_assign.wgsl", WORKGROUP),
     ("mesh_pose.wgsl", WORKGROUP),
     ("mesh_refit.wgsl", WORKGROUP),
     ("mesh_sdf.wgsl", crate::mesh::bvh::SDF_WORKGROUP),

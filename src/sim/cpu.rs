@@ -421,6 +421,24 @@ impl CpuSim {
             }
             _ => target_pose(&sim, fp, &self.target_local, &mut self.target_world),
         }
+        if resample && fp.frame > 0 {
+            // A target switch: start the correspondence from where the control particles are.
+            let n = sim.n_controls as usize;
+            let (mut ck, mut cv, mut tk, mut tv) = (vec![0u32; n], vec![0u32; n], vec![0u32; n], vec![0u32; n]);
+            switch_keys(
+                &sim,
+                &self.counters,
+                &self.control_pos,
+                &self.target_world,
+                &mut ck,
+                &mut cv,
+                &mut tk,
+                &mut tv,
+            );
+            radix_sort(&mut ck, Some(&mut cv), 32);
+            radix_sort(&mut tk, Some(&mut tv), 32);
+            switch_assign(&sim, &self.counters, &cv, &tv, &mut self.assignment);
+        }
         lap("targets", &mut times);
         for sp in &self.swaps {
             swap(

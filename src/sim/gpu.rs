@@ -45,6 +45,18 @@ pub struct StagePipelines {
     control_stats: wgpu::ComputePipeline,
 }
 
+/// A target switch's warm start (scenes with more than one target): Morton
+/// keys of controls and new targets, a sort of each, and the rank matching.
+#[derive(Debug)]
+struct Switcher {
+    keys: wgpu::ComputePipeline,
+    assign: wgpu::ComputePipeline,
+    keys_bg: wgpu::BindGroup,
+    csort: SortPlan,
+    tsort: SortPlan,
+    assign_bg: wgpu::BindGroup,
+}
+
 impl StagePipelines {
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         let p = |f: &str| ctx.compute_pipeline(f, &[]);
@@ -160,6 +172,7 @@ pub struct GpuSim {
     pub meshes: Vec<Option<MeshGpu>>,
     /// Which pose `sdf` holds for a mesh target (see cpu::sdf_tag).
     sdf_tag: Option<Vec<u8>>,
+    switcher: Option<Switcher>,
     swaps: Vec<(u32, wgpu::BindGroup)>,
     attract_bg: wgpu::BindGroup,
     bins: BinPlan,
@@ -469,6 +482,55 @@ impl GpuSim {
             })
             .collect::<Result<Vec<_>>>()?;
 
+        let switcher = if scene.targets.len() > 1 {
+            let keys = ctx.compute_pipeline("switch_keys.wgsl", &[])?;
+            let assign = ctx.compute_pipeline("switch_assign.wgsl", &[])?;
+            let b = |l: &str| sb(l, n as u64 * 4);
+            let (ck, cv, tk, tv) = (
+                b("switch.control_keys")?,
+                b("switch.control_order")?,
+                b("switch.target_keys")?,
+                b("switch.target_order")?,
+            );
+            let keys_bg = ctx.bind(
+                "wisp.switch_keys",
+                &keys,
+                &[
+                    whole(&simu),
+                    whole(&counters),
+                    whole(&control_pos),
+                    whole(&target_world),
+                    whole(&ck),
+                    whole(&cv),
+                    whole(&tk),
+                    whole(&tv),
+                ],
+            );
+            let csort = SortPlan::new(pr, &ck, Some(&cv), n, 32)?;
+            let tsort = SortPlan::new(pr, &tk, Some(&tv), n, 32)?;
+            let assign_bg = ctx.bind(
+                "wisp.switch_assign",
+                &assign,
+                &[
+                    whole(&simu),
+                    whole(&counters),
+                    whole(&cv),
+                    whole(&tv),
+                    whole(&assignment),
+                ],
+            );
+            Some(Switcher {
+                keys,
+                assign,
+                keys_bg,
+                csort,
+                tsort,
+                assign_bg,
+            })
+        } else {
+            None
+        };
+
         let swaps = swap_batches(n, scene.control.swaps)
             .iter()
             .map(|s| {
@@ -591,6 +653,7 @@ impl GpuSim {
             mesh_pipes,
             meshes,
             sdf_tag: None,
+            switcher,
             swaps,
             attract_bg,
             bins,
@@ -745,6 +808,27 @@ impl GpuSim {
                     groups(n, WORKGROUP),
                     None,
                 ),
+            }
+            if let (true, Some(sw)) = (resample && fp.frame > 0, &self.switcher) {
+                // A target switch: start the correspondence from where the control particles are.
+                dispatch(
+                    enc,
+                    "wisp.switch_keys",
+                    &sw.keys,
+                    &sw.keys_bg,
+                    groups(n, WORKGROUP),
+                    None,
+                );
+                sw.csort.record(pr, enc);
+                sw.tsort.record(pr, enc);
+                dispatch(
+                    enc,
+                    "wisp.switch_assign",
+                    &sw.assign,
+                    &sw.assign_bg,
+                    groups(n, WORKGROUP),
+                    None,
+                );
             }
         });
         stage(enc, "correspondence", &mut |enc| {

@@ -330,6 +330,13 @@ pub fn schedule(scene: &Scene) -> Vec<StageInfo> {
         .iter()
         .filter(|t| t.loaded.as_ref().is_some_and(|m| m.deforming()))
         .count();
+    if scene.targets.len() > 1 {
+        s.push(StageInfo {
+            name: "target switch",
+            kernels: &["switch_keys", "radix_histogram", "radix_scatter", "switch_assign"],
+            when: "at each target change: the correspondence restarts from the control particles' positions".into(),
+        });
+    }
     if meshes > 0 {
         s.push(StageInfo {
             name: "mesh targets",

@@ -347,6 +347,76 @@ pub fn sdf_sample(g: &Grid, sdf: &[f32], p: Vec3) -> f32 {
     s + (p - q).length()
 }
 
+/// WGSL `spread3`: the low 10 bits of x to every third bit.
+pub fn spread3(x: u32) -> u32 {
+    let mut x = x & 0x3ff;
+    x = (x | (x << 16)) & 0x0300_00ff;
+    x = (x | (x << 8)) & 0x0300_f00f;
+    x = (x | (x << 4)) & 0x030c_30c3;
+    x = (x | (x << 2)) & 0x0924_9249;
+    x
+}
+
+/// WGSL `morton` (switch_keys.wgsl): 30-bit Morton key of a fixed-point position.
+pub fn morton(sim: &SimParams, p: Vec3) -> u32 {
+    let q = quantize(&sim.grid(), sim.quant_scale, p).as_uvec3() >> (QUANT_BITS - 10);
+    let c = q.min(UVec3::splat(1023));
+    spread3(c.x) | (spread3(c.y) << 1) | (spread3(c.z) << 2)
+}
+
+/// Twin of `switch_keys.wgsl`.
+#[allow(clippy::too_many_arguments)]
+pub fn switch_keys(
+    sim: &SimParams,
+    counters: &[u32],
+    ctrl_pos: &[Vec4],
+    targets: &[Vec4],
+    ckeys: &mut [u32],
+    cvals: &mut [u32],
+    tkeys: &mut [u32],
+    tvals: &mut [u32],
+) {
+    let live = counters[0].min(sim.n_controls) as usize;
+    for i in 0..sim.n_controls as usize {
+        ckeys[i] = if i < live {
+            morton(sim, v3(ctrl_pos[i]))
+        } else {
+            u32::MAX
+        };
+        cvals[i] = i as u32;
+        tkeys[i] = morton(sim, v3(targets[i]));
+        tvals[i] = i as u32;
+    }
+}
+
+/// WGSL `mul_div` (switch_assign.wgsl): floor(a b / n) and the remainder,
+/// in 32-bit steps exactly as the kernel does them (a, b, n < 2^20).
+pub fn mul_div(a: u32, b: u32, n: u32) -> (u32, u32) {
+    let x = a * (b >> 10);
+    let (qa, ra) = (x / n, x % n);
+    let y = (ra << 10) + a * (b & 1023);
+    ((qa << 10) + y / n, y % n)
+}
+
+/// Twin of `switch_assign.wgsl`.
+pub fn switch_assign(sim: &SimParams, counters: &[u32], cvals: &[u32], tvals: &[u32], assign: &mut [u32]) {
+    let n = sim.n_controls;
+    let live = counters[0].min(n);
+    for r in 0..n {
+        let mut c = r;
+        if live > 0 {
+            let (q, rem) = mul_div(r, live, n);
+            let k = q + (rem != 0) as u32;
+            c = if k < live && mul_div(k, n, live).0 == r {
+                k
+            } else {
+                live + (r - k)
+            };
+        }
+        assign[cvals[c as usize] as usize] = tvals[r as usize];
+    }
+}
+
 /// Twin of `swap.wgsl`.
 #[allow(clippy::too_many_arguments)]
 pub fn swap(
