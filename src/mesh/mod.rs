@@ -362,10 +362,21 @@ fn orient(positions: &[Vec3], tris: &mut [[u32; 3]], report: &mut MeshReport) ->
         components += 1;
     }
     report.components = components as usize;
-    // Signed volume per piece: outward pieces have positive volume.
+    // Signed volume per piece: outward pieces have positive volume. Measured
+    // from the middle of the mesh's box: for a closed piece the reference does
+    // not matter, for an open one (a scan with holes) it makes "outward" mean
+    // away from the middle of the shape rather than away from the file's origin.
+    let (mut lo, mut hi) = (glam::DVec3::splat(f64::INFINITY), glam::DVec3::splat(f64::NEG_INFINITY));
+    for t in tris.iter() {
+        for &i in t {
+            lo = lo.min(positions[i as usize].as_dvec3());
+            hi = hi.max(positions[i as usize].as_dvec3());
+        }
+    }
+    let mid = (lo + hi) * 0.5;
     let mut vol = vec![0f64; components as usize];
     for t in 0..n {
-        let [a, b, c] = tris[t].map(|i| positions[i as usize].as_dvec3());
+        let [a, b, c] = tris[t].map(|i| positions[i as usize].as_dvec3() - mid);
         let v = a.dot(b.cross(c)) / 6.0;
         vol[comp[t] as usize] += if flip[t] { -v } else { v };
     }
@@ -432,6 +443,32 @@ mod tests {
         assert_eq!(m.report.components, 2);
         assert!(m.report.flipped > 0);
         assert!((volume(&m) - (1.0 + 1.0 / 6.0)).abs() < 1e-6, "{}", volume(&m));
+    }
+
+    #[test]
+    fn an_open_piece_far_from_the_origin_is_turned_outward() {
+        // The cube moved to (20, 20, 20), its top removed, every face wound inward.
+        let mut text = String::new();
+        for l in CUBE.lines() {
+            if let Some(v) = l.strip_prefix("v ") {
+                let p: Vec<f32> = v.split(' ').map(|x| x.parse::<f32>().unwrap() + 20.0).collect();
+                text.push_str(&format!("v {} {} {}\n", p[0], p[1], p[2]));
+            } else if let Some(f) = l.strip_prefix("f ") {
+                if f != "5 6 7 8" {
+                    let mut idx: Vec<&str> = f.split(' ').collect();
+                    idx.reverse();
+                    text.push_str(&format!("f {}\n", idx.join(" ")));
+                }
+            }
+        }
+        let m = TriMesh::load(&write("open-far.obj", &text)).unwrap();
+        assert_eq!(m.report.flipped, m.report.triangles, "{}", m.report);
+        // Outward: every face's normal points away from the cube's centre.
+        let c = Vec3::splat(20.5);
+        for t in &m.triangles {
+            let [a, b, d] = t.map(|i| m.positions[i as usize]);
+            assert!((b - a).cross(d - a).dot((a + b + d) / 3.0 - c) > 0.0);
+        }
     }
 
     #[test]
