@@ -145,6 +145,7 @@ fn main() {
                     target_world: &tw,
                     n_cells: n_cells as u32,
                     n_controls: 1000,
+                    cell: sim.grid().cell,
                 },
             )
             .unwrap();
@@ -168,6 +169,7 @@ fn main() {
             let mp = bvh::MeshParams {
                 n_verts: m.mesh.positions.len() as u32,
                 rest: 1,
+                band: bvh::BAND_CELLS * sim.grid().cell,
                 ..Default::default()
             };
             let mut out = vec![0f32; n_cells];

@@ -261,8 +261,9 @@ fn mesh_centroid(sc: &Scene, frame: u32) -> Vec3 {
 }
 
 /// Stated tracking distance: after 60 frames of settling the marker centroid
-/// stays within this of the mesh's centroid while the creature walks 1.1.
-const TRACK: f32 = 0.12;
+/// stays within this of the mesh's centroid while the creature walks 1.1
+/// (measured on lavapipe: at most 0.043, at frame 80).
+const TRACK: f32 = 0.08;
 
 #[test]
 fn the_creatures_smoke_follows_its_walk() {

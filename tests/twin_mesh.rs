@@ -46,6 +46,7 @@ fn sdf_twin(scene_name: &str, frame: u32) {
         n_tris: b.tris.len() as u32,
         n_nodes: b.topo.len() as u32,
         rest: 1,
+        band: bvh::BAND_CELLS * sim.grid().cell,
         ..Default::default()
     };
     let wg = |n: usize, per: usize| n.div_ceil(per) as u32;
@@ -162,7 +163,7 @@ fn tree_sdf_matches_brute_force() {
     for (i, &(w, d2)) in brute.iter().enumerate() {
         let q = grid.cell_centre(grid.coord(i));
         let wt = bvh::winding(q, &posed, &b.tris, &b.topo, &nodes);
-        let dt = bvh::nearest2(q, &posed, &b.tris, &b.topo, &nodes);
+        let dt = bvh::nearest2(q, f32::INFINITY, &posed, &b.tris, &b.topo, &nodes);
         assert!(
             (dt - d2).abs() <= 1e-5 * d2.max(1e-4),
             "cell {i}: distance² {dt} vs {d2}"

@@ -1,6 +1,6 @@
 // A mesh's signed distance at every cell centre: the generalized winding
 // number through the tree (far nodes by their dipole) decides inside (> 1/2),
-// a branch-and-bound search gives the distance. Twin: mesh::bvh::mesh_sdf.
+// a branch-and-bound search gives the distance (exact up to mp.band, clamped there). Twin: mesh::bvh::mesh_sdf.
 #include "shared/sim.wgsl"
 #include "shared/mesh.wgsl"
 
@@ -44,11 +44,12 @@ fn winding(q: vec3<f32>) -> f32 {
     return w;
 }
 
-fn nearest2(q: vec3<f32>) -> f32 {
+// Squared distance to the nearest triangle, or limit2 when none is nearer.
+fn nearest2(q: vec3<f32>, limit2: f32) -> f32 {
     var stack: array<u32, MESH_STACK>;
     stack[0] = 0u;
     var top = 1u;
-    var best = 3.0e38;
+    var best = limit2;
     while (top > 0u) {
         top -= 1u;
         let n = stack[top];
@@ -90,6 +91,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     let q = grid_cell_centre(g, grid_coord(g, i));
     let w = winding(q);
-    let d = sqrt(nearest2(q));
+    let d = sqrt(nearest2(q, mp.band * mp.band));
     sdf[i] = select(d, -d, w > 0.5);
 }

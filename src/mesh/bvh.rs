@@ -23,6 +23,9 @@ pub const LEAF: usize = 4;
 pub const BETA: f32 = 2.0;
 /// Threads per workgroup of mesh_sdf.wgsl (each thread walks the tree twice).
 pub const SDF_WORKGROUP: u32 = 64;
+/// mesh_sdf's distance band in cells: far beyond any smoothing radius, and
+/// enough that `inside_fraction` (one cell) and the sampling (the sign) are exact.
+pub const BAND_CELLS: f32 = 16.0;
 /// Traversal stack entries in the kernels: enough for a tree of depth 60.
 pub const STACK: usize = 64;
 
@@ -38,7 +41,10 @@ pub struct MeshParams {
     /// The node range one refit dispatch covers (one tree level).
     pub first: u32,
     pub count: u32,
-    pub _pad: [u32; 2],
+    /// mesh_sdf: distances are exact up to this far from the surface and
+    /// clamp there (the search prunes everything further: far cells are cheap).
+    pub band: f32,
+    pub _pad: u32,
 }
 
 /// Mirrors WGSL `struct BvhNode`: 64 bytes.
@@ -287,11 +293,12 @@ fn box_dist2(q: Vec3, node: &BvhNode) -> f32 {
     e.length_squared()
 }
 
-/// Squared distance from q to the nearest triangle (WGSL `mesh_nearest2`).
-pub fn nearest2(q: Vec3, posed: &[Vec4], tris: &[[u32; 4]], topo: &[[u32; 2]], nodes: &[BvhNode]) -> f32 {
+/// Squared distance from q to the nearest triangle, or `limit2` when none is
+/// nearer (WGSL `nearest2`).
+pub fn nearest2(q: Vec3, limit2: f32, posed: &[Vec4], tris: &[[u32; 4]], topo: &[[u32; 2]], nodes: &[BvhNode]) -> f32 {
     let mut stack = [0u32; STACK];
     let mut top = 1usize;
-    let mut best = f32::INFINITY;
+    let mut best = limit2;
     while top > 0 {
         top -= 1;
         let n = stack[top] as usize;
@@ -340,12 +347,12 @@ pub fn signed(w: f32, d2: f32) -> f32 {
 }
 
 /// Twin of `mesh_sdf.wgsl`: signed distance at every cell centre (negative
-/// inside, where the winding number exceeds ½). Cells in parallel; each is
-/// computed exactly as the kernel's thread does.
+/// inside, where the winding number exceeds ½; magnitude clamped at `mp.band`).
+/// Cells in parallel; each is computed exactly as the kernel's thread does.
 #[allow(clippy::too_many_arguments)]
 pub fn mesh_sdf(
     sim: &SimParams,
-    _mp: &MeshParams,
+    mp: &MeshParams,
     posed: &[Vec4],
     tris: &[[u32; 4]],
     topo: &[[u32; 2]],
@@ -357,7 +364,7 @@ pub fn mesh_sdf(
     sdf.par_iter_mut().enumerate().take(g.n_cells()).for_each(|(i, out)| {
         let q = g.cell_centre(g.coord(i));
         let w = winding(q, posed, tris, topo, nodes);
-        *out = signed(w, nearest2(q, posed, tris, topo, nodes));
+        *out = signed(w, nearest2(q, mp.band * mp.band, posed, tris, topo, nodes));
     });
 }
 
@@ -443,7 +450,7 @@ mod tests {
         for (i, &(w, d2)) in brute.iter().enumerate() {
             let q = g.cell_centre(g.coord(i));
             let wt = winding(q, &posed, &bvh.tris, &bvh.topo, &nodes);
-            let dt = nearest2(q, &posed, &bvh.tris, &bvh.topo, &nodes);
+            let dt = nearest2(q, f32::INFINITY, &posed, &bvh.tris, &bvh.topo, &nodes);
             assert!((dt - d2).abs() <= 1e-6 * d2.max(1e-3), "cell {i}: {dt} vs {d2}");
             // Inside a closed sphere w = 1, outside 0.
             let expect = if q.length() < 0.6 { 1.0 } else { 0.0 };

@@ -91,7 +91,10 @@ impl MeshCpu {
     /// mesh_pose, then mesh_refit level by level (deepest first), then mesh_sdf.
     pub fn sdf(&mut self, sim: &SimParams, fp: &FrameParams, rest: bool, sdf: &mut [f32]) {
         use crate::mesh::bvh::*;
-        let mp = self.params(rest);
+        let mp = MeshParams {
+            band: BAND_CELLS * sim.grid.cell,
+            ..self.params(rest)
+        };
         mesh_pose(&mp, fp, &self.keys, &mut self.posed);
         for &(first, count) in self.bvh.levels.iter().rev() {
             let lp = MeshParams { first, count, ..mp };

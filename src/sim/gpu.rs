@@ -475,6 +475,7 @@ impl GpuSim {
                         target_world: &target_world,
                         n_cells: cells as u32,
                         n_controls: n,
+                        cell: grid.cell,
                     },
                 )
                 .map(Some),

@@ -42,6 +42,8 @@ pub struct MeshShared<'a> {
     pub target_world: &'a wgpu::Buffer,
     pub n_cells: u32,
     pub n_controls: u32,
+    /// The grid's cell size (sets the SDF's distance band).
+    pub cell: f32,
 }
 
 #[derive(Debug)]
@@ -96,6 +98,7 @@ impl MeshGpu {
             n_verts,
             n_tris: bvh.tris.len() as u32,
             n_nodes: bvh.topo.len() as u32,
+            band: crate::mesh::bvh::BAND_CELLS * sh.cell,
             ..Default::default()
         };
         let pose_bg = |rest: u32| {

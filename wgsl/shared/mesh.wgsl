@@ -9,8 +9,9 @@ struct MeshParams {
     // The node range one refit dispatch covers (one tree level).
     first: u32,
     count: u32,
+    // mesh_sdf: distances exact up to this far from the surface, clamped there.
+    band: f32,
     _pad0: u32,
-    _pad1: u32,
 }
 
 // One tree node's refitted data.
