@@ -489,6 +489,15 @@ impl Target {
     }
 }
 
+/// The world box around a local box under a pose (the posed box, boxed again).
+fn world_box((lo, hi): (Vec3, Vec3), pose: &Pose) -> (Vec3, Vec3) {
+    let rot = Mat3::from_quat(pose.rotation);
+    let abs = Mat3::from_cols(rot.x_axis.abs(), rot.y_axis.abs(), rot.z_axis.abs());
+    let half = abs * ((hi - lo) * 0.5 * pose.scale);
+    let centre = pose.to_world((lo + hi) * 0.5);
+    (centre - half, centre + half)
+}
+
 pub fn euler_deg(r: [f32; 3]) -> Quat {
     let [x, y, z] = r.map(f32::to_radians);
     Quat::from_rotation_z(z) * Quat::from_rotation_y(y) * Quat::from_rotation_x(x)
@@ -932,6 +941,7 @@ impl Scene {
                 });
             }
             let t = self.targets[i].clone();
+            let local = t.local_box();
             for (j, kf) in t.keyframes.iter().enumerate() {
                 let kk = |k: &str| format!("target[{i}].keyframe[{j}].{k}");
                 if j > 0 && kf.frame <= t.keyframes[j - 1].frame {
@@ -948,22 +958,19 @@ impl Scene {
                     ));
                 }
                 // The posed shape's bounding box must lie in the domain.
-                let rot = Mat3::from_quat(euler_deg(kf.rotation));
-                let (blo, bhi) = t.local_box();
-                let h = (bhi - blo) * 0.5 * kf.scale;
-                let abs = Mat3::from_cols(rot.x_axis.abs(), rot.y_axis.abs(), rot.z_axis.abs());
-                let world_half = abs * h;
-                let p = Vec3::from_array(kf.position) + rot * ((blo + bhi) * 0.5 * kf.scale);
-                if (p - world_half).cmplt(lo).any() || (p + world_half).cmpgt(hi).any() {
+                let pose = Pose {
+                    position: Vec3::from_array(kf.position),
+                    rotation: euler_deg(kf.rotation),
+                    scale: kf.scale,
+                };
+                let (wlo, whi) = world_box(local, &pose);
+                if wlo.cmplt(lo).any() || whi.cmpgt(hi).any() {
                     return Err(self.err(
                         kk("position"),
-                        format!(
-                            "the target reaches outside the domain {lo} .. {hi} (its box is {} .. {})",
-                            p - world_half,
-                            p + world_half
-                        ),
+                        format!("the target reaches outside the domain {lo} .. {hi} (its box is {wlo} .. {whi})"),
                     ));
                 }
+                let h = (local.1 - local.0) * 0.5 * kf.scale;
                 if h.min_element() * 2.0 < grid.cell {
                     let k = if kf.scale < 1.0 {
                         kk("scale")
@@ -993,19 +1000,12 @@ impl Scene {
                 .unwrap_or(self.frames)
                 .min(self.frames);
             for f in t.from_frame..end {
-                let pose = t.pose(f);
-                let rot = Mat3::from_quat(pose.rotation);
-                let abs = Mat3::from_cols(rot.x_axis.abs(), rot.y_axis.abs(), rot.z_axis.abs());
-                let (blo, bhi) = t.local_box();
-                let world_half = abs * ((bhi - blo) * 0.5 * pose.scale);
-                let centre = pose.to_world((blo + bhi) * 0.5);
-                if (centre - world_half).cmplt(lo).any() || (centre + world_half).cmpgt(hi).any() {
+                let (wlo, whi) = world_box(local, &t.pose(f));
+                if wlo.cmplt(lo).any() || whi.cmpgt(hi).any() {
                     return Err(self.err(
                         format!("target[{i}].keyframe"),
                         format!(
-                            "at frame {f}, between keyframes, the target reaches outside the domain {lo} .. {hi} (its box is {} .. {}); leave room or add a keyframe",
-                            centre - world_half,
-                            centre + world_half
+                            "at frame {f}, between keyframes, the target reaches outside the domain {lo} .. {hi} (its box is {wlo} .. {whi}); leave room or add a keyframe"
                         ),
                     ));
                 }

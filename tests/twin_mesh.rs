@@ -246,6 +246,10 @@ fn embedding_and_deformed_pose_match_twins() {
         "only {same} of {n} samples chose the twin's tetrahedron"
     );
     for j in 0..n {
+        if gt[j] == ct[j] {
+            let d = (gb[j] - cb[j]).abs().max_element();
+            assert!(d < 1e-4, "sample {j}: barycentric coordinates differ by {d}");
+        }
         assert_ne!(ct[j], u32::MAX, "sample {j} found no tetrahedron");
         let v = t.tets[ct[j] as usize].map(|k| m.mesh.positions[k as usize]);
         let l = cb[j];
@@ -284,5 +288,4 @@ fn embedding_and_deformed_pose_match_twins() {
     let gw: Vec<Vec4> = twin::read(ctx, &world, n).unwrap();
     let e = max_rel(&gw, &cw, 1.0);
     assert!(e < 1e-5, "deformed targets differ by {e}");
-    let _ = gb;
 }

@@ -386,18 +386,22 @@ pub fn mesh_sdf_brute(g: &Grid, positions: &[Vec3], triangles: &[[u32; 3]]) -> V
         .collect()
 }
 
-/// Everything a mesh needs on the host to run its twins: the tree and the
-/// refitted node data for a set of posed vertices.
-pub fn refit_all(bvh: &Bvh, posed: &[Vec4]) -> Vec<BvhNode> {
-    let mut nodes = vec![BvhNode::default(); bvh.topo.len()];
+/// mesh_refit over every level, deepest first (as the GPU records it).
+pub fn refit(bvh: &Bvh, posed: &[Vec4], nodes: &mut [BvhNode]) {
     for &(first, count) in bvh.levels.iter().rev() {
         let mp = MeshParams {
             first,
             count,
             ..Default::default()
         };
-        mesh_refit(&mp, posed, &bvh.tris, &bvh.topo, &mut nodes);
+        mesh_refit(&mp, posed, &bvh.tris, &bvh.topo, nodes);
     }
+}
+
+/// The refitted node data of `bvh` for a set of posed vertices.
+pub fn refit_all(bvh: &Bvh, posed: &[Vec4]) -> Vec<BvhNode> {
+    let mut nodes = vec![BvhNode::default(); bvh.topo.len()];
+    refit(bvh, posed, &mut nodes);
     nodes
 }
 

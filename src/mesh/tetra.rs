@@ -622,8 +622,7 @@ impl TetLocator {
 
     /// The grid cell of p, clamped into the grid (as `target_embed.wgsl` computes it).
     fn cell_of(&self, p: Vec3) -> UVec3 {
-        let u = ((p - self.origin) / self.cell).floor();
-        u.max(Vec3::ZERO).min((self.dims - UVec3::ONE).as_vec3()).as_uvec3()
+        clamped_cell(self.origin, self.cell, self.dims, p)
     }
 
     /// The tet for point p and its barycentric coordinates (l0, l1, l2, l3), sum 1.
@@ -635,29 +634,53 @@ impl TetLocator {
     /// -3e38 (p not finite), return (u32::MAX, [0.0; 4]).
     /// Mirrors `target_embed.wgsl` step for step (best starts at -3e38, min(min(l0,l1),min(l2,l3))).
     pub fn locate(&self, points: &[Vec3], tets: &[[u32; 4]], p: Vec3) -> (u32, [f32; 4]) {
-        let c = self.cell_of(p);
-        let ci = (c.x + self.dims.x * (c.y + self.dims.y * c.z)) as usize;
-        let mut best = u32::MAX;
-        let mut best_min = -3.0e38f32;
-        let mut best_l = [0.0f32; 4];
-        for &t in &self.items[self.offsets[ci] as usize..self.offsets[ci + 1] as usize] {
-            let v = tets[t as usize];
-            let l = barycentric(
-                points[v[0] as usize],
-                points[v[1] as usize],
-                points[v[2] as usize],
-                points[v[3] as usize],
-                p,
-            );
-            let m = l[0].min(l[1]).min(l[2].min(l[3]));
-            if m > best_min {
-                best_min = m;
-                best = t;
-                best_l = l;
-            }
-        }
-        (best, best_l)
+        locate_in(
+            self.origin,
+            self.cell,
+            self.dims,
+            &self.offsets,
+            &self.items,
+            tets,
+            |k| points[k as usize],
+            p,
+        )
     }
+}
+
+fn clamped_cell(origin: Vec3, cell: f32, dims: UVec3, p: Vec3) -> UVec3 {
+    let u = ((p - origin) / cell).floor();
+    u.max(Vec3::ZERO).min((dims - UVec3::ONE).as_vec3()).as_uvec3()
+}
+
+/// [`TetLocator::locate`] on the locator's flat arrays, with the tet corners
+/// given by `corner` (the `target_embed` twin reads them from its vec4 buffer).
+#[allow(clippy::too_many_arguments)]
+pub fn locate_in(
+    origin: Vec3,
+    cell: f32,
+    dims: UVec3,
+    offsets: &[u32],
+    items: &[u32],
+    tets: &[[u32; 4]],
+    corner: impl Fn(u32) -> Vec3,
+    p: Vec3,
+) -> (u32, [f32; 4]) {
+    let c = clamped_cell(origin, cell, dims, p);
+    let ci = (c.x + dims.x * (c.y + dims.y * c.z)) as usize;
+    let mut best = u32::MAX;
+    let mut best_min = -3.0e38f32;
+    let mut best_l = [0.0f32; 4];
+    for &t in &items[offsets[ci] as usize..offsets[ci + 1] as usize] {
+        let v = tets[t as usize];
+        let l = barycentric(corner(v[0]), corner(v[1]), corner(v[2]), corner(v[3]), p);
+        let m = l[0].min(l[1]).min(l[2].min(l[3]));
+        if m > best_min {
+            best_min = m;
+            best = t;
+            best_l = l;
+        }
+    }
+    (best, best_l)
 }
 
 /// Barycentric coordinates of p in tet [a,b,c,d], in f32, exactly this formula

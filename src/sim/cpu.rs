@@ -96,10 +96,7 @@ impl MeshCpu {
             ..self.params(rest)
         };
         mesh_pose(&mp, fp, &self.keys, &mut self.posed);
-        for &(first, count) in self.bvh.levels.iter().rev() {
-            let lp = MeshParams { first, count, ..mp };
-            mesh_refit(&lp, &self.posed, &self.bvh.tris, &self.bvh.topo, &mut self.nodes);
-        }
+        refit(&self.bvh, &self.posed, &mut self.nodes);
         mesh_sdf(sim, &mp, &self.posed, &self.bvh.tris, &self.bvh.topo, &self.nodes, sdf);
     }
 }

@@ -281,26 +281,19 @@ pub fn target_embed(
     embed_tet: &mut [u32],
     embed_bary: &mut [Vec4],
 ) {
-    let origin = Vec3::from_array(loc.origin);
-    let dims = glam::UVec3::from_array(loc.dims);
     for j in 0..sim.n_controls as usize {
-        let p = v3(local_pos[j]);
-        let u = ((p - origin) / loc.cell).floor();
-        let c = u.clamp(Vec3::ZERO, (dims - glam::UVec3::ONE).as_vec3()).as_uvec3();
-        let ci = (c.x + dims.x * (c.y + dims.y * c.z)) as usize;
-        let (mut best, mut best_min, mut best_l) = (u32::MAX, -3.0e38f32, [0.0f32; 4]);
-        for &t in &items[offsets[ci] as usize..offsets[ci + 1] as usize] {
-            let v = tets[t as usize].map(|k| v3(rest[k as usize]));
-            let l = crate::mesh::tetra::barycentric(v[0], v[1], v[2], v[3], p);
-            let m = l[0].min(l[1]).min(l[2].min(l[3]));
-            if m > best_min {
-                best_min = m;
-                best = t;
-                best_l = l;
-            }
-        }
-        embed_tet[j] = best;
-        embed_bary[j] = Vec4::from_array(best_l);
+        let (t, l) = crate::mesh::tetra::locate_in(
+            Vec3::from_array(loc.origin),
+            loc.cell,
+            UVec3::from_array(loc.dims),
+            offsets,
+            items,
+            tets,
+            |k| v3(rest[k as usize]),
+            v3(local_pos[j]),
+        );
+        embed_tet[j] = t;
+        embed_bary[j] = Vec4::from_array(l);
     }
 }
 
