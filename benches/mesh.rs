@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use wisp::mesh::bvh;
 use wisp::scene::Scene;
-use wisp::sim::mesh_gpu::{MeshGpu, MeshPipelines, MeshShared};
 use wisp::sim::params::{FrameParams, SimParams};
+use wisp::sim::stages::mesh_targets::{self as mt, MeshGpu, MeshInputs, Pipelines as MeshPipelines};
 use wisp::timing::GpuTimer;
 use wisp::GpuContext;
 
@@ -137,7 +137,7 @@ fn main() {
                 &ctx,
                 &pipes,
                 &m,
-                &MeshShared {
+                &MeshInputs {
                     sim_uniform: &simu,
                     frame_uniform: &frameu,
                     sdf: &sdf,
@@ -176,9 +176,9 @@ fn main() {
             let twin = best_ms(1, || {
                 let t0 = Instant::now();
                 let mut posed = vec![Vec4::ZERO; m.mesh.positions.len()];
-                bvh::mesh_pose(&mp, &fp, &keys, &mut posed);
+                mt::mesh_pose(&mp, &fp, &keys, &mut posed);
                 let nodes = bvh::refit_all(&b, &posed);
-                bvh::mesh_sdf(&sim, &mp, &posed, &b.tris, &b.topo, &nodes, &mut out);
+                mt::mesh_sdf(&sim, &mp, &posed, &b.tris, &b.topo, &nodes, &mut out);
                 t0.elapsed().as_secs_f64() * 1e3
             });
             // Brute force on a 16³ block at the grid's centre, scaled by cell count.

@@ -7,9 +7,10 @@
 use glam::Vec4;
 use std::path::Path;
 use std::time::Instant;
-use wisp::render::{self as rd, RenderGpu, RenderInputs, RenderParams};
 use wisp::scene::Scene;
 use wisp::sim::params::{FrameParams, SimParams};
+use wisp::sim::stages::render::{self as rd, composite, depth_sort, occlusion, shadow_map};
+use wisp::sim::stages::render::{RenderGpu, RenderInputs, RenderParams};
 use wisp::timing::GpuTimer;
 use wisp::{twin, GpuContext, Primitives};
 
@@ -52,6 +53,7 @@ fn main() {
         std::process::exit(1)
     });
     let prims = Primitives::new(&ctx).expect("pipelines");
+    let pipes = rd::Pipelines::new(&ctx).expect("render pipelines");
     let mut timer = GpuTimer::new(&ctx, 8);
     println!(
         "adapter: {} ({:?}, {:?}); GPU times: {}",
@@ -79,6 +81,7 @@ fn main() {
             let pb = twin::upload(&ctx, "pos", &pos).unwrap();
             let r = RenderGpu::new(
                 &ctx,
+                &pipes,
                 &prims,
                 rp,
                 &RenderInputs {
@@ -107,18 +110,18 @@ fn main() {
             };
             let m = n as u32;
             if shadow == 512 {
-                let g = gpu(&|e| r.record_sort(&prims, e));
+                let g = gpu(&|e| r.depth_sort.record(&pipes, &prims, e));
                 let c = best_ms(|| {
                     let t0 = Instant::now();
                     let (mut k, mut o) = (vec![0u32; n], vec![0u32; n]);
-                    rd::depth_keys(&fp, &rp, &pos, &mut k, &mut o);
+                    depth_sort::depth_keys(&fp, &rp, &pos, &mut k, &mut o);
                     wisp::prims::sort::radix_sort(&mut k, Some(&mut o), 32);
                     t0.elapsed().as_secs_f64() * 1e3
                 });
                 let std_ms = best_ms(|| {
                     let t0 = Instant::now();
                     let (mut k, mut o) = (vec![0u32; n], vec![0u32; n]);
-                    rd::depth_keys(&fp, &rp, &pos, &mut k, &mut o);
+                    depth_sort::depth_keys(&fp, &rp, &pos, &mut k, &mut o);
                     let mut kv: Vec<(u32, u32)> = k.into_iter().zip(o).collect();
                     kv.sort_by_key(|p| p.0);
                     t0.elapsed().as_secs_f64() * 1e3
@@ -141,21 +144,21 @@ fn main() {
                 );
             }
             let g = gpu(&|e| {
-                r.record_shadow_map(e, m);
-                r.record_occlusion(e, m);
-                r.record_sort(&prims, e);
-                r.record_composite(e, m, None);
+                r.shadow_map.record(&pipes, e, m);
+                r.occlusion.record(&pipes, e, m);
+                r.depth_sort.record(&pipes, &prims, e);
+                r.composite.record(&pipes, e, m, None);
             });
             let c = best_ms(|| {
                 let t0 = Instant::now();
                 let mut shadow_map = vec![0u32; (rp.shadow_res * rp.shadow_res) as usize];
-                rd::shadow_map(&sim, &fp, &rp, &pos, &mut shadow_map);
+                shadow_map::shadow_map(&sim, &fp, &rp, &pos, &mut shadow_map);
                 let (mut occ, mut shade) = (vec![0u32; n], vec![f32::NAN; n]);
-                rd::occlusion(&sim, &fp, &rp, &pos, &shadow_map, &mut occ, &mut shade);
+                occlusion::occlusion(&sim, &fp, &rp, &pos, &shadow_map, &mut occ, &mut shade);
                 let (mut k, mut o) = (vec![0u32; n], vec![0u32; n]);
-                rd::depth_keys(&fp, &rp, &pos, &mut k, &mut o);
+                depth_sort::depth_keys(&fp, &rp, &pos, &mut k, &mut o);
                 wisp::prims::sort::radix_sort(&mut k, Some(&mut o), 32);
-                std::hint::black_box(rd::composite(&rp, &o, &pos, &shade, n));
+                std::hint::black_box(composite::composite(&rp, &o, &pos, &shade, n));
                 t0.elapsed().as_secs_f64() * 1e3
             });
             println!(

@@ -2,7 +2,10 @@
 
 use crate::error::{Result, WispError};
 use crate::shaders;
-use std::sync::Arc;
+use std::any::{Any, TypeId};
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 
 /// Maximum workgroups per dispatch dimension (WebGPU's minimum-guaranteed limit,
 /// which lavapipe and most drivers also report).
@@ -29,6 +32,11 @@ struct Caps {
     /// Every storage buffer made through this context (label, bytes), so that
     /// `wisp plan` reports what a simulation really allocates.
     allocations: std::sync::Mutex<Vec<(String, u64)>>,
+    /// Pipelines compiled through this context (a test checks that a second
+    /// simulation on one device compiles none).
+    pipelines_built: AtomicU64,
+    /// Per-device objects built once and shared (pipeline sets), by type.
+    cache: Mutex<HashMap<TypeId, Arc<dyn Any + Send + Sync>>>,
 }
 
 impl GpuContext {
@@ -39,6 +47,8 @@ impl GpuContext {
             limits: device.limits(),
             features: device.features(),
             allocations: Default::default(),
+            pipelines_built: AtomicU64::new(0),
+            cache: Default::default(),
         };
         GpuContext {
             device,
@@ -86,6 +96,41 @@ impl GpuContext {
     /// Storage buffers allocated through this context so far (label, bytes).
     pub fn allocations(&self) -> Vec<(String, u64)> {
         self.inner.allocations.lock().map(|l| l.clone()).unwrap_or_default()
+    }
+
+    /// Compute and render pipelines compiled through this context so far.
+    pub fn pipelines_built(&self) -> u64 {
+        self.inner.pipelines_built.load(Ordering::Relaxed)
+    }
+
+    /// Count one pipeline compiled outside [`GpuContext::compute_pipeline`]
+    /// (render pipelines).
+    pub fn count_pipeline(&self) {
+        self.inner.pipelines_built.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// The device's one `T`, built by `build` on first use and shared by every
+    /// caller after (pipelines are built once per device, not per simulation).
+    /// A failed build is returned and not cached, so a later call tries again.
+    pub fn cached<T: Any + Send + Sync>(&self, build: impl FnOnce(&Self) -> Result<T>) -> Result<Arc<T>> {
+        let id = TypeId::of::<T>();
+        let found = self.inner.cache.lock().ok().and_then(|c| c.get(&id).cloned());
+        if let Some(v) = found {
+            return v.downcast::<T>().map_err(|_| WispError::Validation {
+                context: "device cache".into(),
+                message: "entry of the wrong type".into(),
+            });
+        }
+        // Built outside the lock: a build may itself use the cache (a stage's
+        // pipelines use the shared primitives).
+        let v = Arc::new(build(self)?);
+        if let Ok(mut c) = self.inner.cache.lock() {
+            let e = c.entry(id).or_insert_with(|| v.clone() as Arc<dyn Any + Send + Sync>);
+            if let Ok(t) = e.clone().downcast::<T>() {
+                return Ok(t);
+            }
+        }
+        Ok(v)
     }
 
     pub fn has_timestamps(&self) -> bool {
@@ -156,6 +201,7 @@ impl GpuContext {
             },
             cache: None,
         });
+        self.count_pipeline();
         let oom = pollster::block_on(oom.pop());
         let err = pollster::block_on(scope.pop());
         if let Some(e) = oom.or(err) {

@@ -5,14 +5,16 @@
 //! The library takes the caller's `wgpu::Device`/`Queue` ([`GpuContext::from_device`]),
 //! records into the caller's encoder, and exposes the buffers it owns.
 
+pub mod bench;
 pub mod error;
 pub mod export;
 pub mod gpu;
 pub mod grid;
+pub mod image;
 pub mod info;
+pub mod kernel;
 pub mod mesh;
 pub mod prims;
-pub mod render;
 pub mod rng;
 pub mod scene;
 pub mod shaders;

@@ -364,11 +364,11 @@ fn run(
             stats_file.flush().map_err(|e| io(&tmp_path, e))?;
             drop(stats_file);
             std::fs::rename(&tmp_path, &stats_path).map_err(|e| io(&stats_path, e))?;
-            if let Some(sheet) = wisp::render::contact_sheet(&sheet, 4) {
+            if let Some(sheet) = wisp::image::contact_sheet(&sheet, 4) {
                 export::write_atomic(&dir.join("contact-sheet.png"), &sheet.png()?)?;
             }
             if let Some(p) = &images.preview {
-                export::write_atomic(p, &wisp::render::gif(&gif_frames, 8)?)?;
+                export::write_atomic(p, &wisp::image::gif(&gif_frames, 8)?)?;
             }
             let backend = match sim.backend() {
                 BackendKind::Gpu => "GPU",
@@ -404,9 +404,11 @@ fn plan(path: &Path) -> Result<(), Failure> {
         grid.dims.z,
         grid.cell
     );
-    println!("stages, in frame order:");
+    println!("stages, in frame order (module; kernels under wgsl/; when):");
     for s in sim::schedule(&scene) {
-        println!("  {:<17} {:<45} {}", s.name, s.kernels.join(", "), s.when);
+        println!("  {:<17} {}", s.name, s.module);
+        println!("  {:<17}   kernels: {}", "", s.kernels.join(", "));
+        println!("  {:<17}   when: {}", "", s.when);
     }
     let ctx = match GpuContext::headless() {
         Ok(c) => c,
@@ -474,27 +476,6 @@ fn human(b: u64) -> String {
     }
 }
 
-/// The scene with its emitters scaled to `total` markers, all emitted on frame 0.
-fn scaled(scene: &wisp::scene::Scene, total: u64) -> wisp::scene::Scene {
-    let mut s = scene.clone();
-    let have = s.total_markers().max(1);
-    let mut left = total;
-    let n = s.emitters.len();
-    for (i, e) in s.emitters.iter_mut().enumerate() {
-        let m = if i + 1 == n {
-            left
-        } else {
-            (e.markers as u128 * total as u128 / have as u128) as u64
-        };
-        e.markers = m.max(1);
-        left = left.saturating_sub(m);
-        e.rate = 0;
-        e.start_frame = 0;
-    }
-    s.control.count = s.control.count.min(s.total_markers() as u32);
-    s
-}
-
 fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32, frames: u32) -> Result<(), Failure> {
     let scene = load(path, None)?;
     let mut counts = Vec::new();
@@ -537,7 +518,7 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
     type Rows = std::collections::BTreeMap<String, (f64, f64, bool)>;
     let mut table: Vec<(u64, Rows)> = Vec::new();
     for &m in &counts {
-        let sc = scaled(&scene, m);
+        let sc = wisp::bench::scaled(&scene, m);
         let mut rows = Rows::default();
         for b in backends {
             let mut sim = match (b, &ctx) {
@@ -554,7 +535,7 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
                 sim.step()?;
                 let s = sim.stats()?;
                 let into = if f < warmup { &mut warm } else { &mut timed };
-                for (k, v) in s.stage_ms {
+                for (k, v) in s.stage_ms.0 {
                     into.entry(k).or_default().push(v);
                 }
             }

@@ -195,7 +195,7 @@ fn psi_turns_into_omega() {
     assert!(jump < 0.05, "a control particle jumped {jump} at the switch");
     // Not reset to the run's initial random permutation: the swaps of the
     // switch frame start from a0 and improve it against the new samples.
-    let initial = wisp::sim::gpu::initial_assignment(sc.seed, sc.control.count);
+    let initial = wisp::sim::stages::correspondence::initial_assignment(sc.seed, sc.control.count);
     let back = a1.iter().zip(&initial).filter(|(x, y)| x == y).count();
     assert!(back * 10 < a1.len(), "{back} assignments back at their initial value");
     assert_ne!(a0, a1, "no swaps against the new target");

@@ -185,7 +185,8 @@ fn plan_lists_stages_buffers_and_memory() {
         "emit",
         "marker density",
         "place",
-        "targets",
+        "target sampling",
+        "target pose",
         "correspondence",
         "attraction",
         "control velocity",
@@ -429,13 +430,13 @@ fn plan_of_a_turbulent_scene_lists_the_vortex_layer() {
     );
 }
 
-fn decode_png(p: &Path) -> wisp::render::Image {
+fn decode_png(p: &Path) -> wisp::image::Image {
     let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(p).unwrap()));
     let mut r = dec.read_info().unwrap();
     let mut buf = vec![0u8; r.output_buffer_size().unwrap()];
     let info = r.next_frame(&mut buf).unwrap();
     buf.truncate(info.buffer_size());
-    wisp::render::Image {
+    wisp::image::Image {
         width: info.width,
         height: info.height,
         rgba: buf,

@@ -4,17 +4,14 @@
 
 mod common;
 
+use common::{u, w};
 use glam::{Vec3, Vec4, Vec4Swizzles};
 use std::path::Path;
 use wisp::mesh::bvh::{self, Bvh, BvhNode, MeshParams};
 use wisp::scene::Scene;
 use wisp::sim::params::*;
-use wisp::sim::stages;
-use wisp::twin::{self, run_kernel, Bind, Bind::Buffer as B};
-
-fn u<T: bytemuck::Pod>(v: &T) -> Bind<'_> {
-    Bind::Uniform(bytemuck::bytes_of(v))
-}
+use wisp::sim::stages::mesh_targets::{self as mt, EmbedBinds, PoseBinds, PoseMeshBinds, RefitBinds, SdfBinds};
+use wisp::twin;
 
 fn scene(name: &str) -> Scene {
     Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name)).unwrap()
@@ -49,16 +46,22 @@ fn sdf_twin(scene_name: &str, frame: u32) {
         band: bvh::BAND_CELLS * sim.grid().cell,
         ..Default::default()
     };
-    let wg = |n: usize, per: usize| n.div_ceil(per) as u32;
 
     // mesh_pose
     let kb = twin::upload(ctx, "keys", &keys).unwrap();
     let posed = ctx.storage_buffer("posed", nv as u64 * 16).unwrap();
     twin::poison(ctx, &posed);
-    let p_pose = ctx.compute_pipeline("mesh_pose.wgsl", &[]).unwrap();
-    run_kernel(ctx, &p_pose, "pose", &[u(&mp), u(&fp), B(&kb), B(&posed)], wg(nv, 256)).unwrap();
+    let pipes = mt::Pipelines::new(ctx).unwrap();
+    PoseBinds {
+        mp: w(&u(ctx, &mp)),
+        frame: w(&u(ctx, &fp)),
+        keys: w(&kb),
+        posed: w(&posed),
+    }
+    .run(ctx, &pipes.pose, nv)
+    .unwrap();
     let mut cp = vec![Vec4::ZERO; nv];
-    bvh::mesh_pose(&mp, &fp, &keys, &mut cp);
+    mt::mesh_pose(&mp, &fp, &keys, &mut cp);
     let gp: Vec<Vec4> = twin::read(ctx, &posed, nv).unwrap();
     let e = max_rel(&gp, &cp, 1.0);
     assert!(e < 1e-6, "{scene_name}: posed vertices differ by {e}");
@@ -71,17 +74,17 @@ fn sdf_twin(scene_name: &str, frame: u32) {
         .storage_buffer("nodes", (b.topo.len() * std::mem::size_of::<BvhNode>()) as u64)
         .unwrap();
     twin::poison(ctx, &nodes);
-    let p_refit = ctx.compute_pipeline("mesh_refit.wgsl", &[]).unwrap();
     let mut cn = vec![BvhNode::default(); b.topo.len()];
     for &(first, count) in b.levels.iter().rev() {
         let lp = MeshParams { first, count, ..mp };
-        run_kernel(
-            ctx,
-            &p_refit,
-            "refit",
-            &[u(&lp), B(&posed), B(&tris), B(&topo), B(&nodes)],
-            wg(count as usize, 256),
-        )
+        RefitBinds {
+            mp: w(&u(ctx, &lp)),
+            posed: w(&posed),
+            tris: w(&tris),
+            topo: w(&topo),
+            nodes: w(&nodes),
+        }
+        .run(ctx, &pipes.refit, count as usize)
         .unwrap();
         bvh::mesh_refit(&lp, &cp, &b.tris, &b.topo, &mut cn);
     }
@@ -99,17 +102,19 @@ fn sdf_twin(scene_name: &str, frame: u32) {
     let cells = sim.grid().n_cells();
     let sdf = ctx.storage_buffer("sdf", cells as u64 * 4).unwrap();
     twin::poison(ctx, &sdf);
-    let p_sdf = ctx.compute_pipeline("mesh_sdf.wgsl", &[]).unwrap();
-    run_kernel(
-        ctx,
-        &p_sdf,
-        "sdf",
-        &[u(&sim), u(&mp), B(&posed), B(&tris), B(&topo), B(&nodes), B(&sdf)],
-        wg(cells, bvh::SDF_WORKGROUP as usize),
-    )
+    SdfBinds {
+        sim: w(&u(ctx, &sim)),
+        mp: w(&u(ctx, &mp)),
+        posed: w(&posed),
+        tris: w(&tris),
+        topo: w(&topo),
+        nodes: w(&nodes),
+        sdf: w(&sdf),
+    }
+    .run(ctx, &pipes.sdf, cells)
     .unwrap();
     let mut cs = vec![0f32; cells];
-    bvh::mesh_sdf(&sim, &mp, &cp, &b.tris, &b.topo, &cn, &mut cs);
+    mt::mesh_sdf(&sim, &mp, &cp, &b.tris, &b.topo, &cn, &mut cs);
     let gs: Vec<f32> = twin::read(ctx, &sdf, cells).unwrap();
     let grid = sim.grid();
     let (mut flips, mut inside) = (0, 0);
@@ -215,18 +220,22 @@ fn embedding_and_deformed_pose_match_twins() {
     let eb = ctx.storage_buffer("embed_bary", n as u64 * 16).unwrap();
     twin::poison(ctx, &et);
     twin::poison(ctx, &eb);
-    let p_embed = ctx.compute_pipeline("target_embed.wgsl", &[]).unwrap();
-    let wn = n.div_ceil(256) as u32;
-    run_kernel(
-        ctx,
-        &p_embed,
-        "embed",
-        &[u(&sim), u(&loc), B(&kb), B(&tb), B(&ob), B(&ib), B(&lb), B(&et), B(&eb)],
-        wn,
-    )
+    let pipes = mt::Pipelines::new(ctx).unwrap();
+    EmbedBinds {
+        sim: w(&u(ctx, &sim)),
+        loc: w(&u(ctx, &loc)),
+        rest: w(&kb),
+        tets: w(&tb),
+        offsets: w(&ob),
+        items: w(&ib),
+        local_pos: w(&lb),
+        embed_tet: w(&et),
+        embed_bary: w(&eb),
+    }
+    .run(ctx, &pipes.embed, n)
     .unwrap();
     let (mut ct, mut cb) = (vec![0u32; n], vec![Vec4::ZERO; n]);
-    stages::target_embed(
+    mt::target_embed(
         &sim,
         &loc,
         &keys,
@@ -268,23 +277,24 @@ fn embedding_and_deformed_pose_match_twins() {
         n_verts: posed.len() as u32,
         ..Default::default()
     };
-    bvh::mesh_pose(&mp, &fp, &keys, &mut posed);
+    mt::mesh_pose(&mp, &fp, &keys, &mut posed);
     let pb = twin::upload(ctx, "posed", &posed).unwrap();
     twin::write(ctx, &et, &ct);
     twin::write(ctx, &eb, &cb);
     let world = ctx.storage_buffer("world", n as u64 * 16).unwrap();
     twin::poison(ctx, &world);
-    let p_pm = ctx.compute_pipeline("target_pose_mesh.wgsl", &[]).unwrap();
-    run_kernel(
-        ctx,
-        &p_pm,
-        "pose_mesh",
-        &[u(&sim), B(&tb), B(&et), B(&eb), B(&pb), B(&world)],
-        wn,
-    )
+    PoseMeshBinds {
+        sim: w(&u(ctx, &sim)),
+        tets: w(&tb),
+        embed_tet: w(&et),
+        embed_bary: w(&eb),
+        posed: w(&pb),
+        world_pos: w(&world),
+    }
+    .run(ctx, &pipes.pose_mesh, n)
     .unwrap();
     let mut cw = vec![Vec4::ZERO; n];
-    stages::target_pose_mesh(&sim, &t.tets, &ct, &cb, &posed, &mut cw);
+    mt::target_pose_mesh(&sim, &t.tets, &ct, &cb, &posed, &mut cw);
     let gw: Vec<Vec4> = twin::read(ctx, &world, n).unwrap();
     let e = max_rel(&gw, &cw, 1.0);
     assert!(e < 1e-5, "deformed targets differ by {e}");

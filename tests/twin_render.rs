@@ -4,9 +4,11 @@
 mod common;
 use glam::Vec4;
 use std::path::Path;
-use wisp::render::{self as rd, RenderGpu, RenderInputs, RenderParams};
+use wisp::image::Image;
 use wisp::scene::Scene;
 use wisp::sim::params::*;
+use wisp::sim::stages::render::{self as rd, composite, depth_sort, occlusion, shadow_map};
+use wisp::sim::stages::render::{RenderGpu, RenderInputs, RenderParams};
 use wisp::twin;
 
 const SCENE: &str = r#"
@@ -68,8 +70,10 @@ fn render_stages_match_twins() {
     let simu = ctx.uniform("sim", &sim);
     let frameu = ctx.uniform("frame", &fp);
     let pb = twin::upload(ctx, "pos", &pos).unwrap();
+    let pipes = rd::Pipelines::new(ctx).unwrap();
     let r = RenderGpu::new(
         ctx,
+        &pipes,
         &g.prims,
         rp,
         &RenderInputs {
@@ -79,7 +83,7 @@ fn render_stages_match_twins() {
         },
     )
     .unwrap();
-    for b in [&r.occluders, &r.keys, &r.order] {
+    for b in [&r.occlusion.occluders, &r.depth_sort.keys, &r.depth_sort.order] {
         twin::poison(ctx, b);
     }
     // Two frames, so the temporal smoothing runs from a previous shade.
@@ -91,20 +95,20 @@ fn render_stages_match_twins() {
         f.frame = frame;
         twin::write(ctx, &frameu, std::slice::from_ref(&f));
         let mut enc = ctx.encoder("render");
-        r.record_shadow_map(&mut enc, f.n_emitted);
-        r.record_occlusion(&mut enc, f.n_emitted);
+        r.shadow_map.record(&pipes, &mut enc, f.n_emitted);
+        r.occlusion.record(&pipes, &mut enc, f.n_emitted);
         ctx.submit_and_wait(enc).unwrap();
         shadow.fill(0);
-        rd::shadow_map(&sim, &f, &rp, &pos, &mut shadow);
-        rd::occlusion(&sim, &f, &rp, &pos, &shadow, &mut occ, &mut c_shade);
+        shadow_map::shadow_map(&sim, &f, &rp, &pos, &mut shadow);
+        occlusion::occlusion(&sim, &f, &rp, &pos, &shadow, &mut occ, &mut c_shade);
         assert_eq!(
-            twin::read::<u32>(ctx, &r.shadow, shadow.len()).unwrap(),
+            twin::read::<u32>(ctx, &r.shadow_map.shadow, shadow.len()).unwrap(),
             shadow,
             "shadow map, frame {frame}"
         );
     }
     let live = fp.n_emitted as usize;
-    let g_occ: Vec<u32> = twin::read(ctx, &r.occluders, n).unwrap();
+    let g_occ: Vec<u32> = twin::read(ctx, &r.occlusion.occluders, n).unwrap();
     let bad = (0..live).filter(|&i| pos[i].is_finite() && g_occ[i] != occ[i]).count();
     let first = (0..live).find(|&i| pos[i].is_finite() && g_occ[i] != occ[i]);
     assert_eq!(bad, 0, "occluder counts differ; first at {first:?}");
@@ -112,7 +116,7 @@ fn render_stages_match_twins() {
         occ.contains(&0) && occ.contains(&25),
         "some markers lit, some fully shadowed"
     );
-    let g_shade: Vec<f32> = twin::read(ctx, &r.shade, n).unwrap();
+    let g_shade: Vec<f32> = twin::read(ctx, &r.occlusion.shade, n).unwrap();
     let err = g_shade[..live]
         .iter()
         .zip(&c_shade[..live])
@@ -129,13 +133,17 @@ fn render_stages_match_twins() {
     let mut f = fp;
     f.frame = 6;
     let mut enc = ctx.encoder("sort");
-    r.record_sort(&g.prims, &mut enc);
+    r.depth_sort.record(&pipes, &g.prims, &mut enc);
     ctx.submit_and_wait(enc).unwrap();
     let (mut keys, mut order) = (vec![0u32; n], vec![0u32; n]);
-    rd::depth_keys(&f, &rp, &pos, &mut keys, &mut order);
+    depth_sort::depth_keys(&f, &rp, &pos, &mut keys, &mut order);
     wisp::prims::sort::radix_sort(&mut keys, Some(&mut order), 32);
-    assert_eq!(twin::read::<u32>(ctx, &r.keys, n).unwrap(), keys, "sorted depth keys");
-    let g_order: Vec<u32> = twin::read(ctx, &r.order, n).unwrap();
+    assert_eq!(
+        twin::read::<u32>(ctx, &r.depth_sort.keys, n).unwrap(),
+        keys,
+        "sorted depth keys"
+    );
+    let g_order: Vec<u32> = twin::read(ctx, &r.depth_sort.order, n).unwrap();
     assert_eq!(g_order, order, "back-to-front order");
     // Back to front along the camera's forward axis.
     let fwd = (glam::Vec3::from_array(_sc_look(&_sc)) - glam::Vec3::new(0.3, 0.4, 2.6)).normalize();
@@ -149,13 +157,13 @@ fn render_stages_match_twins() {
 
     // Compositing: GPU rasterisation against the CPU rasteriser.
     let mut enc = ctx.encoder("composite");
-    r.record_composite(&mut enc, f.n_emitted, None);
+    r.composite.record(&pipes, &mut enc, f.n_emitted, None);
     ctx.submit_and_wait(enc).unwrap();
-    let gi = r.read_image(ctx).unwrap();
-    let ci = rd::Image {
+    let gi = r.composite.read_image(ctx).unwrap();
+    let ci = Image {
         width: rp.width,
         height: rp.height,
-        rgba: rd::composite(&rp, &order, &pos, &g_shade, live),
+        rgba: composite::composite(&rp, &order, &pos, &g_shade, live),
     };
     let diff = gi.mean_abs_diff(&ci);
     assert!(diff <= 1.0, "mean absolute difference {diff}/255 per channel");
@@ -178,7 +186,7 @@ fn render_stages_match_twins() {
     });
     let view = tex.create_view(&Default::default());
     let mut enc = ctx.encoder("caller composite");
-    r.record_composite(&mut enc, f.n_emitted, Some(&view));
+    r.composite.record(&pipes, &mut enc, f.n_emitted, Some(&view));
     let row = (rp.width * 4).next_multiple_of(256);
     let out = ctx.storage_buffer("caller readback", (row * rp.height) as u64).unwrap();
     enc.copy_texture_to_buffer(
@@ -233,6 +241,7 @@ fn image_larger_than_the_adapter_allows_is_an_error_naming_the_key() {
     let pb = twin::upload(&g.ctx, "pos", &pos).unwrap();
     let e = RenderGpu::new(
         &g.ctx,
+        &rd::Pipelines::new(&g.ctx).unwrap(),
         &g.prims,
         rp,
         &RenderInputs {

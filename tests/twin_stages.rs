@@ -4,18 +4,26 @@
 //! float results.
 
 mod common;
+use common::{u, w};
 use glam::{Vec3, Vec4};
 use std::path::Path;
+use wisp::prims::count::{count_add, CountAddBinds};
 use wisp::prims::scan::{exclusive_scan, ScanPlan};
 use wisp::prims::sort::{radix_sort, SortPlan};
 use wisp::scene::Scene;
 use wisp::sim::params::*;
-use wisp::sim::stages;
-use wisp::twin::{self, run_kernel, Bind, Bind::Buffer as B};
-
-fn u<T: bytemuck::Pod>(v: &T) -> Bind<'_> {
-    Bind::Uniform(bytemuck::bytes_of(v))
-}
+use wisp::sim::shared::permute;
+use wisp::sim::stages::correspondence::{initial_assignment, swap, swap_batches, SwapBinds};
+use wisp::sim::stages::emit::{emit, EmitBinds, EmitterGpu};
+use wisp::sim::stages::place::{
+    control_count, dart_batches, dart_rounds, place_commit, place_darts, place_potential, CommitBinds, DartsBinds,
+    PotentialBinds,
+};
+use wisp::sim::stages::redistribute::{control_bounds, redistribute, BoundsBinds, RedistributeBinds};
+use wisp::sim::stages::target_switch::{switch_assign, switch_keys, AssignBinds, KeysBinds};
+use wisp::sim::stages::targets::{target_pick, target_pose, target_sdf, PickBinds, PoseBinds, SdfBinds};
+use wisp::sim::stages::{advect, attraction, control_velocity};
+use wisp::twin;
 
 fn scene(extra: &str) -> Scene {
     let text = format!(
@@ -70,7 +78,7 @@ fn emit_matches_twin() {
     };
     let sc = scene("");
     let sim = SimParams::from_scene(&sc);
-    let pipe = g.ctx.compute_pipeline("emit.wgsl", &[]).unwrap();
+    let pipe = EmitBinds::KERNEL.pipeline(&g.ctx).unwrap();
     let m = sim.n_markers as usize;
     let nan = vec![Vec4::splat(f32::NAN); m];
     let pos = twin::upload(&g.ctx, "pos", &nan).unwrap();
@@ -95,21 +103,23 @@ fn emit_matches_twin() {
             enc.copy_buffer_to_buffer(&pos, first as u64 * 16, &pr, 0, len as u64 * 16);
             enc.copy_buffer_to_buffer(&vel, first as u64 * 16, &vr, 0, len as u64 * 16);
             g.ctx.submit_and_wait(enc).unwrap();
-            let groups = fp.emit_count().div_ceil(256);
-            run_kernel(
-                &g.ctx,
-                &pipe,
-                "emit",
-                &[u(&sim), u(&fp), u(&rp), B(&emb), B(&pr), B(&vr)],
-                groups,
-            )
+            let ctx = &g.ctx;
+            EmitBinds {
+                sim: w(&u(ctx, &sim)),
+                frame: w(&u(ctx, &fp)),
+                rp: w(&u(ctx, &rp)),
+                emitters: w(&emb),
+                positions: w(&pr),
+                velocities: w(&vr),
+            }
+            .run(ctx, &pipe, fp.emit_count() as usize)
             .unwrap();
             let mut enc = g.ctx.encoder("copy");
             enc.copy_buffer_to_buffer(&pr, 0, &pos, first as u64 * 16, len as u64 * 16);
             enc.copy_buffer_to_buffer(&vr, 0, &vel, first as u64 * 16, len as u64 * 16);
             g.ctx.submit_and_wait(enc).unwrap();
             let r = first as usize..(first + len) as usize;
-            stages::emit(&sim, &fp, &rp, &em, &mut cp[r.clone()], &mut cv[r]);
+            emit(&sim, &fp, &rp, &em, &mut cp[r.clone()], &mut cv[r]);
         }
     }
     let gp: Vec<Vec4> = twin::read(&g.ctx, &pos, m).unwrap();
@@ -170,11 +180,8 @@ fn dart_throwing_places_the_same_control_particles() {
     let batches = dart_batches(&grid, sim.control_radius_cells, rounds);
     let max = batches.iter().map(|b| b.count).max().unwrap() as usize;
 
-    let p_pot = ctx.compute_pipeline("place_potential.wgsl", &[]).unwrap();
-    let p_darts = ctx.compute_pipeline("place_darts.wgsl", &[]).unwrap();
-    let p_commit = ctx.compute_pipeline("place_commit.wgsl", &[]).unwrap();
-    let p_count = ctx.compute_pipeline("count_add.wgsl", &[]).unwrap();
-    let cparams = stages::control_count(&sim);
+    let pp = wisp::sim::stages::place::Pipelines::new(ctx).unwrap();
+    let cparams = control_count(&sim);
     let md = twin::upload(ctx, "mdens", &mdens).unwrap();
     let cd = twin::upload(ctx, "cdens", &cdens).unwrap();
     let pot = ctx.storage_buffer("pot", grid.n_cells() as u64 * 4).unwrap();
@@ -186,17 +193,16 @@ fn dart_throwing_places_the_same_control_particles() {
     let cpos = twin::upload(ctx, "cpos", &vec![Vec4::splat(f32::NAN); n]).unwrap();
     let cvel = twin::upload(ctx, "cvel", &vec![Vec4::ONE; n]).unwrap();
     let scan = ScanPlan::new(&g.prims, &offsets, max as u64).unwrap();
-    run_kernel(
-        ctx,
-        &p_pot,
-        "pot",
-        &[u(&sim), B(&cd), B(&pot)],
-        grid.n_cells().div_ceil(256) as u32,
-    )
+    PotentialBinds {
+        sim: w(&u(ctx, &sim)),
+        density: w(&cd),
+        potential: w(&pot),
+    }
+    .run(ctx, &pp.potential, grid.n_cells())
     .unwrap();
 
     let mut c_pot = vec![0i32; grid.n_cells()];
-    stages::place_potential(&sim, &cdens, &mut c_pot);
+    place_potential(&sim, &cdens, &mut c_pot);
     assert_eq!(
         twin::read::<i32>(ctx, &pot, grid.n_cells()).unwrap(),
         c_pot,
@@ -208,41 +214,48 @@ fn dart_throwing_places_the_same_control_particles() {
     let mut c_darts = vec![Vec4::ZERO; max];
     let mut counts = Vec::new();
     for bp in &batches {
-        let wg = bp.count.div_ceil(256);
         let mut enc = ctx.encoder("clear");
         enc.clear_buffer(&flags, 0, None);
         ctx.submit_and_wait(enc).unwrap();
-        let binds = [
-            u(&sim),
-            u(&fp),
-            u(bp),
-            B(&md),
-            B(&pot),
-            B(&counters),
-            B(&flags),
-            B(&darts),
-        ];
-        run_kernel(ctx, &p_darts, "darts", &binds, wg).unwrap();
+        DartsBinds {
+            sim: w(&u(ctx, &sim)),
+            frame: w(&u(ctx, &fp)),
+            bp: w(&u(ctx, bp)),
+            marker_density: w(&md),
+            potential: w(&pot),
+            counters: w(&counters),
+            flags: w(&flags),
+            darts: w(&darts),
+        }
+        .run(ctx, &pp.darts, bp.count as usize)
+        .unwrap();
         let mut enc = ctx.encoder("scan");
         enc.copy_buffer_to_buffer(&flags, 0, &offsets, 0, flags.size());
         scan.record(&g.prims, &mut enc);
         ctx.submit_and_wait(enc).unwrap();
-        let binds = [
-            u(&sim),
-            u(bp),
-            B(&flags),
-            B(&offsets),
-            B(&darts),
-            B(&counters),
-            B(&cpos),
-            B(&cvel),
-            B(&pot),
-        ];
-        run_kernel(ctx, &p_commit, "commit", &binds, wg).unwrap();
-        run_kernel(ctx, &p_count, "count", &[u(&cparams), B(&scan.total), B(&counters)], 1).unwrap();
+        CommitBinds {
+            sim: w(&u(ctx, &sim)),
+            bp: w(&u(ctx, bp)),
+            flags: w(&flags),
+            offsets: w(&offsets),
+            darts: w(&darts),
+            counters: w(&counters),
+            ctrl_pos: w(&cpos),
+            ctrl_vel: w(&cvel),
+            potential: w(&pot),
+        }
+        .run(ctx, &pp.commit, bp.count as usize)
+        .unwrap();
+        CountAddBinds {
+            cp: w(&u(ctx, &cparams)),
+            total: w(&scan.total),
+            counters: w(&counters),
+        }
+        .run(ctx, &g.prims.count_add, 1)
+        .unwrap();
 
         c_flags.fill(0);
-        stages::place_darts(&sim, &fp, bp, &mdens, &c_pot, &c_counters, &mut c_flags, &mut c_darts);
+        place_darts(&sim, &fp, bp, &mdens, &c_pot, &c_counters, &mut c_flags, &mut c_darts);
         assert_eq!(
             twin::read::<u32>(ctx, &flags, max).unwrap(),
             c_flags,
@@ -251,7 +264,7 @@ fn dart_throwing_places_the_same_control_particles() {
         );
         let mut off = c_flags.clone();
         let total = exclusive_scan(&mut off);
-        stages::place_commit(
+        place_commit(
             &sim,
             bp,
             &c_flags,
@@ -262,7 +275,7 @@ fn dart_throwing_places_the_same_control_particles() {
             &mut c_vel,
             &mut c_pot,
         );
-        stages::count_add(&cparams, &[total], &mut c_counters);
+        count_add(&cparams, &[total], &mut c_counters);
         counts.push(c_counters[0]);
         assert_eq!(
             twin::read::<u32>(ctx, &counters, 1).unwrap()[0],
@@ -304,9 +317,7 @@ fn target_sampling_matches_twin_and_gives_exactly_n() {
         let cells = grid.n_cells();
         let n = sim.n_controls as usize;
         let fp = FrameParams::from_scene(&sc, 0);
-        let p_sdf = ctx.compute_pipeline("target_sdf.wgsl", &[]).unwrap();
-        let p_pick = ctx.compute_pipeline("target_pick.wgsl", &[]).unwrap();
-        let p_pose = ctx.compute_pipeline("target_pose.wgsl", &[]).unwrap();
+        let tp = wisp::sim::stages::targets::Pipelines::new(ctx).unwrap();
         let sdf = ctx.storage_buffer("sdf", cells as u64 * 4).unwrap();
         let keys = ctx.storage_buffer("keys", cells as u64 * 4).unwrap();
         let tcells = ctx.storage_buffer("cells", cells as u64 * 4).unwrap();
@@ -316,17 +327,18 @@ fn target_sampling_matches_twin_and_gives_exactly_n() {
         for b in [&sdf, &keys, &tcells, &local, &world] {
             twin::poison(ctx, b);
         }
-        let wg = cells.div_ceil(256) as u32;
-        run_kernel(
-            ctx,
-            &p_sdf,
-            "sdf",
-            &[u(&sim), u(&fp), B(&sdf), B(&keys), B(&tcells), B(&inside)],
-            wg,
-        )
+        SdfBinds {
+            sim: w(&u(ctx, &sim)),
+            frame: w(&u(ctx, &fp)),
+            sdf: w(&sdf),
+            keys: w(&keys),
+            cells: w(&tcells),
+            inside: w(&inside),
+        }
+        .run(ctx, &tp.sdf, cells)
         .unwrap();
         let (mut cs, mut ck, mut cc, mut ci) = (vec![0f32; cells], vec![0u32; cells], vec![0u32; cells], [0u32]);
-        stages::target_sdf(&sim, &fp, &mut cs, &mut ck, &mut cc, &mut ci);
+        target_sdf(&sim, &fp, &mut cs, &mut ck, &mut cc, &mut ci);
         let gs: Vec<f32> = twin::read(ctx, &sdf, cells).unwrap();
         let err = gs.iter().zip(&cs).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
         assert!(err < 1e-5, "sdf error {err}");
@@ -343,20 +355,27 @@ fn target_sampling_matches_twin_and_gives_exactly_n() {
             cc,
             "random order of inside cells"
         );
-        let wn = n.div_ceil(256) as u32;
-        run_kernel(
-            ctx,
-            &p_pick,
-            "pick",
-            &[u(&sim), u(&fp), B(&tcells), B(&inside), B(&local)],
-            wn,
-        )
+        PickBinds {
+            sim: w(&u(ctx, &sim)),
+            frame: w(&u(ctx, &fp)),
+            cells: w(&tcells),
+            inside: w(&inside),
+            local_pos: w(&local),
+        }
+        .run(ctx, &tp.pick, n)
         .unwrap();
-        run_kernel(ctx, &p_pose, "pose", &[u(&sim), u(&fp), B(&local), B(&world)], wn).unwrap();
+        PoseBinds {
+            sim: w(&u(ctx, &sim)),
+            frame: w(&u(ctx, &fp)),
+            local_pos: w(&local),
+            world_pos: w(&world),
+        }
+        .run(ctx, &tp.pose, n)
+        .unwrap();
         let mut cl = vec![Vec4::ZERO; n];
         let mut cw = vec![Vec4::ZERO; n];
-        stages::target_pick(&sim, &fp, &cc, &ci, &mut cl);
-        stages::target_pose(&sim, &fp, &cl, &mut cw);
+        target_pick(&sim, &fp, &cc, &ci, &mut cl);
+        target_pose(&sim, &fp, &cl, &mut cw);
         let gw: Vec<Vec4> = twin::read(ctx, &world, n).unwrap();
         assert!(max_abs(&twin::read::<Vec4>(ctx, &local, n).unwrap(), &cl) < 1e-5);
         assert!(max_abs(&gw, &cw) < 1e-5);
@@ -385,8 +404,8 @@ fn swaps_reach_the_same_assignment_after_100_frames() {
     let n = sim.n_controls as usize;
     let cp = common::points(41, n, -0.9, 0.9);
     let tp = common::points(42, n, -0.5, 0.5);
-    let assign0 = wisp::sim::gpu::initial_assignment(sc.seed, n as u32);
-    let p_swap = ctx.compute_pipeline("swap.wgsl", &[]).unwrap();
+    let assign0 = initial_assignment(sc.seed, n as u32);
+    let p_swap = SwapBinds::KERNEL.pipeline(ctx).unwrap();
     let counters = twin::upload(ctx, "counters", &[n as u32, 0, 0, 0]).unwrap();
     let cpos = twin::upload(ctx, "cpos", &cp).unwrap();
     let tpos = twin::upload(ctx, "tpos", &tp).unwrap();
@@ -404,9 +423,18 @@ fn swaps_reach_the_same_assignment_after_100_frames() {
         let mut fp = FrameParams::from_scene(&sc, 0);
         fp.frame = frame;
         for sp in &batches {
-            let binds = [u(&sim), u(&fp), u(sp), B(&counters), B(&cpos), B(&tpos), B(&assign)];
-            run_kernel(ctx, &p_swap, "swap", &binds, sp.pairs.div_ceil(256)).unwrap();
-            stages::swap(&sim, &fp, sp, &[n as u32], &cp, &tp, &mut ca);
+            SwapBinds {
+                sim: w(&u(ctx, &sim)),
+                frame: w(&u(ctx, &fp)),
+                sp: w(&u(ctx, sp)),
+                counters: w(&counters),
+                ctrl_pos: w(&cpos),
+                targets: w(&tpos),
+                assign: w(&assign),
+            }
+            .run(ctx, &p_swap, sp.pairs as usize)
+            .unwrap();
+            swap(&sim, &fp, sp, &[n as u32], &cp, &tp, &mut ca);
         }
     }
     let ga: Vec<u32> = twin::read(ctx, &assign, n).unwrap();
@@ -439,31 +467,24 @@ fn target_switch_matching_matches_twin() {
     for b in &bufs {
         twin::poison(ctx, b);
     }
-    let assign0 = wisp::sim::gpu::initial_assignment(sc.seed, n as u32);
+    let assign0 = initial_assignment(sc.seed, n as u32);
     let assign = twin::upload(ctx, "assign", &assign0).unwrap();
-    let p_keys = ctx.compute_pipeline("switch_keys.wgsl", &[]).unwrap();
-    let p_assign = ctx.compute_pipeline("switch_assign.wgsl", &[]).unwrap();
-    let wg = n.div_ceil(256) as u32;
-    run_kernel(
-        ctx,
-        &p_keys,
-        "keys",
-        &[
-            u(&sim),
-            B(&counters),
-            B(&cpos),
-            B(&tpos),
-            B(&bufs[0]),
-            B(&bufs[1]),
-            B(&bufs[2]),
-            B(&bufs[3]),
-        ],
-        wg,
-    )
+    let sp = wisp::sim::stages::target_switch::Pipelines::new(ctx).unwrap();
+    KeysBinds {
+        sim: w(&u(ctx, &sim)),
+        counters: w(&counters),
+        ctrl_pos: w(&cpos),
+        targets: w(&tpos),
+        ckeys: w(&bufs[0]),
+        cvals: w(&bufs[1]),
+        tkeys: w(&bufs[2]),
+        tvals: w(&bufs[3]),
+    }
+    .run(ctx, &sp.keys, n)
     .unwrap();
     let mut c: Vec<Vec<u32>> = vec![vec![0u32; n]; 4];
     let [ck, cv, tk, tv] = &mut c[..] else { unreachable!() };
-    stages::switch_keys(&sim, &[live], &cp, &tp, ck, cv, tk, tv);
+    switch_keys(&sim, &[live], &cp, &tp, ck, cv, tk, tv);
     for (b, want) in bufs.iter().zip(&c) {
         assert_eq!(&twin::read::<u32>(ctx, b, n).unwrap(), want, "Morton keys");
     }
@@ -476,16 +497,17 @@ fn target_switch_matching_matches_twin() {
     let [ck, cv, tk, tv] = &mut c[..] else { unreachable!() };
     radix_sort(ck, Some(cv), 32);
     radix_sort(tk, Some(tv), 32);
-    run_kernel(
-        ctx,
-        &p_assign,
-        "assign",
-        &[u(&sim), B(&counters), B(&bufs[1]), B(&bufs[3]), B(&assign)],
-        wg,
-    )
+    AssignBinds {
+        sim: w(&u(ctx, &sim)),
+        counters: w(&counters),
+        cvals: w(&bufs[1]),
+        tvals: w(&bufs[3]),
+        assign: w(&assign),
+    }
+    .run(ctx, &sp.assign, n)
     .unwrap();
     let mut ca = assign0.clone();
-    stages::switch_assign(&sim, &[live], &c[1], &c[3], &mut ca);
+    switch_assign(&sim, &[live], &c[1], &c[3], &mut ca);
     let ga: Vec<u32> = twin::read(ctx, &assign, n).unwrap();
     assert!(ga == ca, "GPU and twin assignments differ");
     let mut sorted = ga.clone();
@@ -511,7 +533,7 @@ fn target_switch_matching_matches_twin() {
         let sm = SimParams { n_controls: m, ..sim };
         let ord: Vec<u32> = (0..m).collect();
         let mut a = vec![u32::MAX; m as usize];
-        stages::switch_assign(&sm, &[l], &ord, &ord, &mut a);
+        switch_assign(&sm, &[l], &ord, &ord, &mut a);
         let mut s = a.clone();
         s.sort();
         assert_eq!(s, ord, "not a permutation for {l} live of {m}");
@@ -530,7 +552,7 @@ fn target_switch_matching_matches_twin() {
 fn keyed_permutation_is_a_bijection() {
     for n in [1u32, 2, 3, 17, 1000, 65_537, 400_000] {
         let key = wisp::rng::hash(1, 2, 3, n);
-        let mut v: Vec<u32> = (0..n).map(|x| stages::permute(x, n, key)).collect();
+        let mut v: Vec<u32> = (0..n).map(|x| permute(x, n, key)).collect();
         v.sort();
         assert_eq!(v, (0..n).collect::<Vec<_>>(), "n = {n}");
     }
@@ -552,7 +574,7 @@ fn attraction_matches_twin() {
     let mut tp = common::points(53, n, -0.5, 0.5);
     let assign: Vec<u32> = (0..n as u32).rev().collect();
     tp[assign[5] as usize] = Vec4::ZERO;
-    let p = ctx.compute_pipeline("attract.wgsl", &[]).unwrap();
+    let p = attraction::AttractBinds::KERNEL.pipeline(ctx).unwrap();
     let counters = twin::upload(ctx, "counters", &[live as u32, 0, 0, 0]).unwrap();
     let (tb, ab) = (
         twin::upload(ctx, "t", &tp).unwrap(),
@@ -562,16 +584,18 @@ fn attraction_matches_twin() {
         twin::upload(ctx, "p", &cp).unwrap(),
         twin::upload(ctx, "v", &cv).unwrap(),
     );
-    run_kernel(
-        ctx,
-        &p,
-        "attract",
-        &[u(&sim), B(&counters), B(&tb), B(&ab), B(&pb), B(&vb)],
-        n.div_ceil(256) as u32,
-    )
+    attraction::AttractBinds {
+        sim: w(&u(ctx, &sim)),
+        counters: w(&counters),
+        targets: w(&tb),
+        assign: w(&ab),
+        ctrl_pos: w(&pb),
+        ctrl_vel: w(&vb),
+    }
+    .run(ctx, &p, n)
     .unwrap();
     let (mut c_p, mut c_v) = (cp.clone(), cv.clone());
-    stages::attract(&sim, &[live as u32], &tp, &assign, &mut c_p, &mut c_v);
+    attraction::attract(&sim, &[live as u32], &tp, &assign, &mut c_p, &mut c_v);
     let (gp, gv): (Vec<Vec4>, Vec<Vec4>) = (twin::read(ctx, &pb, n).unwrap(), twin::read(ctx, &vb, n).unwrap());
     assert!(max_abs(&gp, &c_p) < 1e-5 && max_abs(&gv, &c_v) < 1e-4);
     assert!(gp[live..] == cp[live..], "dead particles untouched");
@@ -600,12 +624,20 @@ fn shepard_gather_matches_twin() {
     let mut enc = ctx.encoder("bin");
     bins.record(&g.prims, &mut enc);
     ctx.submit_and_wait(enc).unwrap();
-    let p = ctx.compute_pipeline("shepard.wgsl", &[]).unwrap();
-    let binds = [u(&sim), B(&bins.ranges), B(&bins.order), B(&pb), B(&vb), B(&vel)];
-    run_kernel(ctx, &p, "shepard", &binds, sim.grid().n_cells().div_ceil(256) as u32).unwrap();
+    let p = control_velocity::ShepardBinds::KERNEL.pipeline(ctx).unwrap();
+    control_velocity::ShepardBinds {
+        sim: w(&u(ctx, &sim)),
+        ranges: w(&bins.ranges),
+        order: w(&bins.order),
+        ctrl_pos: w(&pb),
+        ctrl_vel: w(&vb),
+        velocity: w(&vel),
+    }
+    .run(ctx, &p, sim.grid().n_cells())
+    .unwrap();
     let cb = wisp::prims::binning::bin(&sim.bins(), &cp);
     let mut cvel = vec![Vec4::ZERO; sim.grid().n_cells()];
-    stages::shepard(&sim, &cb.ranges, &cb.order, &cp, &cv, &mut cvel);
+    control_velocity::shepard(&sim, &cb.ranges, &cb.order, &cp, &cv, &mut cvel);
     let gvel: Vec<Vec4> = twin::read(ctx, &vel, cvel.len()).unwrap();
     let err = max_abs(&gvel, &cvel);
     assert!(err < 1e-4, "velocity error {err} (velocities up to 2)");
@@ -638,7 +670,7 @@ fn advection_in_ranges_matches_twin() {
         })
         .collect();
     let vb = twin::upload(ctx, "vel", &vel).unwrap();
-    let p = ctx.compute_pipeline("advect.wgsl", &[]).unwrap();
+    let p = advect::AdvectBinds::KERNEL.pipeline(ctx).unwrap();
     let ranges = [(0usize, 400_000usize), (400_000, 600_000)];
     let bufs: Vec<_> = ranges
         .iter()
@@ -659,15 +691,16 @@ fn advection_in_ranges_matches_twin() {
                 _pad: 0,
                 group_base: 0,
             };
-            run_kernel(
-                ctx,
-                &p,
-                "advect",
-                &[u(&sim), u(&rp), B(&vb), B(pb), B(qb)],
-                l.div_ceil(256) as u32,
-            )
+            advect::AdvectBinds {
+                sim: w(&u(ctx, &sim)),
+                rp: w(&u(ctx, &rp)),
+                velocity: w(&vb),
+                positions: w(pb),
+                prev_vel: w(qb),
+            }
+            .run(ctx, &p, l)
             .unwrap();
-            stages::advect(&sim, &rp, &vel, &mut cp[f..f + l], &mut cv[f..f + l]);
+            advect::advect(&sim, &rp, &vel, &mut cp[f..f + l], &mut cv[f..f + l]);
         }
     }
     let mut gp = Vec::new();
@@ -718,15 +751,14 @@ fn redistribution_moves_the_same_markers() {
     let misses = twin::upload(ctx, "misses", &[0u32; 4]).unwrap();
     let pb = twin::upload(ctx, "pos", &pos).unwrap();
     let vb = twin::upload(ctx, "vel", &vec![Vec4::ONE; m]).unwrap();
-    let p_b = ctx.compute_pipeline("control_bounds.wgsl", &[]).unwrap();
-    let p_r = ctx.compute_pipeline("redistribute.wgsl", &[]).unwrap();
-    run_kernel(
-        ctx,
-        &p_b,
-        "bounds",
-        &[u(&sim), B(&counters), B(&cpb), B(&bounds)],
-        n.div_ceil(256) as u32,
-    )
+    let rpipes = wisp::sim::stages::redistribute::Pipelines::new(ctx).unwrap();
+    BoundsBinds {
+        sim: w(&u(ctx, &sim)),
+        counters: w(&counters),
+        ctrl_pos: w(&cpb),
+        bounds: w(&bounds),
+    }
+    .run(ctx, &rpipes.bounds, n)
     .unwrap();
     let rp = RangeParams {
         first: 0,
@@ -734,23 +766,24 @@ fn redistribution_moves_the_same_markers() {
         _pad: 0,
         group_base: 0,
     };
-    let binds = [
-        u(&sim),
-        u(&fp),
-        u(&rp),
-        B(&counters),
-        B(&db),
-        B(&bounds),
-        B(&pb),
-        B(&vb),
-        B(&misses),
-    ];
-    run_kernel(ctx, &p_r, "redistribute", &binds, fp.redistribute_count.div_ceil(256)).unwrap();
+    RedistributeBinds {
+        sim: w(&u(ctx, &sim)),
+        frame: w(&u(ctx, &fp)),
+        rp: w(&u(ctx, &rp)),
+        counters: w(&counters),
+        density: w(&db),
+        bounds: w(&bounds),
+        positions: w(&pb),
+        prev_vel: w(&vb),
+        misses: w(&misses),
+    }
+    .run(ctx, &rpipes.redistribute, fp.redistribute_count as usize)
+    .unwrap();
     let mut cb = [0u32; 6];
-    stages::control_bounds(&sim, &[n as u32 - 7], &cp, &mut cb);
+    control_bounds(&sim, &[n as u32 - 7], &cp, &mut cb);
     assert_eq!(twin::read::<u32>(ctx, &bounds, 6).unwrap(), cb, "bounding box");
     let (mut c_pos, mut c_vel, mut c_miss) = (pos.clone(), vec![Vec4::ONE; m], [0u32]);
-    stages::redistribute(
+    redistribute(
         &sim,
         &fp,
         &rp,

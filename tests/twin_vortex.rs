@@ -2,17 +2,15 @@
 //! the grid splat against the direct evaluation, and the hard cases.
 
 mod common;
+use common::{u, w};
 use glam::{Vec3, Vec4};
 use std::path::Path;
 use wisp::scene::Scene;
 use wisp::sim::params::*;
-use wisp::sim::vortex::{self as vx, VortexParams};
+use wisp::sim::stages::vortex_removal::{self as vr, CompactBinds, KeepBinds};
+use wisp::sim::stages::vortices::{self as vx, PseBinds, SpawnBinds, SpinBinds, SplatBinds, VortexParams};
 use wisp::sim::Simulation;
-use wisp::twin::{self, run_kernel, Bind, Bind::Buffer as B};
-
-fn u<T: bytemuck::Pod>(v: &T) -> Bind<'_> {
-    Bind::Uniform(bytemuck::bytes_of(v))
-}
+use wisp::twin;
 
 fn scene(turbulence: &str, extra: &str) -> Scene {
     let text = format!(
@@ -73,19 +71,20 @@ fn gpu_splat(
 ) -> (Vec<i32>, Vec<u32>) {
     let ctx = &g.ctx;
     let cells = sim.grid.n_cells as usize;
-    let p = ctx.compute_pipeline("vortex_splat.wgsl", &[]).unwrap();
+    let p = SplatBinds::KERNEL.pipeline(ctx).unwrap();
     let cb = twin::upload(ctx, "counters", &counters).unwrap();
     let pb = twin::upload(ctx, "vpos", pos).unwrap();
     let wb = twin::upload(ctx, "vomega", omega).unwrap();
     let grid = twin::upload(ctx, "vgrid", &vec![0i32; cells * 3]).unwrap();
-    let groups = (vp.capacity as usize).div_ceil(256) as u32;
-    run_kernel(
-        ctx,
-        &p,
-        "splat",
-        &[u(sim), u(vp), B(&cb), B(&pb), B(&wb), B(&grid)],
-        groups,
-    )
+    SplatBinds {
+        sim: w(&u(ctx, sim)),
+        vp: w(&u(ctx, vp)),
+        counters: w(&cb),
+        vpos: w(&pb),
+        vomega: w(&wb),
+        vgrid: w(&grid),
+    }
+    .run(ctx, &p, vp.capacity as usize)
     .unwrap();
     (
         twin::read(ctx, &grid, cells * 3).unwrap(),
@@ -217,24 +216,19 @@ fn spawn_matches_twin() {
     for b in [&flags, &dp, &dw] {
         twin::poison(ctx, b);
     }
-    let p = ctx.compute_pipeline("vortex_spawn.wgsl", &[]).unwrap();
-    run_kernel(
-        ctx,
-        &p,
-        "spawn",
-        &[
-            u(&sim),
-            u(&fp),
-            u(&vp),
-            B(&mdb),
-            B(&enb),
-            B(&cb),
-            B(&flags),
-            B(&dp),
-            B(&dw),
-        ],
-        d.div_ceil(256) as u32,
-    )
+    let p = SpawnBinds::KERNEL.pipeline(ctx).unwrap();
+    SpawnBinds {
+        sim: w(&u(ctx, &sim)),
+        frame: w(&u(ctx, &fp)),
+        vp: w(&u(ctx, &vp)),
+        marker_density: w(&mdb),
+        energy: w(&enb),
+        counters: w(&cb),
+        flags: w(&flags),
+        dart_pos: w(&dp),
+        dart_omega: w(&dw),
+    }
+    .run(ctx, &p, d)
     .unwrap();
     let (mut cf, mut cp, mut cw) = (vec![0u32; d], vec![Vec4::ZERO; d], vec![Vec4::ZERO; d]);
     vx::vortex_spawn(&sim, &fp, &vp, &md, &en, &counters, &mut cf, &mut cp, &mut cw);
@@ -296,14 +290,17 @@ fn pse_spin_and_removal_match_twins() {
     ctx.submit_and_wait(enc).unwrap();
     let wo = ctx.storage_buffer("omega_out", n as u64 * 16).unwrap();
     twin::poison(ctx, &wo);
-    let p = ctx.compute_pipeline("vortex_pse.wgsl", &[]).unwrap();
-    run_kernel(
-        ctx,
-        &p,
-        "pse",
-        &[u(&vp), B(&cb), B(&bins.ranges), B(&bins.order), B(&pb), B(&wb), B(&wo)],
-        n.div_ceil(256) as u32,
-    )
+    let p = PseBinds::KERNEL.pipeline(ctx).unwrap();
+    PseBinds {
+        vp: w(&u(ctx, &vp)),
+        counters: w(&cb),
+        ranges: w(&bins.ranges),
+        order: w(&bins.order),
+        vpos: w(&pb),
+        vomega: w(&wb),
+        vomega_out: w(&wo),
+    }
+    .run(ctx, &p, n)
     .unwrap();
     let cbins = wisp::prims::binning::bin(&vp.bins(), &pos);
     let mut cw = omega.clone();
@@ -330,14 +327,16 @@ fn pse_spin_and_removal_match_twins() {
         .collect();
     let combb = twin::upload(ctx, "comb", &comb).unwrap();
     twin::write(ctx, &wb, &cw);
-    let p = ctx.compute_pipeline("vortex_spin.wgsl", &[]).unwrap();
-    run_kernel(
-        ctx,
-        &p,
-        "spin",
-        &[u(&sim), u(&vp), B(&cb), B(&combb), B(&pb), B(&wb)],
-        n.div_ceil(256) as u32,
-    )
+    let p = SpinBinds::KERNEL.pipeline(ctx).unwrap();
+    SpinBinds {
+        sim: w(&u(ctx, &sim)),
+        vp: w(&u(ctx, &vp)),
+        counters: w(&cb),
+        combined: w(&combb),
+        vpos: w(&pb),
+        vomega: w(&wb),
+    }
+    .run(ctx, &p, n)
     .unwrap();
     let before = cw.clone();
     let mut cc = counters;
@@ -379,17 +378,20 @@ fn pse_spin_and_removal_match_twins() {
         .collect();
     let mdb = twin::upload(ctx, "md", &md).unwrap();
     let flags = ctx.storage_buffer("flags", n as u64 * 4).unwrap();
-    let p = ctx.compute_pipeline("vortex_keep.wgsl", &[]).unwrap();
-    run_kernel(
-        ctx,
-        &p,
-        "keep",
-        &[u(&sim), u(&vp), B(&cb), B(&mdb), B(&pb), B(&wb), B(&flags)],
-        n.div_ceil(256) as u32,
-    )
+    let p = KeepBinds::KERNEL.pipeline(ctx).unwrap();
+    KeepBinds {
+        sim: w(&u(ctx, &sim)),
+        vp: w(&u(ctx, &vp)),
+        counters: w(&cb),
+        marker_density: w(&mdb),
+        vpos: w(&pb),
+        vomega: w(&wb),
+        flags: w(&flags),
+    }
+    .run(ctx, &p, n)
     .unwrap();
     let mut cf = vec![0u32; n];
-    vx::vortex_keep(&sim, &vp, &counters, &md, &pos, &cw, &mut cf);
+    vr::vortex_keep(&sim, &vp, &counters, &md, &pos, &cw, &mut cf);
     assert_eq!(twin::read::<u32>(ctx, &flags, n).unwrap(), cf, "keep flags");
     assert!(cf[8] == 0, "zero vorticity is removed");
     let mut off = cf.clone();
@@ -401,21 +403,22 @@ fn pse_spin_and_removal_match_twins() {
     let outs: Vec<_> = (0..3)
         .map(|_| ctx.storage_buffer("out", n as u64 * 16).unwrap())
         .collect();
-    let p = ctx.compute_pipeline("vortex_compact.wgsl", &[]).unwrap();
-    let binds = [
-        u(&vp),
-        B(&offb),
-        B(&tb),
-        B(&pb),
-        B(&wb),
-        B(&prev),
-        B(&outs[0]),
-        B(&outs[1]),
-        B(&outs[2]),
-    ];
-    run_kernel(ctx, &p, "compact", &binds, n.div_ceil(256) as u32).unwrap();
+    let p = CompactBinds::KERNEL.pipeline(ctx).unwrap();
+    CompactBinds {
+        vp: w(&u(ctx, &vp)),
+        offsets: w(&offb),
+        total: w(&tb),
+        vpos: w(&pb),
+        vomega: w(&wb),
+        vprev: w(&prev),
+        out_pos: w(&outs[0]),
+        out_omega: w(&outs[1]),
+        out_prev: w(&outs[2]),
+    }
+    .run(ctx, &p, n)
+    .unwrap();
     let (mut op, mut ow, mut ov) = (vec![Vec4::ZERO; n], vec![Vec4::ZERO; n], vec![Vec4::ZERO; n]);
-    vx::vortex_compact(&vp, &off, &[total], &pos, &gs, &pos, &mut op, &mut ow, &mut ov);
+    vr::vortex_compact(&vp, &off, &[total], &pos, &gs, &pos, &mut op, &mut ow, &mut ov);
     let bits = |v: &[Vec4]| v.iter().map(|x| x.to_array().map(f32::to_bits)).collect::<Vec<_>>();
     assert_eq!(bits(&twin::read::<Vec4>(ctx, &outs[0], n).unwrap()), bits(&op));
     assert_eq!(bits(&twin::read::<Vec4>(ctx, &outs[1], n).unwrap()), bits(&ow));

@@ -9,11 +9,14 @@
 //! data (boxes, areas, dipoles) is refitted on the GPU whenever the mesh is
 //! posed, so a deforming mesh keeps a correct tree without a rebuild.
 //!
-//! CPU twins of `mesh_pose.wgsl`, `mesh_refit.wgsl` and `mesh_sdf.wgsl` are
-//! here, written like the kernels; `mesh_sdf_brute` is the exact reference.
+//! Here: the tree, the twin of `mesh_refit.wgsl` (the tree's refit, also
+//! used by the CPU executor), and the twins of `wgsl/shared/mesh.wgsl`'s
+//! queries (winding number, nearest triangle) written like the kernels;
+//! `mesh_sdf_brute` is the exact reference. The stage that uses them, with the
+//! `mesh_pose` and `mesh_sdf` twins and the GPU host, is
+//! `sim::stages::mesh_targets`.
 
 use crate::grid::Grid;
-use crate::sim::params::{FrameParams, SimParams};
 use glam::{Vec3, Vec4, Vec4Swizzles};
 
 /// Triangles per leaf.
@@ -133,22 +136,6 @@ impl Bvh {
 
     pub fn depth(&self) -> usize {
         self.levels.len()
-    }
-}
-
-/// Twin of `mesh_pose.wgsl`: posed world vertices from the rest shape (slot
-/// 0 of `keys`) or the frame's blend of two keyframe slots, then the rigid pose.
-pub fn mesh_pose(mp: &MeshParams, frame: &FrameParams, keys: &[Vec4], posed: &mut [Vec4]) {
-    let t = &frame.target;
-    let n = mp.n_verts as usize;
-    let (a, b, s) = (t.shape[1] as usize, t.shape[2] as usize, t.shape[0]);
-    for v in 0..n {
-        let l = if mp.rest == 1 {
-            keys[v].xyz()
-        } else {
-            keys[a * n + v].xyz().lerp(keys[b * n + v].xyz(), s)
-        };
-        posed[v] = t.to_world(l).extend(0.0);
     }
 }
 
@@ -344,28 +331,6 @@ pub fn signed(w: f32, d2: f32) -> f32 {
     } else {
         d
     }
-}
-
-/// Twin of `mesh_sdf.wgsl`: signed distance at every cell centre (negative
-/// inside, where the winding number exceeds ½; magnitude clamped at `mp.band`).
-/// Cells in parallel; each is computed exactly as the kernel's thread does.
-#[allow(clippy::too_many_arguments)]
-pub fn mesh_sdf(
-    sim: &SimParams,
-    mp: &MeshParams,
-    posed: &[Vec4],
-    tris: &[[u32; 4]],
-    topo: &[[u32; 2]],
-    nodes: &[BvhNode],
-    sdf: &mut [f32],
-) {
-    use rayon::prelude::*;
-    let g: Grid = sim.grid();
-    sdf.par_iter_mut().enumerate().take(g.n_cells()).for_each(|(i, out)| {
-        let q = g.cell_centre(g.coord(i));
-        let w = winding(q, posed, tris, topo, nodes);
-        *out = signed(w, nearest2(q, mp.band * mp.band, posed, tris, topo, nodes));
-    });
 }
 
 /// The exact reference: every triangle for every cell (winding number, squared distance).

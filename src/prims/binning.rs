@@ -1,6 +1,6 @@
 //! Binning: particles → cell keys → stable radix sort → each cell's range of
 //! sorted particles. The structure behind the Shepard gather and the vortex
-//! neighbour search. Kernels: `wgsl/bin_keys.wgsl`, the sort, `wgsl/bin_ranges.wgsl`.
+//! neighbour search. Kernels: `wgsl/prims/bin_keys.wgsl`, the sort, `wgsl/prims/bin_ranges.wgsl`.
 
 use super::sort::{bits_for, SortPlan};
 use super::{groups, Primitives, WORKGROUP};
@@ -9,7 +9,7 @@ use crate::gpu::{dispatch, range, whole};
 use crate::grid::{Grid, GridGpu};
 use glam::Vec4;
 
-/// Mirrors WGSL `struct BinParams` (wgsl/bin_keys.wgsl).
+/// Mirrors WGSL `struct BinParams` (wgsl/prims/bin_keys.wgsl).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct BinParams {
@@ -18,7 +18,7 @@ pub struct BinParams {
     pub _pad: [u32; 3],
 }
 
-/// Mirrors WGSL `struct RangeParams` (wgsl/bin_ranges.wgsl).
+/// Mirrors WGSL `struct RangeParams` (wgsl/prims/bin_ranges.wgsl).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct RangeParams {

@@ -1,4 +1,4 @@
-//! Separable tent blur of an f32 grid: x, then y, then z. Kernel: `wgsl/tent_blur.wgsl`.
+//! Separable tent blur of an f32 grid: x, then y, then z. Kernel: `wgsl/prims/tent_blur.wgsl`.
 //!
 //! Radius r (1 to 16 cells): weights (r + 1 − |k|)/(r + 1)² for |k| ≤ r, which
 //! sum to one; cells outside the grid count as zero.
@@ -11,7 +11,7 @@ use glam::UVec3;
 pub const WORKGROUP: u32 = WG;
 pub const MAX_RADIUS: u32 = 16;
 
-/// Mirrors WGSL `struct BlurParams` (wgsl/tent_blur.wgsl).
+/// Mirrors WGSL `struct BlurParams` (wgsl/prims/tent_blur.wgsl).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct BlurParams {

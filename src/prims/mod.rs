@@ -7,6 +7,7 @@
 
 pub mod binning;
 pub mod blur;
+pub mod count;
 pub mod scan;
 pub mod sort;
 pub mod splat;
@@ -19,54 +20,22 @@ use crate::gpu::GpuContext;
 pub const WORKGROUP: u32 = 256;
 
 /// Kernel file and the workgroup size the Rust side dispatches it with; a test
-/// checks each against the shader's `@workgroup_size`.
+/// checks each against the shader's `@workgroup_size`. (The stages' kernels
+/// are declared in their modules: `sim::stages::kernels()`.)
 pub const KERNELS: &[(&str, u32)] = &[
-    ("rng_fill.wgsl", WORKGROUP),
-    ("grid_sample.wgsl", WORKGROUP),
-    ("splat.wgsl", splat::WORKGROUP),
-    ("fixed_to_f32.wgsl", WORKGROUP),
-    ("tent_blur.wgsl", blur::WORKGROUP),
-    ("scan_reduce.wgsl", scan::WORKGROUP),
-    ("scan_down.wgsl", scan::WORKGROUP),
-    ("radix_histogram.wgsl", sort::WORKGROUP),
-    ("radix_scatter.wgsl", sort::WORKGROUP),
-    ("float_keys.wgsl", WORKGROUP),
-    ("bin_keys.wgsl", WORKGROUP),
-    ("bin_ranges.wgsl", WORKGROUP),
-    ("emit.wgsl", WORKGROUP),
-    ("place_potential.wgsl", WORKGROUP),
-    ("place_darts.wgsl", WORKGROUP),
-    ("place_commit.wgsl", WORKGROUP),
-    ("count_add.wgsl", 1),
-    ("target_sdf.wgsl", WORKGROUP),
-    ("target_pick.wgsl", WORKGROUP),
-    ("target_pose.wgsl", WORKGROUP),
-    ("swap.wgsl", WORKGROUP),
-    ("attract.wgsl", WORKGROUP),
-    ("shepard.wgsl", WORKGROUP),
-    ("advect.wgsl", WORKGROUP),
-    ("control_bounds.wgsl", WORKGROUP),
-    ("redistribute.wgsl", WORKGROUP),
-    ("marker_stats.wgsl", WORKGROUP),
-    ("control_stats.wgsl", WORKGROUP),
-    ("switch_keys.wgsl", WORKGROUP),
-    ("switch_assign.wgsl", WORKGROUP),
-    ("mesh_pose.wgsl", WORKGROUP),
-    ("mesh_refit.wgsl", WORKGROUP),
-    ("mesh_sdf.wgsl", crate::mesh::bvh::SDF_WORKGROUP),
-    ("target_embed.wgsl", WORKGROUP),
-    ("target_pose_mesh.wgsl", WORKGROUP),
-    ("vortex_spawn.wgsl", WORKGROUP),
-    ("vortex_commit.wgsl", WORKGROUP),
-    ("vortex_splat.wgsl", WORKGROUP),
-    ("combine.wgsl", WORKGROUP),
-    ("vortex_pse.wgsl", WORKGROUP),
-    ("vortex_spin.wgsl", WORKGROUP),
-    ("vortex_keep.wgsl", WORKGROUP),
-    ("vortex_compact.wgsl", WORKGROUP),
-    ("shadow_map.wgsl", WORKGROUP),
-    ("occlusion.wgsl", WORKGROUP),
-    ("depth_keys.wgsl", WORKGROUP),
+    ("prims/rng_fill.wgsl", WORKGROUP),
+    ("prims/grid_sample.wgsl", WORKGROUP),
+    ("prims/splat.wgsl", splat::WORKGROUP),
+    ("prims/fixed_to_f32.wgsl", WORKGROUP),
+    ("prims/tent_blur.wgsl", blur::WORKGROUP),
+    ("prims/scan_reduce.wgsl", scan::WORKGROUP),
+    ("prims/scan_down.wgsl", scan::WORKGROUP),
+    ("prims/radix_histogram.wgsl", sort::WORKGROUP),
+    ("prims/radix_scatter.wgsl", sort::WORKGROUP),
+    ("prims/float_keys.wgsl", WORKGROUP),
+    ("prims/bin_keys.wgsl", WORKGROUP),
+    ("prims/bin_ranges.wgsl", WORKGROUP),
+    ("prims/count_add.wgsl", 1),
 ];
 
 /// Workgroups for `n` items at `per_group` items each.
@@ -91,11 +60,20 @@ pub struct Primitives {
     pub float_keys: wgpu::ComputePipeline,
     pub bin_keys: wgpu::ComputePipeline,
     pub bin_ranges: wgpu::ComputePipeline,
+    pub count_add: wgpu::ComputePipeline,
 }
 
 impl Primitives {
+    /// The device's primitives, built on first use and shared (see
+    /// [`GpuContext::cached`]).
+    pub fn shared(ctx: &GpuContext) -> Result<std::sync::Arc<Self>> {
+        ctx.cached(Primitives::new)
+    }
+
+    /// Build every primitive pipeline (tests and tools that want their own set;
+    /// simulations share [`Primitives::shared`]).
     pub fn new(ctx: &GpuContext) -> Result<Self> {
-        let p = |f: &str| ctx.compute_pipeline(f, &[]);
+        let p = |f: &str| ctx.compute_pipeline(&format!("prims/{f}"), &[]);
         Ok(Primitives {
             ctx: ctx.clone(),
             rng_fill: p("rng_fill.wgsl")?,
@@ -107,10 +85,11 @@ impl Primitives {
             scan_down: p("scan_down.wgsl")?,
             radix_histogram: p("radix_histogram.wgsl")?,
             radix_scatter: p("radix_scatter.wgsl")?,
-            radix_scatter_keys: ctx.compute_pipeline("radix_scatter.wgsl", &[("WITH_VALUES", 0.0)])?,
+            radix_scatter_keys: ctx.compute_pipeline("prims/radix_scatter.wgsl", &[("WITH_VALUES", 0.0)])?,
             float_keys: p("float_keys.wgsl")?,
             bin_keys: p("bin_keys.wgsl")?,
             bin_ranges: p("bin_ranges.wgsl")?,
+            count_add: p("count_add.wgsl")?,
         })
     }
 }

@@ -1,5 +1,5 @@
 //! Exclusive prefix sum of u32 (wrapping), in place, reduce-then-scan.
-//! Kernels: `wgsl/scan_reduce.wgsl`, `wgsl/scan_down.wgsl`.
+//! Kernels: `wgsl/prims/scan_reduce.wgsl`, `wgsl/prims/scan_down.wgsl`.
 //!
 //! Each level reduces blocks of [`BLOCK`] elements to partial sums; the partials
 //! are scanned recursively (the same two kernels); then each block is scanned

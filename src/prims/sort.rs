@@ -1,5 +1,5 @@
 //! Stable LSD radix sort of u32 keys (with or without u32 values), 8 bits a
-//! pass. Kernels: `wgsl/radix_histogram.wgsl`, the scan, `wgsl/radix_scatter.wgsl`.
+//! pass. Kernels: `wgsl/prims/radix_histogram.wgsl`, the scan, `wgsl/prims/radix_scatter.wgsl`.
 //!
 //! Each pass: per-block digit histograms (digit-major), one exclusive scan of
 //! all of them (giving each block its output slot per digit), then a stable
@@ -41,7 +41,7 @@ pub fn key_to_float(k: u32) -> f32 {
     }
 }
 
-/// Mirrors WGSL `struct FloatKeyParams` (wgsl/float_keys.wgsl).
+/// Mirrors WGSL `struct FloatKeyParams` (wgsl/prims/float_keys.wgsl).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct FloatKeyParams {

@@ -1,5 +1,5 @@
 //! Cloud-in-cell splat into a fixed-point `atomic<i32>` grid, and its
-//! conversion to f32. Kernels: `wgsl/splat.wgsl`, `wgsl/fixed_to_f32.wgsl`.
+//! conversion to f32. Kernels: `wgsl/prims/splat.wgsl`, `wgsl/prims/fixed_to_f32.wgsl`.
 //!
 //! **Bound.** A plan is built for at most `max_particles` particles. Each
 //! particle adds at most 2^s to any one cell, with s the largest integer (≤ 30)
@@ -50,7 +50,7 @@ impl SplatScale {
     }
 }
 
-/// Mirrors WGSL `struct SplatParams` (wgsl/splat.wgsl).
+/// Mirrors WGSL `struct SplatParams` (wgsl/prims/splat.wgsl).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct SplatParams {
@@ -121,7 +121,7 @@ pub fn splat(params: &SplatParams, points: &[Vec4], grid: &mut [i32], status: &m
     }
 }
 
-/// Mirrors WGSL `struct FixedParams` (wgsl/fixed_to_f32.wgsl).
+/// Mirrors WGSL `struct FixedParams` (wgsl/prims/fixed_to_f32.wgsl).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct FixedParams {

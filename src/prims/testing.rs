@@ -9,7 +9,7 @@ use crate::rng;
 use crate::twin;
 use glam::Vec4;
 
-/// Mirrors WGSL `struct RngParams` (wgsl/rng_fill.wgsl).
+/// Mirrors WGSL `struct RngParams` (wgsl/prims/rng_fill.wgsl).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct RngParams {
@@ -63,7 +63,7 @@ pub fn rng_fill_gpu(p: &Primitives, seed: u32, n: u32) -> Result<(Vec<u32>, Vec<
     ))
 }
 
-/// Mirrors WGSL `struct SampleParams` (wgsl/grid_sample.wgsl).
+/// Mirrors WGSL `struct SampleParams` (wgsl/prims/grid_sample.wgsl).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct SampleParams {

@@ -1,630 +1,346 @@
-//! The GPU backend: every stage a compute pass recorded into the caller's encoder.
+//! The GPU executor: the stage hosts of `stages/` built on the caller's
+//! device, recorded in the order of the frame's [`FramePlan`].
 
-use super::params::*;
+use super::params::{FrameParams, RangeParams, SimParams};
+use super::plan::{FramePlan, Stage};
+use super::stages::{
+    advect, attraction, control_velocity, correspondence, density::DensityGpu, emit, mesh_targets, place, redistribute,
+    render, stats, target_switch, targets, vortex_removal, vortices,
+};
 use super::{FrameStats, StageTimes};
 use crate::error::Result;
-use crate::gpu::{dispatch, range, whole, GpuContext};
-use crate::prims::binning::BinPlan;
-use crate::prims::blur::BlurPlan;
-use crate::prims::scan::ScanPlan;
-use crate::prims::sort::SortPlan;
-use crate::prims::splat::{point_ranges, SplatPlan};
-use crate::prims::{groups, Primitives, WORKGROUP};
-use crate::render::{RenderGpu, RenderInputs, RenderParams};
-use crate::scene::{Placement, Scene};
-use crate::sim::mesh_gpu::{MeshGpu, MeshPipelines, MeshShared};
-use crate::sim::vortex::VortexParams;
-use crate::sim::vortex_gpu::{Shared, VortexGpu};
+use crate::gpu::{range, GpuContext};
+use crate::prims::Primitives;
+use crate::scene::Scene;
 use crate::timing::GpuTimer;
 use crate::twin;
-use glam::Vec4;
+use std::sync::Arc;
 
-/// Frames whose parameters can be in flight in one submission (ring slots).
-pub const FRAME_RING: u32 = 64;
-const SLOT: u64 = 256;
-
-/// The stage pipelines, built once per device.
+/// The pipelines every scene needs, built once per device.
 #[derive(Debug)]
-pub struct StagePipelines {
-    pub prims: Primitives,
-    emit: wgpu::ComputePipeline,
-    place_potential: wgpu::ComputePipeline,
-    place_darts: wgpu::ComputePipeline,
-    place_commit: wgpu::ComputePipeline,
-    count_add: wgpu::ComputePipeline,
-    target_sdf: wgpu::ComputePipeline,
-    target_pick: wgpu::ComputePipeline,
-    target_pose: wgpu::ComputePipeline,
-    swap: wgpu::ComputePipeline,
-    attract: wgpu::ComputePipeline,
-    shepard: wgpu::ComputePipeline,
-    advect: wgpu::ComputePipeline,
-    control_bounds: wgpu::ComputePipeline,
-    redistribute: wgpu::ComputePipeline,
-    marker_stats: wgpu::ComputePipeline,
-    control_stats: wgpu::ComputePipeline,
+pub struct CorePipelines {
+    pub emit: emit::Pipelines,
+    pub place: place::Pipelines,
+    pub targets: targets::Pipelines,
+    pub correspondence: correspondence::Pipelines,
+    pub attraction: attraction::Pipelines,
+    pub control_velocity: control_velocity::Pipelines,
+    pub advect: advect::Pipelines,
+    pub redistribute: redistribute::Pipelines,
+    pub stats: stats::Pipelines,
 }
 
-/// A target switch's warm start (scenes with more than one target): Morton
-/// keys of controls and new targets, a sort of each, and the rank matching.
-#[derive(Debug)]
-struct Switcher {
-    keys: wgpu::ComputePipeline,
-    assign: wgpu::ComputePipeline,
-    keys_bg: wgpu::BindGroup,
-    csort: SortPlan,
-    tsort: SortPlan,
-    assign_bg: wgpu::BindGroup,
-}
-
-impl StagePipelines {
-    pub fn new(ctx: &GpuContext) -> Result<Self> {
-        let p = |f: &str| ctx.compute_pipeline(f, &[]);
-        Ok(StagePipelines {
-            prims: Primitives::new(ctx)?,
-            emit: p("emit.wgsl")?,
-            place_potential: p("place_potential.wgsl")?,
-            place_darts: p("place_darts.wgsl")?,
-            place_commit: p("place_commit.wgsl")?,
-            count_add: p("count_add.wgsl")?,
-            target_sdf: p("target_sdf.wgsl")?,
-            target_pick: p("target_pick.wgsl")?,
-            target_pose: p("target_pose.wgsl")?,
-            swap: p("swap.wgsl")?,
-            attract: p("attract.wgsl")?,
-            shepard: p("shepard.wgsl")?,
-            advect: p("advect.wgsl")?,
-            control_bounds: p("control_bounds.wgsl")?,
-            redistribute: p("redistribute.wgsl")?,
-            marker_stats: p("marker_stats.wgsl")?,
-            control_stats: p("control_stats.wgsl")?,
+impl CorePipelines {
+    fn new(ctx: &GpuContext) -> Result<Self> {
+        Ok(CorePipelines {
+            emit: emit::Pipelines::new(ctx)?,
+            place: place::Pipelines::new(ctx)?,
+            targets: targets::Pipelines::new(ctx)?,
+            correspondence: correspondence::Pipelines::new(ctx)?,
+            attraction: attraction::Pipelines::new(ctx)?,
+            control_velocity: control_velocity::Pipelines::new(ctx)?,
+            advect: advect::Pipelines::new(ctx)?,
+            redistribute: redistribute::Pipelines::new(ctx)?,
+            stats: stats::Pipelines::new(ctx)?,
         })
     }
 }
 
-/// One range of the marker buffers with the bind groups of the kernels that
-/// walk markers.
-#[derive(Debug)]
-struct MarkerRange {
-    len: u32,
-    emit: wgpu::BindGroup,
-    advect: wgpu::BindGroup,
-    redistribute: Option<wgpu::BindGroup>,
-    stats: wgpu::BindGroup,
+/// The pipelines a scene needs. Each group is built once per device (the
+/// first simulation that needs it compiles it; every later one on the same
+/// device shares it), and groups for effects the scene does not use are not
+/// built at all.
+#[derive(Clone, Debug)]
+pub struct SimPipelines {
+    pub prims: Arc<Primitives>,
+    pub core: Arc<CorePipelines>,
+    pub mesh: Option<Arc<mesh_targets::Pipelines>>,
+    pub switch: Option<Arc<target_switch::Pipelines>>,
+    pub vortices: Option<Arc<vortices::Pipelines>>,
+    pub removal: Option<Arc<vortex_removal::Pipelines>>,
+    pub render: Option<Arc<render::Pipelines>>,
 }
 
-/// A density field: splat, fixed → f32, blur.
-#[derive(Debug)]
-struct Density {
-    splat: SplatPlan,
-    blur: BlurPlan,
-    blurred: wgpu::Buffer,
-}
-
-impl Density {
-    fn new(
-        p: &Primitives,
-        label: &str,
-        grid: &crate::Grid,
-        points: &wgpu::Buffer,
-        n: u32,
-        radius: u32,
-    ) -> Result<Self> {
-        let splat = SplatPlan::new(p, grid, points, n, n.max(1))?;
-        let blurred = p.ctx.storage_buffer(label, grid.n_cells() as u64 * 4)?;
-        let blur = BlurPlan::new(p, grid.dims, radius, &splat.density, &blurred)?;
-        Ok(Density { splat, blur, blurred })
+impl SimPipelines {
+    pub fn for_scene(ctx: &GpuContext, scene: &Scene) -> Result<Self> {
+        let turb = scene.turbulence.is_some();
+        Ok(SimPipelines {
+            prims: Primitives::shared(ctx)?,
+            core: ctx.cached(CorePipelines::new)?,
+            mesh: match scene.targets.iter().any(|t| t.loaded.is_some()) {
+                true => Some(ctx.cached(mesh_targets::Pipelines::new)?),
+                false => None,
+            },
+            switch: match Stage::TargetSwitch.in_scene(scene) {
+                true => Some(ctx.cached(target_switch::Pipelines::new)?),
+                false => None,
+            },
+            vortices: if turb {
+                Some(ctx.cached(vortices::Pipelines::new)?)
+            } else {
+                None
+            },
+            removal: if turb {
+                Some(ctx.cached(vortex_removal::Pipelines::new)?)
+            } else {
+                None
+            },
+            render: match scene.render.is_some() {
+                true => Some(ctx.cached(render::Pipelines::new)?),
+                false => None,
+            },
+        })
     }
-
-    fn record(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {
-        self.splat.record(p, enc);
-        self.splat.record_to_f32(p, enc);
-        self.blur.record(p, enc);
-    }
 }
 
+/// One binding range of the marker buffers and its uniform.
 #[derive(Debug)]
-struct Placer {
-    flags: wgpu::Buffer,
-    offsets: wgpu::Buffer,
-    scan: ScanPlan,
-    potential_bg: wgpu::BindGroup,
-    batches: Vec<(u32, wgpu::BindGroup, wgpu::BindGroup)>,
-    count_bg: wgpu::BindGroup,
+pub struct MarkerRange {
+    pub rp: RangeParams,
+    pub uniform: wgpu::Buffer,
 }
 
+/// The buffers the stages share, owned by the simulation.
 #[derive(Debug)]
-struct TargetSampler {
-    inside: wgpu::Buffer,
-    sdf_bg: wgpu::BindGroup,
-    sort: SortPlan,
-    pick_bg: wgpu::BindGroup,
-}
-
-/// Simulation state and per-capacity plans on the device.
-#[derive(Debug)]
-pub struct GpuSim {
-    pub ctx: GpuContext,
-    pipes: StagePipelines,
+pub struct Core {
     pub sim: SimParams,
-    placement: Placement,
-    // Buffers a caller may bind (positions are vec4: xyz, w = has-previous-velocity).
+    pub sim_u: wgpu::Buffer,
+    /// This frame's [`FrameParams`], copied in at the frame's start.
+    pub frame_u: wgpu::Buffer,
+    /// [live control particles, live vortices, splat overflows, clamped vortices].
+    pub counters: wgpu::Buffer,
+    /// Marker positions (vec4: xyz; w = has a previous velocity; NaN = not emitted).
     pub marker_pos: wgpu::Buffer,
+    /// Marker velocities of the previous step (vec4, xyz).
     pub marker_vel: wgpu::Buffer,
+    /// The marker buffers' binding ranges (each within one storage binding).
+    pub ranges: Vec<MarkerRange>,
     pub control_pos: wgpu::Buffer,
     pub control_vel: wgpu::Buffer,
+    /// π: the target index of each control particle.
     pub assignment: wgpu::Buffer,
+    pub target_local: wgpu::Buffer,
     pub target_world: wgpu::Buffer,
+    /// The control velocity grid u_c (vec4 per cell).
     pub velocity: wgpu::Buffer,
-    pub counters: wgpu::Buffer,
-    ring: wgpu::Buffer,
-    frame_uniform: wgpu::Buffer,
-    markers: Density,
-    controls: Density,
-    ranges: Vec<MarkerRange>,
-    placer: Placer,
-    sampler: TargetSampler,
-    pose_bg: wgpu::BindGroup,
+    /// The grid markers move on: u_c + u_v with turbulence, else `velocity`.
+    pub advect_velocity: wgpu::Buffer,
     /// The current target's signed distance on the grid.
     pub sdf: wgpu::Buffer,
-    /// Mesh kernels and per-target mesh state (scenes with a mesh target only).
-    mesh_pipes: Option<MeshPipelines>,
-    pub meshes: Vec<Option<MeshGpu>>,
-    /// Which pose `sdf` holds for a mesh target (see cpu::sdf_tag).
-    sdf_tag: Option<Vec<u8>>,
-    switcher: Option<Switcher>,
-    swaps: Vec<(u32, wgpu::BindGroup)>,
-    attract_bg: wgpu::BindGroup,
-    bins: BinPlan,
-    shepard_bg: wgpu::BindGroup,
-    bounds: wgpu::Buffer,
-    misses: wgpu::Buffer,
-    bounds_bg: wgpu::BindGroup,
-    marker_partials: wgpu::Buffer,
-    control_partials: wgpu::Buffer,
-    control_stats_bg: wgpu::BindGroup,
-    timer: Option<GpuTimer>,
-    pending_times: bool,
-    /// The vortex layer, for scenes with `[turbulence]` only.
-    pub vortex: Option<VortexGpu>,
-    /// The render stages, for scenes with `[render]` only.
-    pub render: Option<RenderGpu>,
-    /// A caller's Rgba8Unorm view to composite into instead of wisp's target.
-    pub target_view: Option<wgpu::TextureView>,
-    /// Stage times of the last timed frame on a software adapter (wall clock).
-    wall_times: StageTimes,
+    /// Redistribution misses this frame.
+    pub misses: wgpu::Buffer,
 }
 
-impl GpuSim {
-    pub fn new(ctx: &GpuContext, scene: &Scene) -> Result<Self> {
-        ctx.scoped("GpuSim::new", || Self::build(ctx, scene))
-    }
-
-    fn build(ctx: &GpuContext, scene: &Scene) -> Result<Self> {
-        let pipes = StagePipelines::new(ctx)?;
+impl Core {
+    fn new(ctx: &GpuContext, scene: &Scene) -> Result<Self> {
         let sim = SimParams::from_scene(scene);
-        let grid = sim.grid();
-        let cells = grid.n_cells() as u64;
-        let m = sim.n_markers;
-        let n = sim.n_controls;
+        let cells = sim.grid.n_cells as u64;
+        let (m, n) = (sim.n_markers as u64, sim.n_controls);
         let sb = |label: &str, bytes: u64| ctx.storage_buffer(label, bytes);
-
-        let marker_pos = sb("markers.pos", m as u64 * 16)?;
-        let marker_vel = sb("markers.prev_vel", m as u64 * 16)?;
+        let marker_pos = sb("markers.pos", m * 16)?;
+        let marker_vel = sb("markers.prev_vel", m * 16)?;
         // Not yet emitted: NaN positions, which every kernel skips.
-        fill_nan(ctx, &marker_pos);
+        super::shared::fill_nan(ctx, &marker_pos);
         let control_pos = sb("controls.pos", n as u64 * 16)?;
-        fill_nan(ctx, &control_pos);
+        super::shared::fill_nan(ctx, &control_pos);
         let control_vel = sb("controls.vel", n as u64 * 16)?;
-        let assignment = twin::upload(ctx, "controls.assignment", &initial_assignment(scene.seed, n))?;
+        let assignment = twin::upload(
+            ctx,
+            "controls.assignment",
+            &correspondence::initial_assignment(scene.seed, n),
+        )?;
         let target_local = sb("targets.local", n as u64 * 16)?;
         let target_world = sb("targets.world", n as u64 * 16)?;
         let velocity = sb("grid.velocity", cells * 16)?;
         // With turbulence, markers and vortices move on u_c + u_v; without it
         // there is no combined grid and they read u_c directly.
-        let vortex_params = scene.turbulence.as_ref().map(|t| VortexParams::from_scene(scene, t));
-        let combined = match vortex_params {
-            Some(_) => Some(sb("grid.combined", cells * 16)?),
-            None => None,
+        let advect_velocity = match scene.turbulence {
+            Some(_) => sb("grid.combined", cells * 16)?,
+            None => velocity.clone(),
         };
-        let advect_velocity = combined.clone().unwrap_or_else(|| velocity.clone());
         let counters = sb("counters", 16)?;
-        let emitters = twin::upload(ctx, "emitters", &EmitterGpu::from_scene(scene))?;
-        let ring = ctx.checked("frame ring", || {
-            ctx.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("wisp.frame_ring"),
-                size: FRAME_RING as u64 * SLOT,
-                usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
-        })?;
-        let frame_uniform = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        let frame_u = ctx.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("wisp.frame"),
             size: std::mem::size_of::<FrameParams>() as u64,
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let simu = ctx.uniform("wisp.sim", &sim);
-        let pr = &pipes.prims;
-
-        let markers = Density::new(
-            pr,
-            "grid.marker_density",
-            &grid,
-            &marker_pos,
-            m,
-            scene.radius_cells(scene.control.marker_radius),
-        )?;
-        let controls = Density::new(
-            pr,
-            "grid.control_density",
-            &grid,
-            &control_pos,
-            n,
-            sim.control_radius_cells,
-        )?;
-
-        let sdf = sb("target.sdf", cells * 4)?;
-        let bounds = sb("redistribute.bounds", 32)?;
-        let misses = sb("redistribute.misses", 16)?;
-        let redistribute_on = scene.redistribute.enabled && scene.redistribute.count > 0;
-        let max_groups = m.div_ceil(WORKGROUP) as u64 + 8;
-        let marker_partials = sb("stats.marker_partials", max_groups * 16)?;
+        let sim_u = ctx.uniform("wisp.sim", &sim);
         let mut ranges = Vec::new();
         let mut group_base = 0u32;
-        for (first, len) in point_ranges(ctx, m as u64, 16) {
+        for (first, len) in crate::prims::splat::point_ranges(ctx, m, 16) {
             let rp = RangeParams {
                 first: first as u32,
                 len: len as u32,
                 _pad: 0,
                 group_base,
             };
-            group_base += (len as u32).div_ceil(WORKGROUP);
-            let ru = ctx.uniform("wisp.range", &rp);
-            let pos = range(&marker_pos, first * 16, len * 16);
-            let vel = range(&marker_vel, first * 16, len * 16);
-            let emit = ctx.bind(
-                "wisp.emit",
-                &pipes.emit,
-                &[
-                    whole(&simu),
-                    whole(&frame_uniform),
-                    whole(&ru),
-                    whole(&emitters),
-                    pos.clone(),
-                    vel.clone(),
-                ],
-            );
-            let advect = ctx.bind(
-                "wisp.advect",
-                &pipes.advect,
-                &[
-                    whole(&simu),
-                    whole(&ru),
-                    whole(&advect_velocity),
-                    pos.clone(),
-                    vel.clone(),
-                ],
-            );
-            let redistribute = redistribute_on.then(|| {
-                ctx.bind(
-                    "wisp.redistribute",
-                    &pipes.redistribute,
-                    &[
-                        whole(&simu),
-                        whole(&frame_uniform),
-                        whole(&ru),
-                        whole(&counters),
-                        whole(&controls.blurred),
-                        whole(&bounds),
-                        pos.clone(),
-                        vel.clone(),
-                        whole(&misses),
-                    ],
-                )
-            });
-            let stats = ctx.bind(
-                "wisp.marker_stats",
-                &pipes.marker_stats,
-                &[
-                    whole(&simu),
-                    whole(&frame_uniform),
-                    whole(&ru),
-                    pos,
-                    vel,
-                    whole(&marker_partials),
-                    whole(&sdf),
-                ],
-            );
+            group_base += (len as u32).div_ceil(crate::prims::WORKGROUP);
             ranges.push(MarkerRange {
-                len: len as u32,
-                emit,
-                advect,
-                redistribute,
-                stats,
+                rp,
+                uniform: ctx.uniform("wisp.range", &rp),
             });
         }
+        Ok(Core {
+            sim,
+            sim_u,
+            frame_u,
+            counters,
+            marker_pos,
+            marker_vel,
+            ranges,
+            control_pos,
+            control_vel,
+            assignment,
+            target_local,
+            target_world,
+            velocity,
+            advect_velocity,
+            sdf: sb("target.sdf", cells * 4)?,
+            misses: sb("redistribute.misses", 16)?,
+        })
+    }
 
-        // Dart throwing.
-        let rounds = dart_rounds(&grid, sim.control_radius_cells, scene.control.darts);
-        let batches = dart_batches(&grid, sim.control_radius_cells, rounds);
-        let max_count = batches.iter().map(|b| b.count).max().unwrap_or(1).max(1);
-        let potential = sb("place.potential", cells * 4)?;
-        let flags = sb("place.flags", max_count as u64 * 4)?;
-        let offsets = sb("place.offsets", max_count as u64 * 4)?;
-        let darts = sb("place.darts", max_count as u64 * 16)?;
-        let scan = ScanPlan::new(pr, &offsets, max_count as u64)?;
-        let potential_bg = ctx.bind(
-            "wisp.place_potential",
-            &pipes.place_potential,
-            &[whole(&simu), whole(&controls.blurred), whole(&potential)],
-        );
-        let batches = batches
-            .iter()
-            .map(|b| {
-                let bu = ctx.uniform("wisp.place.batch", b);
-                let darts_bg = ctx.bind(
-                    "wisp.place_darts",
-                    &pipes.place_darts,
-                    &[
-                        whole(&simu),
-                        whole(&frame_uniform),
-                        whole(&bu),
-                        whole(&markers.blurred),
-                        whole(&potential),
-                        whole(&counters),
-                        whole(&flags),
-                        whole(&darts),
-                    ],
-                );
-                let commit_bg = ctx.bind(
-                    "wisp.place_commit",
-                    &pipes.place_commit,
-                    &[
-                        whole(&simu),
-                        whole(&bu),
-                        whole(&flags),
-                        whole(&offsets),
-                        whole(&darts),
-                        whole(&counters),
-                        whole(&control_pos),
-                        whole(&control_vel),
-                        whole(&potential),
-                    ],
-                );
-                (b.count, darts_bg, commit_bg)
-            })
-            .collect();
-        let cu = ctx.uniform("wisp.control_count", &super::stages::control_count(&sim));
-        let count_bg = ctx.bind(
-            "wisp.count_add",
-            &pipes.count_add,
-            &[whole(&cu), whole(&scan.total), whole(&counters)],
-        );
-        let placer = Placer {
-            flags,
-            offsets,
-            scan,
-            potential_bg,
-            batches,
-            count_bg,
-        };
+    /// Range `r` of the marker positions, as a binding.
+    pub fn marker_pos_range(&self, r: &MarkerRange) -> wgpu::BufferBinding<'_> {
+        range(&self.marker_pos, r.rp.first as u64 * 16, r.rp.len as u64 * 16)
+    }
 
-        // Target sampling.
-        let keys = sb("target.keys", cells * 4)?;
-        let tcells = sb("target.cells", cells * 4)?;
-        let inside = sb("target.inside", 16)?;
-        let sdf_bg = ctx.bind(
-            "wisp.target_sdf",
-            &pipes.target_sdf,
-            &[
-                whole(&simu),
-                whole(&frame_uniform),
-                whole(&sdf),
-                whole(&keys),
-                whole(&tcells),
-                whole(&inside),
-            ],
-        );
-        let sort = SortPlan::new(pr, &keys, Some(&tcells), cells as u32, 32)?;
-        let pick_bg = ctx.bind(
-            "wisp.target_pick",
-            &pipes.target_pick,
-            &[
-                whole(&simu),
-                whole(&frame_uniform),
-                whole(&tcells),
-                whole(&inside),
-                whole(&target_local),
-            ],
-        );
-        let sampler = TargetSampler {
-            inside,
-            sdf_bg,
-            sort,
-            pick_bg,
-        };
-        let pose_bg = ctx.bind(
-            "wisp.target_pose",
-            &pipes.target_pose,
-            &[
-                whole(&simu),
-                whole(&frame_uniform),
-                whole(&target_local),
-                whole(&target_world),
-            ],
-        );
+    /// Range `r` of the marker velocities, as a binding.
+    pub fn marker_vel_range(&self, r: &MarkerRange) -> wgpu::BufferBinding<'_> {
+        range(&self.marker_vel, r.rp.first as u64 * 16, r.rp.len as u64 * 16)
+    }
+}
 
-        let mesh_pipes = match scene.targets.iter().any(|t| t.loaded.is_some()) {
-            true => Some(MeshPipelines::new(ctx)?),
-            false => None,
-        };
+/// The frame's target's mesh host, when it is a mesh (borrows two fields only,
+/// so the caller may update others meanwhile).
+fn mesh_of<'a>(
+    pipes: &'a SimPipelines,
+    meshes: &'a [Option<mesh_targets::MeshGpu>],
+    fp: &FrameParams,
+) -> targets::MeshRef<'a> {
+    match (&pipes.mesh, meshes.get(fp.target.target_id as usize)) {
+        (Some(mp), Some(Some(m))) => Some((&**mp, m)),
+        _ => None,
+    }
+}
+
+/// The simulation's state and stage hosts on the device.
+#[derive(Debug)]
+pub struct GpuSim {
+    pub ctx: GpuContext,
+    pub pipes: SimPipelines,
+    pub core: Core,
+    emit: emit::EmitGpu,
+    pub markers: DensityGpu,
+    place: place::PlaceGpu,
+    targets: targets::TargetsGpu,
+    /// Per target of the scene: its mesh host (mesh targets only).
+    pub meshes: Vec<Option<mesh_targets::MeshGpu>>,
+    switch: Option<target_switch::SwitchGpu>,
+    correspondence: correspondence::CorrespondenceGpu,
+    attraction: attraction::AttractionGpu,
+    pub controls: DensityGpu,
+    control_velocity: control_velocity::ControlVelocityGpu,
+    pub vortex: Option<vortices::VortexGpu>,
+    advect: advect::AdvectGpu,
+    removal: Option<vortex_removal::RemovalGpu>,
+    redistribute: Option<redistribute::RedistributeGpu>,
+    stats: stats::StatsGpu,
+    pub render: Option<render::RenderGpu>,
+    /// Which pose `core.sdf` holds for a mesh target (see `mesh_targets::sdf_tag`).
+    sdf_tag: Option<Vec<u8>>,
+    /// A caller's Rgba8Unorm view to composite into instead of wisp's target.
+    pub target_view: Option<wgpu::TextureView>,
+    timer: Option<GpuTimer>,
+    pending_times: bool,
+    /// Stage times of the last timed frame on a software adapter (wall clock).
+    wall_times: StageTimes,
+}
+
+impl GpuSim {
+    pub fn new(ctx: &GpuContext, scene: &Scene) -> Result<Self> {
+        let pipes = SimPipelines::for_scene(ctx, scene)?;
+        ctx.scoped("GpuSim::new", || Self::build(ctx, scene, pipes))
+    }
+
+    fn build(ctx: &GpuContext, scene: &Scene, pipes: SimPipelines) -> Result<Self> {
+        let core = Core::new(ctx, scene)?;
+        let sim = core.sim;
+        let grid = sim.grid();
+        let (pr, cp) = (&*pipes.prims, &*pipes.core);
+        let emit = emit::EmitGpu::new(ctx, &cp.emit, &core, scene)?;
+        let markers = DensityGpu::new(
+            pr,
+            "grid.marker_density",
+            &grid,
+            &core.marker_pos,
+            sim.n_markers,
+            scene.radius_cells(scene.control.marker_radius),
+        )?;
+        let controls = DensityGpu::new(
+            pr,
+            "grid.control_density",
+            &grid,
+            &core.control_pos,
+            sim.n_controls,
+            sim.control_radius_cells,
+        )?;
+        let place = place::PlaceGpu::new(ctx, &cp.place, pr, &core, scene, &markers.blurred, &controls.blurred)?;
+        let targets = targets::TargetsGpu::new(ctx, &cp.targets, pr, &core)?;
         let meshes = scene
             .targets
             .iter()
-            .map(|t| match (&t.loaded, &mesh_pipes) {
-                (Some(m), Some(mp)) => MeshGpu::new(
-                    ctx,
-                    mp,
-                    m,
-                    &MeshShared {
-                        sim_uniform: &simu,
-                        frame_uniform: &frame_uniform,
-                        sdf: &sdf,
-                        target_local: &target_local,
-                        target_world: &target_world,
-                        n_cells: cells as u32,
-                        n_controls: n,
-                        cell: grid.cell,
-                    },
-                )
-                .map(Some),
+            .map(|t| match (&t.loaded, &pipes.mesh) {
+                (Some(m), Some(mp)) => {
+                    mesh_targets::MeshGpu::new(ctx, mp, m, &mesh_targets::MeshInputs::of(&core)).map(Some)
+                }
                 _ => Ok(None),
             })
             .collect::<Result<Vec<_>>>()?;
-
-        let switcher = if scene.targets.len() > 1 {
-            let keys = ctx.compute_pipeline("switch_keys.wgsl", &[])?;
-            let assign = ctx.compute_pipeline("switch_assign.wgsl", &[])?;
-            let b = |l: &str| sb(l, n as u64 * 4);
-            let (ck, cv, tk, tv) = (
-                b("switch.control_keys")?,
-                b("switch.control_order")?,
-                b("switch.target_keys")?,
-                b("switch.target_order")?,
-            );
-            let keys_bg = ctx.bind(
-                "wisp.switch_keys",
-                &keys,
-                &[
-                    whole(&simu),
-                    whole(&counters),
-                    whole(&control_pos),
-                    whole(&target_world),
-                    whole(&ck),
-                    whole(&cv),
-                    whole(&tk),
-                    whole(&tv),
-                ],
-            );
-            let csort = SortPlan::new(pr, &ck, Some(&cv), n, 32)?;
-            let tsort = SortPlan::new(pr, &tk, Some(&tv), n, 32)?;
-            let assign_bg = ctx.bind(
-                "wisp.switch_assign",
-                &assign,
-                &[
-                    whole(&simu),
-                    whole(&counters),
-                    whole(&cv),
-                    whole(&tv),
-                    whole(&assignment),
-                ],
-            );
-            Some(Switcher {
-                keys,
-                assign,
-                keys_bg,
-                csort,
-                tsort,
-                assign_bg,
-            })
-        } else {
-            None
+        let switch = match &pipes.switch {
+            Some(p) => Some(target_switch::SwitchGpu::new(ctx, p, pr, &core)?),
+            None => None,
         };
-
-        let swaps = swap_batches(n, scene.control.swaps)
-            .iter()
-            .map(|s| {
-                let su = ctx.uniform("wisp.swap.batch", s);
-                let bg = ctx.bind(
-                    "wisp.swap",
-                    &pipes.swap,
-                    &[
-                        whole(&simu),
-                        whole(&frame_uniform),
-                        whole(&su),
-                        whole(&counters),
-                        whole(&control_pos),
-                        whole(&target_world),
-                        whole(&assignment),
-                    ],
-                );
-                (s.pairs, bg)
-            })
-            .collect();
-        let attract_bg = ctx.bind(
-            "wisp.attract",
-            &pipes.attract,
-            &[
-                whole(&simu),
-                whole(&counters),
-                whole(&target_world),
-                whole(&assignment),
-                whole(&control_pos),
-                whole(&control_vel),
-            ],
-        );
-        let bins = BinPlan::new(pr, &sim.bins(), &control_pos, n)?;
-        let shepard_bg = ctx.bind(
-            "wisp.shepard",
-            &pipes.shepard,
-            &[
-                whole(&simu),
-                whole(&bins.ranges),
-                whole(&bins.order),
-                whole(&control_pos),
-                whole(&control_vel),
-                whole(&velocity),
-            ],
-        );
-        let bounds_bg = ctx.bind(
-            "wisp.control_bounds",
-            &pipes.control_bounds,
-            &[whole(&simu), whole(&counters), whole(&control_pos), whole(&bounds)],
-        );
-        let control_partials = sb("stats.control_partials", n.div_ceil(WORKGROUP) as u64 * 16)?;
-        let control_stats_bg = ctx.bind(
-            "wisp.control_stats",
-            &pipes.control_stats,
-            &[
-                whole(&simu),
-                whole(&counters),
-                whole(&control_pos),
-                whole(&target_world),
-                whole(&assignment),
-                whole(&control_partials),
-            ],
-        );
-        let vortex = match (vortex_params, &combined) {
-            (Some(vp), Some(comb)) => Some(VortexGpu::new(
+        let correspondence =
+            correspondence::CorrespondenceGpu::new(ctx, &cp.correspondence, &core, scene.control.swaps);
+        let attraction = attraction::AttractionGpu::new(ctx, &cp.attraction, &core);
+        let control_velocity = control_velocity::ControlVelocityGpu::new(ctx, &cp.control_velocity, pr, &core)?;
+        let vortex = match (&scene.turbulence, &pipes.vortices) {
+            (Some(t), Some(p)) => Some(vortices::VortexGpu::new(
                 ctx,
+                p,
                 pr,
-                vp,
-                &Shared {
-                    sim: &sim,
-                    sim_uniform: &simu,
-                    frame_uniform: &frame_uniform,
-                    counters: &counters,
-                    marker_density: &markers.blurred,
-                    control_velocity: &velocity,
-                    combined: comb,
-                    advect: &pipes.advect,
-                },
+                vortices::VortexParams::from_scene(scene, t),
+                &core,
+                &markers.blurred,
             )?),
             _ => None,
         };
-        let render = match &scene.render {
-            Some(r) => Some(RenderGpu::new(
+        let removal = match (&vortex, &pipes.removal) {
+            (Some(v), Some(p)) => Some(vortex_removal::RemovalGpu::new(ctx, p, pr, &core, v, &markers.blurred)?),
+            _ => None,
+        };
+        let advect = advect::AdvectGpu::new(ctx, &cp.advect, &core, vortex.as_ref());
+        let redistribute = match Stage::Redistribute.in_scene(scene) {
+            true => Some(redistribute::RedistributeGpu::new(
                 ctx,
-                pr,
-                RenderParams::from_scene(scene, r),
-                &RenderInputs {
-                    sim_uniform: &simu,
-                    frame_uniform: &frame_uniform,
-                    positions: &marker_pos,
-                },
+                &cp.redistribute,
+                &core,
+                &controls.blurred,
             )?),
-            None => None,
+            false => None,
+        };
+        let stats = stats::StatsGpu::new(ctx, &cp.stats, &core)?;
+        let render = match (&scene.render, &pipes.render) {
+            (Some(r), Some(p)) => Some(render::RenderGpu::new(
+                ctx,
+                p,
+                pr,
+                render::RenderParams::from_scene(scene, r),
+                &render::RenderInputs::of(&core),
+            )?),
+            _ => None,
         };
         let timer = GpuTimer::new(ctx, 32);
         // Surface any validation error from building now, not at the first step.
@@ -632,331 +348,168 @@ impl GpuSim {
         Ok(GpuSim {
             ctx: ctx.clone(),
             pipes,
-            sim,
-            placement: scene.control.placement,
-            marker_pos,
-            marker_vel,
-            control_pos,
-            control_vel,
-            assignment,
-            target_world,
-            velocity,
-            counters,
-            ring,
-            frame_uniform,
+            core,
+            emit,
             markers,
-            controls,
-            ranges,
-            placer,
-            sampler,
-            pose_bg,
-            sdf,
-            mesh_pipes,
+            place,
+            targets,
             meshes,
+            switch,
+            correspondence,
+            attraction,
+            controls,
+            control_velocity,
+            vortex,
+            advect,
+            removal,
+            redistribute,
+            stats,
+            render,
             sdf_tag: None,
-            switcher,
-            swaps,
-            attract_bg,
-            bins,
-            shepard_bg,
-            bounds,
-            misses,
-            bounds_bg,
-            marker_partials,
-            control_partials,
-            control_stats_bg,
+            target_view: None,
             timer,
             pending_times: false,
-            vortex,
-            render,
-            target_view: None,
             wall_times: Vec::new(),
         })
     }
 
-    /// Record frame `fp.frame` into `enc`. Per-frame parameters go through a
-    /// ring of [`FRAME_RING`] slots, so up to that many frames may be recorded
-    /// before one submit. With `timed`, stage spans are measured (one frame at a time).
-    pub fn record(&mut self, scene: &Scene, fp: &FrameParams, enc: &mut wgpu::CommandEncoder, timed: bool) {
-        let slot = (fp.frame % FRAME_RING) as u64 * SLOT;
-        self.ctx.queue.write_buffer(&self.ring, slot, bytemuck::bytes_of(fp));
-        enc.copy_buffer_to_buffer(
-            &self.ring,
-            slot,
-            &self.frame_uniform,
-            0,
-            std::mem::size_of::<FrameParams>() as u64,
-        );
-        // Software adapters (lavapipe) run dispatches on worker threads and
-        // write timestamps when the command is reached, so their timestamps
-        // do not bracket the work: there, a timed frame submits and waits
-        // around every stage and reads the wall clock instead.
-        let wall = timed && (self.ctx.info.device_type == wgpu::DeviceType::Cpu || self.timer.is_none());
-        let mut timer = if timed && !wall { self.timer.take() } else { None };
-        let ctx = self.ctx.clone();
-        let mut wall_times: StageTimes = Vec::new();
-        let mut stage = |enc: &mut wgpu::CommandEncoder, name: &str, f: &mut dyn FnMut(&mut wgpu::CommandEncoder)| {
-            if wall {
-                let before = std::mem::replace(enc, ctx.encoder("wisp.stage"));
-                ctx.queue.submit([before.finish()]);
-                let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
-                let t0 = std::time::Instant::now();
-                f(enc);
-                let work = std::mem::replace(enc, ctx.encoder("wisp.frame"));
-                ctx.queue.submit([work.finish()]);
-                let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
-                wall_times.push((name.to_string(), t0.elapsed().as_secs_f64() * 1e3));
-                return;
-            }
-            match timer.as_mut() {
-                Some(t) => t.span(enc, name, |e| f(e)),
-                None => f(enc),
-            }
-        };
-        let p = &self.pipes;
-        let pr = &p.prims;
-
-        let emitting = fp.emit_count();
-        if emitting > 0 {
-            stage(enc, "emit", &mut |enc| {
-                for r in &self.ranges {
-                    dispatch(
-                        enc,
-                        "wisp.emit",
-                        &p.emit,
-                        &r.emit,
-                        groups(emitting as usize, WORKGROUP),
-                        None,
-                    );
-                }
-            });
-        }
-        stage(enc, "marker density", &mut |enc| self.markers.record(pr, enc));
-        let place = match self.placement {
-            Placement::Once => emitting > 0,
-            Placement::EveryFrame => true,
-        };
-        if place {
-            let pl = &self.placer;
-            stage(enc, "place", &mut |enc| {
-                dispatch(
-                    enc,
-                    "wisp.place_potential",
-                    &p.place_potential,
-                    &pl.potential_bg,
-                    groups(self.sim.grid.n_cells as usize, WORKGROUP),
-                    None,
-                );
-                for (count, darts, commit) in &pl.batches {
-                    let g = groups(*count as usize, WORKGROUP);
-                    enc.clear_buffer(&pl.flags, 0, None);
-                    dispatch(enc, "wisp.place_darts", &p.place_darts, darts, g, None);
-                    enc.copy_buffer_to_buffer(&pl.flags, 0, &pl.offsets, 0, pl.flags.size());
-                    pl.scan.record(pr, enc);
-                    dispatch(enc, "wisp.place_commit", &p.place_commit, commit, g, None);
-                    dispatch(enc, "wisp.count_add", &p.count_add, &pl.count_bg, 1, None);
-                }
-            });
-        }
-        let resample = fp.frame == 0 || scene.targets.iter().any(|t| t.from_frame == fp.frame);
-        let n = self.sim.n_controls as usize;
-        let tid = fp.target.target_id as usize;
-        let mesh = match (&self.mesh_pipes, self.meshes.get(tid)) {
-            (Some(mp), Some(Some(m))) => Some((mp, m)),
-            _ => None,
-        };
-        if resample {
-            if let Some((_, m)) = mesh {
-                self.sdf_tag = Some(super::cpu::sdf_tag(fp, true, m.deforming()));
-            }
-        }
-        stage(enc, "targets", &mut |enc| {
-            if resample {
-                let s = &self.sampler;
-                if let Some((mp, m)) = mesh {
-                    // Sampled at the rest shape in this frame's rigid pose.
-                    m.record_sdf(mp, enc, true);
-                }
-                enc.clear_buffer(&s.inside, 0, None);
-                dispatch(
-                    enc,
-                    "wisp.target_sdf",
-                    &p.target_sdf,
-                    &s.sdf_bg,
-                    groups(self.sim.grid.n_cells as usize, WORKGROUP),
-                    None,
-                );
-                s.sort.record(pr, enc);
-                dispatch(
-                    enc,
-                    "wisp.target_pick",
-                    &p.target_pick,
-                    &s.pick_bg,
-                    groups(n, WORKGROUP),
-                    None,
-                );
-                if let Some((mp, m)) = mesh {
-                    m.record_embed(mp, enc);
-                }
-            }
-            match mesh {
-                Some((mp, m)) if m.deforming() => m.record_pose(mp, enc),
-                _ => dispatch(
-                    enc,
-                    "wisp.target_pose",
-                    &p.target_pose,
-                    &self.pose_bg,
-                    groups(n, WORKGROUP),
-                    None,
-                ),
-            }
-            if let (true, Some(sw)) = (resample && fp.frame > 0, &self.switcher) {
-                // A target switch: start the correspondence from where the control particles are.
-                dispatch(
-                    enc,
-                    "wisp.switch_keys",
-                    &sw.keys,
-                    &sw.keys_bg,
-                    groups(n, WORKGROUP),
-                    None,
-                );
-                sw.csort.record(pr, enc);
-                sw.tsort.record(pr, enc);
-                dispatch(
-                    enc,
-                    "wisp.switch_assign",
-                    &sw.assign,
-                    &sw.assign_bg,
-                    groups(n, WORKGROUP),
-                    None,
-                );
-            }
+    /// The frame's start: its parameters into the frame uniform (from a small
+    /// buffer of its own, so any number of frames may be recorded before one
+    /// submit), and the per-frame counts cleared.
+    pub fn begin_frame(&self, fp: &FrameParams, enc: &mut wgpu::CommandEncoder) {
+        let bytes = bytemuck::bytes_of(fp);
+        use wgpu::util::DeviceExt as _;
+        let staging = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("wisp.frame_params"),
+            contents: bytes,
+            usage: wgpu::BufferUsages::COPY_SRC,
         });
-        stage(enc, "correspondence", &mut |enc| {
-            for (pairs, bg) in &self.swaps {
-                dispatch(enc, "wisp.swap", &p.swap, bg, groups(*pairs as usize, WORKGROUP), None);
-            }
-        });
-        stage(enc, "attraction", &mut |enc| {
-            dispatch(
-                enc,
-                "wisp.attract",
-                &p.attract,
-                &self.attract_bg,
-                groups(n, WORKGROUP),
-                None,
-            );
-        });
-        // After the control particles moved: redistribution uses it this
-        // frame, dart throwing the next.
-        stage(enc, "control density", &mut |enc| self.controls.record(pr, enc));
-        stage(enc, "control velocity", &mut |enc| {
-            self.bins.record(pr, enc);
-            dispatch(
-                enc,
-                "wisp.shepard",
-                &p.shepard,
-                &self.shepard_bg,
-                groups(self.sim.grid.n_cells as usize, WORKGROUP),
-                None,
-            );
-        });
-        if let Some(v) = &self.vortex {
-            stage(enc, "vortices", &mut |enc| v.record_field(pr, &self.counters, enc));
-        }
-        stage(enc, "advect", &mut |enc| {
-            if let Some(v) = &self.vortex {
-                v.record_advect(&p.advect, enc);
-            }
-            for r in &self.ranges {
-                dispatch(
-                    enc,
-                    "wisp.advect",
-                    &p.advect,
-                    &r.advect,
-                    groups(r.len as usize, WORKGROUP),
-                    None,
-                );
-            }
-        });
-        if let Some(v) = &self.vortex {
-            stage(enc, "vortex removal", &mut |enc| v.record_removal(pr, enc));
-        }
-        if fp.redistribute_count > 0 {
-            stage(enc, "redistribute", &mut |enc| {
-                enc.clear_buffer(&self.bounds, 0, None);
-                dispatch(
-                    enc,
-                    "wisp.control_bounds",
-                    &p.control_bounds,
-                    &self.bounds_bg,
-                    groups(n, WORKGROUP),
-                    None,
-                );
-                enc.clear_buffer(&self.misses, 0, None);
-                for r in &self.ranges {
-                    if let Some(bg) = &r.redistribute {
-                        dispatch(
-                            enc,
-                            "wisp.redistribute",
-                            &p.redistribute,
-                            bg,
-                            groups(fp.redistribute_count as usize, WORKGROUP),
-                            None,
-                        );
-                    }
-                }
-            });
-        } else {
-            enc.clear_buffer(&self.misses, 0, None);
-        }
-        if let Some(r) = &self.render {
-            let n = fp.n_emitted;
-            stage(enc, "shadow map", &mut |enc| r.record_shadow_map(enc, n));
-            stage(enc, "occlusion", &mut |enc| r.record_occlusion(enc, n));
-            stage(enc, "depth sort", &mut |enc| r.record_sort(pr, enc));
-            stage(enc, "composite", &mut |enc| {
-                r.record_composite(enc, n, self.target_view.as_ref())
-            });
-        }
-        if timed && !wall {
-            self.pending_times = timer.is_some();
-            self.timer = timer;
-        }
-        self.wall_times = wall_times;
+        enc.copy_buffer_to_buffer(&staging, 0, &self.core.frame_u, 0, bytes.len() as u64);
+        enc.clear_buffer(&self.core.misses, 0, None);
     }
 
-    /// Read back this frame's statistics (stalls; for stats, not the frame loop).
+    /// Record one stage of the frame `fp`.
+    pub fn record_stage(&mut self, stage: Stage, fp: &FrameParams, enc: &mut wgpu::CommandEncoder) {
+        let (pr, cp) = (&*self.pipes.prims, &*self.pipes.core);
+        match stage {
+            Stage::Emit => self.emit.record(&cp.emit, enc, fp),
+            Stage::MarkerDensity => self.markers.record(pr, enc),
+            Stage::Place => self.place.record(&cp.place, pr, enc),
+            Stage::TargetSampling => {
+                let mesh = mesh_of(&self.pipes, &self.meshes, fp);
+                self.targets.record_sampling(&cp.targets, pr, enc, mesh);
+                if let Some((_, m)) = mesh {
+                    self.sdf_tag = Some(mesh_targets::sdf_tag(fp, true, m.deforming()));
+                }
+            }
+            Stage::TargetPose => {
+                let mesh = mesh_of(&self.pipes, &self.meshes, fp);
+                self.targets.record_pose(&cp.targets, enc, mesh)
+            }
+            Stage::TargetSwitch => {
+                if let (Some(s), Some(p)) = (&self.switch, &self.pipes.switch) {
+                    s.record(p, pr, enc);
+                }
+            }
+            Stage::Correspondence => self.correspondence.record(&cp.correspondence, enc),
+            Stage::Attraction => self.attraction.record(&cp.attraction, enc),
+            Stage::ControlDensity => self.controls.record(pr, enc),
+            Stage::ControlVelocity => self.control_velocity.record(&cp.control_velocity, pr, enc),
+            Stage::Vortices => {
+                if let (Some(v), Some(p)) = (&self.vortex, &self.pipes.vortices) {
+                    v.record(p, pr, &self.core.counters, enc);
+                }
+            }
+            Stage::Advect => self.advect.record(&cp.advect, enc),
+            Stage::VortexRemoval => {
+                if let (Some(r), Some(p)) = (&self.removal, &self.pipes.removal) {
+                    r.record(p, pr, enc);
+                }
+            }
+            Stage::Redistribute => {
+                if let Some(r) = &self.redistribute {
+                    r.record(&cp.redistribute, enc, fp);
+                }
+            }
+            Stage::ShadowMap | Stage::Occlusion | Stage::DepthSort | Stage::Composite => {
+                if let (Some(r), Some(p)) = (&self.render, &self.pipes.render) {
+                    let n = fp.n_emitted;
+                    match stage {
+                        Stage::ShadowMap => r.shadow_map.record(p, enc, n),
+                        Stage::Occlusion => r.occlusion.record(p, enc, n),
+                        Stage::DepthSort => r.depth_sort.record(p, pr, enc),
+                        _ => r.composite.record(p, enc, n, self.target_view.as_ref()),
+                    }
+                }
+            }
+        }
+    }
+
+    /// Record the whole frame into the caller's encoder; nothing is submitted.
+    pub fn record(&mut self, plan: &FramePlan, enc: &mut wgpu::CommandEncoder) {
+        self.begin_frame(&plan.params, enc);
+        for s in &plan.stages {
+            self.record_stage(s.stage, &plan.params, enc);
+        }
+    }
+
+    /// Run the frame on wisp's own encoder. With `timed`, stage spans are
+    /// measured: GPU timestamps around each stage on hardware adapters
+    /// (resolved at the next [`GpuSim::stats`]); on software adapters (lavapipe),
+    /// which run dispatches on worker threads and write timestamps when the
+    /// command is reached, timestamps do not bracket the work, so there each
+    /// stage is submitted and waited for around the wall clock.
+    pub fn step(&mut self, plan: &FramePlan, timed: bool) -> Result<()> {
+        let ctx = self.ctx.clone();
+        let fp = &plan.params;
+        let wall = timed && (ctx.info.device_type == wgpu::DeviceType::Cpu || self.timer.is_none());
+        let mut enc = ctx.encoder("wisp.frame");
+        if wall {
+            self.begin_frame(fp, &mut enc);
+            ctx.submit_and_wait(enc)?;
+            let mut times = Vec::new();
+            for s in &plan.stages {
+                let mut enc = ctx.encoder("wisp.stage");
+                let t0 = std::time::Instant::now();
+                self.record_stage(s.stage, fp, &mut enc);
+                ctx.submit_and_wait(enc)?;
+                times.push((s.stage.name().to_string(), t0.elapsed().as_secs_f64() * 1e3));
+            }
+            self.wall_times = times;
+            return Ok(());
+        }
+        match (timed, self.timer.take()) {
+            (true, Some(mut t)) => {
+                self.begin_frame(fp, &mut enc);
+                for s in &plan.stages {
+                    t.span(&mut enc, s.stage.name(), |e| self.record_stage(s.stage, fp, e));
+                }
+                self.timer = Some(t);
+                self.pending_times = true;
+            }
+            (_, t) => {
+                self.timer = t;
+                self.record(plan, &mut enc);
+            }
+        }
+        ctx.checked("frame", || ctx.queue.submit([enc.finish()]))?;
+        Ok(())
+    }
+
+    /// Read back this frame's statistics (stalls; for stats, not the frame
+    /// loop) and the stage times of the last timed frame.
     pub fn stats(&mut self, fp: &FrameParams) -> Result<(FrameStats, StageTimes)> {
         let ctx = self.ctx.clone();
         let mut enc = ctx.encoder("wisp.stats");
         // A mesh target's distance grid follows its animated pose.
-        let tid = fp.target.target_id as usize;
-        if let (Some(mp), Some(Some(m))) = (&self.mesh_pipes, self.meshes.get(tid)) {
-            let want = super::cpu::sdf_tag(fp, false, m.deforming());
+        if let Some((mp, m)) = mesh_of(&self.pipes, &self.meshes, fp) {
+            let want = mesh_targets::sdf_tag(fp, false, m.deforming());
             if self.sdf_tag.as_ref() != Some(&want) {
                 m.record_sdf(mp, &mut enc, !m.deforming());
                 self.sdf_tag = Some(want);
             }
         }
-        for r in &self.ranges {
-            dispatch(
-                &mut enc,
-                "wisp.marker_stats",
-                &self.pipes.marker_stats,
-                &r.stats,
-                groups(r.len as usize, WORKGROUP),
-                None,
-            );
-        }
-        dispatch(
-            &mut enc,
-            "wisp.control_stats",
-            &self.pipes.control_stats,
-            &self.control_stats_bg,
-            groups(self.sim.n_controls as usize, WORKGROUP),
-            None,
-        );
+        self.stats.record(&self.pipes.core.stats, &mut enc);
         let times = match (self.pending_times, self.timer.as_mut()) {
             (true, Some(t)) => t.finish(&ctx, enc)?,
             _ => {
@@ -965,65 +518,30 @@ impl GpuSim {
             }
         };
         self.pending_times = false;
-        let mp: Vec<Vec4> = twin::read(
-            &ctx,
-            &self.marker_partials,
-            (self.sim.n_markers.div_ceil(WORKGROUP)) as usize,
-        )?;
-        let cp: Vec<Vec4> = twin::read(
-            &ctx,
-            &self.control_partials,
-            self.sim.n_controls.div_ceil(WORKGROUP) as usize,
-        )?;
-        let counters: Vec<u32> = twin::read(&ctx, &self.counters, 4)?;
-        let misses: Vec<u32> = twin::read(&ctx, &self.misses, 1)?;
-        let mut s = super::summarise(fp, &mp, &cp, counters[0], misses[0]);
+        let (mp, cp) = self.stats.read(&ctx)?;
+        let counters: Vec<u32> = twin::read(&ctx, &self.core.counters, 4)?;
+        let misses: Vec<u32> = twin::read(&ctx, &self.core.misses, 1)?;
+        let mut s = stats::summarise(fp, &mp, &cp, counters[0], misses[0]);
         if let Some(v) = &self.vortex {
             let (omega, energy) = v.read_stats(&ctx)?;
-            super::add_vortex_stats(&mut s, &counters, &omega, &energy, self.sim.grid.cell);
+            stats::add_vortex_stats(&mut s, &counters, &omega, &energy, self.core.sim.grid.cell);
         }
         Ok((s, times))
     }
 
-    /// Positions of the emitted markers (xyz; w = 1 after the first step).
-    pub fn read_markers(&self, n_emitted: u32) -> Result<Vec<Vec4>> {
-        twin::read(&self.ctx, &self.marker_pos, n_emitted as usize)
+    /// Positions of the first `n` markers (xyz; w = 1 after the first step).
+    pub fn read_markers(&self, n: u32) -> Result<Vec<glam::Vec4>> {
+        twin::read(&self.ctx, &self.core.marker_pos, n as usize)
     }
 
     /// Live control particles, all target particles, and the assignment.
-    pub fn read_controls(&self) -> Result<(Vec<Vec4>, Vec<Vec4>, Vec<u32>)> {
-        let n = self.sim.n_controls as usize;
-        let count = twin::read::<u32>(&self.ctx, &self.counters, 1)?[0] as usize;
-        let mut c: Vec<Vec4> = twin::read(&self.ctx, &self.control_pos, n)?;
+    pub fn read_controls(&self) -> Result<(Vec<glam::Vec4>, Vec<glam::Vec4>, Vec<u32>)> {
+        let n = self.core.sim.n_controls as usize;
+        let count = twin::read::<u32>(&self.ctx, &self.core.counters, 1)?[0] as usize;
+        let mut c: Vec<glam::Vec4> = twin::read(&self.ctx, &self.core.control_pos, n)?;
         c.truncate(count);
-        let mut a: Vec<u32> = twin::read(&self.ctx, &self.assignment, n)?;
+        let mut a: Vec<u32> = twin::read(&self.ctx, &self.core.assignment, n)?;
         a.truncate(count);
-        Ok((c, twin::read(&self.ctx, &self.target_world, n)?, a))
+        Ok((c, twin::read(&self.ctx, &self.core.target_world, n)?, a))
     }
-}
-
-/// Fill a buffer with quiet NaNs (not-yet-live particles).
-pub fn fill_nan(ctx: &GpuContext, buf: &wgpu::Buffer) {
-    let words = (buf.size() / 4) as usize;
-    const CHUNK: usize = 1 << 20;
-    let chunk = vec![f32::NAN.to_bits(); CHUNK.min(words)];
-    let mut at = 0;
-    while at < words {
-        let k = CHUNK.min(words - at);
-        ctx.queue
-            .write_buffer(buf, (at * 4) as u64, bytemuck::cast_slice(&chunk[..k]));
-        at += k;
-    }
-}
-
-/// The initial correspondence: a random permutation of the targets
-/// (Fisher-Yates on the shared hash), identical on both backends.
-pub fn initial_assignment(seed: u32, n: u32) -> Vec<u32> {
-    let mut a: Vec<u32> = (0..n).collect();
-    for i in (1..n as usize).rev() {
-        let h = crate::rng::hash(seed, 0, crate::rng::stage::SWAPS, i as u32);
-        let j = ((h as u64 * (i as u64 + 1)) >> 32) as usize;
-        a.swap(i, j);
-    }
-    a
 }

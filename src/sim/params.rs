@@ -1,9 +1,10 @@
-//! Host mirrors of `wgsl/shared/sim.wgsl`'s structs and the per-kernel
-//! parameter blocks, and how a scene fills them. Shared by both backends, so
-//! the GPU and the CPU twin get the same numbers.
+//! Host mirrors of `wgsl/shared/sim.wgsl`'s structs (the run's constants, the
+//! frame's parameters, the target's pose, marker ranges) and how a scene fills
+//! them. Shared by both backends, so the GPU and the CPU twin get the same
+//! numbers. Parameter blocks of one stage live in that stage's module.
 
 use crate::grid::{Grid, GridGpu};
-use crate::scene::{EmitterShape, Scene};
+use crate::scene::Scene;
 use glam::{Mat3, UVec3, Vec3, Vec4};
 
 /// Fixed-point units per control particle in the dart-throwing potential.
@@ -63,14 +64,6 @@ pub struct FrameParams {
     pub emit: [[u32; 4]; 8],
 }
 
-/// Mirrors WGSL `struct EmitterGpu` (wgsl/emit.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct EmitterGpu {
-    pub center_kind: [f32; 4],
-    pub half: [f32; 4],
-}
-
 /// Mirrors WGSL `struct RangeParams` (emit, advect, redistribute, marker_stats).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
@@ -79,38 +72,6 @@ pub struct RangeParams {
     pub len: u32,
     pub _pad: u32,
     pub group_base: u32,
-}
-
-/// Mirrors WGSL `struct BatchParams` (place_darts, place_commit).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct BatchParams {
-    pub coarse: [u32; 3],
-    pub size: u32,
-    pub colour: [u32; 3],
-    pub count: u32,
-    pub per_axis: [u32; 3],
-    pub batch: u32,
-}
-
-/// Mirrors WGSL `struct CountParams` (count_add.wgsl): counters[slot] =
-/// min(cap, (add ? counters[slot] : 0) + total).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct CountParams {
-    pub slot: u32,
-    pub cap: u32,
-    pub add: u32,
-    pub _pad: u32,
-}
-
-/// Mirrors WGSL `struct SwapParams` (swap.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct SwapParams {
-    pub pairs: u32,
-    pub batch: u32,
-    pub _pad: [u32; 2],
 }
 
 /// The Shepard bin grid: cells at least r_v wide over the domain.
@@ -277,85 +238,4 @@ impl FrameParams {
     pub fn emit_count(&self) -> u32 {
         self.emit.iter().map(|e| e[1]).sum()
     }
-}
-
-impl EmitterGpu {
-    pub fn from_scene(scene: &Scene) -> Vec<Self> {
-        scene
-            .emitters
-            .iter()
-            .map(|e| {
-                let c = Vec3::from_array(e.center);
-                match e.shape {
-                    EmitterShape::Box => EmitterGpu {
-                        center_kind: c.extend(0.0).to_array(),
-                        half: (Vec3::from_array(e.size.unwrap_or([1.0; 3])) * 0.5)
-                            .extend(0.0)
-                            .to_array(),
-                    },
-                    EmitterShape::Sphere => EmitterGpu {
-                        center_kind: c.extend(1.0).to_array(),
-                        half: [e.radius.unwrap_or(0.5), 0.0, 0.0, 0.0],
-                    },
-                }
-            })
-            .collect()
-    }
-}
-
-/// The 8 batches (one per colour) of one round of dart throwing.
-pub fn dart_batches(grid: &Grid, control_radius_cells: u32, rounds: u32) -> Vec<BatchParams> {
-    let size = control_radius_cells + 1;
-    let coarse = (grid.dims + UVec3::splat(size - 1)) / size;
-    let mut out = Vec::new();
-    for round in 0..rounds {
-        for colour in 0..8u32 {
-            let c = UVec3::new(colour & 1, (colour >> 1) & 1, (colour >> 2) & 1);
-            // Coarse cells of this parity along each axis.
-            let per = (coarse + UVec3::ONE - c) / 2;
-            let count = per.x * per.y * per.z;
-            if count == 0 {
-                continue;
-            }
-            out.push(BatchParams {
-                coarse: coarse.to_array(),
-                size,
-                colour: c.to_array(),
-                count,
-                per_axis: per.to_array(),
-                batch: round * 8 + colour,
-            });
-        }
-    }
-    out
-}
-
-/// Rounds of dart throwing that make at least `darts` darts.
-pub fn dart_rounds(grid: &Grid, control_radius_cells: u32, darts: u32) -> u32 {
-    let size = control_radius_cells + 1;
-    let coarse = (grid.dims + UVec3::splat(size - 1)) / size;
-    let per_round = (coarse.x * coarse.y * coarse.z).max(1);
-    darts.div_ceil(per_round)
-}
-
-/// Swap batches of one frame: (pairs, batch) for `swaps` proposals over N slots.
-pub fn swap_batches(n_controls: u32, swaps: u32) -> Vec<SwapParams> {
-    let max_pairs = n_controls / 2;
-    if max_pairs == 0 {
-        return Vec::new();
-    }
-    let mut out = Vec::new();
-    let mut left = swaps;
-    let mut batch = 0;
-    while left > 0 {
-        let pairs = left.min(max_pairs);
-        out.push(SwapParams {
-            pairs,
-            batch,
-            _pad: [0; 2],
-        });
-        left -= pairs;
-        batch += 1;
-    }
-    out
 }

@@ -47,3 +47,11 @@ pub fn u32s(seed: u32, n: usize) -> Vec<u32> {
     let mut s = wisp::rng::Stream::new(seed, wisp::rng::stage::TEST);
     (0..n).map(|_| s.next_u32()).collect()
 }
+
+/// A uniform buffer holding `v` (twin tests bind it through a stage's binding struct).
+pub fn u<T: bytemuck::Pod>(ctx: &wisp::GpuContext, v: &T) -> wgpu::Buffer {
+    ctx.uniform("test.uniform", v)
+}
+
+#[allow(unused_imports)]
+pub use wisp::gpu::whole as w;

@@ -1,5 +1,5 @@
-// Render parameters and the fixed-point light/camera projections; twins in
-// src/render.rs. Marker positions are quantised relative to the domain centre
+// Render parameters and the fixed-point light/camera projections; twins in src/sim/stages/render/mod.rs.
+// Marker positions are quantised relative to the domain centre
 // (one subtraction and one product, which nothing can fuse) and projected on
 // integer axes, so shadow texels, light depths and camera depth keys are the
 // same bits on every backend and in the twin.

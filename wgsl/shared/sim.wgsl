@@ -1,4 +1,4 @@
-// Simulation-wide structs shared by the stage kernels; twins in src/sim/params.rs.
+// Simulation-wide structs shared by the stage kernels; twins in src/sim/params.rs and src/sim/shared.rs.
 #include "shared/grid.wgsl"
 #include "shared/rng.wgsl"
 

@@ -1,4 +1,4 @@
-// Vortex-layer parameters and fixed-point helpers; twins in src/sim/vortex.rs.
+// Vortex-layer parameters and fixed-point helpers; twins in src/sim/stages/vortices.rs.
 #include "shared/sim.wgsl"
 
 struct VortexParams {

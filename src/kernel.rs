@@ -1,0 +1,103 @@
+//! A compute kernel as the Rust side knows it: its file under `wgsl/`, the
+//! workgroup size it is dispatched with, and its bindings in binding order,
+//! declared once with [`kernel!`]. The declaration makes a struct of named
+//! buffers whose `bind` is the only binding code for that kernel: the stage
+//! hosts and the twin tests both bind through it, and a test checks its field
+//! names against the kernel's `@binding` variables (so a twin's argument order,
+//! the kernel's bindings and the host's binding list cannot drift apart).
+
+use crate::error::Result;
+use crate::gpu::{dispatch, GpuContext};
+
+/// One compute kernel (entry point `main`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Kernel {
+    /// Path under `wgsl/`, e.g. `correspondence/swap.wgsl`.
+    pub file: &'static str,
+    /// The compute pass label, e.g. `wisp.swap`.
+    pub label: &'static str,
+    /// Threads per workgroup (checked against the shader's `@workgroup_size`).
+    pub workgroup: u32,
+    /// The `@binding(i)` variable names, i = 0, 1, ...
+    pub bindings: &'static [&'static str],
+}
+
+impl Kernel {
+    /// Compile the kernel (under an error scope; errors are returned).
+    pub fn pipeline(&self, ctx: &GpuContext) -> Result<wgpu::ComputePipeline> {
+        ctx.compute_pipeline(self.file, &[])
+    }
+
+    /// Record one labelled pass over `items` threads (rounded up to workgroups;
+    /// nothing when `items` is 0).
+    pub fn dispatch(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        pipeline: &wgpu::ComputePipeline,
+        bind_group: &wgpu::BindGroup,
+        items: usize,
+    ) {
+        dispatch(
+            enc,
+            self.label,
+            pipeline,
+            bind_group,
+            crate::prims::groups(items, self.workgroup),
+            None,
+        );
+    }
+}
+
+/// Declare a kernel's bindings:
+///
+/// ```ignore
+/// kernel! {
+///     /// wgsl/correspondence/swap.wgsl: one thread per proposed pair.
+///     pub struct SwapBinds("correspondence/swap.wgsl", "wisp.swap", WORKGROUP) {
+///         sim, frame, sp, counters, ctrl_pos, targets, assign
+///     }
+/// }
+/// ```
+///
+/// makes `SwapBinds<'a>` with one `wgpu::BufferBinding` field per binding, in
+/// binding order, `SwapBinds::KERNEL`, `SwapBinds::bind(ctx, pipeline)` and
+/// `SwapBinds::run(ctx, pipeline, items)`.
+macro_rules! kernel {
+    ($(#[$m:meta])* $vis:vis struct $name:ident($file:literal, $label:literal, $wg:expr) {
+        $($(#[$fm:meta])* $field:ident),+ $(,)?
+    }) => {
+        $(#[$m])*
+        #[derive(Clone, Debug)]
+        $vis struct $name<'a> {
+            $($(#[$fm])* pub $field: wgpu::BufferBinding<'a>,)+
+        }
+        impl $name<'_> {
+            pub const KERNEL: $crate::kernel::Kernel = $crate::kernel::Kernel {
+                file: $file,
+                label: $label,
+                workgroup: $wg,
+                bindings: &[$(stringify!($field)),+],
+            };
+            /// Bind group 0 of `pipeline`, the fields in binding order.
+            pub fn bind(&self, ctx: &$crate::gpu::GpuContext, pipeline: &wgpu::ComputePipeline) -> wgpu::BindGroup {
+                ctx.bind($label, pipeline, &[$(self.$field.clone()),+])
+            }
+            /// Bind, dispatch over `items` threads, submit and wait, under an
+            /// error scope (twin tests and tools; stages record through their hosts).
+            pub fn run(
+                &self,
+                ctx: &$crate::gpu::GpuContext,
+                pipeline: &wgpu::ComputePipeline,
+                items: usize,
+            ) -> $crate::error::Result<()> {
+                ctx.scoped($label, || {
+                    let bg = self.bind(ctx, pipeline);
+                    let mut enc = ctx.encoder($label);
+                    Self::KERNEL.dispatch(&mut enc, pipeline, &bg, items);
+                    ctx.submit_and_wait(enc)
+                })
+            }
+        }
+    };
+}
+pub(crate) use kernel;

@@ -1,0 +1,50 @@
+//! A particle count grown (or set) by a scan's total, capped: one thread.
+//! `counters[slot] = min(cap, (add ? counters[slot] : 0) + total)`. Used after
+//! every scan-based append or compaction (control placement, vortex spawning
+//! and removal). Kernel: `wgsl/prims/count_add.wgsl`.
+
+use crate::gpu::whole;
+use crate::kernel::kernel;
+
+/// Mirrors WGSL `struct CountParams` (wgsl/prims/count_add.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct CountParams {
+    pub slot: u32,
+    pub cap: u32,
+    pub add: u32,
+    pub _pad: u32,
+}
+
+/// Twin of `count_add.wgsl`.
+pub fn count_add(cp: &CountParams, total: &[u32], counters: &mut [u32]) {
+    let base = if cp.add != 0 { counters[cp.slot as usize] } else { 0 };
+    counters[cp.slot as usize] = cp.cap.min(base + total[0]);
+}
+
+kernel! {
+    /// `wgsl/prims/count_add.wgsl`: one thread.
+    pub struct CountAddBinds("prims/count_add.wgsl", "wisp.count_add", 1) {
+        cp, total, counters
+    }
+}
+
+/// Bind `count_add` for a count uniform, a scan total and the counters.
+pub fn bind(
+    p: &super::Primitives,
+    cp: &wgpu::Buffer,
+    total: &wgpu::Buffer,
+    counters: &wgpu::Buffer,
+) -> wgpu::BindGroup {
+    CountAddBinds {
+        cp: whole(cp),
+        total: whole(total),
+        counters: whole(counters),
+    }
+    .bind(&p.ctx, &p.count_add)
+}
+
+/// Record the one-thread update.
+pub fn record(p: &super::Primitives, enc: &mut wgpu::CommandEncoder, bg: &wgpu::BindGroup) {
+    CountAddBinds::KERNEL.dispatch(enc, &p.count_add, bg, 1);
+}

@@ -1,0 +1,305 @@
+//! The frame is one list. [`Stage::ALL`] is the frame's stage order, written
+//! once; [`FramePlan::new`] decides, once per frame and from the scene and the
+//! frame number alone, which of those stages run and why. `wisp plan`, the
+//! GPU executor and the CPU executor all walk that list, so the three cannot
+//! drift apart (a test checks that the stages a timed run reports are the
+//! plan's, in its order, for every shipped scene).
+//!
+//! A stage named here is one module of `src/sim/stages/` (its parameters, CPU
+//! twin and GPU host together) beside a `wgsl/` folder of the same name;
+//! [`Stage::module`] and [`Stage::kernels`] say which, and `wisp plan`
+//! prints them.
+
+use super::params::FrameParams;
+use super::stages;
+use crate::scene::{Placement, Scene};
+
+/// One stage of the frame, in frame order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Stage {
+    Emit,
+    MarkerDensity,
+    Place,
+    TargetSampling,
+    TargetPose,
+    TargetSwitch,
+    Correspondence,
+    Attraction,
+    ControlDensity,
+    ControlVelocity,
+    Vortices,
+    Advect,
+    VortexRemoval,
+    Redistribute,
+    ShadowMap,
+    Occlusion,
+    DepthSort,
+    Composite,
+}
+
+impl Stage {
+    /// Every stage in frame order: the one place the order is written.
+    pub const ALL: [Stage; 18] = [
+        Stage::Emit,
+        Stage::MarkerDensity,
+        Stage::Place,
+        Stage::TargetSampling,
+        Stage::TargetPose,
+        Stage::TargetSwitch,
+        Stage::Correspondence,
+        Stage::Attraction,
+        Stage::ControlDensity,
+        Stage::ControlVelocity,
+        Stage::Vortices,
+        Stage::Advect,
+        Stage::VortexRemoval,
+        Stage::Redistribute,
+        Stage::ShadowMap,
+        Stage::Occlusion,
+        Stage::DepthSort,
+        Stage::Composite,
+    ];
+
+    /// The stage's name (`stage_ms` keys, `wisp plan`, `wisp bench`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Emit => "emit",
+            Stage::MarkerDensity => "marker density",
+            Stage::Place => "place",
+            Stage::TargetSampling => "target sampling",
+            Stage::TargetPose => "target pose",
+            Stage::TargetSwitch => "target switch",
+            Stage::Correspondence => "correspondence",
+            Stage::Attraction => "attraction",
+            Stage::ControlDensity => "control density",
+            Stage::ControlVelocity => "control velocity",
+            Stage::Vortices => "vortices",
+            Stage::Advect => "advect",
+            Stage::VortexRemoval => "vortex removal",
+            Stage::Redistribute => "redistribute",
+            Stage::ShadowMap => "shadow map",
+            Stage::Occlusion => "occlusion",
+            Stage::DepthSort => "depth sort",
+            Stage::Composite => "composite",
+        }
+    }
+
+    /// The stage with this name.
+    pub fn from_name(name: &str) -> Option<Stage> {
+        Stage::ALL.into_iter().find(|s| s.name() == name)
+    }
+
+    /// The module holding the stage's parameters, CPU twin and GPU host.
+    pub fn module(self) -> &'static str {
+        match self {
+            Stage::Emit => "src/sim/stages/emit.rs",
+            Stage::MarkerDensity | Stage::ControlDensity => "src/sim/stages/density.rs",
+            Stage::Place => "src/sim/stages/place.rs",
+            Stage::TargetSampling | Stage::TargetPose => "src/sim/stages/targets.rs",
+            Stage::TargetSwitch => "src/sim/stages/target_switch.rs",
+            Stage::Correspondence => "src/sim/stages/correspondence.rs",
+            Stage::Attraction => "src/sim/stages/attraction.rs",
+            Stage::ControlVelocity => "src/sim/stages/control_velocity.rs",
+            Stage::Vortices => "src/sim/stages/vortices.rs",
+            Stage::Advect => "src/sim/stages/advect.rs",
+            Stage::VortexRemoval => "src/sim/stages/vortex_removal.rs",
+            Stage::Redistribute => "src/sim/stages/redistribute.rs",
+            Stage::ShadowMap => "src/sim/stages/render/shadow_map.rs",
+            Stage::Occlusion => "src/sim/stages/render/occlusion.rs",
+            Stage::DepthSort => "src/sim/stages/render/depth_sort.rs",
+            Stage::Composite => "src/sim/stages/render/composite.rs",
+        }
+    }
+
+    /// The stage's own kernels (files under `wgsl/`), then the primitives it records.
+    pub fn kernels(self) -> Vec<&'static str> {
+        let own = |k: &[crate::kernel::Kernel]| k.iter().map(|k| k.file).collect::<Vec<_>>();
+        let mut v = match self {
+            Stage::Emit => own(stages::emit::KERNELS),
+            Stage::MarkerDensity | Stage::ControlDensity => Vec::new(),
+            Stage::Place => own(stages::place::KERNELS),
+            Stage::TargetSampling => own(&stages::targets::KERNELS[..2]),
+            Stage::TargetPose => own(&stages::targets::KERNELS[2..]),
+            Stage::TargetSwitch => own(stages::target_switch::KERNELS),
+            Stage::Correspondence => own(stages::correspondence::KERNELS),
+            Stage::Attraction => own(stages::attraction::KERNELS),
+            Stage::ControlVelocity => own(stages::control_velocity::KERNELS),
+            Stage::Vortices => own(stages::vortices::KERNELS),
+            Stage::Advect => own(stages::advect::KERNELS),
+            Stage::VortexRemoval => own(stages::vortex_removal::KERNELS),
+            Stage::Redistribute => own(stages::redistribute::KERNELS),
+            Stage::ShadowMap => own(stages::render::shadow_map::KERNELS),
+            Stage::Occlusion => own(stages::render::occlusion::KERNELS),
+            Stage::DepthSort => own(stages::render::depth_sort::KERNELS),
+            Stage::Composite => vec![stages::render::composite::SHADER],
+        };
+        let prims: &[&str] = match self {
+            Stage::MarkerDensity | Stage::ControlDensity => stages::density::PRIM_KERNELS,
+            Stage::Place => &["prims/scan_reduce.wgsl", "prims/scan_down.wgsl", "prims/count_add.wgsl"],
+            Stage::TargetSampling => stages::targets::PRIM_KERNELS,
+            Stage::TargetSwitch => stages::target_switch::PRIM_KERNELS,
+            Stage::ControlVelocity => stages::control_velocity::PRIM_KERNELS,
+            Stage::Vortices => stages::vortices::PRIM_KERNELS,
+            Stage::VortexRemoval => stages::vortex_removal::PRIM_KERNELS,
+            Stage::DepthSort => stages::render::depth_sort::PRIM_KERNELS,
+            _ => &[],
+        };
+        v.extend(prims);
+        v
+    }
+
+    /// Whether the scene uses the stage at all: stages for effects a scene
+    /// does not call for are never built or run.
+    pub fn in_scene(self, scene: &Scene) -> bool {
+        match self {
+            Stage::TargetSwitch => scene.targets.len() > 1,
+            Stage::Correspondence => {
+                !stages::correspondence::swap_batches(scene.control.count, scene.control.swaps).is_empty()
+            }
+            Stage::Vortices | Stage::VortexRemoval => scene.turbulence.is_some(),
+            Stage::Redistribute => scene.redistribute.enabled && scene.redistribute.count > 0,
+            Stage::ShadowMap | Stage::Occlusion | Stage::DepthSort | Stage::Composite => scene.render.is_some(),
+            _ => true,
+        }
+    }
+
+    /// When the stage runs, in words (`wisp plan`).
+    pub fn when(self, scene: &Scene) -> String {
+        let meshes = scene.targets.iter().filter(|t| t.loaded.is_some()).count();
+        let deforming = scene
+            .targets
+            .iter()
+            .filter(|t| t.loaded.as_ref().is_some_and(|m| m.deforming()))
+            .count();
+        match self {
+            Stage::Emit => "frames that emit markers".into(),
+            Stage::Place => match scene.control.placement {
+                Placement::Once => "frames that emit markers (policy once)".into(),
+                Placement::EveryFrame => "every frame until N control particles (policy every_frame)".into(),
+            },
+            Stage::TargetSampling => {
+                let mut w = String::from("frame 0 and each target change");
+                if meshes > 0 {
+                    w += &format!(
+                        "; {meshes} mesh target(s): their SDF first (mesh_targets: mesh_pose, mesh_refit, mesh_sdf)"
+                    );
+                }
+                if deforming > 0 {
+                    w += "; deforming meshes embed the samples (target_embed)";
+                }
+                w
+            }
+            Stage::TargetPose => match deforming {
+                0 => "every frame".into(),
+                _ => "every frame (deforming meshes: mesh_pose, target_pose_mesh instead of target_pose)".into(),
+            },
+            Stage::TargetSwitch => {
+                "at each target change: the correspondence restarts from the control particles' positions".into()
+            }
+            Stage::ControlDensity => "every frame, after the control particles move".into(),
+            _ => "every frame".into(),
+        }
+    }
+
+    /// Why the stage runs on the frame with parameters `fp`, or None when it
+    /// does not (the per-frame decisions, made here once for both executors).
+    fn why(self, scene: &Scene, fp: &FrameParams) -> Option<String> {
+        if !self.in_scene(scene) {
+            return None;
+        }
+        let change = scene
+            .targets
+            .iter()
+            .position(|t| t.from_frame == fp.frame && fp.frame > 0);
+        match self {
+            Stage::Emit => (fp.emit_count() > 0).then(|| format!("emits {} markers", fp.emit_count())),
+            Stage::Place => stages::place::places(scene, fp).then(|| match scene.control.placement {
+                Placement::Once => "policy once: this frame emits".to_string(),
+                Placement::EveryFrame => "policy every_frame".to_string(),
+            }),
+            Stage::TargetSampling => {
+                if fp.frame == 0 {
+                    Some("frame 0".into())
+                } else {
+                    change.map(|k| format!("target[{k}] starts"))
+                }
+            }
+            Stage::TargetSwitch => change.map(|k| {
+                let before = scene.target_at(fp.frame - 1);
+                format!("target[{k}] replaces target[{before}]")
+            }),
+            Stage::Redistribute => (fp.redistribute_count > 0).then(|| format!("{} picks", fp.redistribute_count)),
+            _ => Some("every frame".into()),
+        }
+    }
+}
+
+impl std::fmt::Display for Stage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A stage the frame runs, and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Planned {
+    pub stage: Stage,
+    pub why: String,
+}
+
+/// One frame's plan: its parameters and the stages it runs, in order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FramePlan {
+    pub params: FrameParams,
+    pub stages: Vec<Planned>,
+}
+
+impl FramePlan {
+    pub fn new(scene: &Scene, frame: u32) -> Self {
+        let params = FrameParams::from_scene(scene, frame);
+        let stages = Stage::ALL
+            .into_iter()
+            .filter_map(|s| s.why(scene, &params).map(|why| Planned { stage: s, why }))
+            .collect();
+        FramePlan { params, stages }
+    }
+
+    pub fn frame(&self) -> u32 {
+        self.params.frame
+    }
+
+    pub fn runs(&self, s: Stage) -> bool {
+        self.stages.iter().any(|p| p.stage == s)
+    }
+
+    /// The stage names in order.
+    pub fn names(&self) -> Vec<&'static str> {
+        self.stages.iter().map(|p| p.stage.name()).collect()
+    }
+}
+
+/// A stage a scene uses, with its module, kernels and when it runs (`wisp plan`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StageInfo {
+    pub stage: Stage,
+    pub name: &'static str,
+    pub module: &'static str,
+    pub kernels: Vec<&'static str>,
+    pub when: String,
+}
+
+/// The stages a scene uses, in frame order. Stages for effects the scene does
+/// not use are absent.
+pub fn schedule(scene: &Scene) -> Vec<StageInfo> {
+    Stage::ALL
+        .into_iter()
+        .filter(|s| s.in_scene(scene))
+        .map(|s| StageInfo {
+            stage: s,
+            name: s.name(),
+            module: s.module(),
+            kernels: s.kernels(),
+            when: s.when(scene),
+        })
+        .collect()
+}

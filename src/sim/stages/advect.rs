@@ -1,0 +1,133 @@
+//! Stage **advect** (paper §6.1): markers (and vortices, with turbulence) move
+//! through the trilinearly sampled velocity grid (u_c + u_v with turbulence,
+//! else u_c) by second-order Adams–Bashforth, x ← x + dt·(3/2·u(x) −
+//! 1/2·u_prev), Euler on a particle's first step; velocity outside the grid is
+//! zero. Markers are bound in ranges, so their count is not limited by one
+//! storage binding.
+//!
+//! Kernel `wgsl/advect/advect.wgsl`; twin [`advect`]; host [`AdvectGpu`].
+
+use super::vortices::VortexGpu;
+use crate::error::Result;
+use crate::gpu::{whole, GpuContext};
+use crate::kernel::{kernel, Kernel};
+use crate::prims::WORKGROUP;
+use crate::sim::gpu::Core;
+use crate::sim::params::{RangeParams, SimParams};
+use crate::sim::shared::{sample_vec, v3};
+use glam::Vec4;
+
+// ---- CPU twin ----
+
+/// Twin of `advect.wgsl` over one range.
+pub fn advect(sim: &SimParams, rp: &RangeParams, velocity: &[Vec4], positions: &mut [Vec4], prev_vel: &mut [Vec4]) {
+    let g = sim.grid();
+    for i in 0..rp.len as usize {
+        let p = positions[i];
+        if !p.truncate().is_finite() {
+            continue;
+        }
+        let u = sample_vec(&g, velocity, p.truncate());
+        let step = if p.w != 0.0 { 1.5 * u - 0.5 * v3(prev_vel[i]) } else { u };
+        positions[i] = (p.truncate() + sim.dt * step).extend(1.0);
+        prev_vel[i] = u.extend(0.0);
+    }
+}
+
+/// The CPU executor's advection: vortices first (with turbulence), then markers.
+pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
+    let sim = s.sim;
+    let all = s.all_markers();
+    match &mut s.vortex {
+        Some(v) => {
+            let vr = RangeParams {
+                first: 0,
+                len: v.vp.capacity,
+                _pad: 0,
+                group_base: 0,
+            };
+            advect(&sim, &vr, &v.combined, &mut v.pos, &mut v.prev);
+            advect(&sim, &all, &v.combined, &mut s.marker_pos, &mut s.marker_vel);
+        }
+        None => advect(&sim, &all, &s.velocity, &mut s.marker_pos, &mut s.marker_vel),
+    }
+}
+
+// ---- GPU host ----
+
+kernel! {
+    /// `wgsl/advect/advect.wgsl`: one thread per particle of a range.
+    pub struct AdvectBinds("advect/advect.wgsl", "wisp.advect", WORKGROUP) {
+        sim, rp, velocity, positions, prev_vel
+    }
+}
+
+pub const KERNELS: &[Kernel] = &[AdvectBinds::KERNEL];
+
+#[derive(Debug)]
+pub struct Pipelines {
+    pub advect: wgpu::ComputePipeline,
+}
+
+impl Pipelines {
+    pub fn new(ctx: &GpuContext) -> Result<Self> {
+        Ok(Pipelines {
+            advect: AdvectBinds::KERNEL.pipeline(ctx)?,
+        })
+    }
+}
+
+/// Per marker range a bind group, and one for the vortices.
+#[derive(Debug)]
+pub struct AdvectGpu {
+    markers: Vec<(u32, wgpu::BindGroup)>,
+    vortices: Option<(u32, wgpu::BindGroup)>,
+}
+
+impl AdvectGpu {
+    pub fn new(ctx: &GpuContext, p: &Pipelines, core: &Core, vortex: Option<&VortexGpu>) -> Self {
+        let markers = core
+            .ranges
+            .iter()
+            .map(|r| {
+                let bg = AdvectBinds {
+                    sim: whole(&core.sim_u),
+                    rp: whole(&r.uniform),
+                    velocity: whole(&core.advect_velocity),
+                    positions: core.marker_pos_range(r),
+                    prev_vel: core.marker_vel_range(r),
+                }
+                .bind(ctx, &p.advect);
+                (r.rp.len, bg)
+            })
+            .collect();
+        let vortices = vortex.map(|v| {
+            let cap = v.vp.capacity;
+            let ru = ctx.uniform(
+                "wisp.vortex.range",
+                &RangeParams {
+                    first: 0,
+                    len: cap,
+                    _pad: 0,
+                    group_base: 0,
+                },
+            );
+            let bg = AdvectBinds {
+                sim: whole(&core.sim_u),
+                rp: whole(&ru),
+                velocity: whole(&core.advect_velocity),
+                positions: whole(&v.pos),
+                prev_vel: whole(&v.prev),
+            }
+            .bind(ctx, &p.advect);
+            (cap, bg)
+        });
+        AdvectGpu { markers, vortices }
+    }
+
+    pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder) {
+        for (len, bg) in self.vortices.iter().chain(&self.markers) {
+            AdvectBinds::KERNEL.dispatch(enc, &p.advect, bg, *len as usize);
+        }
+    }
+}

@@ -1,0 +1,107 @@
+//! Stage **attraction** (paper §4.3): each control particle is pulled to its
+//! assigned target: with d = |t − c| and w = saturate((d − A_φ)·A_ρ),
+//! F = (t − c)/d · w · S_a (zero at d = 0); v ← (v + F·dt)·(1 − damping) and
+//! the particle moves with its own velocity.
+//!
+//! Kernel `wgsl/attraction/attract.wgsl`; twin [`attract`]; host
+//! [`AttractionGpu`].
+
+use crate::error::Result;
+use crate::gpu::{whole, GpuContext};
+use crate::kernel::{kernel, Kernel};
+use crate::prims::WORKGROUP;
+use crate::sim::gpu::Core;
+use crate::sim::params::SimParams;
+use crate::sim::shared::v3;
+use glam::{Vec3, Vec4};
+
+// ---- CPU twin ----
+
+/// Twin of `attract.wgsl`.
+pub fn attract(
+    sim: &SimParams,
+    counters: &[u32],
+    targets: &[Vec4],
+    assign: &[u32],
+    ctrl_pos: &mut [Vec4],
+    ctrl_vel: &mut [Vec4],
+) {
+    for i in 0..counters[0] as usize {
+        let c = v3(ctrl_pos[i]);
+        let t = v3(targets[assign[i] as usize]);
+        let delta = t - c;
+        let d = delta.length();
+        let mut f = Vec3::ZERO;
+        if d > 0.0 {
+            let w = ((d - sim.attraction_offset) * sim.attraction_ramp).clamp(0.0, 1.0);
+            f = delta / d * (w * sim.attraction);
+        }
+        let v = (v3(ctrl_vel[i]) + f * sim.dt) * (1.0 - sim.damping);
+        ctrl_vel[i] = v.extend(0.0);
+        ctrl_pos[i] = (c + v * sim.dt).extend(0.0);
+    }
+}
+
+/// The CPU executor's attraction.
+pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
+    attract(
+        &s.sim,
+        &s.counters,
+        &s.target_world,
+        &s.assignment,
+        &mut s.control_pos,
+        &mut s.control_vel,
+    );
+}
+
+// ---- GPU host ----
+
+kernel! {
+    /// `wgsl/attraction/attract.wgsl`: one thread per control particle.
+    pub struct AttractBinds("attraction/attract.wgsl", "wisp.attract", WORKGROUP) {
+        sim, counters, targets, assign, ctrl_pos, ctrl_vel
+    }
+}
+
+pub const KERNELS: &[Kernel] = &[AttractBinds::KERNEL];
+
+#[derive(Debug)]
+pub struct Pipelines {
+    pub attract: wgpu::ComputePipeline,
+}
+
+impl Pipelines {
+    pub fn new(ctx: &GpuContext) -> Result<Self> {
+        Ok(Pipelines {
+            attract: AttractBinds::KERNEL.pipeline(ctx)?,
+        })
+    }
+}
+
+#[derive(Debug)]
+pub struct AttractionGpu {
+    bg: wgpu::BindGroup,
+    n: u32,
+}
+
+impl AttractionGpu {
+    pub fn new(ctx: &GpuContext, p: &Pipelines, core: &Core) -> Self {
+        let bg = AttractBinds {
+            sim: whole(&core.sim_u),
+            counters: whole(&core.counters),
+            targets: whole(&core.target_world),
+            assign: whole(&core.assignment),
+            ctrl_pos: whole(&core.control_pos),
+            ctrl_vel: whole(&core.control_vel),
+        }
+        .bind(ctx, &p.attract);
+        AttractionGpu {
+            bg,
+            n: core.sim.n_controls,
+        }
+    }
+
+    pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder) {
+        AttractBinds::KERNEL.dispatch(enc, &p.attract, &self.bg, self.n as usize);
+    }
+}

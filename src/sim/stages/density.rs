@@ -1,0 +1,80 @@
+//! Stages **marker density** and **control density** (paper §4.1): particles
+//! splatted into a fixed-point count grid, converted to f32 and blurred with
+//! the separable tent filter of radius r_m (markers) or r_c (control
+//! particles). The control density runs after the control particles move, so
+//! redistribution uses it this frame and dart throwing the next.
+//!
+//! Kernels: the primitives `wgsl/prims/splat.wgsl`, `fixed_to_f32.wgsl` and
+//! `tent_blur.wgsl`; twins [`density`] (through `prims::splat` and
+//! `prims::blur`); host [`DensityGpu`].
+
+use crate::error::Result;
+use crate::grid::Grid;
+use crate::prims::blur::{tent_blur_3d, BlurPlan};
+use crate::prims::splat::{self, SplatParams, SplatPlan, SplatScale};
+use crate::prims::Primitives;
+use glam::Vec4;
+
+/// The primitive kernels this stage records.
+pub const PRIM_KERNELS: &[&str] = &["prims/splat.wgsl", "prims/fixed_to_f32.wgsl", "prims/tent_blur.wgsl"];
+
+// ---- CPU twin ----
+
+/// Splat, fixed → f32, blur: the blurred density of `points` on `grid`.
+pub fn density(grid: &Grid, points: &[Vec4], radius: u32) -> Result<Vec<f32>> {
+    let scale = SplatScale::for_particles(points.len().max(1) as u64)?;
+    let mut fixed = vec![0i32; grid.n_cells()];
+    let mut status = [0u32; 2];
+    splat::splat(
+        &SplatParams::new(grid, points.len() as u32, scale),
+        points,
+        &mut fixed,
+        &mut status,
+    );
+    let mut f = vec![0f32; grid.n_cells()];
+    let fp = splat::FixedParams {
+        n: grid.n_cells() as u32,
+        inv_scale: 1.0 / scale.one(),
+        _pad: [0; 2],
+    };
+    splat::fixed_to_f32(&fp, &fixed, &mut f);
+    tent_blur_3d(grid.dims, radius, &f)
+}
+
+// ---- GPU host ----
+
+/// A density field on the device: splat, fixed → f32, blur into `blurred`.
+#[derive(Debug)]
+pub struct DensityGpu {
+    pub splat: SplatPlan,
+    pub blur: BlurPlan,
+    /// The blurred density, f32 per cell.
+    pub blurred: wgpu::Buffer,
+}
+
+impl DensityGpu {
+    pub fn new(p: &Primitives, label: &str, grid: &Grid, points: &wgpu::Buffer, n: u32, radius: u32) -> Result<Self> {
+        let splat = SplatPlan::new(p, grid, points, n, n.max(1))?;
+        let blurred = p.ctx.storage_buffer(label, grid.n_cells() as u64 * 4)?;
+        let blur = BlurPlan::new(p, grid.dims, radius, &splat.density, &blurred)?;
+        Ok(DensityGpu { splat, blur, blurred })
+    }
+
+    pub fn record(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {
+        self.splat.record(p, enc);
+        self.splat.record_to_f32(p, enc);
+        self.blur.record(p, enc);
+    }
+}
+
+/// The CPU executor's marker density.
+pub fn run_cpu_markers(s: &mut crate::sim::cpu::CpuSim) -> Result<()> {
+    s.marker_density = density(&s.sim.grid(), &s.marker_pos, s.marker_radius)?;
+    Ok(())
+}
+
+/// The CPU executor's control density.
+pub fn run_cpu_controls(s: &mut crate::sim::cpu::CpuSim) -> Result<()> {
+    s.control_density = density(&s.sim.grid(), &s.control_pos, s.sim.control_radius_cells)?;
+    Ok(())
+}

@@ -1,0 +1,288 @@
+//! Stage **composite** (paper §7.1): the depth-sorted markers drawn back to
+//! front as point sprites (instanced quads) with "over" blending into an RGBA8
+//! target, each shaded by its smoothed shadow. Coverage: pixel centres inside
+//! the sprite's square; alpha = opacity (1 − r²) inside the unit disc.
+//!
+//! Shader `wgsl/render/composite.wgsl` (a render pipeline); twin [`composite`]
+//! (a CPU rasteriser with the same rules); host [`CompositeGpu`].
+
+use super::{Pipelines, RenderInputs, RenderParams, FORMAT};
+use crate::error::Result;
+use crate::gpu::{whole, GpuContext};
+use crate::image::Image;
+use crate::sim::params::FrameParams;
+use crate::twin;
+use glam::{Mat4, Vec4};
+
+/// The shader file and its bindings, in order (a test checks them).
+pub const SHADER: &str = "render/composite.wgsl";
+pub const BINDINGS: &[&str] = &["rp", "order", "positions", "shade"];
+
+// ---- CPU twin ----
+
+fn quantise(x: f32) -> f32 {
+    (x.clamp(0.0, 1.0) * 255.0).round() / 255.0
+}
+
+/// Twin of `composite.wgsl`: rasterise the first `count` sorted sprites back to
+/// front into an RGBA8 image (row-major, top row first), with the shader's
+/// coverage (pixel centres inside the sprite's square, then inside its disc)
+/// and "over" blending quantised to 8 bits after every sprite, as an 8-bit
+/// render target does.
+pub fn composite(r: &RenderParams, order: &[u32], positions: &[Vec4], shade: &[f32], count: usize) -> Vec<u8> {
+    let (w, h) = (r.width as usize, r.height as usize);
+    let bg = Vec4::from_array(r.background);
+    let mut img: Vec<[f32; 3]> = vec![[quantise(bg.x), quantise(bg.y), quantise(bg.z)]; w * h];
+    let m = Mat4::from_cols_array(&r.view_proj);
+    let color = Vec4::from_array(r.color);
+    for &mi in &order[..count] {
+        let p = positions[mi as usize].truncate();
+        if !p.is_finite() {
+            continue;
+        }
+        let c = m * p.extend(1.0);
+        if c.w <= 1e-4 {
+            continue;
+        }
+        let rad = (r.particle_size * r.px_scale / c.w).clamp(0.5, 64.0);
+        let px = (c.x / c.w * 0.5 + 0.5) * w as f32;
+        let py = (0.5 - c.y / c.w * 0.5) * h as f32;
+        let s = shade[mi as usize];
+        let lit = 1.0 - r.strength * if s.is_finite() { s } else { 0.0 };
+        let rgb = color.truncate() * lit;
+        let x0 = ((px - rad - 0.5).ceil().max(0.0)) as usize;
+        let x1 = ((px + rad - 0.5).ceil().min(w as f32)).max(0.0) as usize;
+        let y0 = ((py - rad - 0.5).ceil().max(0.0)) as usize;
+        let y1 = ((py + rad - 0.5).ceil().min(h as f32)).max(0.0) as usize;
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let uv = glam::Vec2::new((x as f32 + 0.5 - px) / rad, (y as f32 + 0.5 - py) / rad);
+                let r2 = uv.dot(uv);
+                if r2 >= 1.0 {
+                    continue;
+                }
+                let a = color.w * (1.0 - r2);
+                let d = &mut img[y * w + x];
+                for ch in 0..3 {
+                    d[ch] = quantise(rgb[ch] * a + d[ch] * (1.0 - a));
+                }
+            }
+        }
+    }
+    img.iter()
+        .flat_map(|c| {
+            [
+                (c[0] * 255.0).round() as u8,
+                (c[1] * 255.0).round() as u8,
+                (c[2] * 255.0).round() as u8,
+                255,
+            ]
+        })
+        .collect()
+}
+
+/// The CPU executor's compositing.
+pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
+    if let Some(r) = &mut s.render {
+        let rp = r.rp;
+        let rgba = composite(
+            &rp,
+            &r.order,
+            &s.marker_pos,
+            &r.shade,
+            fp.n_emitted.min(rp.n_markers) as usize,
+        );
+        r.image = Some(Image {
+            width: rp.width,
+            height: rp.height,
+            rgba,
+        });
+    }
+}
+
+// ---- GPU host ----
+
+/// The compositing render pipeline.
+pub fn pipeline(ctx: &GpuContext) -> Result<wgpu::RenderPipeline> {
+    let src = crate::shaders::assemble(SHADER)?;
+    ctx.count_pipeline();
+    ctx.scoped(SHADER, || {
+        let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(SHADER),
+            source: wgpu::ShaderSource::Wgsl(src.into()),
+        });
+        Ok(ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("wisp.composite"),
+            layout: None,
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: FORMAT,
+                    blend: Some(wgpu::BlendState {
+                        color: wgpu::BlendComponent {
+                            src_factor: wgpu::BlendFactor::SrcAlpha,
+                            dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha,
+                            operation: wgpu::BlendOperation::Add,
+                        },
+                        alpha: wgpu::BlendComponent {
+                            src_factor: wgpu::BlendFactor::Zero,
+                            dst_factor: wgpu::BlendFactor::One,
+                            operation: wgpu::BlendOperation::Add,
+                        },
+                    }),
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: None,
+            multisample: wgpu::MultisampleState::default(),
+            multiview_mask: None,
+            cache: None,
+        }))
+    })
+}
+
+/// The compositing bind group and wisp's own offscreen target.
+#[derive(Debug)]
+pub struct CompositeGpu {
+    pub target: wgpu::Texture,
+    pub view: wgpu::TextureView,
+    bg: wgpu::BindGroup,
+    rp: RenderParams,
+}
+
+impl CompositeGpu {
+    pub fn new(
+        ctx: &GpuContext,
+        p: &Pipelines,
+        inp: &RenderInputs<'_>,
+        rp: &RenderParams,
+        ru: &wgpu::Buffer,
+        order: &wgpu::Buffer,
+        shade: &wgpu::Buffer,
+    ) -> Result<Self> {
+        let target = ctx.checked("render target", || {
+            ctx.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("wisp.render_target"),
+                size: wgpu::Extent3d {
+                    width: rp.width,
+                    height: rp.height,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: FORMAT,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+                    | wgpu::TextureUsages::COPY_SRC
+                    | wgpu::TextureUsages::TEXTURE_BINDING,
+                view_formats: &[],
+            })
+        })?;
+        let view = target.create_view(&Default::default());
+        let layout = p.composite.get_bind_group_layout(0);
+        let entries = [whole(ru), whole(order), whole(inp.positions), whole(shade)];
+        let bg = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("wisp.composite"),
+            layout: &layout,
+            entries: &entries
+                .iter()
+                .enumerate()
+                .map(|(i, b)| wgpu::BindGroupEntry {
+                    binding: i as u32,
+                    resource: wgpu::BindingResource::Buffer(b.clone()),
+                })
+                .collect::<Vec<_>>(),
+        });
+        Ok(CompositeGpu {
+            target,
+            view,
+            bg,
+            rp: *rp,
+        })
+    }
+
+    /// Composite the first `emitted` sorted sprites into `view` (wisp's own
+    /// target when None; a caller may pass its own Rgba8Unorm view).
+    pub fn record(
+        &self,
+        p: &Pipelines,
+        enc: &mut wgpu::CommandEncoder,
+        emitted: u32,
+        view: Option<&wgpu::TextureView>,
+    ) {
+        let bg = self.rp.background;
+        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("wisp.composite"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: view.unwrap_or(&self.view),
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color {
+                        r: bg[0] as f64,
+                        g: bg[1] as f64,
+                        b: bg[2] as f64,
+                        a: 1.0,
+                    }),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&p.composite);
+        pass.set_bind_group(0, &self.bg, &[]);
+        pass.draw(0..6, 0..emitted.min(self.rp.n_markers));
+    }
+
+    /// Read wisp's render target back (stalls).
+    pub fn read_image(&self, ctx: &GpuContext) -> Result<Image> {
+        let (w, h) = (self.rp.width, self.rp.height);
+        let row = (w * 4).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+        let buf = ctx.storage_buffer("render.readback", row as u64 * h as u64)?;
+        let mut enc = ctx.encoder("wisp.read_image");
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.target,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buf,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row),
+                    rows_per_image: Some(h),
+                },
+            },
+            wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+        );
+        ctx.submit_and_wait(enc)?;
+        let raw: Vec<u8> = twin::read(ctx, &buf, (row * h) as usize)?;
+        let mut rgba = Vec::with_capacity((w * h * 4) as usize);
+        for y in 0..h as usize {
+            rgba.extend_from_slice(&raw[y * row as usize..y * row as usize + w as usize * 4]);
+        }
+        Ok(Image {
+            width: w,
+            height: h,
+            rgba,
+        })
+    }
+}

@@ -1,0 +1,102 @@
+//! Stage **depth sort** (paper §7.1): every marker's camera depth as a
+//! fixed-point key (farthest first; not-yet-emitted markers last), then the
+//! portable radix sort of (key, marker index) pairs, so compositing draws back
+//! to front. Exact: the GPU order equals the twin's.
+//!
+//! Kernel `wgsl/render/depth_keys.wgsl` and the radix sort; twin
+//! [`depth_keys`] (then `prims::sort::radix_sort`); host [`DepthSortGpu`].
+
+use super::{idot, render_q, Pipelines, RenderInputs, RenderParams};
+use crate::error::Result;
+use crate::gpu::{whole, GpuContext};
+use crate::kernel::{kernel, Kernel};
+use crate::prims::sort::{radix_sort, SortPlan};
+use crate::prims::{Primitives, WORKGROUP};
+use crate::sim::params::FrameParams;
+use glam::Vec4;
+
+pub const PRIM_KERNELS: &[&str] = &["prims/radix_histogram.wgsl", "prims/radix_scatter.wgsl"];
+
+// ---- CPU twin ----
+
+/// Twin of `depth_keys.wgsl`.
+pub fn depth_keys(frame: &FrameParams, r: &RenderParams, positions: &[Vec4], keys: &mut [u32], order: &mut [u32]) {
+    for i in 0..r.n_markers as usize {
+        let p = positions[i].truncate();
+        order[i] = i as u32;
+        keys[i] = if i as u32 >= frame.n_emitted || !p.is_finite() {
+            u32::MAX
+        } else {
+            !((idot(render_q(r, p), r.cam_f) + (1 << 29)) as u32)
+        };
+    }
+}
+
+/// The CPU executor's depth sort.
+pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
+    if let Some(r) = &mut s.render {
+        let m = r.rp.n_markers as usize;
+        let mut keys = vec![0u32; m];
+        r.order.clear();
+        r.order.resize(m, 0);
+        depth_keys(fp, &r.rp, &s.marker_pos, &mut keys, &mut r.order);
+        radix_sort(&mut keys, Some(&mut r.order), 32);
+    }
+}
+
+// ---- GPU host ----
+
+kernel! {
+    /// `wgsl/render/depth_keys.wgsl`: one thread per marker slot.
+    pub struct DepthKeysBinds("render/depth_keys.wgsl", "wisp.depth_keys", WORKGROUP) {
+        frame, rp, positions, keys, order
+    }
+}
+
+pub const KERNELS: &[Kernel] = &[DepthKeysBinds::KERNEL];
+
+#[derive(Debug)]
+pub struct DepthSortGpu {
+    pub keys: wgpu::Buffer,
+    /// Marker indices, back to front after the sort.
+    pub order: wgpu::Buffer,
+    sort: SortPlan,
+    bg: wgpu::BindGroup,
+    n_markers: u32,
+}
+
+impl DepthSortGpu {
+    pub fn new(
+        ctx: &GpuContext,
+        p: &Pipelines,
+        pr: &Primitives,
+        inp: &RenderInputs<'_>,
+        rp: &RenderParams,
+        ru: &wgpu::Buffer,
+    ) -> Result<Self> {
+        let n = rp.n_markers as u64;
+        let keys = ctx.storage_buffer("render.depth_keys", n * 4)?;
+        let order = ctx.storage_buffer("render.order", n * 4)?;
+        let sort = SortPlan::new(pr, &keys, Some(&order), rp.n_markers, 32)?;
+        let bg = DepthKeysBinds {
+            frame: whole(inp.frame_uniform),
+            rp: whole(ru),
+            positions: whole(inp.positions),
+            keys: whole(&keys),
+            order: whole(&order),
+        }
+        .bind(ctx, &p.depth_keys);
+        Ok(DepthSortGpu {
+            keys,
+            order,
+            sort,
+            bg,
+            n_markers: rp.n_markers,
+        })
+    }
+
+    pub fn record(&self, p: &Pipelines, pr: &Primitives, enc: &mut wgpu::CommandEncoder) {
+        DepthKeysBinds::KERNEL.dispatch(enc, &p.depth_keys, &self.bg, self.n_markers as usize);
+        self.sort.record(pr, enc);
+    }
+}

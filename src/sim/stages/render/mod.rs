@@ -1,0 +1,255 @@
+//! The render stages (paper §7.1; scenes with `[render]` only): **shadow map**,
+//! **occlusion**, **depth sort** and **composite**, one module each, sharing
+//! [`RenderParams`] and the fixed-point projections here (twins of
+//! `wgsl/shared/render.wgsl`). Marker positions are quantised relative to the
+//! domain centre and projected on integer axes, so shadow texels, light depths
+//! and depth keys are the same bits on every backend and in the twins.
+//!
+//! Kernels in `wgsl/render/`; hosts grouped in [`RenderGpu`]; CPU state
+//! [`RenderCpu`].
+
+pub mod composite;
+pub mod depth_sort;
+pub mod occlusion;
+pub mod shadow_map;
+
+use crate::error::{Result, WispError};
+use crate::gpu::GpuContext;
+use crate::image::Image;
+use crate::prims::Primitives;
+use crate::rng::next;
+use crate::scene::{Render, Scene};
+use crate::sim::gpu::Core;
+use crate::sim::params::FrameParams;
+use glam::{IVec3, IVec4, Mat4, Vec3, Vec4};
+
+/// The render target's format.
+pub const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+
+/// Mirrors WGSL `struct RenderParams` (wgsl/shared/render.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct RenderParams {
+    pub light_u: [i32; 4],
+    pub light_v: [i32; 4],
+    pub light_w: [i32; 4],
+    pub cam_f: [i32; 4],
+    pub centre: [f32; 4],
+    pub view_proj: [f32; 16],
+    pub color: [f32; 4],
+    pub background: [f32; 4],
+    pub n_markers: u32,
+    pub shadow_res: u32,
+    pub shadow_log2: u32,
+    pub kernel: u32,
+    pub smoothing: f32,
+    pub strength: f32,
+    pub particle_size: f32,
+    pub px_scale: f32,
+    pub width: u32,
+    pub height: u32,
+    pub bias: i32,
+    pub _pad: u32,
+}
+
+const RQ_LIMIT: i32 = 8192;
+
+fn axis_q(a: Vec3) -> [i32; 4] {
+    let q = (a * 16384.0).round().as_ivec3();
+    [q.x, q.y, q.z, 0]
+}
+
+impl RenderParams {
+    pub fn from_scene(scene: &Scene, r: &Render) -> Self {
+        let g = scene.grid();
+        let (lo, hi) = (g.origin, g.max_corner());
+        let centre = (lo + hi) * 0.5;
+        let radius = (hi - lo).length() * 0.5;
+        let w = Vec3::from_array(r.light_direction).normalize();
+        let helper = if w.y.abs() < 0.9 { Vec3::Y } else { Vec3::X };
+        let u = helper.cross(w).normalize();
+        let v = w.cross(u);
+        let eye = Vec3::from_array(r.camera_position);
+        let at = Vec3::from_array(r.camera_look_at);
+        let f = (at - eye).normalize();
+        let up = if f.y.abs() < 0.99 { Vec3::Y } else { Vec3::Z };
+        let aspect = r.width as f32 / r.height as f32;
+        let fov = r.camera_fov.to_radians();
+        let view_proj = Mat4::perspective_rh(fov, aspect, 0.01, 100.0) * Mat4::look_at_rh(eye, at, up);
+        let qscale = 4096.0 / radius;
+        RenderParams {
+            light_u: axis_q(u),
+            light_v: axis_q(v),
+            light_w: axis_q(w),
+            cam_f: axis_q(f),
+            centre: centre.extend(qscale).to_array(),
+            view_proj: view_proj.to_cols_array(),
+            color: Vec3::from_array(r.color).extend(r.opacity).to_array(),
+            background: Vec3::from_array(r.background).extend(1.0).to_array(),
+            n_markers: scene.total_markers() as u32,
+            shadow_res: r.shadow_resolution,
+            shadow_log2: r.shadow_resolution.trailing_zeros(),
+            kernel: r.shadow_kernel,
+            smoothing: r.shadow_smoothing,
+            strength: r.shadow_strength,
+            particle_size: r.particle_size,
+            px_scale: r.height as f32 / (2.0 * (fov * 0.5).tan()),
+            width: r.width,
+            height: r.height,
+            // Two particle radii of depth, in the 2^-26 R units of light depth.
+            bias: (2.0 * r.particle_size / radius * 67_108_864.0) as i32,
+            _pad: 0,
+        }
+    }
+}
+
+/// WGSL `render_q`.
+pub fn render_q(r: &RenderParams, p: Vec3) -> IVec3 {
+    let c = Vec4::from_array(r.centre);
+    ((p - c.truncate()) * c.w)
+        .floor()
+        .clamp(Vec3::splat(-(RQ_LIMIT as f32)), Vec3::splat(RQ_LIMIT as f32))
+        .as_ivec3()
+}
+
+pub fn idot(a: IVec3, b: [i32; 4]) -> i32 {
+    a.dot(IVec4::from_array(b).truncate())
+}
+
+/// WGSL `light_texel`: (x, y) or None, and the depth key.
+pub fn light_texel(r: &RenderParams, q: IVec3, h: u32) -> (Option<(i32, i32)>, u32) {
+    let sh = 27 - r.shadow_log2;
+    let half = 1i32 << (sh - 1);
+    let jx = (h & ((1 << sh) - 1)) as i32 - half;
+    let jy = (next(h, 1) & ((1 << sh) - 1)) as i32 - half;
+    let res = r.shadow_res as i32;
+    let x = ((idot(q, r.light_u) + jx) >> sh) + res / 2;
+    let y = ((idot(q, r.light_v) + jy) >> sh) + res / 2;
+    let depth = (idot(q, r.light_w) + (1 << 29)) as u32;
+    let inside = x >= 0 && y >= 0 && x < res && y < res;
+    (inside.then_some((x, y)), depth)
+}
+
+pub fn live(frame: &FrameParams, r: &RenderParams) -> usize {
+    frame.n_emitted.min(r.n_markers) as usize
+}
+
+/// The render stages' state on the CPU.
+#[derive(Debug)]
+pub struct RenderCpu {
+    pub rp: RenderParams,
+    /// res² inverted light depths of this frame (0 = empty).
+    pub shadow: Vec<u32>,
+    /// Smoothed shadow per marker (NaN before its first rendered frame).
+    pub shade: Vec<f32>,
+    /// Marker indices, back to front after the depth sort.
+    pub order: Vec<u32>,
+    pub image: Option<Image>,
+}
+
+impl RenderCpu {
+    pub fn new(scene: &Scene, r: &Render) -> Self {
+        let rp = RenderParams::from_scene(scene, r);
+        RenderCpu {
+            rp,
+            shadow: Vec::new(),
+            shade: vec![f32::NAN; rp.n_markers as usize],
+            order: Vec::new(),
+            image: None,
+        }
+    }
+}
+
+/// The render pipelines, built once per device for scenes with `[render]`.
+#[derive(Debug)]
+pub struct Pipelines {
+    pub shadow_map: wgpu::ComputePipeline,
+    pub occlusion: wgpu::ComputePipeline,
+    pub depth_keys: wgpu::ComputePipeline,
+    pub composite: wgpu::RenderPipeline,
+}
+
+impl Pipelines {
+    pub fn new(ctx: &GpuContext) -> Result<Self> {
+        Ok(Pipelines {
+            shadow_map: shadow_map::ShadowMapBinds::KERNEL.pipeline(ctx)?,
+            occlusion: occlusion::OcclusionBinds::KERNEL.pipeline(ctx)?,
+            depth_keys: depth_sort::DepthKeysBinds::KERNEL.pipeline(ctx)?,
+            composite: composite::pipeline(ctx)?,
+        })
+    }
+}
+
+/// What the render stages read from the simulation (or a test's own buffers).
+#[derive(Clone, Copy, Debug)]
+pub struct RenderInputs<'a> {
+    pub sim_uniform: &'a wgpu::Buffer,
+    pub frame_uniform: &'a wgpu::Buffer,
+    /// Marker positions (vec4), one binding.
+    pub positions: &'a wgpu::Buffer,
+}
+
+impl<'a> RenderInputs<'a> {
+    pub fn of(core: &'a Core) -> Self {
+        RenderInputs {
+            sim_uniform: &core.sim_u,
+            frame_uniform: &core.frame_u,
+            positions: &core.marker_pos,
+        }
+    }
+}
+
+/// The render stages on the device, and the offscreen target they draw into.
+#[derive(Debug)]
+pub struct RenderGpu {
+    pub rp: RenderParams,
+    pub shadow_map: shadow_map::ShadowMapGpu,
+    pub occlusion: occlusion::OcclusionGpu,
+    pub depth_sort: depth_sort::DepthSortGpu,
+    pub composite: composite::CompositeGpu,
+}
+
+impl RenderGpu {
+    pub fn new(
+        ctx: &GpuContext,
+        p: &Pipelines,
+        pr: &Primitives,
+        rp: RenderParams,
+        inp: &RenderInputs<'_>,
+    ) -> Result<Self> {
+        let lim = ctx.limits().max_texture_dimension_2d;
+        for (k, v) in [
+            ("render.width", rp.width),
+            ("render.height", rp.height),
+            ("render.shadow_resolution", rp.shadow_res),
+        ] {
+            if v > lim {
+                return Err(WispError::invalid(
+                    k,
+                    v,
+                    &format!("at most {lim}, this adapter's texture limit"),
+                ));
+            }
+        }
+        let n = rp.n_markers as u64;
+        if n * 16 > ctx.max_binding() {
+            return Err(WispError::TooLarge {
+                what: "rendered markers (one binding of positions)".into(),
+                needed: n * 16,
+                limit: ctx.max_binding(),
+            });
+        }
+        let ru = ctx.uniform("wisp.render", &rp);
+        let shadow_map = shadow_map::ShadowMapGpu::new(ctx, p, inp, &rp, &ru)?;
+        let occlusion = occlusion::OcclusionGpu::new(ctx, p, inp, &rp, &ru, &shadow_map.shadow)?;
+        let depth_sort = depth_sort::DepthSortGpu::new(ctx, p, pr, inp, &rp, &ru)?;
+        let composite = composite::CompositeGpu::new(ctx, p, inp, &rp, &ru, &depth_sort.order, &occlusion.shade)?;
+        Ok(RenderGpu {
+            rp,
+            shadow_map,
+            occlusion,
+            depth_sort,
+            composite,
+        })
+    }
+}

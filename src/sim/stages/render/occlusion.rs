@@ -1,0 +1,127 @@
+//! Stage **occlusion** (paper §7.1): each marker counts the shadow-map texels
+//! nearer the light than itself in a K×K neighbourhood of its texel (K up to
+//! 15); the fraction is smoothed over time per marker into its shade.
+//!
+//! Kernel `wgsl/render/occlusion.wgsl`; twin [`occlusion`]; host [`OcclusionGpu`].
+
+use super::{light_texel, live, render_q, Pipelines, RenderCpu, RenderInputs, RenderParams};
+use crate::error::Result;
+use crate::gpu::{whole, GpuContext};
+use crate::kernel::{kernel, Kernel};
+use crate::prims::WORKGROUP;
+use crate::rng::hash;
+use crate::sim::params::{FrameParams, SimParams};
+use glam::Vec4;
+
+// ---- CPU twin ----
+
+/// Twin of `occlusion.wgsl`.
+#[allow(clippy::too_many_arguments)]
+pub fn occlusion(
+    sim: &SimParams,
+    frame: &FrameParams,
+    r: &RenderParams,
+    positions: &[Vec4],
+    shadow: &[u32],
+    occluders: &mut [u32],
+    shade: &mut [f32],
+) {
+    let res = r.shadow_res as i32;
+    let k = (r.kernel / 2) as i32;
+    for i in 0..live(frame, r) {
+        let p = positions[i].truncate();
+        if !p.is_finite() {
+            continue;
+        }
+        let (t, depth) = light_texel(r, render_q(r, p), hash(sim.seed, frame.frame, 7, i as u32));
+        let mut count = 0u32;
+        if let Some((tx, ty)) = t {
+            for dy in -k..=k {
+                for dx in -k..=k {
+                    let (x, y) = (tx + dx, ty + dy);
+                    if x < 0 || y < 0 || x >= res || y >= res {
+                        continue;
+                    }
+                    let s = shadow[y as usize * r.shadow_res as usize + x as usize];
+                    if s != 0 && ((!s) as i32) < depth as i32 - r.bias {
+                        count += 1;
+                    }
+                }
+            }
+        }
+        occluders[i] = count;
+        let f = count as f32 / (r.kernel * r.kernel) as f32;
+        let old = shade[i];
+        shade[i] = if old.is_finite() {
+            r.smoothing * old + (1.0 - r.smoothing) * f
+        } else {
+            f
+        };
+    }
+}
+
+/// The CPU executor's occlusion.
+pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
+    let sim = s.sim;
+    if let Some(r) = &mut s.render {
+        let RenderCpu { rp, shadow, shade, .. } = r;
+        let mut occluders = vec![0u32; rp.n_markers as usize];
+        occlusion(&sim, fp, rp, &s.marker_pos, shadow, &mut occluders, shade);
+    }
+}
+
+// ---- GPU host ----
+
+kernel! {
+    /// `wgsl/render/occlusion.wgsl`: one thread per live marker.
+    pub struct OcclusionBinds("render/occlusion.wgsl", "wisp.occlusion", WORKGROUP) {
+        sim, frame, rp, positions, shadow, occluders, shade
+    }
+}
+
+pub const KERNELS: &[Kernel] = &[OcclusionBinds::KERNEL];
+
+#[derive(Debug)]
+pub struct OcclusionGpu {
+    pub occluders: wgpu::Buffer,
+    /// Smoothed shadow per marker (NaN before its first rendered frame).
+    pub shade: wgpu::Buffer,
+    bg: wgpu::BindGroup,
+    n_markers: u32,
+}
+
+impl OcclusionGpu {
+    pub fn new(
+        ctx: &GpuContext,
+        p: &Pipelines,
+        inp: &RenderInputs<'_>,
+        rp: &RenderParams,
+        ru: &wgpu::Buffer,
+        shadow: &wgpu::Buffer,
+    ) -> Result<Self> {
+        let n = rp.n_markers as u64;
+        let occluders = ctx.storage_buffer("render.occluders", n * 4)?;
+        let shade = ctx.storage_buffer("render.shade", n * 4)?;
+        crate::sim::shared::fill_nan(ctx, &shade);
+        let bg = OcclusionBinds {
+            sim: whole(inp.sim_uniform),
+            frame: whole(inp.frame_uniform),
+            rp: whole(ru),
+            positions: whole(inp.positions),
+            shadow: whole(shadow),
+            occluders: whole(&occluders),
+            shade: whole(&shade),
+        }
+        .bind(ctx, &p.occlusion);
+        Ok(OcclusionGpu {
+            occluders,
+            shade,
+            bg,
+            n_markers: rp.n_markers,
+        })
+    }
+
+    pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder, emitted: u32) {
+        OcclusionBinds::KERNEL.dispatch(enc, &p.occlusion, &self.bg, emitted.min(self.n_markers) as usize);
+    }
+}

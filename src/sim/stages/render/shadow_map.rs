@@ -1,0 +1,92 @@
+//! Stage **shadow map** (paper §7.1): a stochastic shadow map from the light.
+//! Each marker writes its (inverted) light depth at its jittered texel by an
+//! atomic max, so the nearest marker to the light wins each texel.
+//!
+//! Kernel `wgsl/render/shadow_map.wgsl`; twin [`shadow_map`]; host [`ShadowMapGpu`].
+
+use super::{light_texel, live, render_q, Pipelines, RenderCpu, RenderInputs, RenderParams};
+use crate::error::Result;
+use crate::gpu::{whole, GpuContext};
+use crate::kernel::{kernel, Kernel};
+use crate::prims::WORKGROUP;
+use crate::rng::hash;
+use crate::sim::params::{FrameParams, SimParams};
+use glam::Vec4;
+
+// ---- CPU twin ----
+
+/// Twin of `shadow_map.wgsl` (`shadow` holds inverted depths; 0 = empty).
+pub fn shadow_map(sim: &SimParams, frame: &FrameParams, r: &RenderParams, positions: &[Vec4], shadow: &mut [u32]) {
+    for (i, p) in positions.iter().enumerate().take(live(frame, r)) {
+        let p = p.truncate();
+        if !p.is_finite() {
+            continue;
+        }
+        let (t, depth) = light_texel(r, render_q(r, p), hash(sim.seed, frame.frame, 7, i as u32));
+        if let Some((x, y)) = t {
+            let k = y as usize * r.shadow_res as usize + x as usize;
+            shadow[k] = shadow[k].max(!depth);
+        }
+    }
+}
+
+/// The CPU executor's shadow map.
+pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
+    let sim = s.sim;
+    if let Some(r) = &mut s.render {
+        let RenderCpu { rp, shadow, .. } = r;
+        shadow.clear();
+        shadow.resize((rp.shadow_res * rp.shadow_res) as usize, 0);
+        shadow_map(&sim, fp, rp, &s.marker_pos, shadow);
+    }
+}
+
+// ---- GPU host ----
+
+kernel! {
+    /// `wgsl/render/shadow_map.wgsl`: one thread per live marker.
+    pub struct ShadowMapBinds("render/shadow_map.wgsl", "wisp.shadow_map", WORKGROUP) {
+        sim, frame, rp, positions, shadow
+    }
+}
+
+pub const KERNELS: &[Kernel] = &[ShadowMapBinds::KERNEL];
+
+#[derive(Debug)]
+pub struct ShadowMapGpu {
+    /// res² inverted light depths (0 = empty).
+    pub shadow: wgpu::Buffer,
+    bg: wgpu::BindGroup,
+    n_markers: u32,
+}
+
+impl ShadowMapGpu {
+    pub fn new(
+        ctx: &GpuContext,
+        p: &Pipelines,
+        inp: &RenderInputs<'_>,
+        rp: &RenderParams,
+        ru: &wgpu::Buffer,
+    ) -> Result<Self> {
+        let res2 = rp.shadow_res as u64 * rp.shadow_res as u64;
+        let shadow = ctx.storage_buffer("render.shadow_map", res2 * 4)?;
+        let bg = ShadowMapBinds {
+            sim: whole(inp.sim_uniform),
+            frame: whole(inp.frame_uniform),
+            rp: whole(ru),
+            positions: whole(inp.positions),
+            shadow: whole(&shadow),
+        }
+        .bind(ctx, &p.shadow_map);
+        Ok(ShadowMapGpu {
+            shadow,
+            bg,
+            n_markers: rp.n_markers,
+        })
+    }
+
+    pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder, emitted: u32) {
+        enc.clear_buffer(&self.shadow, 0, None);
+        ShadowMapBinds::KERNEL.dispatch(enc, &p.shadow_map, &self.bg, emitted.min(self.n_markers) as usize);
+    }
+}

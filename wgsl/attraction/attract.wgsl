@@ -1,0 +1,31 @@
+// Attraction of each control particle to its target, damping, and Euler
+// integration of its own position. Twin: sim::stages::attraction::attract.
+#include "shared/sim.wgsl"
+
+@group(0) @binding(0) var<uniform> sim: SimParams;
+@group(0) @binding(1) var<storage, read> counters: array<u32>;
+@group(0) @binding(2) var<storage, read> targets: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> assign: array<u32>;
+@group(0) @binding(4) var<storage, read_write> ctrl_pos: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read_write> ctrl_vel: array<vec4<f32>>;
+
+@compute @workgroup_size(256)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) lid: u32) {
+    let i = wisp_workgroup_index(wid, nwg) * 256u + lid;
+    if (i >= counters[0]) {
+        return;
+    }
+    let c = ctrl_pos[i].xyz;
+    let t = targets[assign[i]].xyz;
+    let delta = t - c;
+    let d = length(delta);
+    var f = vec3<f32>(0.0);
+    if (d > 0.0) {
+        let w = saturate((d - sim.attraction_offset) * sim.attraction_ramp);
+        f = delta / d * (w * sim.attraction);
+    }
+    let v = (ctrl_vel[i].xyz + f * sim.dt) * (1.0 - sim.damping);
+    ctrl_vel[i] = vec4<f32>(v, 0.0);
+    ctrl_pos[i] = vec4<f32>(c + v * sim.dt, 0.0);
+}
