@@ -20,7 +20,8 @@ pub struct GridGpu {
     pub dims: [u32; 3],
     pub n_cells: u32,
     pub inv_cell: f32,
-    pub _pad: [u32; 3],
+    /// The far corner ([`Grid::max_corner`]), so kernels clamp to the same bits.
+    pub max: [f32; 3],
 }
 
 /// Largest grid wisp accepts per axis; keeps cell indices and fixed-point
@@ -62,7 +63,7 @@ impl Grid {
             dims: self.dims.to_array(),
             n_cells: self.n_cells() as u32,
             inv_cell: self.inv_cell(),
-            _pad: [0; 3],
+            max: self.max_corner().to_array(),
         }
     }
 

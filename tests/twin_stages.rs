@@ -560,12 +560,19 @@ fn keyed_permutation_is_a_bijection() {
 
 #[test]
 fn attraction_matches_twin() {
+    attraction_case("[control]\ncount = 50000\nattraction_offset = 0.05\n", 1);
+    // Strong attraction, no damping: the frame is split into substeps.
+    attraction_case("[control]\ncount = 50000\nattraction = 10000.0\ndamping = 0.0\n", 11);
+}
+
+fn attraction_case(control: &str, substeps: u32) {
     let Some(g) = common::gpu("attraction_matches_twin") else {
         return;
     };
     let ctx = &g.ctx;
-    let sc = scene("[control]\ncount = 50000\nattraction_offset = 0.05\n");
+    let sc = scene(control);
     let sim = SimParams::from_scene(&sc);
+    assert_eq!(sim.attract_substeps, substeps);
     let n = sim.n_controls as usize;
     let live = n - 123;
     let mut cp = common::points(51, n, -0.9, 0.9);

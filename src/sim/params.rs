@@ -32,7 +32,10 @@ pub struct SimParams {
     pub tries: u32,
     pub quant_scale: f32,
     pub potential_scale: f32,
-    pub _pad: [u32; 2],
+    /// See [`attract_substeps`]; 1 for every shipped scene.
+    pub attract_substeps: u32,
+    /// (1 − damping)^(1/substeps), the velocity kept per substep.
+    pub attract_keep: f32,
 }
 
 /// WGSL `TARGET_MESH`: the kind of a mesh target (its SDF is a grid).
@@ -74,6 +77,31 @@ pub struct RangeParams {
     pub group_base: u32,
 }
 
+/// Most attraction substeps a frame may take.
+pub const MAX_ATTRACT_SUBSTEPS: u32 = 1024;
+
+/// Attraction substeps per frame. Near its target a control particle feels a
+/// spring of stiffness k = S_a·A_ρ (the ramp of the attraction weight), which
+/// explicit integration resolves only while ω·h ≤ ~2 (ω = √k, h the step): a
+/// strong attraction or a long frame makes the control particles overshoot
+/// and the correspondence energy grow without bound. So the frame is split
+/// into n substeps with ω·h ≤ 1: n = ⌈dt·√k⌉ (1 for the shipped scenes, whose
+/// ω·dt is 0.58; the scene check refuses a scene that would need more than
+/// [`MAX_ATTRACT_SUBSTEPS`]).
+pub fn attract_substeps(dt: f32, attraction: f32, ramp: f32) -> u32 {
+    let w_dt = dt as f64 * (attraction as f64 * ramp as f64).max(0.0).sqrt();
+    (w_dt.ceil().max(1.0).min(MAX_ATTRACT_SUBSTEPS as f64)) as u32
+}
+
+/// The velocity kept per substep, so that n substeps damp as one frame does.
+pub fn attract_keep(damping: f32, substeps: u32) -> f32 {
+    if substeps <= 1 {
+        1.0 - damping
+    } else {
+        (1.0 - damping as f64).powf(1.0 / substeps as f64) as f32
+    }
+}
+
 /// The Shepard bin grid: cells at least r_v wide over the domain.
 pub fn bin_grid(grid: &Grid, r_v: f32) -> Grid {
     let ext = grid.max_corner() - grid.origin;
@@ -112,7 +140,8 @@ impl SimParams {
             tries: scene.redistribute.tries,
             quant_scale: (1u32 << QUANT_BITS) as f32 / extent,
             potential_scale: POTENTIAL_SCALE,
-            _pad: [0; 2],
+            attract_substeps: attract_substeps(scene.dt, c.attraction, c.attraction_ramp),
+            attract_keep: attract_keep(c.damping, attract_substeps(scene.dt, c.attraction, c.attraction_ramp)),
         }
     }
 

@@ -1,6 +1,6 @@
 // Second-order Adams-Bashforth advection on the trilinearly sampled velocity
 // grid: x += dt (3/2 u(x) - 1/2 u_prev), Euler on a particle's first step
-// (position w = 0). Velocity outside the grid is zero; non-finite particles
+// (position w = 0); a particle inside the grid stays inside it. Non-finite particles
 // (not yet emitted) are left alone. Particles are bound in ranges, so the
 // count is not limited by one binding. Used for markers (and vortices).
 // Twin: sim::stages::advect::advect.
@@ -37,6 +37,13 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     if (p.w != 0.0) {
         step = 1.5 * u - 0.5 * prev_vel[i].xyz;
     }
-    positions[i] = vec4<f32>(p.xyz + sim.dt * step, 1.0);
+    // A particle inside the grid stops at its boundary instead of leaving it
+    // (outside, the velocity is zero and it would stay there until redistributed).
+    var q = p.xyz + sim.dt * step;
+    let hi = grid_max(g);
+    if (all(p.xyz >= g.origin) && all(p.xyz <= hi)) {
+        q = clamp(q, g.origin, hi);
+    }
+    positions[i] = vec4<f32>(q, 1.0);
     prev_vel[i] = vec4<f32>(u, 0.0);
 }

@@ -1,5 +1,6 @@
 // Attraction of each control particle to its target, damping, and Euler
-// integration of its own position. Twin: sim::stages::attraction::attract.
+// integration of its own position; in substeps when the attraction's spring
+// would not be resolved by one step a frame (see params::attract_substeps). Twin: sim::stages::attraction::attract.
 #include "shared/sim.wgsl"
 
 @group(0) @binding(0) var<uniform> sim: SimParams;
@@ -16,16 +17,36 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     if (i >= counters[0]) {
         return;
     }
-    let c = ctrl_pos[i].xyz;
     let t = targets[assign[i]].xyz;
-    let delta = t - c;
-    let d = length(delta);
-    var f = vec3<f32>(0.0);
-    if (d > 0.0) {
-        let w = saturate((d - sim.attraction_offset) * sim.attraction_ramp);
-        f = delta / d * (w * sim.attraction);
+    if (sim.attract_substeps <= 1u) {
+        let c = ctrl_pos[i].xyz;
+        let delta = t - c;
+        let d = length(delta);
+        var f = vec3<f32>(0.0);
+        if (d > 0.0) {
+            let w = saturate((d - sim.attraction_offset) * sim.attraction_ramp);
+            f = delta / d * (w * sim.attraction);
+        }
+        let v = (ctrl_vel[i].xyz + f * sim.dt) * (1.0 - sim.damping);
+        ctrl_vel[i] = vec4<f32>(v, 0.0);
+        ctrl_pos[i] = vec4<f32>(c + v * sim.dt, 0.0);
+        return;
     }
-    let v = (ctrl_vel[i].xyz + f * sim.dt) * (1.0 - sim.damping);
+    // A stiff attraction or a long frame: substeps keep the spring resolved.
+    let h = sim.dt / f32(sim.attract_substeps);
+    var c = ctrl_pos[i].xyz;
+    var v = ctrl_vel[i].xyz;
+    for (var k = 0u; k < sim.attract_substeps; k++) {
+        let delta = t - c;
+        let d = length(delta);
+        var f = vec3<f32>(0.0);
+        if (d > 0.0) {
+            let w = saturate((d - sim.attraction_offset) * sim.attraction_ramp);
+            f = delta / d * (w * sim.attraction);
+        }
+        v = (v + f * h) * sim.attract_keep;
+        c = c + v * h;
+    }
     ctrl_vel[i] = vec4<f32>(v, 0.0);
-    ctrl_pos[i] = vec4<f32>(c + v * sim.dt, 0.0);
+    ctrl_pos[i] = vec4<f32>(c, 0.0);
 }

@@ -11,9 +11,15 @@ struct Grid {
     // 1 / cell, computed on the host so kernels never divide (division is not
     // correctly rounded on every GPU; multiplication is).
     inv_cell: f32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
+    // The far corner, origin + dims * cell, computed on the host (a kernel
+    // might fuse it into one rounding; the twin would not).
+    max_x: f32,
+    max_y: f32,
+    max_z: f32,
+}
+
+fn grid_max(g: Grid) -> vec3<f32> {
+    return vec3<f32>(g.max_x, g.max_y, g.max_z);
 }
 
 fn grid_index(g: Grid, c: vec3<u32>) -> u32 {

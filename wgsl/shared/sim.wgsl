@@ -23,8 +23,11 @@ struct SimParams {
     quant_scale: f32,
     // Fixed-point units per control particle in the placement potential.
     potential_scale: f32,
-    _pad0: u32,
-    _pad1: u32,
+    // Attraction substeps per frame (CFL-style: the attraction's spring,
+    // stiffness attraction * attraction_ramp, stays resolved), and the
+    // velocity kept per substep, (1 - damping)^(1 / substeps).
+    attract_substeps: u32,
+    attract_keep: f32,
 }
 
 // The target's pose and shape on one frame.

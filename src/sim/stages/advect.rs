@@ -1,8 +1,9 @@
 //! Stage **advect** (paper §6.1): markers (and vortices, with turbulence) move
 //! through the trilinearly sampled velocity grid (u_c + u_v with turbulence,
 //! else u_c) by second-order Adams–Bashforth, x ← x + dt·(3/2·u(x) −
-//! 1/2·u_prev), Euler on a particle's first step; velocity outside the grid is
-//! zero. Markers are bound in ranges, so their count is not limited by one
+//! 1/2·u_prev), Euler on a particle's first step; a particle inside the
+//! grid that a fast step would carry out of it stops at its boundary (outside, the velocity is zero and it would sit there until
+//! redistributed). Markers are bound in ranges, so their count is not limited by one
 //! storage binding.
 //!
 //! Kernel `wgsl/advect/advect.wgsl`; twin [`advect`]; host [`AdvectGpu`].
@@ -15,7 +16,7 @@ use crate::prims::WORKGROUP;
 use crate::sim::gpu::Core;
 use crate::sim::params::{RangeParams, SimParams};
 use crate::sim::shared::{sample_vec, v3};
-use glam::Vec4;
+use glam::{Vec3, Vec4};
 
 // ---- CPU twin ----
 
@@ -29,7 +30,12 @@ pub fn advect(sim: &SimParams, rp: &RangeParams, velocity: &[Vec4], positions: &
         }
         let u = sample_vec(&g, velocity, p.truncate());
         let step = if p.w != 0.0 { 1.5 * u - 0.5 * v3(prev_vel[i]) } else { u };
-        positions[i] = (p.truncate() + sim.dt * step).extend(1.0);
+        let mut q = p.truncate() + sim.dt * step;
+        let hi = Vec3::from_array(sim.grid.max);
+        if p.truncate().cmpge(g.origin).all() && p.truncate().cmple(hi).all() {
+            q = q.clamp(g.origin, hi);
+        }
+        positions[i] = q.extend(1.0);
         prev_vel[i] = u.extend(0.0);
     }
 }

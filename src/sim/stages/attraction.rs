@@ -1,7 +1,10 @@
 //! Stage **attraction** (paper §4.3): each control particle is pulled to its
 //! assigned target: with d = |t − c| and w = saturate((d − A_φ)·A_ρ),
 //! F = (t − c)/d · w · S_a (zero at d = 0); v ← (v + F·dt)·(1 − damping) and
-//! the particle moves with its own velocity.
+//! the particle moves with its own velocity. When the attraction's spring
+//! (stiffness S_a·A_ρ) is too stiff for one step a frame, the frame is split
+//! into substeps (`params::attract_substeps`), so strong attraction, no
+//! damping or long frames stay stable.
 //!
 //! Kernel `wgsl/attraction/attract.wgsl`; twin [`attract`]; host
 //! [`AttractionGpu`].
@@ -27,18 +30,36 @@ pub fn attract(
     ctrl_vel: &mut [Vec4],
 ) {
     for i in 0..counters[0] as usize {
-        let c = v3(ctrl_pos[i]);
         let t = v3(targets[assign[i] as usize]);
-        let delta = t - c;
-        let d = delta.length();
-        let mut f = Vec3::ZERO;
-        if d > 0.0 {
-            let w = ((d - sim.attraction_offset) * sim.attraction_ramp).clamp(0.0, 1.0);
-            f = delta / d * (w * sim.attraction);
+        if sim.attract_substeps <= 1 {
+            let c = v3(ctrl_pos[i]);
+            let delta = t - c;
+            let d = delta.length();
+            let mut f = Vec3::ZERO;
+            if d > 0.0 {
+                let w = ((d - sim.attraction_offset) * sim.attraction_ramp).clamp(0.0, 1.0);
+                f = delta / d * (w * sim.attraction);
+            }
+            let v = (v3(ctrl_vel[i]) + f * sim.dt) * (1.0 - sim.damping);
+            ctrl_vel[i] = v.extend(0.0);
+            ctrl_pos[i] = (c + v * sim.dt).extend(0.0);
+            continue;
         }
-        let v = (v3(ctrl_vel[i]) + f * sim.dt) * (1.0 - sim.damping);
+        let h = sim.dt / sim.attract_substeps as f32;
+        let (mut c, mut v) = (v3(ctrl_pos[i]), v3(ctrl_vel[i]));
+        for _ in 0..sim.attract_substeps {
+            let delta = t - c;
+            let d = delta.length();
+            let mut f = Vec3::ZERO;
+            if d > 0.0 {
+                let w = ((d - sim.attraction_offset) * sim.attraction_ramp).clamp(0.0, 1.0);
+                f = delta / d * (w * sim.attraction);
+            }
+            v = (v + f * h) * sim.attract_keep;
+            c += v * h;
+        }
         ctrl_vel[i] = v.extend(0.0);
-        ctrl_pos[i] = (c + v * sim.dt).extend(0.0);
+        ctrl_pos[i] = c.extend(0.0);
     }
 }
 
