@@ -112,6 +112,26 @@ fn a_keyframe_sequence_whose_topology_changes() {
 }
 
 #[test]
+fn a_keyframe_with_one_vertex_more_than_the_rest_mesh() {
+    // The extra vertex is used by no face, so the faces alone would match.
+    let d = dir("extra-vertex");
+    let rest = std::fs::read_to_string(format!("{MESHES}/creature.obj")).unwrap();
+    let key = std::fs::read_to_string(format!("{MESHES}/creature_00.obj")).unwrap();
+    std::fs::write(d.join("rest.obj"), &rest).unwrap();
+    std::fs::write(d.join("key.obj"), format!("{key}\nv 0.1 0.2 0.3\n")).unwrap();
+    let e = error(
+        &d,
+        "mesh = \"rest.obj\"\n[[target.mesh_keyframe]]\nframe = 0\nfile = \"rest.obj\"\n\
+         [[target.mesh_keyframe]]\nframe = 10\nfile = \"key.obj\"\n",
+    );
+    assert!(e.contains("target[0].mesh_keyframe[1].file"), "{e}");
+    assert!(
+        e.contains("key.obj") && e.contains("v lines") && e.contains("topology"),
+        "{e}"
+    );
+}
+
+#[test]
 fn a_mesh_outside_the_domain() {
     let d = dir("outside");
     let e = error(

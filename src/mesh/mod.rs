@@ -16,7 +16,10 @@ use std::path::{Path, PathBuf};
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct MeshReport {
     pub objects: usize,
+    /// Vertices the faces use.
     pub vertices: usize,
+    /// `v` lines in the file (used or not): keyframes must have as many.
+    pub vertex_lines: usize,
     /// Faces in the file (triangles, quads, larger polygons).
     pub faces: usize,
     /// Faces with more than three corners (triangulated as fans).
@@ -100,6 +103,11 @@ pub type ObjContents = (Vec<Vec3>, Vec<[u32; 3]>, (usize, usize, usize));
 
 /// Read an OBJ file's vertices and faces (every object, in file order).
 pub fn read_obj(path: &Path) -> Result<ObjContents> {
+    read_obj_counted(path).map(|(c, _)| c)
+}
+
+/// `read_obj`, and the number of `v` lines in the file.
+pub fn read_obj_counted(path: &Path) -> Result<(ObjContents, usize)> {
     let bytes = std::fs::read(path).map_err(|e| WispError::Io {
         path: path.to_path_buf(),
         source: e,
@@ -110,7 +118,10 @@ pub fn read_obj(path: &Path) -> Result<ObjContents> {
             "not an OBJ file: it is not text (OBJ is a text format of v and f lines)",
         )
     })?;
-    let vertex_lines = text.lines().filter(|l| l.trim_start().starts_with("v ")).count();
+    let vertex_lines = text
+        .lines()
+        .filter(|l| l.split_whitespace().next() == Some("v"))
+        .count();
     if vertex_lines == 0 {
         return Err(mesh_err(path, "not an OBJ file: it has no vertex lines (\"v x y z\")"));
     }
@@ -181,14 +192,16 @@ pub fn read_obj(path: &Path) -> Result<ObjContents> {
             ),
         ));
     }
-    Ok((positions, tris, (objects, faces, polygons)))
+    Ok(((positions, tris, (objects, faces, polygons)), vertex_lines))
 }
 
 impl TriMesh {
     /// Load, clean and orient an OBJ mesh.
     pub fn load(path: &Path) -> Result<TriMesh> {
-        let (positions, raw, (objects, faces, polygons)) = read_obj(path)?;
-        TriMesh::from_parts(path, positions, raw, objects, faces, polygons)
+        let ((positions, raw, (objects, faces, polygons)), lines) = read_obj_counted(path)?;
+        let mut m = TriMesh::from_parts(path, positions, raw, objects, faces, polygons)?;
+        m.report.vertex_lines = lines;
+        Ok(m)
     }
 
     /// Clean and orient triangles over `positions`.

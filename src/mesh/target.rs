@@ -29,7 +29,18 @@ impl TargetMesh {
         let mesh = TriMesh::load(rest)?;
         let mut keyframes = Vec::with_capacity(keys.len());
         for (frame, path) in keys {
-            let (pos, raw, _) = super::read_obj(path)?;
+            let ((pos, raw, _), lines) = super::read_obj_counted(path)?;
+            if lines != mesh.report.vertex_lines {
+                return Err(WispError::Mesh {
+                    file: path.clone(),
+                    message: format!(
+                        "{lines} vertices (v lines), but the rest mesh {} has {}: a keyframe must keep the \
+                         mesh's topology (only positions change)",
+                        rest.display(),
+                        mesh.report.vertex_lines
+                    ),
+                });
+            }
             if pos.len() != mesh.positions.len() || raw != mesh.raw_triangles {
                 return Err(WispError::Mesh {
                     file: path.clone(),
