@@ -1,0 +1,456 @@
+//! The scene check: every value against its key's range in `spec`, the
+//! conditions between keys, and the meshes loaded. The first problem found is
+//! reported, naming the key.
+
+use super::pose::{inside, world_box};
+use super::spec::{self, Ctx, Key, Refusal, Value};
+use super::{EmitterShape, Keyframe, Scene, TargetShape};
+use crate::error::{Result, WispError};
+use crate::grid::Grid;
+use glam::Vec3;
+
+impl Scene {
+    pub(super) fn check(&mut self) -> Result<()> {
+        self.check_top()?;
+        let grid = self.check_domain()?;
+        self.check_emitters(&grid)?;
+        self.check_control(&grid)?;
+        self.check_turbulence(&grid)?;
+        self.check_render(&grid)?;
+        self.check_redistribute(&grid)?;
+        self.check_targets(&grid)
+    }
+
+    fn ctx(&self, grid: Option<&Grid>) -> Ctx<'_> {
+        Ctx {
+            scene: self,
+            grid: grid.copied(),
+        }
+    }
+
+    /// `v` against `k`'s range; `at` fills the key's array indices.
+    fn value(&self, k: &Key, at: &[usize], v: Value, grid: Option<&Grid>) -> Result<()> {
+        match k.refuse(v, &self.ctx(grid)) {
+            None => Ok(()),
+            Some(Refusal::Value(m)) => Err(self.err(k.at(at), m)),
+            // Reported on the key that emptied the range (same table, same indices).
+            Some(Refusal::Empty(e)) => Err(self.err(spec::Key { key: e.culprit, ..*k }.at(at), e.message)),
+        }
+    }
+    fn float(&self, k: &Key, at: &[usize], v: f32, grid: Option<&Grid>) -> Result<()> {
+        self.value(k, at, Value::Float(v), grid)
+    }
+    fn int(&self, k: &Key, at: &[usize], v: u64, grid: Option<&Grid>) -> Result<()> {
+        self.value(k, at, Value::Int(v), grid)
+    }
+    fn vec3(&self, k: &Key, at: &[usize], v: [f32; 3], grid: Option<&Grid>) -> Result<()> {
+        self.value(k, at, Value::Vec3(v), grid)
+    }
+
+    fn check_top(&self) -> Result<()> {
+        self.int(&spec::FRAMES, &[], self.frames as u64, None)?;
+        self.float(&spec::DT, &[], self.dt, None)
+    }
+
+    /// The domain and its grid: finite corners of bounded size, a non-empty
+    /// box, and cells that f32 positions can resolve.
+    fn check_domain(&self) -> Result<Grid> {
+        let d = &self.domain;
+        self.vec3(&spec::DOMAIN_MIN, &[], d.min, None)?;
+        self.vec3(&spec::DOMAIN_MAX, &[], d.max, None)?;
+        for a in 0..3 {
+            if d.max[a] <= d.min[a] {
+                return Err(self.err(
+                    "domain",
+                    format!(
+                        "empty or inverted: max[{a}] = {} must be greater than min[{a}] = {}",
+                        d.max[a], d.min[a]
+                    ),
+                ));
+            }
+        }
+        self.int(&spec::DOMAIN_CELLS, &[], d.cells as u64, None)?;
+        let grid = self.grid();
+        let (lo, hi) = (grid.origin, grid.max_corner());
+        let extent = (hi - lo).max_element();
+        if extent < spec::MIN_EXTENT {
+            return Err(self.err(
+                "domain.max",
+                format!(
+                    "the longest extent is {extent}: at least {} (the domain's units are the scene's lengths; scale them up)",
+                    spec::MIN_EXTENT
+                ),
+            ));
+        }
+        // Positions far from the origin have coarse f32 steps: a cell must
+        // span CELL_STEPS of them at the farthest coordinate of the grid.
+        let far = lo.abs().max(hi.abs()).max_element();
+        let step = f32::EPSILON * far;
+        // Finite by now: the corners are bounded.
+        if grid.cell < spec::CELL_STEPS * step {
+            let most = (extent / (spec::CELL_STEPS * step)).floor();
+            let fix = if most >= 8.0 {
+                format!("use at most {most} cells, or move the domain nearer the origin")
+            } else {
+                "move the domain nearer the origin (or make it larger)".to_string()
+            };
+            return Err(self.err(
+                "domain.cells",
+                format!(
+                    "{} cells make cells of {} units, too fine for coordinates as large as {far}: a cell must be at \
+                     least 1/{} of the largest coordinate ({} times f32's relative precision, so positions resolve \
+                     1/{} of a cell); {fix}",
+                    d.cells,
+                    grid.cell,
+                    (1.0 / (spec::CELL_STEPS * f32::EPSILON)).round(),
+                    spec::CELL_STEPS,
+                    spec::CELL_STEPS,
+                ),
+            ));
+        }
+        Ok(grid)
+    }
+
+    fn check_emitters(&self, grid: &Grid) -> Result<()> {
+        let g = Some(grid);
+        let room = (grid.origin, grid.max_corner());
+        let n = self.emitters.len();
+        if self.int(&spec::EMITTER, &[], n as u64, g).is_err() {
+            return Err(self.err(
+                "emitter",
+                format!(
+                    "{n} emitters: a scene needs {} [[emitter]] tables",
+                    spec::EMITTER.range_msg(&self.ctx(g))
+                ),
+            ));
+        }
+        for (i, e) in self.emitters.iter().enumerate() {
+            let key = |k: &Key| k.at(&[i]);
+            self.vec3(&spec::EMITTER_CENTER, &[i], e.center, g)?;
+            self.int(&spec::EMITTER_MARKERS, &[i], e.markers, g)?;
+            let half = match e.shape {
+                EmitterShape::Box => {
+                    let s = e
+                        .size
+                        .ok_or_else(|| self.err(key(&spec::EMITTER_SIZE), "a box emitter needs size = [x, y, z]"))?;
+                    self.vec3(&spec::EMITTER_SIZE, &[i], s, g)?;
+                    if e.radius.is_some() {
+                        return Err(self.err(key(&spec::EMITTER_RADIUS), "a box emitter takes size, not radius"));
+                    }
+                    Vec3::from_array(s) * 0.5
+                }
+                EmitterShape::Sphere => {
+                    let r = e
+                        .radius
+                        .ok_or_else(|| self.err(key(&spec::EMITTER_RADIUS), "a sphere emitter needs radius"))?;
+                    self.float(&spec::EMITTER_RADIUS, &[i], r, g)?;
+                    if e.size.is_some() {
+                        return Err(self.err(key(&spec::EMITTER_SIZE), "a sphere emitter takes radius, not size"));
+                    }
+                    Vec3::splat(r)
+                }
+            };
+            let c = Vec3::from_array(e.center);
+            if !inside((c - half, c + half), room) {
+                return Err(self.err(
+                    key(&spec::EMITTER_CENTER),
+                    format!("the emitter reaches outside the domain {} .. {}", room.0, room.1),
+                ));
+            }
+            if e.start_frame >= self.frames {
+                return Err(self.err(
+                    key(&spec::EMITTER_START_FRAME),
+                    format!("{} is not before the last frame ({})", e.start_frame, self.frames),
+                ));
+            }
+        }
+        let total = self.total_markers();
+        if self.int(&spec::EMITTER_MARKERS, &[0], total, g).is_err() {
+            return Err(self.err(
+                "emitter",
+                format!("{total} markers in all: at most {}", spec::MAX_MARKERS),
+            ));
+        }
+        Ok(())
+    }
+
+    fn check_control(&self, grid: &Grid) -> Result<()> {
+        use spec::*;
+        let g = Some(grid);
+        let c = &self.control;
+        self.int(&CONTROL_COUNT, &[], c.count as u64, g)?;
+        let total = self.total_markers();
+        if c.count as u64 > total {
+            return Err(self.err(
+                CONTROL_COUNT.key,
+                format!("{} is more than the {total} markers emitted", c.count),
+            ));
+        }
+        self.float(&CONTROL_MARKER_RADIUS, &[], c.marker_radius, g)?;
+        self.float(&CONTROL_CONTROL_RADIUS, &[], c.control_radius, g)?;
+        self.float(&CONTROL_DENSITY_RATIO, &[], c.density_ratio, g)?;
+        self.float(&CONTROL_ATTRACTION, &[], c.attraction, g)?;
+        self.float(&CONTROL_ATTRACTION_OFFSET, &[], c.attraction_offset, g)?;
+        self.float(&CONTROL_ATTRACTION_RAMP, &[], c.attraction_ramp, g)?;
+        self.float(&CONTROL_DAMPING, &[], c.damping, g)?;
+        self.float(&CONTROL_VELOCITY_RADIUS, &[], c.velocity_radius, g)?;
+        self.int(&CONTROL_DARTS, &[], c.darts as u64, g)?;
+        self.int(&CONTROL_SWAPS, &[], c.swaps as u64, g)
+    }
+
+    /// In an order where every key comes after the keys its range derives from.
+    fn check_turbulence(&self, grid: &Grid) -> Result<()> {
+        use spec::*;
+        let Some(t) = &self.turbulence else { return Ok(()) };
+        let g = Some(grid);
+        self.int(&TURBULENCE_CAPACITY, &[], t.capacity as u64, g)?;
+        self.float(&TURBULENCE_RADIUS_SPREAD, &[], t.radius_spread, g)?;
+        self.float(&TURBULENCE_RADIUS, &[], t.radius, g)?;
+        self.float(&TURBULENCE_MAGNITUDE, &[], t.magnitude, g)?;
+        self.float(&TURBULENCE_MAGNITUDE_SPREAD, &[], t.magnitude_spread, g)?;
+        self.float(&TURBULENCE_MAX_MAGNITUDE, &[], t.max_magnitude, g)?;
+        self.float(&TURBULENCE_SPAWN_DENSITY, &[], t.spawn_density, g)?;
+        self.float(&TURBULENCE_SPAWN_ENERGY, &[], t.spawn_energy, g)?;
+        self.float(&TURBULENCE_REMOVE_DENSITY, &[], t.remove_density, g)?;
+        self.float(&TURBULENCE_REMOVE_MAGNITUDE, &[], t.remove_magnitude, g)?;
+        self.float(&TURBULENCE_PSE_STRENGTH, &[], t.pse_strength, g)?;
+        self.float(&TURBULENCE_PSE_DISTANCE, &[], t.pse_distance, g)?;
+        self.int(&TURBULENCE_SPAWN_DARTS, &[], t.spawn_darts as u64, g)
+    }
+
+    fn check_render(&self, grid: &Grid) -> Result<()> {
+        use spec::*;
+        let Some(r) = &self.render else { return Ok(()) };
+        let g = Some(grid);
+        self.int(&RENDER_WIDTH, &[], r.width as u64, g)?;
+        self.int(&RENDER_HEIGHT, &[], r.height as u64, g)?;
+        self.vec3(&RENDER_CAMERA_POSITION, &[], r.camera_position, g)?;
+        self.vec3(&RENDER_CAMERA_LOOK_AT, &[], r.camera_look_at, g)?;
+        let view = Vec3::from_array(r.camera_look_at) - Vec3::from_array(r.camera_position);
+        if view.length() < 1e-6 {
+            return Err(self.err(
+                RENDER_CAMERA_LOOK_AT.key,
+                "equals camera_position: the camera looks nowhere (zero-length view direction)",
+            ));
+        }
+        self.float(&RENDER_CAMERA_FOV, &[], r.camera_fov, g)?;
+        self.vec3(&RENDER_LIGHT_DIRECTION, &[], r.light_direction, g)?;
+        self.int(&RENDER_SHADOW_RESOLUTION, &[], r.shadow_resolution as u64, g)?;
+        self.int(&RENDER_SHADOW_KERNEL, &[], r.shadow_kernel as u64, g)?;
+        self.float(&RENDER_SHADOW_SMOOTHING, &[], r.shadow_smoothing, g)?;
+        self.float(&RENDER_SHADOW_STRENGTH, &[], r.shadow_strength, g)?;
+        self.float(&RENDER_OPACITY, &[], r.opacity, g)?;
+        self.float(&RENDER_PARTICLE_SIZE, &[], r.particle_size, g)?;
+        self.vec3(&RENDER_COLOR, &[], r.color, g)?;
+        self.vec3(&RENDER_BACKGROUND, &[], r.background, g)
+    }
+
+    fn check_redistribute(&self, grid: &Grid) -> Result<()> {
+        let r = &self.redistribute;
+        self.float(&spec::REDISTRIBUTE_EPSILON, &[], r.epsilon, Some(grid))?;
+        self.int(&spec::REDISTRIBUTE_TRIES, &[], r.tries as u64, Some(grid))
+    }
+
+    fn check_targets(&mut self, grid: &Grid) -> Result<()> {
+        use spec::*;
+        let g = Some(grid);
+        let room = (grid.origin, grid.max_corner());
+        let n = self.targets.len();
+        if self.int(&TARGET, &[], n as u64, g).is_err() {
+            return Err(self.err(
+                "target",
+                format!(
+                    "{n} targets: a scene needs {} [[target]] tables",
+                    TARGET.range_msg(&self.ctx(g))
+                ),
+            ));
+        }
+        if self.targets[0].from_frame != 0 {
+            return Err(self.err(TARGET_FROM_FRAME.at(&[0]), "the first target must start at frame 0"));
+        }
+        for i in 0..n {
+            let t = self.targets[i].clone();
+            let key = |k: &Key| k.at(&[i]);
+            if i > 0 && t.from_frame <= self.targets[i - 1].from_frame {
+                return Err(self.err(
+                    key(&TARGET_FROM_FRAME),
+                    "targets must be listed in increasing from_frame",
+                ));
+            }
+            let shape = format!("{:?}", t.shape).to_lowercase();
+            let needed = |k: &Key, v: Option<f32>| -> Result<()> {
+                match v {
+                    None => Err(self.err(key(k), format!("a {shape} target needs {}", k.name()))),
+                    Some(x) => self.float(k, &[i], x, g),
+                }
+            };
+            match t.shape {
+                TargetShape::Sphere => needed(&TARGET_RADIUS, t.radius)?,
+                TargetShape::Box => {
+                    let s = t
+                        .size
+                        .ok_or_else(|| self.err(key(&TARGET_SIZE), "a box target needs size = [x, y, z]"))?;
+                    self.vec3(&TARGET_SIZE, &[i], s, g)?;
+                }
+                TargetShape::Torus => {
+                    needed(&TARGET_MAJOR_RADIUS, t.major_radius)?;
+                    needed(&TARGET_MINOR_RADIUS, t.minor_radius)?;
+                    if t.minor_radius >= t.major_radius {
+                        return Err(self.err(key(&TARGET_MINOR_RADIUS), "must be smaller than major_radius"));
+                    }
+                }
+                TargetShape::Capsule => {
+                    needed(&TARGET_RADIUS, t.radius)?;
+                    needed(&TARGET_HALF_LENGTH, t.half_length)?;
+                }
+                TargetShape::Mesh => {}
+            }
+            // A key of another shape is a mistake (a sphere has no size).
+            let own: &[&Key] = match t.shape {
+                TargetShape::Sphere => &[&TARGET_RADIUS],
+                TargetShape::Box => &[&TARGET_SIZE],
+                TargetShape::Torus => &[&TARGET_MAJOR_RADIUS, &TARGET_MINOR_RADIUS],
+                TargetShape::Capsule => &[&TARGET_RADIUS, &TARGET_HALF_LENGTH],
+                TargetShape::Mesh => &[&TARGET_MESH, &TARGET_MESH_KEYFRAME],
+            };
+            let given: [(&Key, bool); 7] = [
+                (&TARGET_RADIUS, t.radius.is_some()),
+                (&TARGET_SIZE, t.size.is_some()),
+                (&TARGET_MAJOR_RADIUS, t.major_radius.is_some()),
+                (&TARGET_MINOR_RADIUS, t.minor_radius.is_some()),
+                (&TARGET_HALF_LENGTH, t.half_length.is_some()),
+                (&TARGET_MESH, t.mesh.is_some()),
+                (&TARGET_MESH_KEYFRAME, !t.mesh_keyframes.is_empty()),
+            ];
+            if let Some((k, _)) = given.iter().find(|(k, g)| *g && !own.iter().any(|o| o.key == k.key)) {
+                let names: Vec<&str> = own.iter().map(|o| o.name()).collect();
+                return Err(self.err(
+                    key(k),
+                    format!(
+                        "a {shape} target has no {}; its keys are {}",
+                        k.name(),
+                        names.join(", ")
+                    ),
+                ));
+            }
+            if t.shape == TargetShape::Mesh {
+                let loaded = self.load_mesh(i)?;
+                self.targets[i].loaded = Some(std::sync::Arc::new(loaded));
+            }
+            if t.keyframes.is_empty() {
+                self.targets[i].keyframes.push(Keyframe::rest());
+            }
+            self.check_keyframes(i, grid, room)?;
+        }
+        Ok(())
+    }
+
+    /// Target `i`'s keyframes, and its posed box at every frame it is active.
+    fn check_keyframes(&self, i: usize, grid: &Grid, room: (Vec3, Vec3)) -> Result<()> {
+        use spec::*;
+        let g = Some(grid);
+        let t = &self.targets[i];
+        let local = t.local_box();
+        for (j, kf) in t.keyframes.iter().enumerate() {
+            let kk = |k: &Key| k.at(&[i, j]);
+            if j > 0 && kf.frame <= t.keyframes[j - 1].frame {
+                return Err(self.err(kk(&KEYFRAME_FRAME), "keyframes must be in increasing frame order"));
+            }
+            self.vec3(&KEYFRAME_POSITION, &[i, j], kf.position, g)?;
+            self.vec3(&KEYFRAME_ROTATION, &[i, j], kf.rotation, g)?;
+            self.float(&KEYFRAME_SCALE, &[i, j], kf.scale, g)?;
+            // The posed shape's bounding box must lie in the domain.
+            let (wlo, whi) = world_box(local, &kf.pose());
+            if !inside((wlo, whi), room) {
+                return Err(self.err(
+                    kk(&KEYFRAME_POSITION),
+                    format!(
+                        "the target reaches outside the domain {} .. {} (its box is {wlo} .. {whi})",
+                        room.0, room.1
+                    ),
+                ));
+            }
+            let h = (local.1 - local.0) * 0.5 * kf.scale;
+            if h.min_element() * 2.0 < grid.cell {
+                let k = if kf.scale < 1.0 {
+                    kk(&KEYFRAME_SCALE)
+                } else {
+                    match t.shape {
+                        TargetShape::Box => TARGET_SIZE.at(&[i]),
+                        TargetShape::Sphere | TargetShape::Capsule => TARGET_RADIUS.at(&[i]),
+                        TargetShape::Torus => TARGET_MINOR_RADIUS.at(&[i]),
+                        TargetShape::Mesh => TARGET_MESH.at(&[i]),
+                    }
+                };
+                return Err(self.err(
+                    k,
+                    format!(
+                        "the target is thinner than one grid cell ({} units): it has no inside to sample",
+                        grid.cell
+                    ),
+                ));
+            }
+        }
+        // Between keyframes a turning shape can reach further than at either
+        // end: check every frame the target is active.
+        let end = self
+            .targets
+            .get(i + 1)
+            .map(|n| n.from_frame)
+            .unwrap_or(self.frames)
+            .min(self.frames);
+        for f in t.from_frame..end {
+            let (wlo, whi) = world_box(local, &t.pose(f));
+            if !inside((wlo, whi), room) {
+                return Err(self.err(
+                    TARGET_KEYFRAME.at(&[i]),
+                    format!(
+                        "at frame {f}, between keyframes, the target reaches outside the domain {} .. {} (its box is {wlo} .. {whi}); leave room or add a keyframe",
+                        room.0, room.1
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Load target `i`'s mesh and keyframes; errors name the key and the file.
+    fn load_mesh(&self, i: usize) -> Result<crate::mesh::target::TargetMesh> {
+        use spec::*;
+        let t = &self.targets[i];
+        let Some(rel) = &t.mesh else {
+            return Err(self.err(
+                TARGET_MESH.at(&[i]),
+                "a mesh target needs mesh = \"file.obj\" (relative to the scene file)",
+            ));
+        };
+        let mut keys = Vec::new();
+        for (j, k) in t.mesh_keyframes.iter().enumerate() {
+            if j > 0 && k.frame <= t.mesh_keyframes[j - 1].frame {
+                return Err(self.err(
+                    MESH_KEYFRAME_FRAME.at(&[i, j]),
+                    "mesh keyframes must be in increasing frame order",
+                ));
+            }
+            keys.push((k.frame, self.resolve(&k.file)));
+        }
+        let as_scene = |k: String, e: WispError| match e {
+            WispError::Io { path, source } => self.err(k, format!("cannot read {}: {source}", path.display())),
+            other => self.err(k, other.to_string()),
+        };
+        let path = self.resolve(rel);
+        // Name the keyframe whose file failed, else the mesh key.
+        crate::mesh::target::TargetMesh::load(&path, &keys).map_err(|e| {
+            let bad = match &e {
+                WispError::Io { path: p, .. } | WispError::Mesh { file: p, .. } => {
+                    keys.iter().position(|(_, k)| k == p)
+                }
+                _ => None,
+            };
+            match bad {
+                Some(j) => as_scene(MESH_KEYFRAME_FILE.at(&[i, j]), e),
+                None => as_scene(TARGET_MESH.at(&[i]), e),
+            }
+        })
+    }
+}

@@ -1,0 +1,480 @@
+//! Scene files: TOML, read with serde, unknown keys rejected, every value
+//! checked against a stated range. `docs/scene-format.md` documents each key.
+//!
+//! - `spec`: the key table (each key's default, range and meaning, once);
+//! - `de`: reading TOML (tables must be tables, vectors three numbers, parse
+//!   errors located by dotted key);
+//! - `check`: the checks, from the key table;
+//! - `pose`: poses, shapes and boxes of targets.
+
+mod check;
+mod de;
+mod pose;
+pub mod spec;
+#[cfg(test)]
+mod tests;
+
+use crate::error::{Result, WispError};
+use crate::grid::Grid;
+use glam::{UVec3, Vec3};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+pub use pose::{euler_deg, Pose, Shape};
+pub use spec::{MAX_CONTROLS, MAX_EMITTERS, MAX_MARKERS, MAX_TARGETS, MAX_VORTEX_RADIUS_CELLS, MAX_VORTICES};
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    #[serde(default)]
+    pub name: String,
+    #[serde(default = "d_seed")]
+    pub seed: u32,
+    #[serde(default = "d_frames")]
+    pub frames: u32,
+    #[serde(default = "d_dt")]
+    pub dt: f32,
+    #[serde(deserialize_with = "de::table")]
+    pub domain: Domain,
+    #[serde(rename = "emitter", deserialize_with = "de::tables")]
+    pub emitters: Vec<Emitter>,
+    #[serde(default, deserialize_with = "de::table")]
+    pub control: Control,
+    #[serde(default, deserialize_with = "de::table")]
+    pub redistribute: Redistribute,
+    /// Vortex turbulence; absent: no vortex stage runs and no vortex buffer exists.
+    #[serde(default, deserialize_with = "de::opt_table")]
+    pub turbulence: Option<Turbulence>,
+    /// Frames to render; absent: no render stage runs and no render buffer exists.
+    #[serde(default, deserialize_with = "de::opt_table")]
+    pub render: Option<Render>,
+    #[serde(rename = "target", deserialize_with = "de::tables")]
+    pub targets: Vec<Target>,
+    /// The file it was read from (for messages), not a key.
+    #[serde(skip)]
+    pub path: PathBuf,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Domain {
+    #[serde(deserialize_with = "de::vec3")]
+    pub min: [f32; 3],
+    #[serde(deserialize_with = "de::vec3")]
+    pub max: [f32; 3],
+    /// Cells along the longest axis; cells are cubes.
+    #[serde(default = "d_cells")]
+    pub cells: u32,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum EmitterShape {
+    Box,
+    Sphere,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Emitter {
+    pub shape: EmitterShape,
+    #[serde(deserialize_with = "de::vec3")]
+    pub center: [f32; 3],
+    /// Box: full extents.
+    #[serde(default, deserialize_with = "de::opt_vec3")]
+    pub size: Option<[f32; 3]>,
+    /// Sphere: radius.
+    #[serde(default)]
+    pub radius: Option<f32>,
+    pub markers: u64,
+    #[serde(default)]
+    pub start_frame: u32,
+    /// Markers per frame; 0 emits all at once on `start_frame`.
+    #[serde(default)]
+    pub rate: u64,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Placement {
+    /// Place control particles on frames where smoke is emitted.
+    #[default]
+    Once,
+    /// Place control particles every frame until there are `count`.
+    EveryFrame,
+}
+
+/// The `[control]` table (paper §4); each key's meaning is in `spec`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Control {
+    /// N: control particles, and target particles.
+    pub count: u32,
+    /// r_m, domain units (blur radius of the marker density).
+    pub marker_radius: f32,
+    /// r_c, domain units (blur radius of the control density).
+    pub control_radius: f32,
+    pub placement: Placement,
+    /// C_init: darts thrown per placement.
+    pub darts: u32,
+    pub density_ratio: f32,
+    /// C_opt: swap proposals per frame.
+    pub swaps: u32,
+    /// S_a.
+    pub attraction: f32,
+    /// A_φ (domain units).
+    pub attraction_offset: f32,
+    /// A_ρ (per domain unit).
+    pub attraction_ramp: f32,
+    pub damping: f32,
+    /// r_v of the Shepard interpolation (domain units).
+    pub velocity_radius: f32,
+}
+
+impl Default for Control {
+    fn default() -> Self {
+        use spec::*;
+        Control {
+            count: const { CONTROL_COUNT.u32() },
+            marker_radius: const { CONTROL_MARKER_RADIUS.float() },
+            control_radius: const { CONTROL_CONTROL_RADIUS.float() },
+            placement: Placement::default(),
+            darts: const { CONTROL_DARTS.u32() },
+            density_ratio: const { CONTROL_DENSITY_RATIO.float() },
+            swaps: const { CONTROL_SWAPS.u32() },
+            attraction: const { CONTROL_ATTRACTION.float() },
+            attraction_offset: const { CONTROL_ATTRACTION_OFFSET.float() },
+            attraction_ramp: const { CONTROL_ATTRACTION_RAMP.float() },
+            damping: const { CONTROL_DAMPING.float() },
+            velocity_radius: const { CONTROL_VELOCITY_RADIUS.float() },
+        }
+    }
+}
+
+/// The `[redistribute]` table (paper §6.2).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Redistribute {
+    pub enabled: bool,
+    /// C_redist: markers examined per frame (distinct; at most the markers emitted).
+    pub count: u32,
+    /// ε: control density (particles per cell) below which a marker is moved.
+    pub epsilon: f32,
+    /// Random cells tried per moved marker before it counts as a miss.
+    pub tries: u32,
+}
+
+impl Default for Redistribute {
+    fn default() -> Self {
+        use spec::*;
+        Redistribute {
+            enabled: const { REDISTRIBUTE_ENABLED.bool() },
+            count: const { REDISTRIBUTE_COUNT.u32() },
+            epsilon: const { REDISTRIBUTE_EPSILON.float() },
+            tries: const { REDISTRIBUTE_TRIES.u32() },
+        }
+    }
+}
+
+/// The `[turbulence]` table: vortex particles (paper §5).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Turbulence {
+    /// Most vortex particles alive at once.
+    pub capacity: u32,
+    /// Mean vortex radius σ (domain units) and its relative spread (σ is drawn
+    /// uniformly in mean · (1 ± spread)).
+    pub radius: f32,
+    pub radius_spread: f32,
+    /// Mean vorticity magnitude |ω| and its relative spread.
+    pub magnitude: f32,
+    pub magnitude_spread: f32,
+    /// |ω| above this is clamped to it (and counted in stats).
+    pub max_magnitude: f32,
+    /// Darts thrown per frame to spawn vortices.
+    pub spawn_darts: u32,
+    /// A dart spawns where marker density (markers per cell) is above this...
+    pub spawn_density: f32,
+    /// ...and turbulent energy (½|u_v|² of the vortex velocity) is below this.
+    pub spawn_energy: f32,
+    /// A vortex is removed where marker density falls below this (it left the smoke)...
+    pub remove_density: f32,
+    /// ...or when |ω| fades below this.
+    pub remove_magnitude: f32,
+    /// Particle strength exchange: υ and d_max (domain units).
+    pub pse_strength: f32,
+    pub pse_distance: f32,
+    /// Spinning (vortex stretching by the velocity Jacobian).
+    pub spinning: bool,
+}
+
+impl Default for Turbulence {
+    fn default() -> Self {
+        use spec::*;
+        Turbulence {
+            capacity: const { TURBULENCE_CAPACITY.u32() },
+            radius: const { TURBULENCE_RADIUS.float() },
+            radius_spread: const { TURBULENCE_RADIUS_SPREAD.float() },
+            magnitude: const { TURBULENCE_MAGNITUDE.float() },
+            magnitude_spread: const { TURBULENCE_MAGNITUDE_SPREAD.float() },
+            max_magnitude: const { TURBULENCE_MAX_MAGNITUDE.float() },
+            spawn_darts: const { TURBULENCE_SPAWN_DARTS.u32() },
+            spawn_density: const { TURBULENCE_SPAWN_DENSITY.float() },
+            spawn_energy: const { TURBULENCE_SPAWN_ENERGY.float() },
+            remove_density: const { TURBULENCE_REMOVE_DENSITY.float() },
+            remove_magnitude: const { TURBULENCE_REMOVE_MAGNITUDE.float() },
+            pse_strength: const { TURBULENCE_PSE_STRENGTH.float() },
+            pse_distance: const { TURBULENCE_PSE_DISTANCE.float() },
+            spinning: const { TURBULENCE_SPINNING.bool() },
+        }
+    }
+}
+
+/// The `[render]` table: stochastic shadow mapping, depth sort and
+/// back-to-front compositing of the markers (paper §7.1).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Render {
+    pub width: u32,
+    pub height: u32,
+    #[serde(deserialize_with = "de::vec3")]
+    pub camera_position: [f32; 3],
+    #[serde(deserialize_with = "de::vec3")]
+    pub camera_look_at: [f32; 3],
+    /// Vertical field of view, degrees.
+    pub camera_fov: f32,
+    /// The direction the light travels (from the light into the scene).
+    #[serde(deserialize_with = "de::vec3")]
+    pub light_direction: [f32; 3],
+    /// Shadow-map texels per side: a power of two, 64 to 4096.
+    pub shadow_resolution: u32,
+    /// K of the K×K occlusion neighbourhood: odd, 1 to 15.
+    pub shadow_kernel: u32,
+    /// Temporal smoothing of each marker's shadow: s ← a·s + (1 − a)·new, 0 ≤ a < 1.
+    pub shadow_smoothing: f32,
+    /// How dark a fully shadowed marker is (0: no shadows, 1: black).
+    pub shadow_strength: f32,
+    /// Particle radius in domain units (a sprite's size on screen follows perspective).
+    pub particle_size: f32,
+    /// Each particle's peak opacity.
+    pub opacity: f32,
+    #[serde(deserialize_with = "de::vec3")]
+    pub color: [f32; 3],
+    #[serde(deserialize_with = "de::vec3")]
+    pub background: [f32; 3],
+}
+
+impl Default for Render {
+    fn default() -> Self {
+        use spec::*;
+        Render {
+            width: const { RENDER_WIDTH.u32() },
+            height: const { RENDER_HEIGHT.u32() },
+            camera_position: const { RENDER_CAMERA_POSITION.vec3() },
+            camera_look_at: const { RENDER_CAMERA_LOOK_AT.vec3() },
+            camera_fov: const { RENDER_CAMERA_FOV.float() },
+            light_direction: const { RENDER_LIGHT_DIRECTION.vec3() },
+            shadow_resolution: const { RENDER_SHADOW_RESOLUTION.u32() },
+            shadow_kernel: const { RENDER_SHADOW_KERNEL.u32() },
+            shadow_smoothing: const { RENDER_SHADOW_SMOOTHING.float() },
+            shadow_strength: const { RENDER_SHADOW_STRENGTH.float() },
+            particle_size: const { RENDER_PARTICLE_SIZE.float() },
+            opacity: const { RENDER_OPACITY.float() },
+            color: const { RENDER_COLOR.vec3() },
+            background: const { RENDER_BACKGROUND.vec3() },
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetShape {
+    Sphere,
+    Box,
+    Torus,
+    Capsule,
+    Mesh,
+}
+
+/// A mesh target's vertex positions at a frame: an OBJ file with the rest
+/// mesh's topology.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MeshKeyframe {
+    pub frame: u32,
+    pub file: PathBuf,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Target {
+    pub shape: TargetShape,
+    /// First frame this target is active (the next target's takes over).
+    #[serde(default)]
+    pub from_frame: u32,
+    /// Sphere and capsule radius.
+    #[serde(default)]
+    pub radius: Option<f32>,
+    /// Box full extents.
+    #[serde(default, deserialize_with = "de::opt_vec3")]
+    pub size: Option<[f32; 3]>,
+    /// Torus: ring radius and tube radius (ring in the local x-z plane).
+    #[serde(default)]
+    pub major_radius: Option<f32>,
+    #[serde(default)]
+    pub minor_radius: Option<f32>,
+    /// Capsule: half length of the segment along local y.
+    #[serde(default)]
+    pub half_length: Option<f32>,
+    /// Mesh targets: the OBJ file of the rest pose (relative to the scene file).
+    #[serde(default)]
+    pub mesh: Option<PathBuf>,
+    /// Mesh targets: keyframed vertex positions (deforming targets).
+    #[serde(default, rename = "mesh_keyframe", deserialize_with = "de::tables")]
+    pub mesh_keyframes: Vec<MeshKeyframe>,
+    #[serde(default, rename = "keyframe", deserialize_with = "de::tables")]
+    pub keyframes: Vec<Keyframe>,
+    /// The loaded mesh (mesh targets), filled in by the scene check.
+    #[serde(skip)]
+    pub loaded: Option<std::sync::Arc<crate::mesh::target::TargetMesh>>,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Keyframe {
+    pub frame: u32,
+    #[serde(default = "d_position", deserialize_with = "de::vec3")]
+    pub position: [f32; 3],
+    /// Euler angles in degrees, applied x, then y, then z.
+    #[serde(default = "d_rotation", deserialize_with = "de::vec3")]
+    pub rotation: [f32; 3],
+    #[serde(default = "d_scale")]
+    pub scale: f32,
+}
+
+impl Keyframe {
+    /// The keyframe a target without any gets: frame 0 at the defaults.
+    pub fn rest() -> Self {
+        Keyframe {
+            frame: 0,
+            position: d_position(),
+            rotation: d_rotation(),
+            scale: d_scale(),
+        }
+    }
+}
+
+fn d_seed() -> u32 {
+    const { spec::SEED.u32() }
+}
+fn d_frames() -> u32 {
+    const { spec::FRAMES.u32() }
+}
+fn d_dt() -> f32 {
+    const { spec::DT.float() }
+}
+fn d_cells() -> u32 {
+    const { spec::DOMAIN_CELLS.u32() }
+}
+fn d_position() -> [f32; 3] {
+    const { spec::KEYFRAME_POSITION.vec3() }
+}
+fn d_rotation() -> [f32; 3] {
+    const { spec::KEYFRAME_ROTATION.vec3() }
+}
+fn d_scale() -> f32 {
+    const { spec::KEYFRAME_SCALE.float() }
+}
+
+impl Scene {
+    /// Read and check a scene file.
+    pub fn load(path: &Path) -> Result<Scene> {
+        let text = std::fs::read_to_string(path).map_err(|e| WispError::Io {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+        Scene::parse(&text, path)
+    }
+
+    /// Parse and check scene text; `path` names it in messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Scene> {
+        let mut scene = de::read(text, path)?;
+        scene.path = path.to_path_buf();
+        scene.check()?;
+        Ok(scene)
+    }
+
+    fn err(&self, key: impl Into<String>, message: impl Into<String>) -> WispError {
+        WispError::Scene {
+            file: self.path.clone(),
+            key: key.into(),
+            line: None,
+            message: message.into(),
+        }
+    }
+
+    /// The grid over the domain: cubic cells, `cells` along the longest axis.
+    pub fn grid(&self) -> Grid {
+        let min = Vec3::from_array(self.domain.min);
+        let ext = Vec3::from_array(self.domain.max) - min;
+        let cell = ext.max_element() / self.domain.cells as f32;
+        let dims = (ext / cell).round().max(Vec3::ONE).as_uvec3();
+        Grid {
+            origin: min,
+            cell,
+            dims: dims.min(UVec3::splat(crate::grid::MAX_DIM)),
+        }
+    }
+
+    /// All markers of all emitters (each at most `MAX_MARKERS`, so no overflow).
+    pub fn total_markers(&self) -> u64 {
+        self.emitters.iter().map(|e| e.markers).fold(0, u64::saturating_add)
+    }
+
+    /// Markers emitted by emitter `e` on `frame` (first index, count).
+    pub fn emission(&self, e: usize, frame: u32) -> (u64, u64) {
+        let em = &self.emitters[e];
+        let base: u64 = self.emitters[..e].iter().map(|x| x.markers).sum();
+        let done_before = |f: u32| -> u64 {
+            if f <= em.start_frame {
+                0
+            } else if em.rate == 0 {
+                em.markers
+            } else {
+                ((f - em.start_frame) as u64).saturating_mul(em.rate).min(em.markers)
+            }
+        };
+        let a = done_before(frame);
+        let b = done_before(frame.saturating_add(1));
+        (base + a, b - a)
+    }
+
+    /// Markers emitted before `frame` begins plus those emitted on it.
+    pub fn emitted_through(&self, frame: u32) -> u64 {
+        (0..self.emitters.len())
+            .map(|e| {
+                let (f, c) = self.emission(e, frame);
+                f + c - self.emitters[..e].iter().map(|x| x.markers).sum::<u64>()
+            })
+            .sum()
+    }
+
+    /// Index of the target active on `frame`.
+    pub fn target_at(&self, frame: u32) -> usize {
+        self.targets.iter().rposition(|t| t.from_frame <= frame).unwrap_or(0)
+    }
+
+    /// A radius in domain units as whole cells (1 to 16).
+    pub fn radius_cells(&self, r: f32) -> u32 {
+        (r / self.grid().cell).round().clamp(1.0, 16.0) as u32
+    }
+
+    /// A path in the scene file, relative to the file's directory.
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.path.parent().unwrap_or(Path::new(".")).join(p)
+        }
+    }
+}

@@ -1,0 +1,168 @@
+//! Poses, shapes and boxes: where a target is at a frame and what it fills.
+
+use super::{Keyframe, Target, TargetShape};
+use glam::{Mat3, Quat, Vec3};
+
+/// A rigid pose with uniform scale.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pose {
+    pub position: Vec3,
+    pub rotation: Quat,
+    pub scale: f32,
+}
+
+impl Pose {
+    pub fn to_world(&self, local: Vec3) -> Vec3 {
+        self.position + self.rotation * (local * self.scale)
+    }
+    pub fn to_local(&self, world: Vec3) -> Vec3 {
+        (self.rotation.inverse() * (world - self.position)) / self.scale
+    }
+}
+
+/// The analytic shapes, in local coordinates (unit pose).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Shape {
+    Sphere { radius: f32 },
+    Box { half: Vec3 },
+    Torus { major: f32, minor: f32 },
+    Capsule { half_length: f32, radius: f32 },
+}
+
+impl Shape {
+    /// Signed distance in local coordinates (negative inside).
+    pub fn sdf(&self, p: Vec3) -> f32 {
+        match *self {
+            Shape::Sphere { radius } => p.length() - radius,
+            Shape::Box { half } => {
+                let q = p.abs() - half;
+                q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
+            }
+            Shape::Torus { major, minor } => {
+                let q = glam::Vec2::new(glam::Vec2::new(p.x, p.z).length() - major, p.y);
+                q.length() - minor
+            }
+            Shape::Capsule { half_length, radius } => {
+                let y = p.y.clamp(-half_length, half_length);
+                (p - Vec3::new(0.0, y, 0.0)).length() - radius
+            }
+        }
+    }
+
+    /// Half extents of the local bounding box.
+    pub fn half_extents(&self) -> Vec3 {
+        match *self {
+            Shape::Sphere { radius } => Vec3::splat(radius),
+            Shape::Box { half } => half,
+            Shape::Torus { major, minor } => Vec3::new(major + minor, minor, major + minor),
+            Shape::Capsule { half_length, radius } => Vec3::new(radius, half_length + radius, radius),
+        }
+    }
+
+    /// Kind code and four parameters, as the kernels read them (WGSL `TargetShape`).
+    pub fn gpu(&self) -> (u32, [f32; 4]) {
+        match *self {
+            Shape::Sphere { radius } => (0, [radius, 0.0, 0.0, 0.0]),
+            Shape::Box { half } => (1, [half.x, half.y, half.z, 0.0]),
+            Shape::Torus { major, minor } => (2, [major, minor, 0.0, 0.0]),
+            Shape::Capsule { half_length, radius } => (3, [half_length, radius, 0.0, 0.0]),
+        }
+    }
+}
+
+impl Target {
+    pub fn shape(&self) -> Shape {
+        match self.shape {
+            TargetShape::Sphere => Shape::Sphere {
+                radius: self.radius.unwrap_or(0.5),
+            },
+            TargetShape::Box => Shape::Box {
+                half: Vec3::from_array(self.size.unwrap_or([1.0; 3])) * 0.5,
+            },
+            TargetShape::Torus => Shape::Torus {
+                major: self.major_radius.unwrap_or(0.5),
+                minor: self.minor_radius.unwrap_or(0.2),
+            },
+            TargetShape::Capsule => Shape::Capsule {
+                half_length: self.half_length.unwrap_or(0.3),
+                radius: self.radius.unwrap_or(0.2),
+            },
+            // A mesh's distance is a grid, not a formula; its box stands in.
+            TargetShape::Mesh => {
+                let (lo, hi) = self.local_box();
+                Shape::Box { half: (hi - lo) * 0.5 }
+            }
+        }
+    }
+
+    /// The local bounding box (a mesh's over its rest pose and keyframes).
+    pub fn local_box(&self) -> (Vec3, Vec3) {
+        match (&self.shape, &self.loaded) {
+            (TargetShape::Mesh, Some(m)) => m.local_bounds(),
+            (TargetShape::Mesh, None) => (Vec3::ZERO, Vec3::ZERO),
+            _ => {
+                let h = self.shape().half_extents();
+                (-h, h)
+            }
+        }
+    }
+
+    /// The keyframed pose at `frame` (linear in position and scale, slerp in rotation).
+    pub fn pose(&self, frame: u32) -> Pose {
+        let k = &self.keyframes;
+        let pose_of = Keyframe::pose;
+        if k.is_empty() {
+            return Pose {
+                position: Vec3::ZERO,
+                rotation: Quat::IDENTITY,
+                scale: 1.0,
+            };
+        }
+        if frame <= k[0].frame {
+            return pose_of(&k[0]);
+        }
+        for w in k.windows(2) {
+            if frame <= w[1].frame {
+                let t = (frame - w[0].frame) as f32 / (w[1].frame - w[0].frame) as f32;
+                let (a, b) = (pose_of(&w[0]), pose_of(&w[1]));
+                return Pose {
+                    position: a.position.lerp(b.position, t),
+                    rotation: a.rotation.slerp(b.rotation, t),
+                    scale: a.scale + (b.scale - a.scale) * t,
+                };
+            }
+        }
+        pose_of(k.last().expect("non-empty"))
+    }
+}
+
+/// The world box around a local box under a pose (the posed box, boxed again).
+pub(super) fn world_box((lo, hi): (Vec3, Vec3), pose: &Pose) -> (Vec3, Vec3) {
+    let rot = Mat3::from_quat(pose.rotation);
+    let abs = Mat3::from_cols(rot.x_axis.abs(), rot.y_axis.abs(), rot.z_axis.abs());
+    let half = abs * ((hi - lo) * 0.5 * pose.scale);
+    let centre = pose.to_world((lo + hi) * 0.5);
+    (centre - half, centre + half)
+}
+
+impl Keyframe {
+    /// The pose this keyframe reaches.
+    pub fn pose(&self) -> Pose {
+        Pose {
+            position: Vec3::from_array(self.position),
+            rotation: euler_deg(self.rotation),
+            scale: self.scale,
+        }
+    }
+}
+
+/// Whether a box lies inside another (touching allowed); a box with a NaN
+/// corner (from an overflowed size) is not inside anything.
+pub(super) fn inside((lo, hi): (Vec3, Vec3), (in_lo, in_hi): (Vec3, Vec3)) -> bool {
+    lo.cmpge(in_lo).all() && hi.cmple(in_hi).all()
+}
+
+pub fn euler_deg(r: [f32; 3]) -> Quat {
+    let [x, y, z] = r.map(f32::to_radians);
+    Quat::from_rotation_z(z) * Quat::from_rotation_y(y) * Quat::from_rotation_x(x)
+}

@@ -1,0 +1,1370 @@
+//! The key table: every scene key once, with its default, what is valid and
+//! what it means. The serde defaults (`mod.rs`), the checks and their
+//! messages (`check.rs`) and the key tables of `docs/scene-format.md` all come
+//! from here; a test holds the docs to this table, row for row.
+
+use super::Scene;
+use crate::grid::Grid;
+use glam::Vec3;
+
+/// A number a range ends at.
+#[derive(Clone, Copy, Debug)]
+pub enum Bound {
+    /// A fixed number.
+    Num(f64),
+    /// 2^k (the docs show both forms).
+    Pow2(u32),
+    /// k grid cells.
+    Cells(f32),
+    /// k whole cells: the value is used as round(v / cell), so it is accepted
+    /// up to k + ½ cells.
+    WholeCells(u32),
+    /// k times the domain's longest extent.
+    Extent(f32),
+    /// Computed from other keys.
+    Derived(&'static Derived),
+}
+
+/// A bound computed from other keys (checked before the key that uses it).
+#[derive(Debug)]
+pub struct Derived {
+    /// How the docs write it.
+    pub text: &'static str,
+    /// The keys it comes from, in their table; an empty range is reported on the first.
+    pub from: &'static [&'static str],
+    pub eval: fn(&Ctx) -> f32,
+}
+
+/// The lower end of a range.
+#[derive(Clone, Copy, Debug)]
+pub enum Lo {
+    Free,
+    AtLeast(Bound),
+    Above(Bound),
+}
+
+/// Integer forms a range may also require.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Form {
+    Any,
+    PowerOfTwo,
+    Odd,
+}
+
+/// What a key's value may be.
+#[derive(Clone, Copy, Debug)]
+pub enum Valid {
+    /// Described in words only (strings, booleans, choices, tables, rules
+    /// checked by their own code with the text saying what they are).
+    Text(&'static str),
+    /// A finite number in a range; for a vector, every component.
+    Range { lo: Lo, hi: Option<Bound>, form: Form },
+    /// A point: finite, within k × the longest extent of the domain's centre.
+    Near(f32),
+    /// A direction: finite, of length at least 10⁻⁶ and finite.
+    Direction,
+}
+
+/// A key's default.
+#[derive(Clone, Copy, Debug)]
+pub enum Def {
+    Required,
+    Int(u64),
+    Float(f32),
+    /// A float the docs write another way (`1/30`).
+    FloatShown(f32, &'static str),
+    Vec3([f32; 3]),
+    Bool(bool),
+    /// A string or a choice's name.
+    Word(&'static str),
+    /// Said in words (tables, optional keys: "none", "all defaults").
+    Text(&'static str),
+}
+
+/// One key of a scene file.
+#[derive(Clone, Copy, Debug)]
+pub struct Key {
+    /// Dotted, with `[]` for each array of tables: `target[].keyframe[].scale`.
+    pub key: &'static str,
+    /// The docs' type column.
+    pub ty: &'static str,
+    pub default: Def,
+    /// When the key applies ("box: *required*; sphere: not allowed").
+    pub when: &'static str,
+    pub valid: Valid,
+    /// Conditions beyond the range, each checked by its own code (docs text,
+    /// with its leading separator).
+    pub also: &'static str,
+    /// Appended to the range ("pixels", "(seconds per frame)").
+    pub unit: &'static str,
+    /// For a vector: what a component is called in messages ("extent").
+    pub part: &'static str,
+    /// The docs' meaning column.
+    pub doc: &'static str,
+}
+
+const K: Key = Key {
+    key: "",
+    ty: "",
+    default: Def::Required,
+    when: "",
+    valid: Valid::Text(""),
+    also: "",
+    unit: "",
+    part: "component",
+    doc: "",
+};
+
+const fn range(lo: Lo, hi: Bound) -> Valid {
+    Valid::Range {
+        lo,
+        hi: Some(hi),
+        form: Form::Any,
+    }
+}
+const fn from_to(lo: f64, hi: f64) -> Valid {
+    range(Lo::AtLeast(Bound::Num(lo)), Bound::Num(hi))
+}
+const fn above_to(lo: f64, hi: f64) -> Valid {
+    range(Lo::Above(Bound::Num(lo)), Bound::Num(hi))
+}
+const POSITIVE: Valid = Valid::Range {
+    lo: Lo::Above(Bound::Num(0.0)),
+    hi: None,
+    form: Form::Any,
+};
+const FINITE: Valid = Valid::Range {
+    lo: Lo::Free,
+    hi: None,
+    form: Form::Any,
+};
+const UNIT: Valid = from_to(0.0, 1.0);
+
+impl Key {
+    pub const fn int(&self) -> u64 {
+        match self.default {
+            Def::Int(v) => v,
+            _ => panic!("not an integer default"),
+        }
+    }
+    pub const fn u32(&self) -> u32 {
+        let v = self.int();
+        assert!(v <= u32::MAX as u64);
+        v as u32
+    }
+    pub const fn float(&self) -> f32 {
+        match self.default {
+            Def::Float(v) | Def::FloatShown(v, _) => v,
+            _ => panic!("not a float default"),
+        }
+    }
+    pub const fn vec3(&self) -> [f32; 3] {
+        match self.default {
+            Def::Vec3(v) => v,
+            _ => panic!("not a vector default"),
+        }
+    }
+    pub const fn bool(&self) -> bool {
+        match self.default {
+            Def::Bool(v) => v,
+            _ => panic!("not a boolean default"),
+        }
+    }
+
+    /// The key with its array indices filled in, in order:
+    /// `target[].keyframe[].scale` at `[2, 0]` is `target[2].keyframe[0].scale`.
+    pub fn at(&self, idx: &[usize]) -> String {
+        fill(self.key, idx)
+    }
+
+    /// The last part of the key, as it is written in its table.
+    pub fn name(&self) -> &'static str {
+        self.key.rsplit('.').next().unwrap_or(self.key)
+    }
+}
+
+fn fill(key: &str, idx: &[usize]) -> String {
+    let mut out = String::new();
+    let mut it = idx.iter();
+    let mut parts = key.split("[]").peekable();
+    while let Some(p) = parts.next() {
+        out.push_str(p);
+        if parts.peek().is_some() {
+            match it.next() {
+                Some(i) => out.push_str(&format!("[{i}]")),
+                None => out.push_str("[]"),
+            }
+        }
+    }
+    out
+}
+
+/// What bounds are measured against: the scene (for derived bounds) and its
+/// grid (cells, extents; absent while the domain itself is being checked).
+pub struct Ctx<'a> {
+    pub scene: &'a Scene,
+    pub grid: Option<Grid>,
+}
+
+impl Ctx<'_> {
+    pub fn cell(&self) -> f32 {
+        self.grid.map_or(f32::NAN, |g| g.cell)
+    }
+    /// The domain grid's longest extent.
+    pub fn extent(&self) -> f32 {
+        self.grid
+            .map_or(f32::NAN, |g| (g.max_corner() - g.origin).max_element())
+    }
+    pub fn centre(&self) -> Vec3 {
+        self.grid.map_or(Vec3::NAN, |g| (g.origin + g.max_corner()) * 0.5)
+    }
+}
+
+impl Bound {
+    /// The bound as a float, computed in f32 as the checks always have been.
+    pub fn value(&self, cx: &Ctx) -> f32 {
+        match *self {
+            Bound::Num(x) => x as f32,
+            Bound::Pow2(k) => (1u64 << k) as f32,
+            Bound::Cells(k) => cx.cell() * k,
+            Bound::WholeCells(k) => cx.cell() * k as f32,
+            Bound::Extent(k) => cx.extent() * k,
+            Bound::Derived(d) => (d.eval)(cx),
+        }
+    }
+
+    /// Integer keys' bounds are fixed numbers.
+    fn int(&self) -> u64 {
+        match *self {
+            Bound::Num(x) => x as u64,
+            Bound::Pow2(k) => 1u64 << k,
+            _ => unreachable!("integer keys have fixed bounds"),
+        }
+    }
+
+    fn measured(&self) -> bool {
+        !matches!(self, Bound::Num(_) | Bound::Pow2(_) | Bound::WholeCells(_))
+    }
+
+    /// How the docs write it.
+    fn doc(&self) -> String {
+        match *self {
+            Bound::Num(x) => num(x),
+            Bound::Pow2(k) => format!("{} (2{})", 1u64 << k, superscript(k)),
+            Bound::Cells(0.5) => "half a cell".into(),
+            Bound::Cells(1.0) => "one cell".into(),
+            Bound::Cells(k) => format!("{k} cells"),
+            Bound::WholeCells(k) => format!("{k} cells after rounding to whole cells"),
+            Bound::Extent(1.0) => "the longest extent".into(),
+            Bound::Extent(0.5) => "half the longest extent".into(),
+            Bound::Extent(k) => format!("{k} × the longest extent"),
+            Bound::Derived(d) => d.text.into(),
+        }
+    }
+
+    /// How a message writes it: the number in this scene.
+    fn msg(&self, cx: &Ctx, int: bool) -> String {
+        match *self {
+            Bound::WholeCells(k) => format!("{k} cells ({} domain units)", self.value(cx)),
+            _ if int => self.int().to_string(),
+            _ => format!("{}", self.value(cx)),
+        }
+    }
+}
+
+/// A fixed bound as the docs write it: whole numbers without a point.
+fn num(x: f64) -> String {
+    if x.fract() == 0.0 && x.abs() < 1e15 {
+        format!("{}", x as i64)
+    } else {
+        format!("{}", x as f32)
+    }
+}
+
+fn superscript(k: u32) -> String {
+    const D: [char; 10] = ['⁰', '¹', '²', '³', '⁴', '⁵', '⁶', '⁷', '⁸', '⁹'];
+    k.to_string()
+        .chars()
+        .map(|c| D[c.to_digit(10).unwrap_or(0) as usize])
+        .collect()
+}
+
+/// "lo to hi", "greater than lo, at most hi", ... from bounds already written.
+fn range_words(lo: &Lo, hi: Option<&Bound>, form: Form, w: &dyn Fn(&Bound) -> String) -> String {
+    let body = match (lo, hi) {
+        (Lo::AtLeast(a), Some(b)) => format!("{} to {}", w(a), w(b)),
+        (Lo::Above(Bound::Num(z)), None) if *z == 0.0 => "positive".into(),
+        (Lo::Above(a), Some(b)) => format!("greater than {}, at most {}", w(a), w(b)),
+        (Lo::Above(a), None) => format!("greater than {}", w(a)),
+        (Lo::AtLeast(a), None) => format!("at least {}", w(a)),
+        (Lo::Free, Some(b)) => format!("at most {}", w(b)),
+        (Lo::Free, None) => "finite".into(),
+    };
+    match form {
+        Form::Any => body,
+        Form::PowerOfTwo => format!("a power of two from {}", body),
+        Form::Odd => format!("an odd number from {}", body),
+    }
+}
+
+/// A value to check: integers are compared exactly as integers, floats
+/// exactly as the f32 they are.
+#[derive(Clone, Copy, Debug)]
+pub enum Value {
+    Int(u64),
+    Float(f32),
+    Vec3([f32; 3]),
+}
+
+/// An empty range: the lower bound above the upper one.
+pub struct Empty {
+    /// The key that made it so (the first the bound is derived from).
+    pub culprit: &'static str,
+    pub message: String,
+}
+
+pub enum Refusal {
+    /// The value is out of its range: the message.
+    Value(String),
+    /// The range is empty because of another key.
+    Empty(Empty),
+}
+
+impl Key {
+    /// The range in this scene, for messages: "0.015625 to 1 (half a cell to
+    /// half the longest extent)".
+    pub fn range_msg(&self, cx: &Ctx) -> String {
+        let Valid::Range { lo, hi, form } = &self.valid else {
+            return self.valid_doc();
+        };
+        let int = self.ty.starts_with("integer") || self.ty.starts_with("array");
+        let mut s = range_words(lo, hi.as_ref(), *form, &|b| b.msg(cx, int));
+        if !self.unit.is_empty() {
+            s.push(' ');
+            s.push_str(self.unit);
+        }
+        let measured = match lo {
+            Lo::AtLeast(b) | Lo::Above(b) => b.measured(),
+            Lo::Free => false,
+        } || hi.as_ref().is_some_and(Bound::measured);
+        if measured {
+            let doc = range_words(lo, hi.as_ref(), Form::Any, &|b| b.doc()).replace('`', "");
+            s.push_str(&format!(" ({doc})"));
+        }
+        s
+    }
+
+    /// Check a value against the key's range (finiteness included). `key` is
+    /// the key as reported (indices filled in).
+    pub fn refuse(&self, v: Value, cx: &Ctx) -> Option<Refusal> {
+        match self.valid {
+            Valid::Text(_) => None,
+            Valid::Near(k) => {
+                let Value::Vec3(p) = v else {
+                    unreachable!("a point is a vector")
+                };
+                let p = Vec3::from_array(p);
+                let reach = cx.extent() * k;
+                if !p.is_finite() {
+                    return Some(Refusal::Value(format!("{p:?}: every component must be finite")));
+                }
+                let d = (p - cx.centre()).length();
+                // p is finite, so d is a number (perhaps inf).
+                (d > reach).then(|| {
+                    Refusal::Value(format!(
+                        "{p:?} is {d} from the domain's centre {}: at most {k} × the longest extent ({reach})",
+                        cx.centre()
+                    ))
+                })
+            }
+            Valid::Direction => {
+                let Value::Vec3(p) = v else {
+                    unreachable!("a direction is a vector")
+                };
+                let l = Vec3::from_array(p).length();
+                (!(l.is_finite() && l >= 1e-6)).then(|| {
+                    Refusal::Value(format!(
+                        "{p:?} must be a finite, non-zero direction (length 1e-6 or more, and finite)"
+                    ))
+                })
+            }
+            Valid::Range { lo, hi, form } => {
+                if let Some(e) = self.empty(&lo, hi.as_ref(), cx) {
+                    return Some(Refusal::Empty(e));
+                }
+                let ok = match v {
+                    Value::Int(x) => {
+                        let lo_ok = match lo {
+                            Lo::Free => true,
+                            Lo::AtLeast(b) => x >= b.int(),
+                            Lo::Above(b) => x > b.int(),
+                        };
+                        let form_ok = match form {
+                            Form::Any => true,
+                            Form::PowerOfTwo => x.is_power_of_two(),
+                            Form::Odd => x % 2 == 1,
+                        };
+                        lo_ok && form_ok && hi.is_none_or(|b| x <= b.int())
+                    }
+                    Value::Float(x) => self.float_ok(x, &lo, hi.as_ref(), cx),
+                    Value::Vec3(p) => p.iter().all(|&x| self.float_ok(x, &lo, hi.as_ref(), cx)),
+                };
+                (!ok).then(|| Refusal::Value(self.out_of_range(v, form, cx)))
+            }
+        }
+    }
+
+    fn float_ok(&self, x: f32, lo: &Lo, hi: Option<&Bound>, cx: &Ctx) -> bool {
+        let lo_ok = match lo {
+            Lo::Free => true,
+            Lo::AtLeast(b) => x >= b.value(cx),
+            Lo::Above(b) => x > b.value(cx),
+        };
+        let hi_ok = match hi {
+            None => true,
+            // round(x / cell) must be at most k.
+            Some(Bound::WholeCells(k)) => x / cx.cell() <= *k as f32 + 0.5,
+            Some(b) => x <= b.value(cx),
+        };
+        x.is_finite() && lo_ok && hi_ok
+    }
+
+    fn out_of_range(&self, v: Value, form: Form, cx: &Ctx) -> String {
+        let range = self.range_msg(cx);
+        let positive = range == "positive";
+        match v {
+            Value::Vec3(p) if !p.iter().all(|x| x.is_finite()) => {
+                format!("{p:?}: every {} must be finite, and {range}", self.part)
+            }
+            Value::Vec3(p) if positive => format!("{p:?}: every {} must be positive", self.part),
+            Value::Vec3(p) => format!("{p:?}: every {} must be {range}", self.part),
+            Value::Float(x) if positive => format!("{x} must be positive"),
+            Value::Float(x) => format!("{x} is out of range: {range}"),
+            Value::Int(x) if form != Form::Any => format!("{x} is not allowed: {range}"),
+            Value::Int(x) => format!("{x} is out of range: {range}"),
+        }
+    }
+
+    /// A range that no value can meet, because of the keys it derives from.
+    fn empty(&self, lo: &Lo, hi: Option<&Bound>, cx: &Ctx) -> Option<Empty> {
+        let (Lo::AtLeast(a) | Lo::Above(a)) = lo else {
+            return None;
+        };
+        let b = hi?;
+        let culprit = [a, b].into_iter().find_map(|x| match x {
+            Bound::Derived(d) => d.from.first().copied(),
+            _ => None,
+        })?;
+        let (l, h) = (a.value(cx), b.value(cx));
+        (l > h).then(|| Empty {
+            culprit,
+            message: format!(
+                "leaves {} no valid value: it would have to be {}",
+                self.key,
+                self.range_msg(cx)
+            ),
+        })
+    }
+
+    /// The docs' default column.
+    pub fn default_doc(&self) -> String {
+        match self.default {
+            Def::Required => "—".into(),
+            Def::Int(v) => format!("`{v}`"),
+            Def::Float(v) => format!("`{v:?}`"),
+            Def::FloatShown(_, s) | Def::Text(s) => s.into(),
+            Def::Vec3(v) => format!("`{v:?}`"),
+            Def::Bool(v) => format!("`{v}`"),
+            Def::Word(w) => format!("`\"{w}\"`"),
+        }
+    }
+
+    /// The docs' valid column.
+    pub fn valid_doc(&self) -> String {
+        let mut parts: Vec<String> = Vec::new();
+        if matches!(self.default, Def::Required) {
+            parts.push("*required*".into());
+        }
+        if !self.when.is_empty() {
+            parts.push(self.when.into());
+        }
+        let v = match self.valid {
+            Valid::Text(t) => t.to_string(),
+            Valid::Range { lo, hi, form } => {
+                let mut s = range_words(&lo, hi.as_ref(), form, &|b| b.doc());
+                if !self.unit.is_empty() {
+                    s.push(' ');
+                    s.push_str(self.unit);
+                }
+                if self.ty.starts_with('`') && s != "finite" {
+                    s = format!("every {} {s}", self.part);
+                }
+                s
+            }
+            Valid::Near(k) => format!("finite, within {k} × the longest extent of the domain's centre"),
+            Valid::Direction => "finite, non-zero".into(),
+        };
+        if !v.is_empty() {
+            parts.push(v);
+        }
+        parts.join("; ") + self.also
+    }
+
+    /// The key's row in the docs' tables.
+    pub fn doc_row(&self) -> String {
+        let cells = [
+            format!("`{}`", self.name()),
+            self.ty.to_string(),
+            self.default_doc(),
+            self.valid_doc(),
+            self.doc.to_string(),
+        ];
+        // An empty cell is written `| |`.
+        format!("| {} |", cells.join(" | ")).replace("|  |", "| |")
+    }
+}
+
+// ---- the limits the keys share ----
+
+/// Most emitters a scene may have (they share one per-frame parameter block).
+pub const MAX_EMITTERS: usize = 8;
+pub const MAX_TARGETS: usize = 16;
+/// Markers per scene: bounded by device memory in practice; this keeps every
+/// marker index and count inside 32 bits with room to spare.
+pub const MAX_MARKERS: u64 = 1 << MARKER_BITS;
+const MARKER_BITS: u32 = 28;
+pub const MAX_CONTROLS: u32 = 1 << CONTROL_BITS;
+const CONTROL_BITS: u32 = 20;
+pub const MAX_VORTICES: u32 = 1 << CONTROL_BITS;
+/// Largest vortex radius in cells: bounds the splat footprint and the
+/// fixed-point range (see sim::vortex).
+pub const MAX_VORTEX_RADIUS_CELLS: f32 = 8.0;
+/// Domain coordinates are at most this in magnitude: with them the squared
+/// and cubed lengths the kernels form ((r_v²)³ Shepard weights, squared
+/// distances, σ³) stay finite in f32.
+pub const MAX_COORD: f64 = 1e5;
+/// A cell must span at least this many steps of f32 at the domain's farthest
+/// coordinate, so positions resolve 1/256 of a cell (the vortex splat's
+/// fixed point) and cell indices computed from them cannot fall off the grid.
+pub const CELL_STEPS: f32 = 256.0;
+/// The smallest longest extent: keeps (r_v²)³ of the smallest radii a normal f32.
+pub const MIN_EXTENT: f32 = 1e-3;
+/// How far from the domain's centre a camera may be, in longest extents.
+pub const CAMERA_REACH: f32 = 1000.0;
+
+// ---- top level ----
+
+pub const NAME: Key = Key {
+    key: "name",
+    ty: "string",
+    default: Def::Word(""),
+    valid: Valid::Text("any"),
+    doc: "A label for the scene (output names, messages).",
+    ..K
+};
+pub const SEED: Key = Key {
+    key: "seed",
+    ty: "integer (u32)",
+    default: Def::Int(1),
+    valid: from_to(0.0, u32::MAX as f64),
+    doc: "Seed of the run's random numbers (darts, target sampling, swap batches, redistribution).",
+    ..K
+};
+pub const FRAMES: Key = Key {
+    key: "frames",
+    ty: "integer (u32)",
+    default: Def::Int(150),
+    valid: from_to(1.0, 1e6),
+    doc: "Frames to simulate, numbered 0 to `frames − 1`.",
+    ..K
+};
+pub const DT: Key = Key {
+    key: "dt",
+    ty: "float",
+    default: Def::FloatShown(1.0 / 30.0, "`1/30` (0.0333…)"),
+    valid: above_to(0.0, 1.0),
+    unit: "(seconds per frame)",
+    doc: "Seconds per frame (the step used by attraction and advection).",
+    ..K
+};
+pub const DOMAIN: Key = Key {
+    key: "domain",
+    ty: "table",
+    doc: "See [`[domain]`](#domain).",
+    ..K
+};
+pub const EMITTER: Key = Key {
+    key: "emitter",
+    ty: "array of tables",
+    valid: from_to(1.0, MAX_EMITTERS as f64),
+    doc: "See [`[[emitter]]`](#emitter).",
+    ..K
+};
+pub const CONTROL: Key = Key {
+    key: "control",
+    ty: "table",
+    default: Def::Text("all defaults"),
+    doc: "See [`[control]`](#control).",
+    ..K
+};
+pub const REDISTRIBUTE: Key = Key {
+    key: "redistribute",
+    ty: "table",
+    default: Def::Text("all defaults"),
+    doc: "See [`[redistribute]`](#redistribute).",
+    ..K
+};
+pub const TURBULENCE: Key = Key {
+    key: "turbulence",
+    ty: "table",
+    default: Def::Text("absent: no vortex layer"),
+    doc: "See [`[turbulence]`](#turbulence). Present (even empty), the vortex layer runs with the table's defaults for the keys left out.",
+    ..K
+};
+pub const TARGET: Key = Key {
+    key: "target",
+    ty: "array of tables",
+    valid: from_to(1.0, MAX_TARGETS as f64),
+    doc: "See [`[[target]]`](#target).",
+    ..K
+};
+pub const RENDER: Key = Key {
+    key: "render",
+    ty: "table",
+    default: Def::Text("absent: nothing is rendered"),
+    doc: "See [`[render]`](#render). Present (even empty), every frame is rendered to a PNG with the table's defaults for the keys left out.",
+    ..K
+};
+
+// ---- [domain] ----
+
+const COORD: Valid = from_to(-MAX_COORD, MAX_COORD);
+pub const DOMAIN_MIN: Key = Key {
+    key: "domain.min",
+    ty: "`[f, f, f]`",
+    valid: COORD,
+    doc: "Lowest corner.",
+    ..K
+};
+pub const DOMAIN_MAX: Key = Key {
+    key: "domain.max",
+    ty: "`[f, f, f]`",
+    valid: COORD,
+    also: "; `max[a] > min[a]` on every axis; the longest extent at least 0.001",
+    doc: "Highest corner. An empty (`max == min`) or inverted (`max < min`) axis is an error naming the axis.",
+    ..K
+};
+pub const DOMAIN_CELLS: Key = Key {
+    key: "domain.cells",
+    ty: "integer (u32)",
+    default: Def::Int(64),
+    valid: from_to(8.0, 512.0),
+    unit: "cells along the longest axis",
+    also: "; and a cell at least 1/32768 of the domain's largest coordinate (see below)",
+    doc: "Cells along the **longest** axis.",
+    ..K
+};
+
+// ---- [[emitter]] ----
+
+pub const EMITTER_SHAPE: Key = Key {
+    key: "emitter[].shape",
+    ty: "`\"box\"` or `\"sphere\"`",
+    doc: "The volume markers are placed in.",
+    ..K
+};
+pub const EMITTER_CENTER: Key = Key {
+    key: "emitter[].center",
+    ty: "`[f, f, f]`",
+    valid: FINITE,
+    doc: "Centre of the volume.",
+    ..K
+};
+pub const EMITTER_SIZE: Key = Key {
+    key: "emitter[].size",
+    ty: "`[f, f, f]`",
+    default: Def::Text("none"),
+    when: "box: *required*; sphere: not allowed",
+    valid: POSITIVE,
+    part: "extent",
+    doc: "**Full** extents of the box (not half extents).",
+    ..K
+};
+pub const EMITTER_RADIUS: Key = Key {
+    key: "emitter[].radius",
+    ty: "float",
+    default: Def::Text("none"),
+    when: "sphere: *required*; box: not allowed",
+    valid: POSITIVE,
+    doc: "Radius of the sphere.",
+    ..K
+};
+pub const EMITTER_MARKERS: Key = Key {
+    key: "emitter[].markers",
+    ty: "integer (u64)",
+    valid: range(Lo::AtLeast(Bound::Num(1.0)), Bound::Pow2(MARKER_BITS)),
+    also: ", and so must be the sum over all emitters",
+    doc: "Markers this emitter emits in all.",
+    ..K
+};
+pub const EMITTER_START_FRAME: Key = Key {
+    key: "emitter[].start_frame",
+    ty: "integer (u32)",
+    default: Def::Int(0),
+    valid: Valid::Text("less than `frames`"),
+    doc: "The first frame on which it emits.",
+    ..K
+};
+pub const EMITTER_RATE: Key = Key {
+    key: "emitter[].rate",
+    ty: "integer (u64)",
+    default: Def::Int(0),
+    valid: Valid::Text("any"),
+    doc: "Markers per frame from `start_frame` on, until `markers` are out; the last frame emits the remainder. `0` emits all `markers` at once on `start_frame`.",
+    ..K
+};
+
+// ---- [control] ----
+
+const RADIUS_CELLS: Valid = range(Lo::Above(Bound::Num(0.0)), Bound::WholeCells(16));
+const HALF_CELL_TO_HALF_EXTENT: Valid = range(Lo::AtLeast(Bound::Cells(0.5)), Bound::Extent(0.5));
+
+pub const CONTROL_COUNT: Key = Key {
+    key: "control.count",
+    ty: "integer (u32)",
+    default: Def::Int(10_000),
+    valid: range(Lo::AtLeast(Bound::Num(1.0)), Bound::Pow2(CONTROL_BITS)),
+    also: ", and at most the total `markers` of all emitters",
+    doc: "**N**: the number of control particles, and of target particles sampled in each target.",
+    ..K
+};
+pub const CONTROL_MARKER_RADIUS: Key = Key {
+    key: "control.marker_radius",
+    ty: "float",
+    default: Def::Float(0.1),
+    valid: RADIUS_CELLS,
+    doc: "**r_m**: radius of the tent filter that blurs the marker density.",
+    ..K
+};
+pub const CONTROL_CONTROL_RADIUS: Key = Key {
+    key: "control.control_radius",
+    ty: "float",
+    default: Def::Float(0.1),
+    valid: RADIUS_CELLS,
+    doc: "**r_c**: radius of the tent filter that blurs the control density.",
+    ..K
+};
+pub const CONTROL_PLACEMENT: Key = Key {
+    key: "control.placement",
+    ty: "`\"once\"` or `\"every_frame\"`",
+    default: Def::Word("once"),
+    doc: "When control particles are placed by dart throwing: `once` places them on the frames where smoke is emitted; `every_frame` throws darts every frame until there are `count`.",
+    ..K
+};
+pub const CONTROL_DARTS: Key = Key {
+    key: "control.darts",
+    ty: "integer (u32)",
+    default: Def::Int(200_000),
+    valid: from_to(0.0, 1e8),
+    doc: "**C_init**: darts thrown per placement. A dart lands at a random point of the smoke and becomes a control particle when it passes the density ratio test.",
+    ..K
+};
+pub const CONTROL_DENSITY_RATIO: Key = Key {
+    key: "control.density_ratio",
+    ty: "float",
+    default: Def::Float(1.0),
+    valid: from_to(1e-3, 1e3),
+    doc: "The density ratio test: a dart is accepted where marker density is positive and control density < `density_ratio` · (N / M) · marker density, so control particles spread in proportion to the smoke.",
+    ..K
+};
+pub const CONTROL_SWAPS: Key = Key {
+    key: "control.swaps",
+    ty: "integer (u32)",
+    default: Def::Int(50_000),
+    valid: from_to(0.0, 1e8),
+    doc: "**C_opt**: swap proposals per frame in the correspondence step. A pair of control particles swaps targets when that lowers their summed squared distance.",
+    ..K
+};
+pub const CONTROL_ATTRACTION: Key = Key {
+    key: "control.attraction",
+    ty: "float",
+    default: Def::Float(30.0),
+    valid: from_to(0.0, 1e4),
+    doc: "**S_a**: global attraction strength. The force towards the target is F = (t − c)/d · w · S_a with d = \\|t − c\\|.",
+    ..K
+};
+pub const CONTROL_ATTRACTION_OFFSET: Key = Key {
+    key: "control.attraction_offset",
+    ty: "float",
+    default: Def::Float(0.0),
+    valid: range(Lo::AtLeast(Bound::Num(0.0)), Bound::Extent(1.0)),
+    doc: "**A_φ** (domain units): distance under which there is no pull; w = saturate((d − A_φ) · A_ρ).",
+    ..K
+};
+pub const CONTROL_ATTRACTION_RAMP: Key = Key {
+    key: "control.attraction_ramp",
+    ty: "float",
+    default: Def::Float(10.0),
+    valid: from_to(1e-3, 1e6),
+    doc: "**A_ρ** (per domain unit): how fast w ramps from 0 to 1 beyond A_φ. With the defaults, the pull is full from 0.1 units away.",
+    ..K
+};
+pub const CONTROL_DAMPING: Key = Key {
+    key: "control.damping",
+    ty: "float",
+    default: Def::Float(0.3),
+    valid: UNIT,
+    doc: "Velocity damping per step: v ← (v + F·dt) · (1 − damping). 0 keeps all momentum, 1 keeps none.",
+    ..K
+};
+pub const CONTROL_VELOCITY_RADIUS: Key = Key {
+    key: "control.velocity_radius",
+    ty: "float",
+    default: Def::Float(0.12),
+    valid: HALF_CELL_TO_HALF_EXTENT,
+    doc: "**r_v**: radius of the Shepard interpolation that spreads control velocities to the grid, weight (r_v² − r²)³ inside r_v.",
+    ..K
+};
+
+// ---- [redistribute] ----
+
+pub const REDISTRIBUTE_ENABLED: Key = Key {
+    key: "redistribute.enabled",
+    ty: "bool",
+    default: Def::Bool(true),
+    doc: "Run the stage.",
+    ..K
+};
+pub const REDISTRIBUTE_COUNT: Key = Key {
+    key: "redistribute.count",
+    ty: "integer (u32)",
+    default: Def::Int(400_000),
+    valid: Valid::Text("any (at most the markers emitted are examined)"),
+    doc: "**C_redist**: markers examined per frame, chosen at random and distinct within a frame (so at most the markers emitted so far).",
+    ..K
+};
+pub const REDISTRIBUTE_EPSILON: Key = Key {
+    key: "redistribute.epsilon",
+    ty: "float",
+    default: Def::Float(0.01),
+    valid: from_to(0.0, 1e3),
+    doc: "**ε**: control density (control particles per cell) below which an examined marker is moved, to a random point of the control particles' bounding box where control density is at least ε.",
+    ..K
+};
+pub const REDISTRIBUTE_TRIES: Key = Key {
+    key: "redistribute.tries",
+    ty: "integer (u32)",
+    default: Def::Int(16),
+    valid: from_to(1.0, 256.0),
+    doc: "Random points tried per moved marker; when none has density ≥ ε the marker stays and counts as a miss.",
+    ..K
+};
+
+// ---- [turbulence] ----
+
+fn turb(cx: &Ctx) -> super::Turbulence {
+    cx.scene.turbulence.clone().unwrap_or_default()
+}
+
+pub static VORTEX_RADIUS_MAX: Derived = Derived {
+    text: "8 cells / (1 + `radius_spread`)",
+    from: &["turbulence.radius_spread"],
+    eval: |cx| cx.cell() * MAX_VORTEX_RADIUS_CELLS / (1.0 + turb(cx).radius_spread.max(0.0)),
+};
+pub static SPAWN_MAGNITUDE_MAX: Derived = Derived {
+    text: "`magnitude` · (1 + `magnitude_spread`)",
+    from: &["turbulence.magnitude", "turbulence.magnitude_spread"],
+    eval: |cx| {
+        let t = turb(cx);
+        t.magnitude * (1.0 + t.magnitude_spread)
+    },
+};
+pub static MAX_MAGNITUDE: Derived = Derived {
+    text: "`max_magnitude`",
+    from: &["turbulence.max_magnitude"],
+    eval: |cx| turb(cx).max_magnitude,
+};
+
+pub const TURBULENCE_CAPACITY: Key = Key {
+    key: "turbulence.capacity",
+    ty: "integer (u32)",
+    default: Def::Int(2000),
+    valid: range(Lo::AtLeast(Bound::Num(1.0)), Bound::Pow2(CONTROL_BITS)),
+    doc: "Most vortex particles alive at once; sizes the vortex buffers and sets the splat's fixed-point scale (see [Splat](#turbulence-splat)). No vortex spawns while there are `capacity`.",
+    ..K
+};
+pub const TURBULENCE_RADIUS_SPREAD: Key = Key {
+    key: "turbulence.radius_spread",
+    ty: "float",
+    default: Def::Float(0.3),
+    valid: from_to(0.0, 0.9),
+    doc: "Relative spread of σ: each vortex draws σ uniformly in `radius` · (1 ± `radius_spread`).",
+    ..K
+};
+pub const TURBULENCE_RADIUS: Key = Key {
+    key: "turbulence.radius",
+    ty: "float",
+    default: Def::Float(0.1),
+    valid: range(
+        Lo::AtLeast(Bound::Cells(0.5)),
+        Bound::Derived(&VORTEX_RADIUS_MAX),
+    ),
+    doc: "Mean vortex radius σ (domain units). The upper bound keeps the largest radius drawn, `radius` · (1 + `radius_spread`), within 8 cells.",
+    ..K
+};
+pub const TURBULENCE_MAGNITUDE: Key = Key {
+    key: "turbulence.magnitude",
+    ty: "float",
+    default: Def::Float(4.0),
+    valid: from_to(0.0, 1e3),
+    doc: "Mean vorticity magnitude \\|ω\\| of a new vortex (per second).",
+    ..K
+};
+pub const TURBULENCE_MAGNITUDE_SPREAD: Key = Key {
+    key: "turbulence.magnitude_spread",
+    ty: "float",
+    default: Def::Float(0.3),
+    valid: UNIT,
+    doc: "Relative spread of \\|ω\\|: drawn uniformly in `magnitude` · (1 ± `magnitude_spread`).",
+    ..K
+};
+pub const TURBULENCE_MAX_MAGNITUDE: Key = Key {
+    key: "turbulence.max_magnitude",
+    ty: "float",
+    default: Def::Float(16.0),
+    valid: range(
+        Lo::AtLeast(Bound::Derived(&SPAWN_MAGNITUDE_MAX)),
+        Bound::Num(256.0),
+    ),
+    doc: "\\|ω\\| above this is clamped to it, counted in `vortex_clamped`. Also bounds the splat (see [Splat](#turbulence-splat)). The lower bound means no vortex is spawned above it.",
+    ..K
+};
+pub const TURBULENCE_SPAWN_DARTS: Key = Key {
+    key: "turbulence.spawn_darts",
+    ty: "integer (u32)",
+    default: Def::Int(500),
+    valid: from_to(0.0, 1e7),
+    doc: "Darts thrown per frame to spawn vortices (0: none ever spawn).",
+    ..K
+};
+pub const TURBULENCE_SPAWN_DENSITY: Key = Key {
+    key: "turbulence.spawn_density",
+    ty: "float",
+    default: Def::Float(0.5),
+    valid: from_to(0.0, 1e6),
+    doc: "A dart becomes a vortex only where the marker density (markers per cell, the blurred grid of the control layer) is **above** this...",
+    ..K
+};
+pub const TURBULENCE_SPAWN_ENERGY: Key = Key {
+    key: "turbulence.spawn_energy",
+    ty: "float",
+    default: Def::Float(0.02),
+    valid: from_to(0.0, 1e6),
+    doc: "...and the turbulent energy ½\\|u_v\\|² of the vortex velocity in that cell ((domain units per second)²) is **below** this.",
+    ..K
+};
+pub const TURBULENCE_REMOVE_DENSITY: Key = Key {
+    key: "turbulence.remove_density",
+    ty: "float",
+    default: Def::Float(0.05),
+    valid: from_to(0.0, 1e6),
+    doc: "A vortex is removed where the marker density at its cell falls **below** this (it has left the smoke)...",
+    ..K
+};
+pub const TURBULENCE_REMOVE_MAGNITUDE: Key = Key {
+    key: "turbulence.remove_magnitude",
+    ty: "float",
+    default: Def::Float(0.05),
+    valid: range(Lo::AtLeast(Bound::Num(0.0)), Bound::Derived(&MAX_MAGNITUDE)),
+    doc: "...or when its \\|ω\\| fades **below** this.",
+    ..K
+};
+pub const TURBULENCE_PSE_STRENGTH: Key = Key {
+    key: "turbulence.pse_strength",
+    ty: "float",
+    default: Def::Float(0.1),
+    valid: from_to(0.0, 10.0),
+    doc: "**υ**: strength of the particle strength exchange (0 turns it off).",
+    ..K
+};
+pub const TURBULENCE_PSE_DISTANCE: Key = Key {
+    key: "turbulence.pse_distance",
+    ty: "float",
+    default: Def::Float(0.2),
+    valid: HALF_CELL_TO_HALF_EXTENT,
+    doc: "**d_max** (domain units): how far the exchange reaches.",
+    ..K
+};
+pub const TURBULENCE_SPINNING: Key = Key {
+    key: "turbulence.spinning",
+    ty: "bool",
+    default: Def::Bool(true),
+    doc: "Turn vortices with the flow (vortex stretching, see [Spinning](#turbulence-spinning)).",
+    ..K
+};
+
+// ---- [[target]] ----
+
+pub const TARGET_SHAPE: Key = Key {
+    key: "target[].shape",
+    ty: "`\"sphere\"`, `\"box\"`, `\"torus\"`, `\"capsule\"` or `\"mesh\"`",
+    doc: "The solid.",
+    ..K
+};
+pub const TARGET_FROM_FRAME: Key = Key {
+    key: "target[].from_frame",
+    ty: "integer (u32)",
+    default: Def::Int(0),
+    valid: Valid::Text("the first target: exactly 0; each later one: greater than the one before"),
+    doc: "First frame this target is active.",
+    ..K
+};
+pub const TARGET_RADIUS: Key = Key {
+    key: "target[].radius",
+    ty: "float",
+    default: Def::Text("none"),
+    when: "sphere, capsule: *required*",
+    valid: POSITIVE,
+    doc: "Sphere radius; capsule radius.",
+    ..K
+};
+pub const TARGET_SIZE: Key = Key {
+    key: "target[].size",
+    ty: "`[f, f, f]`",
+    default: Def::Text("none"),
+    when: "box: *required*",
+    valid: POSITIVE,
+    part: "extent",
+    doc: "Box **full** extents (local x, y, z).",
+    ..K
+};
+pub const TARGET_MAJOR_RADIUS: Key = Key {
+    key: "target[].major_radius",
+    ty: "float",
+    default: Def::Text("none"),
+    when: "torus: *required*",
+    valid: POSITIVE,
+    doc: "Torus ring radius (centre of the tube).",
+    ..K
+};
+pub const TARGET_MINOR_RADIUS: Key = Key {
+    key: "target[].minor_radius",
+    ty: "float",
+    default: Def::Text("none"),
+    when: "torus: *required*",
+    valid: POSITIVE,
+    also: ", less than `major_radius`",
+    doc: "Torus tube radius.",
+    ..K
+};
+pub const TARGET_HALF_LENGTH: Key = Key {
+    key: "target[].half_length",
+    ty: "float",
+    default: Def::Text("none"),
+    when: "capsule: *required*",
+    valid: POSITIVE,
+    doc: "Half the length of the capsule's segment.",
+    ..K
+};
+pub const TARGET_MESH: Key = Key {
+    key: "target[].mesh",
+    ty: "string (path)",
+    default: Def::Text("none"),
+    when: "mesh: *required*",
+    valid: Valid::Text("an OBJ file with at least one non-degenerate face"),
+    doc: "The rest pose of a mesh target, relative to the scene file's directory (or absolute). Its coordinates are the target's local coordinates.",
+    ..K
+};
+pub const TARGET_MESH_KEYFRAME: Key = Key {
+    key: "target[].mesh_keyframe",
+    ty: "array of tables",
+    default: Def::Text("none"),
+    when: "mesh only",
+    valid: Valid::Text("see [below](#targetmesh_keyframe)"),
+    doc: "Vertex positions over time: a deforming mesh.",
+    ..K
+};
+pub const TARGET_KEYFRAME: Key = Key {
+    key: "target[].keyframe",
+    ty: "array of tables",
+    default: Def::Text("one keyframe at frame 0, at the origin, unrotated, scale 1"),
+    valid: Valid::Text("see below"),
+    doc: "The target's pose over time.",
+    ..K
+};
+
+// ---- [[target.mesh_keyframe]] ----
+
+pub const MESH_KEYFRAME_FRAME: Key = Key {
+    key: "target[].mesh_keyframe[].frame",
+    ty: "integer (u32)",
+    valid: Valid::Text("strictly increasing within a target"),
+    doc: "The frame these positions are reached.",
+    ..K
+};
+pub const MESH_KEYFRAME_FILE: Key = Key {
+    key: "target[].mesh_keyframe[].file",
+    ty: "string (path)",
+    valid: Valid::Text("an OBJ with the rest mesh's vertices (as many `v` lines) and faces"),
+    doc:
+        "The vertex positions at that frame (relative to the scene file). Only positions may differ from the rest mesh.",
+    ..K
+};
+
+// ---- [[target.keyframe]] ----
+
+pub const KEYFRAME_FRAME: Key = Key {
+    key: "target[].keyframe[].frame",
+    ty: "integer (u32)",
+    valid: Valid::Text("strictly increasing within a target"),
+    doc: "The frame this pose is reached.",
+    ..K
+};
+pub const KEYFRAME_POSITION: Key = Key {
+    key: "target[].keyframe[].position",
+    ty: "`[f, f, f]`",
+    default: Def::Vec3([0.0; 3]),
+    valid: FINITE,
+    doc: "Where the shape's local origin goes.",
+    ..K
+};
+pub const KEYFRAME_ROTATION: Key = Key {
+    key: "target[].keyframe[].rotation",
+    ty: "`[f, f, f]`",
+    default: Def::Vec3([0.0; 3]),
+    valid: FINITE,
+    doc: "Euler angles in **degrees**, applied about the x axis first, then y, then z (the quaternion Rz·Ry·Rx).",
+    ..K
+};
+pub const KEYFRAME_SCALE: Key = Key {
+    key: "target[].keyframe[].scale",
+    ty: "float",
+    default: Def::Float(1.0),
+    valid: above_to(0.0, 100.0),
+    doc: "Uniform scale of the shape.",
+    ..K
+};
+
+// ---- [render] ----
+
+const TEXTURE_LIMIT: &str = ", and at most the adapter's texture size limit";
+
+pub const RENDER_WIDTH: Key = Key {
+    key: "render.width",
+    ty: "integer (u32)",
+    default: Def::Int(640),
+    valid: from_to(16.0, 8192.0),
+    unit: "pixels",
+    also: TEXTURE_LIMIT,
+    doc: "Image width in pixels.",
+    ..K
+};
+pub const RENDER_HEIGHT: Key = Key {
+    key: "render.height",
+    ty: "integer (u32)",
+    default: Def::Int(480),
+    valid: from_to(16.0, 8192.0),
+    unit: "pixels",
+    also: TEXTURE_LIMIT,
+    doc: "Image height in pixels.",
+    ..K
+};
+pub const RENDER_CAMERA_POSITION: Key = Key {
+    key: "render.camera_position",
+    ty: "`[f, f, f]`",
+    default: Def::Vec3([0.0, 0.4, 3.4]),
+    valid: Valid::Near(CAMERA_REACH),
+    doc: "Where the camera is (domain units).",
+    ..K
+};
+pub const RENDER_CAMERA_LOOK_AT: Key = Key {
+    key: "render.camera_look_at",
+    ty: "`[f, f, f]`",
+    default: Def::Vec3([0.0, 0.0, 0.0]),
+    valid: Valid::Near(CAMERA_REACH),
+    also: "; not equal to `camera_position`",
+    doc: "The point the camera looks at. Equal to `camera_position` (closer than 10⁻⁶), the camera \"looks nowhere\" and the scene is rejected.",
+    ..K
+};
+pub const RENDER_CAMERA_FOV: Key = Key {
+    key: "render.camera_fov",
+    ty: "float",
+    default: Def::Float(40.0),
+    valid: from_to(1.0, 170.0),
+    unit: "degrees",
+    doc: "**Vertical** field of view, degrees (the horizontal one follows from `width` / `height`).",
+    ..K
+};
+pub const RENDER_LIGHT_DIRECTION: Key = Key {
+    key: "render.light_direction",
+    ty: "`[f, f, f]`",
+    default: Def::Vec3([-0.5, -1.0, -0.4]),
+    valid: Valid::Direction,
+    doc: "The direction light **travels** (from the light into the scene, so the default comes from above); only its direction matters. The light is directional (parallel rays).",
+    ..K
+};
+pub const RENDER_SHADOW_RESOLUTION: Key = Key {
+    key: "render.shadow_resolution",
+    ty: "integer (u32)",
+    default: Def::Int(1024),
+    valid: Valid::Range {
+        lo: Lo::AtLeast(Bound::Num(64.0)),
+        hi: Some(Bound::Num(4096.0)),
+        form: Form::PowerOfTwo,
+    },
+    also: TEXTURE_LIMIT,
+    doc: "Shadow-map texels per side.",
+    ..K
+};
+pub const RENDER_SHADOW_KERNEL: Key = Key {
+    key: "render.shadow_kernel",
+    ty: "integer (u32)",
+    default: Def::Int(7),
+    valid: Valid::Range {
+        lo: Lo::AtLeast(Bound::Num(1.0)),
+        hi: Some(Bound::Num(15.0)),
+        form: Form::Odd,
+    },
+    doc: "**K**: each marker counts occluders in the K × K texels around its own.",
+    ..K
+};
+pub const RENDER_SHADOW_SMOOTHING: Key = Key {
+    key: "render.shadow_smoothing",
+    ty: "float",
+    default: Def::Float(0.6),
+    valid: from_to(0.0, 0.99),
+    doc: "**a**: temporal smoothing of each marker's shadow, s ← a · s + (1 − a) · new. 0 keeps no history (the shadow flickers with the jitter); near 1 it averages over many frames and lags behind motion.",
+    ..K
+};
+pub const RENDER_SHADOW_STRENGTH: Key = Key {
+    key: "render.shadow_strength",
+    ty: "float",
+    default: Def::Float(0.85),
+    valid: UNIT,
+    doc: "How dark a fully shadowed marker is: 0 no shadows, 1 black.",
+    ..K
+};
+pub const RENDER_PARTICLE_SIZE: Key = Key {
+    key: "render.particle_size",
+    ty: "float",
+    default: Def::Float(0.008),
+    valid: range(Lo::AtLeast(Bound::Num(1e-5)), Bound::Extent(0.1)),
+    doc: "Particle radius in domain units; its size on screen follows perspective. Also sets the shadow bias (two radii).",
+    ..K
+};
+pub const RENDER_OPACITY: Key = Key {
+    key: "render.opacity",
+    ty: "float",
+    default: Def::Float(0.25),
+    valid: from_to(1e-3, 1.0),
+    doc: "Each sprite's peak opacity (at its centre).",
+    ..K
+};
+pub const RENDER_COLOR: Key = Key {
+    key: "render.color",
+    ty: "`[f, f, f]`",
+    default: Def::Vec3([0.92, 0.92, 0.95]),
+    valid: UNIT,
+    part: "channel",
+    doc: "RGB of a fully lit particle.",
+    ..K
+};
+pub const RENDER_BACKGROUND: Key = Key {
+    key: "render.background",
+    ty: "`[f, f, f]`",
+    default: Def::Vec3([0.04, 0.05, 0.07]),
+    valid: UNIT,
+    part: "channel",
+    doc: "RGB the image is cleared to.",
+    ..K
+};
+
+/// Every key, table by table in the docs' order.
+pub static ALL: &[&Key] = &[
+    &NAME,
+    &SEED,
+    &FRAMES,
+    &DT,
+    &DOMAIN,
+    &EMITTER,
+    &CONTROL,
+    &REDISTRIBUTE,
+    &TURBULENCE,
+    &TARGET,
+    &RENDER,
+    &DOMAIN_MIN,
+    &DOMAIN_MAX,
+    &DOMAIN_CELLS,
+    &EMITTER_SHAPE,
+    &EMITTER_CENTER,
+    &EMITTER_SIZE,
+    &EMITTER_RADIUS,
+    &EMITTER_MARKERS,
+    &EMITTER_START_FRAME,
+    &EMITTER_RATE,
+    &CONTROL_COUNT,
+    &CONTROL_MARKER_RADIUS,
+    &CONTROL_CONTROL_RADIUS,
+    &CONTROL_PLACEMENT,
+    &CONTROL_DARTS,
+    &CONTROL_DENSITY_RATIO,
+    &CONTROL_SWAPS,
+    &CONTROL_ATTRACTION,
+    &CONTROL_ATTRACTION_OFFSET,
+    &CONTROL_ATTRACTION_RAMP,
+    &CONTROL_DAMPING,
+    &CONTROL_VELOCITY_RADIUS,
+    &REDISTRIBUTE_ENABLED,
+    &REDISTRIBUTE_COUNT,
+    &REDISTRIBUTE_EPSILON,
+    &REDISTRIBUTE_TRIES,
+    &TURBULENCE_CAPACITY,
+    &TURBULENCE_RADIUS,
+    &TURBULENCE_RADIUS_SPREAD,
+    &TURBULENCE_MAGNITUDE,
+    &TURBULENCE_MAGNITUDE_SPREAD,
+    &TURBULENCE_MAX_MAGNITUDE,
+    &TURBULENCE_SPAWN_DARTS,
+    &TURBULENCE_SPAWN_DENSITY,
+    &TURBULENCE_SPAWN_ENERGY,
+    &TURBULENCE_REMOVE_DENSITY,
+    &TURBULENCE_REMOVE_MAGNITUDE,
+    &TURBULENCE_PSE_STRENGTH,
+    &TURBULENCE_PSE_DISTANCE,
+    &TURBULENCE_SPINNING,
+    &TARGET_SHAPE,
+    &TARGET_FROM_FRAME,
+    &TARGET_RADIUS,
+    &TARGET_SIZE,
+    &TARGET_MAJOR_RADIUS,
+    &TARGET_MINOR_RADIUS,
+    &TARGET_HALF_LENGTH,
+    &TARGET_MESH,
+    &TARGET_MESH_KEYFRAME,
+    &TARGET_KEYFRAME,
+    &MESH_KEYFRAME_FRAME,
+    &MESH_KEYFRAME_FILE,
+    &KEYFRAME_FRAME,
+    &KEYFRAME_POSITION,
+    &KEYFRAME_ROTATION,
+    &KEYFRAME_SCALE,
+    &RENDER_WIDTH,
+    &RENDER_HEIGHT,
+    &RENDER_CAMERA_POSITION,
+    &RENDER_CAMERA_LOOK_AT,
+    &RENDER_CAMERA_FOV,
+    &RENDER_LIGHT_DIRECTION,
+    &RENDER_SHADOW_RESOLUTION,
+    &RENDER_SHADOW_KERNEL,
+    &RENDER_SHADOW_SMOOTHING,
+    &RENDER_SHADOW_STRENGTH,
+    &RENDER_PARTICLE_SIZE,
+    &RENDER_OPACITY,
+    &RENDER_COLOR,
+    &RENDER_BACKGROUND,
+];
+
+/// The key of that dotted name (`[]` for array indices).
+pub fn key(name: &str) -> Option<&'static Key> {
+    ALL.iter().copied().find(|k| k.key == name)
+}
