@@ -118,21 +118,23 @@ impl Target {
                 scale: 1.0,
             };
         }
-        if frame <= k[0].frame {
+        // The first keyframe at or after `frame` (a binary search: the scene
+        // check poses every frame, and a scene may have many keyframes).
+        let j = k.partition_point(|kf| kf.frame < frame);
+        if j == 0 {
             return pose_of(&k[0]);
         }
-        for w in k.windows(2) {
-            if frame <= w[1].frame {
-                let t = (frame - w[0].frame) as f32 / (w[1].frame - w[0].frame) as f32;
-                let (a, b) = (pose_of(&w[0]), pose_of(&w[1]));
-                return Pose {
-                    position: a.position.lerp(b.position, t),
-                    rotation: a.rotation.slerp(b.rotation, t),
-                    scale: a.scale + (b.scale - a.scale) * t,
-                };
-            }
+        if j == k.len() {
+            return pose_of(&k[j - 1]);
         }
-        pose_of(k.last().expect("non-empty"))
+        let (w0, w1) = (&k[j - 1], &k[j]);
+        let t = (frame - w0.frame) as f32 / (w1.frame - w0.frame) as f32;
+        let (a, b) = (pose_of(w0), pose_of(w1));
+        Pose {
+            position: a.position.lerp(b.position, t),
+            rotation: a.rotation.slerp(b.rotation, t),
+            scale: a.scale + (b.scale - a.scale) * t,
+        }
     }
 }
 
