@@ -91,6 +91,11 @@ pub struct LocatorGpu {
     pub n_tets: u32,
 }
 
+/// Largest vertex coordinate: edges are then at most 2·10⁹ long, and the
+/// squared length of a cross product of two, (4·10¹⁸)², a finite f32 (the
+/// area test; larger meshes would all read as degenerate).
+pub const MAX_VERTEX_COORD: f32 = 1e9;
+
 fn mesh_err(path: &Path, message: impl Into<String>) -> WispError {
     WispError::Mesh {
         file: path.to_path_buf(),
@@ -174,6 +179,17 @@ pub fn read_obj_counted(path: &Path) -> Result<(ObjContents, usize)> {
         return Err(mesh_err(
             path,
             format!("vertex {} has a coordinate that is not a finite number", bad + 1),
+        ));
+    }
+    if let Some(bad) = positions.iter().position(|p| p.abs().max_element() > MAX_VERTEX_COORD) {
+        return Err(mesh_err(
+            path,
+            format!(
+                "vertex {} is at {}: coordinates must be at most {MAX_VERTEX_COORD:e} in magnitude (so areas and \
+                 squared distances stay finite in 32-bit floats); scale the mesh down and the keyframe scale up",
+                bad + 1,
+                positions[bad]
+            ),
         ));
     }
     if tris.is_empty() {
@@ -517,5 +533,11 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("finite"), "{e}");
+        // Finite, but its triangles' areas would overflow (and all read as degenerate).
+        let e = TriMesh::load(&write("huge.obj", "v 0 0 0\nv 1e10 0 0\nv 0 1e10 0\nf 1 2 3\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("vertex 2") && e.contains("at most 1e9"), "{e}");
+        assert!(TriMesh::load(&write("big.obj", "v 0 0 0\nv 1e9 0 0\nv 0 1e9 0\nf 1 2 3\n")).is_ok());
     }
 }

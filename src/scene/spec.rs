@@ -1071,7 +1071,7 @@ pub const TARGET_MESH: Key = Key {
     ty: "string (path)",
     default: Def::Text("none"),
     when: "mesh: *required*",
-    valid: Valid::Text("an OBJ file with at least one non-degenerate face"),
+    valid: Valid::Text("an OBJ file with at least one non-degenerate face, vertices finite and within ±10⁹"),
     doc: "The rest pose of a mesh target, relative to the scene file's directory (or absolute). Its coordinates are the target's local coordinates.",
     ..K
 };
