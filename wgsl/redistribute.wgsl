@@ -38,8 +38,12 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     let lo = vec3<f32>(wisp_key_to_float(~bounds[0]), wisp_key_to_float(~bounds[1]), wisp_key_to_float(~bounds[2]));
     let hi = vec3<f32>(wisp_key_to_float(bounds[3]), wisp_key_to_float(bounds[4]), wisp_key_to_float(bounds[5]));
-    let clo = grid_coord(g, grid_cell_of(g, clamp(lo, g.origin, g.origin + vec3<f32>(g.dims) * g.cell * 0.99999)));
-    let chi = grid_coord(g, grid_cell_of(g, clamp(hi, g.origin, g.origin + vec3<f32>(g.dims) * g.cell * 0.99999)));
+    // The box's corner cells, clamped per axis in cell space: a position
+    // clamped into the grid can still round onto its far face where f32
+    // steps are coarse (a domain far from the origin), and fall off it.
+    let top = vec3<f32>(g.dims - vec3<u32>(1u));
+    let clo = vec3<u32>(clamp(floor((lo - g.origin) * g.inv_cell), vec3<f32>(0.0), top));
+    let chi = vec3<u32>(clamp(floor((hi - g.origin) * g.inv_cell), vec3<f32>(0.0), top));
     let ext = chi - clo + vec3<u32>(1u);
     for (var t = 0u; t < sim.tries; t++) {
         let h = wisp_hash(sim.seed, frame.frame, 5u, k * sim.tries + t);

@@ -603,9 +603,17 @@ pub fn redistribute(
         key_to_float(bounds[4]),
         key_to_float(bounds[5]),
     );
-    let top = g.origin + g.dims.as_vec3() * g.cell * 0.99999;
-    let clo = g.coord(g.cell_of(lo.clamp(g.origin, top)) as usize);
-    let chi = g.coord(g.cell_of(hi.clamp(g.origin, top)) as usize);
+    // The box's corner cells, clamped per axis in cell space: a position
+    // clamped into the grid can still round onto its far face where f32
+    // steps are coarse (a domain far from the origin), and fall off it.
+    let top = (g.dims - UVec3::ONE).as_vec3();
+    let cell_at = |p: Vec3| {
+        ((p - g.origin) * g.inv_cell())
+            .floor()
+            .clamp(Vec3::ZERO, top)
+            .as_uvec3()
+    };
+    let (clo, chi) = (cell_at(lo), cell_at(hi));
     let ext = chi - clo + UVec3::ONE;
     'picks: for k in 0..frame.redistribute_count {
         let m = permute(k, frame.n_emitted, key);
