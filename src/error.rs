@@ -67,6 +67,33 @@ pub enum WispError {
 
 pub type Result<T, E = WispError> = std::result::Result<T, E>;
 
+/// Read a whole input file of at most `limit` bytes. Only regular files: a
+/// FIFO would block and `/dev/zero` never end; the limit also stops a file
+/// that reports no size (procfs) or grows while read.
+pub fn read_limited(path: &std::path::Path, limit: u64) -> Result<Vec<u8>> {
+    use std::io::{Error, ErrorKind, Read};
+    let io = |source: Error| WispError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    if !std::fs::metadata(path).map_err(io)?.is_file() {
+        return Err(io(Error::new(ErrorKind::InvalidInput, "not a regular file")));
+    }
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .map_err(io)?
+        .take(limit + 1)
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    if bytes.len() as u64 > limit {
+        return Err(io(Error::new(
+            ErrorKind::InvalidData,
+            format!("larger than {limit} bytes, the most wisp reads"),
+        )));
+    }
+    Ok(bytes)
+}
+
 impl WispError {
     /// Classify a wgpu error captured by an error scope.
     pub fn from_wgpu(context: &str, err: wgpu::Error) -> Self {

@@ -366,6 +366,25 @@ fn obj_breakages(obj: &str, rng: &mut Stream) -> Vec<(String, Vec<u8>)> {
     ));
     out.push(("a face of one corner".into(), face("f 1").into_bytes()));
     out.push(("a face of junk".into(), face("f a b c").into_bytes()));
+    out.push((
+        "a face with texture and normal indices past the end".into(),
+        face("f 1/99/99 2/99/99 3/99/99").into_bytes(),
+    ));
+    out.push((
+        "a face of a thousand corners".into(),
+        face(&format!(
+            "f {}",
+            (1..=1000)
+                .map(|i| (i % verts.max(1) + 1).to_string())
+                .collect::<Vec<_>>()
+                .join(" ")
+        ))
+        .into_bytes(),
+    ));
+    out.push((
+        "CRLF line ends and a BOM".into(),
+        format!("\u{feff}{}", obj.replace('\n', "\r\n")).into_bytes(),
+    ));
     out.push(("one vertex and one face".into(), b"v 0 0 0\nf 1 1 1\n".to_vec()));
     out.push(("one vertex".into(), b"v 0 0 0\n".to_vec()));
     out.push(("an empty file".into(), Vec::new()));

@@ -91,6 +91,9 @@ pub struct LocatorGpu {
     pub n_tets: u32,
 }
 
+/// Largest OBJ file read (1 GiB: some 30 million triangles).
+pub const MAX_OBJ_BYTES: u64 = 1 << 30;
+
 /// Largest vertex coordinate: edges are then at most 2·10⁹ long, and the
 /// squared length of a cross product of two, (4·10¹⁸)², a finite f32 (the
 /// area test; larger meshes would all read as degenerate).
@@ -113,10 +116,7 @@ pub fn read_obj(path: &Path) -> Result<ObjContents> {
 
 /// `read_obj`, and the number of `v` lines in the file.
 pub fn read_obj_counted(path: &Path) -> Result<(ObjContents, usize)> {
-    let bytes = std::fs::read(path).map_err(|e| WispError::Io {
-        path: path.to_path_buf(),
-        source: e,
-    })?;
+    let bytes = crate::error::read_limited(path, MAX_OBJ_BYTES)?;
     let text = std::str::from_utf8(&bytes).map_err(|_| {
         mesh_err(
             path,

@@ -389,9 +389,15 @@ fn d_scale() -> f32 {
 impl Scene {
     /// Read and check a scene file.
     pub fn load(path: &Path) -> Result<Scene> {
-        let text = std::fs::read_to_string(path).map_err(|e| WispError::Io {
-            path: path.to_path_buf(),
-            source: e,
+        let bytes = crate::error::read_limited(path, spec::MAX_SCENE_BYTES)?;
+        let text = String::from_utf8(bytes).map_err(|e| WispError::Scene {
+            file: path.to_path_buf(),
+            key: String::new(),
+            line: None,
+            message: format!(
+                "not a scene file: not UTF-8 text (byte {})",
+                e.utf8_error().valid_up_to()
+            ),
         })?;
         Scene::parse(&text, path)
     }

@@ -549,6 +549,9 @@ pub const MAX_COORD: f64 = 1e5;
 pub const CELL_STEPS: f32 = 256.0;
 /// The smallest longest extent: keeps (r_v²)³ of the smallest radii a normal f32.
 pub const MIN_EXTENT: f32 = 1e-3;
+/// Largest scene file read (a scene with a keyframe per frame of a long run
+/// is a few MiB).
+pub const MAX_SCENE_BYTES: u64 = 64 << 20;
 /// How far from the domain's centre a camera may be, in longest extents.
 pub const CAMERA_REACH: f32 = 1000.0;
 

@@ -883,7 +883,22 @@ fn refused() -> Vec<No> {
         no(with_keyframes("[[target.keyframe]]\nframe = 0\nscale = 1e-30\n"), "target[0].keyframe[0].scale", &["thinner than one grid cell"]),
         // Square across: fits at 0 and 90 degrees, not at 45.
         no(turning, "target[0].keyframe", &["between keyframes", "at frame"]),
+        // Mesh paths that are not files (a directory; on Unix, an endless device).
+        no(with_target("[[target]]\nshape = \"mesh\"\nmesh = \".\"\n"), "target[0].mesh", &["not a regular file"]),
+        #[cfg(unix)]
+        no(with_target("[[target]]\nshape = \"mesh\"\nmesh = \"/dev/zero\"\n"), "target[0].mesh", &["not a regular file"]),
     ]
+}
+
+#[test]
+fn only_regular_files_are_read() {
+    let e = Scene::load(Path::new(".")).unwrap_err().to_string();
+    assert!(e.contains("not a regular file"), "{e}");
+    #[cfg(unix)]
+    {
+        let e = Scene::load(Path::new("/dev/zero")).unwrap_err().to_string();
+        assert!(e.starts_with("/dev/zero") && e.contains("not a regular file"), "{e}");
+    }
 }
 
 /// Scenes at the edges of what is allowed, accepted.
