@@ -227,7 +227,7 @@ impl Scene {
         self.vec3(&RENDER_CAMERA_POSITION, &[], r.camera_position, g)?;
         self.vec3(&RENDER_CAMERA_LOOK_AT, &[], r.camera_look_at, g)?;
         let view = Vec3::from_array(r.camera_look_at) - Vec3::from_array(r.camera_position);
-        if view.length() < 1e-6 {
+        if view.length() < spec::MIN_LENGTH {
             return Err(self.err(
                 RENDER_CAMERA_LOOK_AT.key,
                 "equals camera_position: the camera looks nowhere (zero-length view direction)",

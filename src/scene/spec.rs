@@ -382,9 +382,9 @@ impl Key {
                     unreachable!("a direction is a vector")
                 };
                 let l = Vec3::from_array(p).length();
-                (!(l.is_finite() && l >= 1e-6)).then(|| {
+                (!(l.is_finite() && l >= MIN_LENGTH)).then(|| {
                     Refusal::Value(format!(
-                        "{p:?} must be a finite, non-zero direction (length 1e-6 or more, and finite)"
+                        "{p:?} must be a finite, non-zero direction (length {MIN_LENGTH:e} or more, and finite)"
                     ))
                 })
             }
@@ -552,6 +552,8 @@ pub const MIN_EXTENT: f32 = 1e-3;
 /// Largest scene file read (a scene with a keyframe per frame of a long run
 /// is a few MiB).
 pub const MAX_SCENE_BYTES: u64 = 64 << 20;
+/// The shortest direction, and the closest a camera may look at a point.
+pub const MIN_LENGTH: f32 = 1e-6;
 /// How far from the domain's centre a camera may be, in longest extents.
 pub const CAMERA_REACH: f32 = 1000.0;
 

@@ -1279,3 +1279,26 @@ fn the_docs_key_tables_are_the_key_table() {
     }
     assert!(bad.is_empty(), "{}", bad.join("\n"));
 }
+
+/// The few limits the key table states in words are its constants' values.
+#[test]
+fn the_key_tables_words_match_its_constants() {
+    let steps = (1.0 / (spec::CELL_STEPS * f32::EPSILON)).round();
+    assert!(
+        spec::DOMAIN_CELLS.also.contains(&format!("1/{steps}")),
+        "{}",
+        spec::DOMAIN_CELLS.also
+    );
+    assert!(spec::DOMAIN_MAX
+        .also
+        .contains(&format!("at least {}", spec::MIN_EXTENT)));
+    assert!(spec::RENDER_CAMERA_LOOK_AT.doc.contains("10⁻⁶") && spec::MIN_LENGTH == 1e-6);
+    let doc = include_str!("../../docs/scene-format.md")
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ");
+    assert!(doc.contains(&format!("1/{steps} of the")), "the grid's precision rule");
+    assert!(doc.contains("at most 10⁵ in magnitude") && spec::MAX_COORD == 1e5);
+    assert!(doc.contains(&format!("within {} longest extents", spec::CAMERA_REACH)));
+    assert!(doc.contains("a scene at most 64 MiB") && spec::MAX_SCENE_BYTES == 64 << 20);
+}
