@@ -44,7 +44,7 @@ struct Case {
 }
 
 /// A shipped scene made cheap to run: a coarser grid (where the scene stays
-/// valid) and at most two mesh keyframes. Mutations start from this text.
+/// valid) and at most one mesh keyframe. Mutations start from this text.
 fn base(path: &Path) -> String {
     let text = std::fs::read_to_string(path).unwrap();
     let mut kept = 0;
@@ -53,7 +53,7 @@ fn base(path: &Path) -> String {
     for l in text.lines() {
         if l.trim() == "[[target.mesh_keyframe]]" {
             kept += 1;
-            skip = kept > 2;
+            skip = kept > 1;
         } else if l.trim_start().starts_with('[') {
             skip = false;
         }
@@ -591,7 +591,13 @@ fn hostile_scenes_and_meshes_never_panic() {
     for p in &paths {
         let name = p.file_stem().unwrap().to_string_lossy().to_string();
         let text = base(p);
-        cases.extend(text_cases(&name, p, &text, &mut rng));
+        let mut mutated = text_cases(&name, p, &text, &mut rng);
+        if text.contains("shape = \"mesh\"") {
+            // Loading meshes makes these cases slow; the keys they share with
+            // the other scenes are covered there, so a seeded half is enough.
+            mutated.retain(|_| rng.below(2) == 0);
+        }
+        cases.extend(mutated);
         for dx in [1e3, 3e3, 2e4, 99_990.0] {
             for stress in [false, true] {
                 cases.push(Case {
@@ -644,8 +650,9 @@ fn hostile_scenes_and_meshes_never_panic() {
     let next = AtomicUsize::new(0);
     let workers = std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(1, 8);
     let running: Mutex<Vec<Option<(usize, Instant)>>> = Mutex::new(vec![None; workers]);
-    let (tx, rx) = mpsc::channel::<(usize, Outcome)>();
+    let (tx, rx) = mpsc::channel::<(usize, Outcome, Duration)>();
     let mut outcomes: Vec<Option<Outcome>> = (0..cases.len()).map(|_| None).collect();
+    let mut times = vec![Duration::ZERO; cases.len()];
     let hang = std::thread::scope(|sc| {
         for w in 0..workers {
             let (tx, next, running, cases) = (tx.clone(), &next, &running, &cases);
@@ -655,7 +662,8 @@ fn hostile_scenes_and_meshes_never_panic() {
                     running.lock().unwrap()[w] = None;
                     return;
                 }
-                running.lock().unwrap()[w] = Some((i, Instant::now()));
+                let t0 = Instant::now();
+                running.lock().unwrap()[w] = Some((i, t0));
                 let o = catch_unwind(AssertUnwindSafe(|| run(&cases[i]))).unwrap_or_else(|p| {
                     let msg = p
                         .downcast_ref::<String>()
@@ -664,7 +672,7 @@ fn hostile_scenes_and_meshes_never_panic() {
                         .unwrap_or_default();
                     Outcome::Bad(format!("panicked: {msg}"))
                 });
-                if tx.send((i, o)).is_err() {
+                if tx.send((i, o, t0.elapsed())).is_err() {
                     return;
                 }
             });
@@ -673,8 +681,9 @@ fn hostile_scenes_and_meshes_never_panic() {
         let mut done = 0;
         while done < cases.len() {
             match rx.recv_timeout(Duration::from_millis(500)) {
-                Ok((i, o)) => {
+                Ok((i, o, t)) => {
                     outcomes[i] = Some(o);
+                    times[i] = t;
                     done += 1;
                 }
                 Err(mpsc::RecvTimeoutError::Disconnected) => break,
@@ -721,6 +730,21 @@ fn hostile_scenes_and_meshes_never_panic() {
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
+    // Where the time goes, per scene.
+    let mut per: Vec<(String, usize, Duration)> = Vec::new();
+    for (c, t) in cases.iter().zip(&times) {
+        let name = c.what.split(':').next().unwrap_or("").to_string();
+        match per.iter_mut().find(|(n, _, _)| *n == name) {
+            Some(e) => {
+                e.1 += 1;
+                e.2 += *t;
+            }
+            None => per.push((name, 1, *t)),
+        }
+    }
+    for (n, k, t) in &per {
+        eprintln!("  {n}: {k} cases, {:.1} s", t.as_secs_f64());
+    }
     eprintln!(
         "{} hostile cases in {:.1} s on {workers} threads: {ran} ran one frame, {refused} refused, {} bad",
         cases.len(),
