@@ -16,7 +16,10 @@ use std::path::{Path, PathBuf};
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct MeshReport {
     pub objects: usize,
+    /// Vertices the faces use.
     pub vertices: usize,
+    /// `v` lines in the file (used or not): keyframes must have as many.
+    pub vertex_lines: usize,
     /// Faces in the file (triangles, quads, larger polygons).
     pub faces: usize,
     /// Faces with more than three corners (triangulated as fans).
@@ -88,6 +91,14 @@ pub struct LocatorGpu {
     pub n_tets: u32,
 }
 
+/// Largest OBJ file read (1 GiB: some 30 million triangles).
+pub const MAX_OBJ_BYTES: u64 = 1 << 30;
+
+/// Largest vertex coordinate: edges are then at most 2·10⁹ long, and the
+/// squared length of a cross product of two, (4·10¹⁸)², a finite f32 (the
+/// area test; larger meshes would all read as degenerate).
+pub const MAX_VERTEX_COORD: f32 = 1e9;
+
 fn mesh_err(path: &Path, message: impl Into<String>) -> WispError {
     WispError::Mesh {
         file: path.to_path_buf(),
@@ -100,17 +111,22 @@ pub type ObjContents = (Vec<Vec3>, Vec<[u32; 3]>, (usize, usize, usize));
 
 /// Read an OBJ file's vertices and faces (every object, in file order).
 pub fn read_obj(path: &Path) -> Result<ObjContents> {
-    let bytes = std::fs::read(path).map_err(|e| WispError::Io {
-        path: path.to_path_buf(),
-        source: e,
-    })?;
+    read_obj_counted(path).map(|(c, _)| c)
+}
+
+/// `read_obj`, and the number of `v` lines in the file.
+pub fn read_obj_counted(path: &Path) -> Result<(ObjContents, usize)> {
+    let bytes = crate::error::read_limited(path, MAX_OBJ_BYTES)?;
     let text = std::str::from_utf8(&bytes).map_err(|_| {
         mesh_err(
             path,
             "not an OBJ file: it is not text (OBJ is a text format of v and f lines)",
         )
     })?;
-    let vertex_lines = text.lines().filter(|l| l.trim_start().starts_with("v ")).count();
+    let vertex_lines = text
+        .lines()
+        .filter(|l| l.split_whitespace().next() == Some("v"))
+        .count();
     if vertex_lines == 0 {
         return Err(mesh_err(path, "not an OBJ file: it has no vertex lines (\"v x y z\")"));
     }
@@ -165,6 +181,17 @@ pub fn read_obj(path: &Path) -> Result<ObjContents> {
             format!("vertex {} has a coordinate that is not a finite number", bad + 1),
         ));
     }
+    if let Some(bad) = positions.iter().position(|p| p.abs().max_element() > MAX_VERTEX_COORD) {
+        return Err(mesh_err(
+            path,
+            format!(
+                "vertex {} is at {}: coordinates must be at most {MAX_VERTEX_COORD:e} in magnitude (so areas and \
+                 squared distances stay finite in 32-bit floats); scale the mesh down and the keyframe scale up",
+                bad + 1,
+                positions[bad]
+            ),
+        ));
+    }
     if tris.is_empty() {
         return Err(mesh_err(
             path,
@@ -181,14 +208,16 @@ pub fn read_obj(path: &Path) -> Result<ObjContents> {
             ),
         ));
     }
-    Ok((positions, tris, (objects, faces, polygons)))
+    Ok(((positions, tris, (objects, faces, polygons)), vertex_lines))
 }
 
 impl TriMesh {
     /// Load, clean and orient an OBJ mesh.
     pub fn load(path: &Path) -> Result<TriMesh> {
-        let (positions, raw, (objects, faces, polygons)) = read_obj(path)?;
-        TriMesh::from_parts(path, positions, raw, objects, faces, polygons)
+        let ((positions, raw, (objects, faces, polygons)), lines) = read_obj_counted(path)?;
+        let mut m = TriMesh::from_parts(path, positions, raw, objects, faces, polygons)?;
+        m.report.vertex_lines = lines;
+        Ok(m)
     }
 
     /// Clean and orient triangles over `positions`.
@@ -504,5 +533,11 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("finite"), "{e}");
+        // Finite, but its triangles' areas would overflow (and all read as degenerate).
+        let e = TriMesh::load(&write("huge.obj", "v 0 0 0\nv 1e10 0 0\nv 0 1e10 0\nf 1 2 3\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("vertex 2") && e.contains("at most 1e9"), "{e}");
+        assert!(TriMesh::load(&write("big.obj", "v 0 0 0\nv 1e9 0 0\nv 0 1e9 0\nf 1 2 3\n")).is_ok());
     }
 }
