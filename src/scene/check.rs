@@ -192,6 +192,16 @@ impl Scene {
         self.float(&CONTROL_ATTRACTION, &[], c.attraction, g)?;
         self.float(&CONTROL_ATTRACTION_OFFSET, &[], c.attraction_offset, g)?;
         self.float(&CONTROL_ATTRACTION_RAMP, &[], c.attraction_ramp, g)?;
+        let w_dt = self.attraction_omega_dt();
+        if w_dt > MAX_ATTRACT_SUBSTEPS as f64 {
+            return Err(self.err(
+                CONTROL_ATTRACTION_RAMP.key,
+                format!(
+                    "{} with attraction {} and dt {}: dt · √(attraction · attraction_ramp) = {w_dt:.0}, at most {MAX_ATTRACT_SUBSTEPS} (the attraction is integrated in that many substeps a frame; lower attraction_ramp, attraction or dt)",
+                    c.attraction_ramp, c.attraction, self.dt
+                ),
+            ));
+        }
         self.float(&CONTROL_DAMPING, &[], c.damping, g)?;
         self.float(&CONTROL_VELOCITY_RADIUS, &[], c.velocity_radius, g)?;
         self.int(&CONTROL_DARTS, &[], c.darts as u64, g)?;

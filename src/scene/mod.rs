@@ -21,7 +21,9 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 pub use pose::{euler_deg, Pose, Shape};
-pub use spec::{MAX_CONTROLS, MAX_EMITTERS, MAX_MARKERS, MAX_TARGETS, MAX_VORTEX_RADIUS_CELLS, MAX_VORTICES};
+pub use spec::{
+    MAX_ATTRACT_SUBSTEPS, MAX_CONTROLS, MAX_EMITTERS, MAX_MARKERS, MAX_TARGETS, MAX_VORTEX_RADIUS_CELLS, MAX_VORTICES,
+};
 
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -468,6 +470,23 @@ impl Scene {
     /// Index of the target active on `frame`.
     pub fn target_at(&self, frame: u32) -> usize {
         self.targets.iter().rposition(|t| t.from_frame <= frame).unwrap_or(0)
+    }
+
+    /// ω·dt of the attraction's spring: near its target a control particle
+    /// feels a spring of stiffness S_a·A_ρ, which one explicit step a frame
+    /// resolves only while ω·dt stays small. See [`Scene::attract_substeps`].
+    pub fn attraction_omega_dt(&self) -> f64 {
+        let c = &self.control;
+        self.dt as f64 * (c.attraction as f64 * c.attraction_ramp as f64).max(0.0).sqrt()
+    }
+
+    /// Attraction substeps per frame, so that ω·h ≤ 1 in each: ⌈ω·dt⌉ (1 for
+    /// every shipped scene, whose ω·dt is 0.58). Scenes needing more than
+    /// [`MAX_ATTRACT_SUBSTEPS`] are refused.
+    pub fn attract_substeps(&self) -> u32 {
+        self.attraction_omega_dt()
+            .ceil()
+            .clamp(1.0, MAX_ATTRACT_SUBSTEPS as f64) as u32
     }
 
     /// A radius in domain units as whole cells (1 to 16).

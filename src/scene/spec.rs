@@ -534,6 +534,8 @@ pub const MAX_TARGETS: usize = 16;
 pub const MAX_MARKERS: u64 = 1 << MARKER_BITS;
 const MARKER_BITS: u32 = 28;
 pub const MAX_CONTROLS: u32 = 1 << CONTROL_BITS;
+/// Most attraction substeps a frame (see `Scene::attract_substeps`).
+pub const MAX_ATTRACT_SUBSTEPS: u32 = 1024;
 const CONTROL_BITS: u32 = 20;
 pub const MAX_VORTICES: u32 = 1 << CONTROL_BITS;
 /// Largest vortex radius in cells: bounds the splat footprint and the
@@ -811,6 +813,7 @@ pub const CONTROL_ATTRACTION_RAMP: Key = Key {
     ty: "float",
     default: Def::Float(10.0),
     valid: from_to(1e-3, 1e6),
+    also: "; and dt · √(attraction · attraction_ramp) at most 1024 (the attraction's spring, stiffness S_a·A_ρ, is integrated in that many substeps a frame)",
     doc: "**A_ρ** (per domain unit): how fast w ramps from 0 to 1 beyond A_φ. With the defaults, the pull is full from 0.1 units away.",
     ..K
 };

@@ -748,6 +748,12 @@ fn refused() -> Vec<No> {
         // attraction_offset: 0 to the domain's longest extent (2).
         no(with("", "[control]\nattraction_offset = 2.5\n"), "control.attraction_offset", &["0 to 2"]),
         no(with("", "[control]\nattraction_ramp = 0.0\n"), "control.attraction_ramp", &["0.001 to 1000000"]),
+        // A spring too stiff for 1024 substeps a frame (dt 1/30 in the test scenes).
+        no(
+            with("", "[control]\nattraction = 10000.0\nattraction_ramp = 1000000.0\n"),
+            "control.attraction_ramp",
+            &["at most 1024", "substeps"],
+        ),
         // velocity_radius: half a cell (1/64) to half the longest extent (1).
         no(with("", "[control]\nvelocity_radius = 0.01\n"), "control.velocity_radius", &["0.015625 to 1"]),
         no(with("", "[control]\nvelocity_radius = 1.5\n"), "control.velocity_radius", &["0.015625 to 1", "half a cell"]),

@@ -32,7 +32,7 @@ pub struct SimParams {
     pub tries: u32,
     pub quant_scale: f32,
     pub potential_scale: f32,
-    /// See [`attract_substeps`]; 1 for every shipped scene.
+    /// Attraction substeps a frame ([`Scene::attract_substeps`]); 1 for every shipped scene.
     pub attract_substeps: u32,
     /// (1 − damping)^(1/substeps), the velocity kept per substep.
     pub attract_keep: f32,
@@ -75,22 +75,6 @@ pub struct RangeParams {
     pub len: u32,
     pub _pad: u32,
     pub group_base: u32,
-}
-
-/// Most attraction substeps a frame may take.
-pub const MAX_ATTRACT_SUBSTEPS: u32 = 1024;
-
-/// Attraction substeps per frame. Near its target a control particle feels a
-/// spring of stiffness k = S_a·A_ρ (the ramp of the attraction weight), which
-/// explicit integration resolves only while ω·h ≤ ~2 (ω = √k, h the step): a
-/// strong attraction or a long frame makes the control particles overshoot
-/// and the correspondence energy grow without bound. So the frame is split
-/// into n substeps with ω·h ≤ 1: n = ⌈dt·√k⌉ (1 for the shipped scenes, whose
-/// ω·dt is 0.58; the scene check refuses a scene that would need more than
-/// [`MAX_ATTRACT_SUBSTEPS`]).
-pub fn attract_substeps(dt: f32, attraction: f32, ramp: f32) -> u32 {
-    let w_dt = dt as f64 * (attraction as f64 * ramp as f64).max(0.0).sqrt();
-    (w_dt.ceil().max(1.0).min(MAX_ATTRACT_SUBSTEPS as f64)) as u32
 }
 
 /// The velocity kept per substep, so that n substeps damp as one frame does.
@@ -140,8 +124,8 @@ impl SimParams {
             tries: scene.redistribute.tries,
             quant_scale: (1u32 << QUANT_BITS) as f32 / extent,
             potential_scale: POTENTIAL_SCALE,
-            attract_substeps: attract_substeps(scene.dt, c.attraction, c.attraction_ramp),
-            attract_keep: attract_keep(c.damping, attract_substeps(scene.dt, c.attraction, c.attraction_ramp)),
+            attract_substeps: scene.attract_substeps(),
+            attract_keep: attract_keep(c.damping, scene.attract_substeps()),
         }
     }
 

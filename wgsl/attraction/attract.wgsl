@@ -1,6 +1,6 @@
 // Attraction of each control particle to its target, damping, and Euler
 // integration of its own position; in substeps when the attraction's spring
-// would not be resolved by one step a frame (see params::attract_substeps). Twin: sim::stages::attraction::attract.
+// would not be resolved by one step a frame (see Scene::attract_substeps). Twin: sim::stages::attraction::attract.
 #include "shared/sim.wgsl"
 
 @group(0) @binding(0) var<uniform> sim: SimParams;

@@ -3,7 +3,7 @@
 //! F = (t − c)/d · w · S_a (zero at d = 0); v ← (v + F·dt)·(1 − damping) and
 //! the particle moves with its own velocity. When the attraction's spring
 //! (stiffness S_a·A_ρ) is too stiff for one step a frame, the frame is split
-//! into substeps (`params::attract_substeps`), so strong attraction, no
+//! into substeps (`Scene::attract_substeps`), so strong attraction, no
 //! damping or long frames stay stable.
 //!
 //! Kernel `wgsl/attraction/attract.wgsl`; twin [`attract`]; host
