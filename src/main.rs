@@ -60,7 +60,7 @@ enum Command {
         #[arg(long, value_enum)]
         export: Option<ExportArg>,
         /// Export every K-th frame (and the last).
-        #[arg(long, default_value_t = 1, requires = "export")]
+        #[arg(long, default_value_t = 1, requires = "export", value_parser = clap::value_parser!(u32).range(1..))]
         every: u32,
         /// Leave per-stage times out of stats.jsonl (on a software adapter,
         /// timing waits for the device around every stage).
@@ -97,6 +97,39 @@ enum Command {
     Plan { scene: PathBuf },
 }
 
+/// stdout that never panics: a closed pipe (`wisp plan | head -1`) ends the
+/// program quietly, a full disk or other write error is reported.
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let mut o = std::io::stdout().lock();
+        writeln!(o, $($t)*).map_err(stdout_failure)?;
+    }};
+}
+
+/// stderr that never panics (messages to a closed stderr are dropped).
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr().lock(), $($t)*);
+    }};
+}
+
+/// A failed write to stdout: quiet for a closed pipe (exit 141, as a tool
+/// killed by SIGPIPE), an error for anything else.
+fn stdout_failure(e: std::io::Error) -> Failure {
+    match e.kind() {
+        std::io::ErrorKind::BrokenPipe => Failure {
+            code: 141,
+            message: String::new(),
+        },
+        _ => Failure {
+            code: 1,
+            message: format!("writing to standard output: {e}"),
+        },
+    }
+}
+
 /// Which extra images `wisp run` writes for a scene with `[render]`.
 struct Images {
     contact_sheet: bool,
@@ -131,10 +164,10 @@ impl From<WispError> for Failure {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let r = match cli.command {
-        Command::Info => {
-            print!("{}", wisp::info::report());
+        Command::Info => (|| {
+            out!("{}", wisp::info::report().trim_end());
             Ok(())
-        }
+        })(),
         Command::Run {
             scene,
             frames,
@@ -154,7 +187,7 @@ fn main() -> ExitCode {
             seed,
             out,
             export,
-            every.max(1),
+            every,
             !no_timing,
             Images {
                 contact_sheet,
@@ -174,7 +207,9 @@ fn main() -> ExitCode {
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(f) => {
-            eprintln!("wisp: {}", f.message);
+            if !f.message.is_empty() {
+                say!("wisp: {}", f.message);
+            }
             ExitCode::from(f.code)
         }
     }
@@ -192,7 +227,7 @@ fn load(path: &Path, seed: Option<u32>) -> Result<wisp::scene::Scene, Failure> {
                 0 => String::new(),
                 k => format!("; {k} vertex keyframes (deforming: tetrahedral embedding)"),
             };
-            eprintln!("wisp: target[{i}] {}: {}{kf}", m.mesh.path.display(), m.mesh.report);
+            say!("wisp: target[{i}] {}: {}{kf}", m.mesh.path.display(), m.mesh.report);
         }
     }
     Ok(scene)
@@ -206,21 +241,23 @@ fn make_sim(scene: &wisp::scene::Scene, backend: BackendArg) -> Result<Simulatio
         BackendArg::Auto => match GpuContext::headless() {
             Ok(c) => Some(c),
             Err(e) => {
-                eprintln!("wisp: {e}; running on the CPU twin");
+                say!("wisp: {e}; running on the CPU twin");
                 None
             }
         },
     };
     match gpu {
         Some(ctx) => {
-            eprintln!(
+            say!(
                 "wisp: running on GPU adapter {} ({:?}, {:?})",
-                ctx.info.name, ctx.info.backend, ctx.info.device_type
+                ctx.info.name,
+                ctx.info.backend,
+                ctx.info.device_type
             );
             Ok(Simulation::gpu(scene, &ctx)?)
         }
         None => {
-            eprintln!("wisp: running on the CPU twin");
+            say!("wisp: running on the CPU twin");
             Ok(Simulation::cpu(scene)?)
         }
     }
@@ -374,7 +411,7 @@ fn run(
                 BackendKind::Gpu => "GPU",
                 BackendKind::Cpu => "CPU twin",
             };
-            eprintln!(
+            say!(
                 "wisp: {} frames on the {backend}; stats in {}",
                 scene.frames,
                 stats_path.display()
@@ -392,7 +429,7 @@ fn run(
 fn plan(path: &Path) -> Result<(), Failure> {
     let scene = load(path, None)?;
     let grid = scene.grid();
-    println!(
+    out!(
         "scene {} ({}): {} frames, {} markers, {} control particles, grid {}x{}x{} cells of {:.4}",
         path.display(),
         if scene.name.is_empty() { "unnamed" } else { &scene.name },
@@ -404,16 +441,16 @@ fn plan(path: &Path) -> Result<(), Failure> {
         grid.dims.z,
         grid.cell
     );
-    println!("stages, in frame order (module; kernels under wgsl/; when):");
+    out!("stages, in frame order (module; kernels under wgsl/; when):");
     for s in sim::schedule(&scene) {
-        println!("  {:<17} {}", s.name, s.module);
-        println!("  {:<17}   kernels: {}", "", s.kernels.join(", "));
-        println!("  {:<17}   when: {}", "", s.when);
+        out!("  {:<17} {}", s.name, s.module);
+        out!("  {:<17}   kernels: {}", "", s.kernels.join(", "));
+        out!("  {:<17}   when: {}", "", s.when);
     }
     let ctx = match GpuContext::headless() {
         Ok(c) => c,
         Err(e) => {
-            println!("no GPU adapter ({e}): the CPU twin would run it");
+            out!("no GPU adapter ({e}): the CPU twin would run it");
             return Ok(());
         }
     };
@@ -421,7 +458,7 @@ fn plan(path: &Path) -> Result<(), Failure> {
     let built = Simulation::gpu(&scene, &ctx);
     let allocs = ctx.allocations()[before..].to_vec();
     let total: u64 = allocs.iter().map(|(_, b)| b).sum();
-    println!("device buffers on {} ({:?}):", ctx.info.name, ctx.info.backend);
+    out!("device buffers on {} ({:?}):", ctx.info.name, ctx.info.backend);
     let mut merged: Vec<(String, u64, u32)> = Vec::new();
     for (l, b) in &allocs {
         match merged.iter_mut().find(|(n, s, _)| n == l && *s == *b) {
@@ -435,7 +472,7 @@ fn plan(path: &Path) -> Result<(), Failure> {
         } else {
             String::new()
         };
-        println!("  {:<32} {:>12}{each}", l, human(b * *k as u64));
+        out!("  {:<32} {:>12}{each}", l, human(b * *k as u64));
     }
     let per_marker: u64 = allocs
         .iter()
@@ -443,15 +480,15 @@ fn plan(path: &Path) -> Result<(), Failure> {
         .map(|(_, b)| b)
         .sum();
     let m = scene.total_markers().max(1);
-    println!(
+    out!(
         "bytes per marker: {} (markers.pos + markers.prev_vel: position, previous velocity)",
         per_marker / m
     );
-    println!("total device memory: {}", human(total));
+    out!("total device memory: {}", human(total));
     let limits = ctx.limits();
     let biggest = allocs.iter().map(|(_, b)| *b).max().unwrap_or(0);
     let fits = biggest <= limits.max_buffer_size;
-    println!(
+    out!(
         "adapter limits: largest buffer {} of max {}; storage bindings {} (marker buffers are bound in ranges): {}",
         human(biggest),
         human(limits.max_buffer_size),
@@ -459,7 +496,7 @@ fn plan(path: &Path) -> Result<(), Failure> {
         if fits && built.is_ok() { "fits" } else { "does NOT fit" }
     );
     if let Err(e) = built {
-        println!("building on this adapter failed: {e}");
+        out!("building on this adapter failed: {e}");
     }
     Ok(())
 }
@@ -483,9 +520,12 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
         let v: f64 = m
             .trim()
             .parse()
-            .map_err(|_| Failure::from(WispError::invalid("--markers", m, "numbers like 1e5,1e6,4e6")))?;
+            .map_err(|_| Failure::from(WispError::invalid("--markers", m, "whole numbers like 1e5,1e6,4e6")))?;
         if !(v >= 1.0 && v <= wisp::scene::MAX_MARKERS as f64) {
             return Err(WispError::invalid("--markers", m, "1 to 2^28 markers").into());
+        }
+        if v.fract() != 0.0 {
+            return Err(WispError::invalid("--markers", m, "a whole number of markers (like 1e5 or 250000)").into());
         }
         counts.push(v as u64);
     }
@@ -503,13 +543,15 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
         } else {
             "timestamp queries"
         };
-        println!(
+        out!(
             "GPU: {} ({:?}, {:?}); {clock}",
-            c.info.name, c.info.backend, c.info.device_type
+            c.info.name,
+            c.info.backend,
+            c.info.device_type
         );
     }
-    println!("CPU: the CPU twins, single-threaded; wall clock");
-    println!(
+    out!("CPU: the CPU twins, single-threaded; wall clock");
+    out!(
         "scene {}: warm-up {warmup} frames, mean of {frames} timed frames",
         path.display()
     );
@@ -556,14 +598,21 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
                     e.1 = mean;
                 }
             }
-            eprint!(".");
+            {
+                use std::io::Write as _;
+                let _ = write!(std::io::stderr(), ".");
+            }
         }
         table.push((m, rows));
     }
-    eprintln!();
-    println!(
+    say!();
+    out!(
         "{:<26} {:>10} {:>12} {:>12} {:>9}",
-        "stage", "markers", "GPU ms", "CPU ms", "CPU/GPU"
+        "stage",
+        "markers",
+        "GPU ms",
+        "CPU ms",
+        "CPU/GPU"
     );
     let order: Vec<&str> = sim::schedule(&scene).iter().map(|s| s.name).collect();
     let rank = |k: &str| order.iter().position(|o| *o == k).unwrap_or(usize::MAX);
@@ -574,7 +623,7 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
         rows.sort_by_key(|(k, _)| rank(k));
         for (stage, (g, c, warm_only)) in rows {
             let mark = if *warm_only { " (frame 0)" } else { "" };
-            println!(
+            out!(
                 "{:<26} {:>10} {:>12.3} {:>12.3} {:>9.2}",
                 format!("{stage}{mark}"),
                 m,
@@ -592,7 +641,7 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
                 tc += c;
             }
         }
-        println!(
+        out!(
             "{:<26} {:>10} {:>12.3} {:>12.3} {:>9.2}",
             "frame total",
             m,
@@ -600,7 +649,7 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
             tc,
             tc / tg
         );
-        println!("  (stages marked frame 0 ran only in warm-up: their row is that frame, left out of the total)");
+        out!("  (stages marked frame 0 ran only in warm-up: their row is that frame, left out of the total)");
     }
     Ok(())
 }

@@ -46,3 +46,63 @@ fn unknown_adapter_name_is_a_clear_error() {
     let s = String::from_utf8_lossy(&out.stdout);
     assert!(s.contains("no-such-gpu-xyz"), "{s}");
 }
+
+/// Output to a closed pipe or a full disk, and arguments out of their range:
+/// a quiet exit or a clear error, never a panic.
+#[test]
+fn closed_stdout_full_disk_and_bad_counts_are_handled() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    let dir = env!("CARGO_MANIFEST_DIR");
+    // `wisp plan ... | head -1`: read one line, close the pipe.
+    let mut child = wisp()
+        .current_dir(dir)
+        .args(["plan", "scenes/sphere.toml"])
+        .env("WGPU_BACKEND", "vulkan")
+        .env("VK_ICD_FILENAMES", "/nonexistent")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(first.starts_with("scene scenes/sphere.toml"), "{first}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(
+        out.status.code(),
+        Some(141),
+        "quiet, as a tool stopped by SIGPIPE: {err}"
+    );
+    // stdout on a full disk.
+    if std::path::Path::new("/dev/full").exists() {
+        let out = wisp()
+            .current_dir(dir)
+            .args(["plan", "scenes/sphere.toml"])
+            .env("WGPU_BACKEND", "vulkan")
+            .env("VK_ICD_FILENAMES", "/nonexistent")
+            .stdout(std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert!(err.contains("standard output") && !err.contains("panicked"), "{err}");
+    }
+    for (args, needle) in [
+        (
+            &["run", "scenes/sphere.toml", "--export", "ply", "--every", "0"][..],
+            "--every",
+        ),
+        (&["bench", "scenes/sphere.toml", "--markers", "1.5"][..], "whole number"),
+        (&["bench", "scenes/sphere.toml", "--markers", "0"][..], "--markers"),
+        (&["run", "scenes/sphere.toml", "--frames", "0"][..], "--frames"),
+    ] {
+        let out = wisp().current_dir(dir).args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle) && !err.contains("panicked"), "{args:?}: {err}");
+    }
+}

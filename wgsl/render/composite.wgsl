@@ -26,7 +26,9 @@ fn vs_main(@builtin(vertex_index) v: u32, @builtin(instance_index) j: u32) -> Sp
     var corners = array<vec2<f32>, 6>(vec2(-1.0, -1.0), vec2(1.0, -1.0), vec2(-1.0, 1.0),
                                       vec2(-1.0, 1.0), vec2(1.0, -1.0), vec2(1.0, 1.0));
     let k = corners[v];
-    if (!wisp_is_finite3(p) || c.w <= 1e-4) {
+    // Not emitted, behind the camera, or a non-finite projection (a camera
+    // far away in f32): no sprite.
+    if (!wisp_is_finite3(p) || !(c.w > 1e-4) || !wisp_is_finite3(c.xyz) || !wisp_is_finite(c.w)) {
         out.clip = vec4<f32>(2.0, 2.0, 2.0, 1.0);
         out.uv = k;
         out.rgb = vec3<f32>(0.0);

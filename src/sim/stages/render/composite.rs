@@ -41,7 +41,8 @@ pub fn composite(r: &RenderParams, order: &[u32], positions: &[Vec4], shade: &[f
             continue;
         }
         let c = m * p.extend(1.0);
-        if c.w <= 1e-4 {
+        // As the shader: no sprite behind the camera or for a non-finite projection.
+        if !(c.w > 1e-4) || !c.is_finite() {
             continue;
         }
         let rad = (r.particle_size * r.px_scale / c.w).clamp(0.5, 64.0);
