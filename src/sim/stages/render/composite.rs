@@ -42,7 +42,7 @@ pub fn composite(r: &RenderParams, order: &[u32], positions: &[Vec4], shade: &[f
         }
         let c = m * p.extend(1.0);
         // As the shader: no sprite behind the camera or for a non-finite projection.
-        if !(c.w > 1e-4) || !c.is_finite() {
+        if !c.is_finite() || c.w <= 1e-4 {
             continue;
         }
         let rad = (r.particle_size * r.px_scale / c.w).clamp(0.5, 64.0);
