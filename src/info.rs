@@ -94,8 +94,16 @@ async fn report_async() -> String {
             );
         }
         Err(e) => {
-            let _ = writeln!(s, "wisp would use: the CPU twin ({e})");
+            let _ = writeln!(
+                s,
+                "wisp would use: the CPU, parallel (the CPU twin with --backend twin): {e}"
+            );
         }
     }
+    let chosen = match crate::backend::choose(crate::backend::Preference::Auto) {
+        Ok(c) => format!("{}: {}", c.kind.name(), c.reason),
+        Err(e) => format!("none ({e})"),
+    };
+    let _ = writeln!(s, "--backend auto chooses {chosen}");
     s
 }

@@ -20,16 +20,33 @@ struct Cli {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum BackendArg {
-    /// A GPU adapter when there is one, else the CPU twin.
+    /// A hardware GPU when there is one, else the parallel CPU path.
     Auto,
+    /// Every stage a compute kernel on the wgpu adapter (lavapipe counts).
     Gpu,
+    /// The parallel CPU path: every core, the twins' results bit for bit.
     Cpu,
+    /// The single-threaded CPU twins (the reference).
+    Twin,
+}
+
+impl BackendArg {
+    fn preference(self) -> wisp::backend::Preference {
+        use wisp::backend::Preference as P;
+        match self {
+            BackendArg::Auto => P::Auto,
+            BackendArg::Gpu => P::Gpu,
+            BackendArg::Cpu => P::Cpu,
+            BackendArg::Twin => P::Twin,
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum BenchBackend {
     Gpu,
     Cpu,
+    Twin,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -82,7 +99,7 @@ enum Command {
         /// Marker counts (the scene's emitters scaled to each, all emitted on frame 0).
         #[arg(long, value_delimiter = ',', default_value = "1e5,1e6,4e6")]
         markers: Vec<String>,
-        /// Backends to time.
+        /// Backends to time: gpu, cpu (parallel), twin (single-threaded reference).
         #[arg(long, value_delimiter = ',', default_value = "gpu,cpu")]
         backend: Vec<BenchBackend>,
         /// Frames run before timing (placement and sampling happen on frame 0).
@@ -91,6 +108,9 @@ enum Command {
         /// Frames timed (per-stage times are their mean).
         #[arg(long, default_value_t = 3)]
         frames: u32,
+        /// Also write the figures as JSON: {"adapter", "rows": [{"stage", "markers", "backend", "ms"}]}.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
     /// Without running: the stages the scene runs, each buffer and its size,
     /// bytes per marker, total device memory, and whether the adapter holds it.
@@ -202,7 +222,8 @@ fn main() -> ExitCode {
             backend,
             warmup,
             frames,
-        } => bench(&scene, &markers, &backend, warmup, frames),
+            json,
+        } => bench(&scene, &markers, &backend, warmup, frames, json),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -233,33 +254,23 @@ fn load(path: &Path, seed: Option<u32>) -> Result<wisp::scene::Scene, Failure> {
     Ok(scene)
 }
 
-/// A simulation on the requested backend; says which on stderr.
+/// A simulation on the requested backend; says which and why on stderr.
 fn make_sim(scene: &wisp::scene::Scene, backend: BackendArg) -> Result<Simulation, Failure> {
-    let gpu = match backend {
-        BackendArg::Cpu => None,
-        BackendArg::Gpu => Some(GpuContext::headless()?),
-        BackendArg::Auto => match GpuContext::headless() {
-            Ok(c) => Some(c),
-            Err(e) => {
-                say!("wisp: {e}; running on the CPU twin");
-                None
-            }
-        },
+    let c = wisp::backend::choose(backend.preference())?;
+    let sim = match (&c.ctx, c.kind) {
+        (Some(ctx), _) => Simulation::gpu(scene, ctx)?,
+        (None, BackendKind::Twin) => Simulation::twin(scene)?,
+        (None, _) => Simulation::cpu(scene)?,
     };
-    match gpu {
-        Some(ctx) => {
-            say!(
-                "wisp: running on GPU adapter {} ({:?}, {:?})",
-                ctx.info.name,
-                ctx.info.backend,
-                ctx.info.device_type
-            );
-            Ok(Simulation::gpu(scene, &ctx)?)
-        }
-        None => {
-            say!("wisp: running on the CPU twin");
-            Ok(Simulation::cpu(scene)?)
-        }
+    say!("wisp: running on {}: {}", backend_words(c.kind), c.reason);
+    Ok(sim)
+}
+
+fn backend_words(k: BackendKind) -> &'static str {
+    match k {
+        BackendKind::Gpu => "the GPU",
+        BackendKind::Cpu => "the CPU (parallel)",
+        BackendKind::Twin => "the CPU twin",
     }
 }
 
@@ -407,10 +418,7 @@ fn run(
             if let Some(p) = &images.preview {
                 export::write_atomic(p, &wisp::image::gif(&gif_frames, 8)?)?;
             }
-            let backend = match sim.backend() {
-                BackendKind::Gpu => "GPU",
-                BackendKind::Cpu => "CPU twin",
-            };
+            let backend = backend_words(sim.backend());
             say!(
                 "wisp: {} frames on the {backend}; stats in {}",
                 scene.frames,
@@ -513,7 +521,14 @@ fn human(b: u64) -> String {
     }
 }
 
-fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32, frames: u32) -> Result<(), Failure> {
+fn bench(
+    path: &Path,
+    markers: &[String],
+    backends: &[BenchBackend],
+    warmup: u32,
+    frames: u32,
+    json: Option<PathBuf>,
+) -> Result<(), Failure> {
     let scene = load(path, None)?;
     let mut counts = Vec::new();
     for m in markers {
@@ -532,124 +547,86 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
     if frames == 0 {
         return Err(WispError::invalid("--frames", 0, "at least 1").into());
     }
-    let ctx = if backends.contains(&BenchBackend::Gpu) {
+    let kinds: Vec<BackendKind> = backends
+        .iter()
+        .map(|b| match b {
+            BenchBackend::Gpu => BackendKind::Gpu,
+            BenchBackend::Cpu => BackendKind::Cpu,
+            BenchBackend::Twin => BackendKind::Twin,
+        })
+        .collect();
+    let ctx = if kinds.contains(&BackendKind::Gpu) {
         Some(GpuContext::headless()?)
     } else {
         None
     };
-    if let Some(c) = &ctx {
-        let clock = if c.info.device_type == wgpu::DeviceType::Cpu || !c.has_timestamps() {
-            "wall clock around a waited submit per stage (software adapter or no timestamps)"
-        } else {
-            "timestamp queries"
-        };
-        out!(
-            "GPU: {} ({:?}, {:?}); {clock}",
-            c.info.name,
-            c.info.backend,
-            c.info.device_type
-        );
+    let report = wisp::bench::run(&scene, &counts, &kinds, ctx.as_ref(), warmup, frames, || {
+        use std::io::Write as _;
+        let _ = write!(std::io::stderr(), ".");
+    })?;
+    say!();
+    if let Some(a) = &report.adapter {
+        out!("adapter: {a}");
     }
-    out!("CPU: the CPU twins, single-threaded; wall clock");
+    for (b, clock) in &report.clocks {
+        out!("{b}: {clock}");
+    }
     out!(
         "scene {}: warm-up {warmup} frames, mean of {frames} timed frames",
         path.display()
     );
-    // Per marker count: stage -> (GPU ms, CPU ms).
-    // (GPU ms, CPU ms, ran only in warm-up)
-    type Rows = std::collections::BTreeMap<String, (f64, f64, bool)>;
-    let mut table: Vec<(u64, Rows)> = Vec::new();
-    for &m in &counts {
-        let sc = wisp::bench::scaled(&scene, m);
-        let mut rows = Rows::default();
-        for b in backends {
-            let mut sim = match (b, &ctx) {
-                (BenchBackend::Gpu, Some(c)) => Simulation::gpu(&sc, c)?,
-                _ => Simulation::cpu(&sc)?,
-            };
-            // Every frame is timed; a stage is reported as its mean over the
-            // timed frames, or, for stages that ran only during warm-up
-            // (emission, placement, target sampling on frame 0), over those.
-            sim.set_timed(true);
-            let mut warm: std::collections::BTreeMap<String, Vec<f64>> = Default::default();
-            let mut timed: std::collections::BTreeMap<String, Vec<f64>> = Default::default();
-            for f in 0..warmup + frames {
-                sim.step()?;
-                let s = sim.stats()?;
-                let into = if f < warmup { &mut warm } else { &mut timed };
-                for (k, v) in s.stage_ms.0 {
-                    into.entry(k).or_default().push(v);
-                }
-            }
-            let mut warm_only = std::collections::BTreeSet::new();
-            for (k, v) in warm {
-                if let std::collections::btree_map::Entry::Vacant(e) = timed.entry(k.clone()) {
-                    warm_only.insert(k);
-                    e.insert(v);
-                }
-            }
-            for (k, v) in timed {
-                let w = warm_only.contains(&k);
-                let e = rows.entry(k).or_insert((f64::NAN, f64::NAN, w));
-                let mean = v.iter().sum::<f64>() / v.len() as f64;
-                if *b == BenchBackend::Gpu {
-                    e.0 = mean;
-                } else {
-                    e.1 = mean;
-                }
-            }
-            {
-                use std::io::Write as _;
-                let _ = write!(std::io::stderr(), ".");
-            }
-        }
-        table.push((m, rows));
+    let names: Vec<&str> = kinds.iter().map(|k| k.name()).collect();
+    let mut head = format!("{:<26} {:>10}", "stage", "markers");
+    for n in &names {
+        head += &format!(" {:>11}", format!("{n} ms"));
     }
-    say!();
-    out!(
-        "{:<26} {:>10} {:>12} {:>12} {:>9}",
-        "stage",
-        "markers",
-        "GPU ms",
-        "CPU ms",
-        "CPU/GPU"
-    );
-    let order: Vec<&str> = sim::schedule(&scene).iter().map(|s| s.name).collect();
-    let rank = |k: &str| order.iter().position(|o| *o == k).unwrap_or(usize::MAX);
-    for (m, rows) in &table {
-        let mut tg = 0.0;
-        let mut tc = 0.0;
-        let mut rows: Vec<_> = rows.iter().collect();
-        rows.sort_by_key(|(k, _)| rank(k));
-        for (stage, (g, c, warm_only)) in rows {
-            let mark = if *warm_only { " (frame 0)" } else { "" };
-            out!(
-                "{:<26} {:>10} {:>12.3} {:>12.3} {:>9.2}",
-                format!("{stage}{mark}"),
-                m,
-                g,
-                c,
-                c / g
-            );
-            if *warm_only {
-                continue;
-            }
-            if g.is_finite() {
-                tg += g;
-            }
-            if c.is_finite() {
-                tc += c;
+    for n in names.iter().skip(1) {
+        head += &format!(" {:>10}", format!("{n}/{}", names[0]));
+    }
+    head += &format!(" {:>11}", "ns/marker");
+    out!("{head}");
+    for &m in &counts {
+        let mut stages: Vec<&str> = Vec::new();
+        for r in report.rows.iter().filter(|r| r.markers == m) {
+            if !stages.contains(&r.stage.as_str()) {
+                stages.push(&r.stage);
             }
         }
-        out!(
-            "{:<26} {:>10} {:>12.3} {:>12.3} {:>9.2}",
-            "frame total",
-            m,
-            tg,
-            tc,
-            tc / tg
-        );
-        out!("  (stages marked frame 0 ran only in warm-up: their row is that frame, left out of the total)");
+        // "frame" last.
+        stages.sort_by_key(|s| *s == "frame");
+        for st in stages {
+            let get = |n: &str| {
+                report
+                    .rows
+                    .iter()
+                    .find(|r| r.markers == m && r.stage == st && r.backend == n)
+            };
+            let warm_only = names.iter().filter_map(|n| get(n)).any(|r| r.warm_only);
+            let ms: Vec<f64> = names.iter().map(|n| get(n).map_or(f64::NAN, |r| r.ms)).collect();
+            let label = match (st, warm_only) {
+                ("frame", _) => "frame (per-frame stages)".to_string(),
+                (s, true) => format!("{s} (frame 0)"),
+                (s, false) => s.to_string(),
+            };
+            let mut line = format!("{label:<26} {m:>10}");
+            for v in &ms {
+                line += &format!(" {v:>11.3}");
+            }
+            for v in ms.iter().skip(1) {
+                line += &format!(" {:>10.2}", v / ms[0]);
+            }
+            line += &format!(" {:>11.1}", ms[0] * 1e6 / m as f64);
+            out!("{line}");
+        }
+    }
+    out!("  (stages marked frame 0 ran only in warm-up: their figure is that frame, left out of the frame total; ns/marker: the first backend's)");
+    if let Some(p) = json {
+        let text = serde_json::to_string_pretty(&report).map_err(|e| Failure {
+            code: 1,
+            message: e.to_string(),
+        })?;
+        export::write_atomic(&p, text.as_bytes())?;
+        say!("wisp: figures in {}", p.display());
     }
     Ok(())
 }

@@ -26,7 +26,7 @@ fn the_creature_runs_alike_on_both_backends() {
         return;
     };
     let mut a = Simulation::gpu(&sc, &g.ctx).unwrap();
-    let mut b = Simulation::cpu(&sc).unwrap();
+    let mut b = Simulation::twin(&sc).unwrap();
     for f in 0..sc.frames {
         a.step().unwrap();
         b.step().unwrap();

@@ -50,7 +50,7 @@ fn sphere_forms_on_both_backends_and_their_energies_agree() {
         "run",
         "scenes/sphere.toml",
         "--backend",
-        "cpu",
+        "twin",
         "--no-render",
         "--out",
         c.to_str().unwrap(),
@@ -150,8 +150,9 @@ fn two_gpu_runs_with_one_seed_write_identical_ply() {
 
 #[test]
 fn morph_changes_target_and_follows_it() {
-    // CPU twin: the scene logic (target sequence, re-sampling, carrying the
-    // correspondence on) is backend-independent and the twin runs anywhere.
+    // The CPU backend (the twin's results bit for bit): the scene logic
+    // (target sequence, re-sampling, carrying the correspondence on) is
+    // backend-independent and the CPU runs anywhere.
     let d = tmp("morph");
     run_ok(&[
         "run",

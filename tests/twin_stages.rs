@@ -856,7 +856,7 @@ rotation = [0.0, 0.0, 90.0]
 scale = 1.2
 "#;
     let sc = Scene::parse(text, Path::new("moving.toml")).unwrap();
-    let mut sims = vec![wisp::sim::Simulation::cpu(&sc).unwrap()];
+    let mut sims = vec![wisp::sim::Simulation::twin(&sc).unwrap()];
     if let Some(g) = common::gpu("a_moving_target_carries_its_samples_and_the_smoke_follows") {
         sims.push(wisp::sim::Simulation::gpu(&sc, &g.ctx).unwrap());
     }

@@ -430,7 +430,7 @@ fn hard_cases_stay_finite_and_bounded() {
     // On the CPU twin (the same stages the GPU runs), so they run everywhere.
     let run = |turb: &str, extra: &str, frames: u32| {
         let sc = scene(turb, extra);
-        let mut sim = Simulation::cpu(&sc).unwrap();
+        let mut sim = Simulation::twin(&sc).unwrap();
         let mut last = None;
         for _ in 0..frames {
             sim.step().unwrap();

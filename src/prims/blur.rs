@@ -47,34 +47,63 @@ pub fn check_radius(radius: u32) -> Result<()> {
 
 /// Twin of `tent_blur.wgsl` (one axis); buffers in binding order.
 pub fn tent_blur(params: &BlurParams, src: &[f32], dst: &mut [f32]) {
+    for i in 0..params.n_cells {
+        dst[i as usize] = tent_blur_cell(params, src, i);
+    }
+}
+
+/// One cell of [`tent_blur`]: the kernel's thread.
+fn tent_blur_cell(params: &BlurParams, src: &[f32], i: u32) -> f32 {
     let [dx, dy, dz] = params.dims;
     let r = params.radius as i32;
-    for i in 0..params.n_cells {
-        let c = [i % dx, (i / dx) % dy, i / (dx * dy)];
-        let (pos, len, stride) = match params.axis {
-            0 => (c[0] as i32, dx as i32, 1),
-            1 => (c[1] as i32, dy as i32, dx as i32),
-            _ => (c[2] as i32, dz as i32, (dx * dy) as i32),
-        };
-        let mut acc = 0.0f32;
-        for k in -r..=r {
-            let j = pos + k;
-            if j >= 0 && j < len {
-                acc += (r + 1 - k.abs()) as f32 * src[(i as i32 + k * stride) as usize];
-            }
+    let c = [i % dx, (i / dx) % dy, i / (dx * dy)];
+    let (pos, len, stride) = match params.axis {
+        0 => (c[0] as i32, dx as i32, 1),
+        1 => (c[1] as i32, dy as i32, dx as i32),
+        _ => (c[2] as i32, dz as i32, (dx * dy) as i32),
+    };
+    let mut acc = 0.0f32;
+    for k in -r..=r {
+        let j = pos + k;
+        if j >= 0 && j < len {
+            acc += (r + 1 - k.abs()) as f32 * src[(i as i32 + k * stride) as usize];
         }
-        dst[i as usize] = acc * params.norm;
     }
+    acc * params.norm
+}
+
+/// [`tent_blur`] on every core: cells are independent, each computed as the
+/// twin computes it, so the result is the twin's bit for bit.
+pub fn tent_blur_par(params: &BlurParams, src: &[f32], dst: &mut [f32]) {
+    use rayon::prelude::*;
+    const BLOCK: usize = 1 << 14;
+    dst[..params.n_cells as usize]
+        .par_chunks_mut(BLOCK)
+        .enumerate()
+        .for_each(|(b, out)| {
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = tent_blur_cell(params, src, (b * BLOCK + k) as u32);
+            }
+        });
 }
 
 /// The whole 3-D blur on the CPU: `src` → `out`, three passes like the GPU plan.
 pub fn tent_blur_3d(dims: UVec3, radius: u32, src: &[f32]) -> Result<Vec<f32>> {
+    blur_3d_with(dims, radius, src, tent_blur)
+}
+
+/// [`tent_blur_3d`] on every core (the same bits).
+pub fn tent_blur_3d_par(dims: UVec3, radius: u32, src: &[f32]) -> Result<Vec<f32>> {
+    blur_3d_with(dims, radius, src, tent_blur_par)
+}
+
+fn blur_3d_with(dims: UVec3, radius: u32, src: &[f32], pass: fn(&BlurParams, &[f32], &mut [f32])) -> Result<Vec<f32>> {
     let n = (dims.x * dims.y * dims.z) as usize;
     let mut a = vec![0.0; n];
     let mut b = vec![0.0; n];
-    tent_blur(&BlurParams::new(dims, 0, radius)?, src, &mut a);
-    tent_blur(&BlurParams::new(dims, 1, radius)?, &a, &mut b);
-    tent_blur(&BlurParams::new(dims, 2, radius)?, &b, &mut a);
+    pass(&BlurParams::new(dims, 0, radius)?, src, &mut a);
+    pass(&BlurParams::new(dims, 1, radius)?, &a, &mut b);
+    pass(&BlurParams::new(dims, 2, radius)?, &b, &mut a);
     Ok(a)
 }
 

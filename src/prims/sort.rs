@@ -342,6 +342,32 @@ impl FloatKeyPlan {
     }
 }
 
+/// [`radix_sort`] of (key, value) pairs on every core, for values that were
+/// distinct and ascending before the sort (indices 0..n, as the depth sort's
+/// are): the stable order by key is then exactly the order by (key, value),
+/// which an unstable parallel sort of packed pairs reaches. The twin's result,
+/// bit for bit, for any thread count.
+pub fn sort_indexed_par(keys: &mut [u32], vals: &mut [u32]) {
+    use rayon::prelude::*;
+    debug_assert!(
+        vals.windows(2).all(|w| w[0] < w[1]),
+        "values must start ascending and distinct"
+    );
+    let mut packed: Vec<u64> = keys
+        .par_iter()
+        .zip(vals.par_iter())
+        .map(|(&k, &v)| ((k as u64) << 32) | v as u64)
+        .collect();
+    packed.par_sort_unstable();
+    keys.par_iter_mut()
+        .zip(vals.par_iter_mut())
+        .zip(packed.par_iter())
+        .for_each(|((k, v), &p)| {
+            *k = (p >> 32) as u32;
+            *v = p as u32;
+        });
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -251,6 +251,64 @@ pub fn point_ranges(ctx: &GpuContext, n: u64, elem_size: u64) -> Vec<(u64, u64)>
     ctx.binding_ranges(n, elem_size, 1)
 }
 
+/// Host memory the parallel splat may spend on per-chunk grids.
+const PAR_GRID_BUDGET: usize = 256 << 20;
+
+/// [`splat`] on every core (the parallel CPU backend): the points in chunks,
+/// each splatted into a grid of its own, the grids summed. Integer sums do
+/// not depend on order, so `grid` is the twin's bit for bit for any number of
+/// chunks or threads. (The overflow counts are the twin's business: the scale
+/// is chosen so that nothing overflows.)
+pub fn splat_par(params: &SplatParams, points: &[Vec4], grid: &mut [i32]) {
+    use rayon::prelude::*;
+    let n = params.n as usize;
+    let cells = grid.len();
+    let parts = rayon::current_num_threads()
+        .min((PAR_GRID_BUDGET / (cells * 4).max(1)).max(1))
+        .min(n / 16_384 + 1);
+    if parts <= 1 {
+        splat(params, points, grid, &mut [0; 2]);
+        return;
+    }
+    let chunk = n.div_ceil(parts);
+    let partials: Vec<Vec<i32>> = (0..parts)
+        .into_par_iter()
+        .map(|k| {
+            let lo = (k * chunk).min(n);
+            let hi = ((k + 1) * chunk).min(n);
+            let mut g = vec![0i32; cells];
+            let sub = SplatParams {
+                n: (hi - lo) as u32,
+                ..*params
+            };
+            splat(&sub, &points[lo..hi], &mut g, &mut [0; 2]);
+            g
+        })
+        .collect();
+    const BLOCK: usize = 1 << 16;
+    grid.par_chunks_mut(BLOCK).enumerate().for_each(|(b, out)| {
+        for p in &partials {
+            for (o, v) in out.iter_mut().zip(&p[b * BLOCK..]) {
+                *o = o.wrapping_add(*v);
+            }
+        }
+    });
+}
+
+/// [`fixed_to_f32`] on every core (the same products, so the same bits).
+pub fn fixed_to_f32_par(params: &FixedParams, fixed: &[i32], out: &mut [f32]) {
+    use rayon::prelude::*;
+    let n = params.n as usize;
+    out[..n]
+        .par_chunks_mut(1 << 16)
+        .zip(fixed[..n].par_chunks(1 << 16))
+        .for_each(|(o, f)| {
+            for (o, f) in o.iter_mut().zip(f) {
+                *o = *f as f32 * params.inv_scale;
+            }
+        });
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

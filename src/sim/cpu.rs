@@ -22,6 +22,9 @@ use std::time::Instant;
 /// update them.
 #[derive(Debug)]
 pub struct CpuSim {
+    /// The parallel CPU path (every core, the same bits as the twin) or the
+    /// single-threaded twins.
+    pub parallel: bool,
     pub sim: SimParams,
     pub marker_radius: u32,
     pub batches: Vec<BatchParams>,
@@ -52,7 +55,9 @@ pub struct CpuSim {
 }
 
 impl CpuSim {
-    pub fn new(scene: &Scene) -> Result<Self> {
+    /// `parallel`: the stages that dominate run on every core (each the same
+    /// bits as its twin); otherwise every stage is its single-threaded twin.
+    pub fn new(scene: &Scene, parallel: bool) -> Result<Self> {
         let sim = SimParams::from_scene(scene);
         let grid = sim.grid();
         let m = sim.n_markers as usize;
@@ -64,6 +69,7 @@ impl CpuSim {
             .map(|t| t.loaded.as_ref().map(|m| MeshCpu::new(m, n)).transpose())
             .collect::<Result<Vec<_>>>()?;
         Ok(CpuSim {
+            parallel,
             sim,
             marker_radius: scene.radius_cells(scene.control.marker_radius),
             batches: place::scene_batches(scene, &sim),

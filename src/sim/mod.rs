@@ -56,6 +56,8 @@ impl Serialize for StageMs {
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct FrameStats {
     pub frame: u32,
+    /// Which backend ran it: "gpu", "cpu" (the parallel CPU path) or "twin".
+    pub backend: &'static str,
     pub markers: u32,
     pub controls: u32,
     /// Σ |c − t_π(c)|² over live control particles.
@@ -90,8 +92,24 @@ pub struct FrameStats {
 /// Which backend runs the stages.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BackendKind {
+    /// Every stage a compute kernel on a wgpu device.
     Gpu,
+    /// The parallel CPU path: the stages that dominate on every core, each the
+    /// same bits as its twin (what a user without a GPU runs).
     Cpu,
+    /// The single-threaded twins: the reference the tests hold the others to.
+    Twin,
+}
+
+impl BackendKind {
+    /// The name `--backend`, `wisp bench` and stats use.
+    pub fn name(self) -> &'static str {
+        match self {
+            BackendKind::Gpu => "gpu",
+            BackendKind::Cpu => "cpu",
+            BackendKind::Twin => "twin",
+        }
+    }
 }
 
 enum Imp {
@@ -125,12 +143,21 @@ impl Simulation {
         })
     }
 
-    /// On the CPU twin.
+    /// On the parallel CPU path (every core; the twin's results bit for bit).
     pub fn cpu(scene: &Scene) -> Result<Self> {
+        Self::host(scene, true)
+    }
+
+    /// On the single-threaded CPU twins (the reference).
+    pub fn twin(scene: &Scene) -> Result<Self> {
+        Self::host(scene, false)
+    }
+
+    fn host(scene: &Scene, parallel: bool) -> Result<Self> {
         Ok(Simulation {
             scene: scene.clone(),
             frame: 0,
-            imp: Imp::Cpu(Box::new(cpu::CpuSim::new(scene)?)),
+            imp: Imp::Cpu(Box::new(cpu::CpuSim::new(scene, parallel)?)),
             last_times: Vec::new(),
             timed: false,
         })
@@ -142,9 +169,10 @@ impl Simulation {
     }
 
     pub fn backend(&self) -> BackendKind {
-        match self.imp {
+        match &self.imp {
             Imp::Gpu(_) => BackendKind::Gpu,
-            Imp::Cpu(_) => BackendKind::Cpu,
+            Imp::Cpu(c) if c.parallel => BackendKind::Cpu,
+            Imp::Cpu(_) => BackendKind::Twin,
         }
     }
 
@@ -211,6 +239,7 @@ impl Simulation {
         if self.timed {
             s.stage_ms = StageMs(times);
         }
+        s.backend = self.backend().name();
         Ok(s)
     }
 

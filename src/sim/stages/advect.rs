@@ -22,28 +22,49 @@ use glam::{Vec3, Vec4};
 
 /// Twin of `advect.wgsl` over one range.
 pub fn advect(sim: &SimParams, rp: &RangeParams, velocity: &[Vec4], positions: &mut [Vec4], prev_vel: &mut [Vec4]) {
-    let g = sim.grid();
     for i in 0..rp.len as usize {
-        let p = positions[i];
-        if !p.truncate().is_finite() {
-            continue;
-        }
-        let u = sample_vec(&g, velocity, p.truncate());
-        let step = if p.w != 0.0 { 1.5 * u - 0.5 * v3(prev_vel[i]) } else { u };
-        let mut q = p.truncate() + sim.dt * step;
-        let hi = Vec3::from_array(sim.grid.max);
-        if p.truncate().cmpge(g.origin).all() && p.truncate().cmple(hi).all() {
-            q = q.clamp(g.origin, hi);
-        }
-        positions[i] = q.extend(1.0);
-        prev_vel[i] = u.extend(0.0);
+        advect_one(sim, velocity, &mut positions[i], &mut prev_vel[i]);
     }
+}
+
+/// One particle of [`advect`]: the kernel's thread.
+fn advect_one(sim: &SimParams, velocity: &[Vec4], position: &mut Vec4, prev_vel: &mut Vec4) {
+    let g = sim.grid();
+    let p = *position;
+    if !p.truncate().is_finite() {
+        return;
+    }
+    let u = sample_vec(&g, velocity, p.truncate());
+    let step = if p.w != 0.0 { 1.5 * u - 0.5 * v3(*prev_vel) } else { u };
+    let mut q = p.truncate() + sim.dt * step;
+    let hi = Vec3::from_array(sim.grid.max);
+    if p.truncate().cmpge(g.origin).all() && p.truncate().cmple(hi).all() {
+        q = q.clamp(g.origin, hi);
+    }
+    *position = q.extend(1.0);
+    *prev_vel = u.extend(0.0);
+}
+
+/// [`advect`] on every core: particles are independent, each moved as the
+/// twin moves it (the same bits).
+pub fn advect_par(sim: &SimParams, rp: &RangeParams, velocity: &[Vec4], positions: &mut [Vec4], prev_vel: &mut [Vec4]) {
+    use rayon::prelude::*;
+    let n = rp.len as usize;
+    positions[..n]
+        .par_chunks_mut(8192)
+        .zip(prev_vel[..n].par_chunks_mut(8192))
+        .for_each(|(p, v)| {
+            for (p, v) in p.iter_mut().zip(v) {
+                advect_one(sim, velocity, p, v);
+            }
+        });
 }
 
 /// The CPU executor's advection: vortices first (with turbulence), then markers.
 pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
     let sim = s.sim;
     let all = s.all_markers();
+    let markers = if s.parallel { advect_par } else { advect };
     match &mut s.vortex {
         Some(v) => {
             let vr = RangeParams {
@@ -53,9 +74,9 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
                 group_base: 0,
             };
             advect(&sim, &vr, &v.combined, &mut v.pos, &mut v.prev);
-            advect(&sim, &all, &v.combined, &mut s.marker_pos, &mut s.marker_vel);
+            markers(&sim, &all, &v.combined, &mut s.marker_pos, &mut s.marker_vel);
         }
-        None => advect(&sim, &all, &s.velocity, &mut s.marker_pos, &mut s.marker_vel),
+        None => markers(&sim, &all, &s.velocity, &mut s.marker_pos, &mut s.marker_vel),
     }
 }
 

@@ -37,48 +37,82 @@ pub fn shepard(
     velocity: &mut [Vec4],
 ) {
     let g = sim.grid();
+    for (i, out) in velocity.iter_mut().enumerate().take(g.n_cells()) {
+        *out = shepard_cell(sim, ranges, order, ctrl_pos, ctrl_vel, i);
+    }
+}
+
+/// One cell of [`shepard`]: the kernel's thread.
+fn shepard_cell(
+    sim: &SimParams,
+    ranges: &[u32],
+    order: &[u32],
+    ctrl_pos: &[Vec4],
+    ctrl_vel: &[Vec4],
+    i: usize,
+) -> Vec4 {
+    let g = sim.grid();
     let b = sim.bins();
     let r2 = sim.velocity_radius * sim.velocity_radius;
     let bmax = (b.dims - UVec3::ONE).as_vec3();
-    for (i, out) in velocity.iter_mut().enumerate().take(g.n_cells()) {
-        let x = g.cell_centre(g.coord(i));
-        let bc = ((x - b.origin) * b.inv_cell())
-            .floor()
-            .clamp(Vec3::ZERO, bmax)
-            .as_ivec3();
-        let mut sum_w = 0.0f32;
-        let mut sum_v = Vec3::ZERO;
-        for dz in -1..=1 {
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    let q = bc + IVec3::new(dx, dy, dz);
-                    if q.cmplt(IVec3::ZERO).any() || q.as_uvec3().cmpge(b.dims).any() {
-                        continue;
-                    }
-                    let bi = b.index(q.as_uvec3());
-                    for s in ranges[2 * bi]..ranges[2 * bi + 1] {
-                        let p = order[s as usize] as usize;
-                        let e = x - v3(ctrl_pos[p]);
-                        let d2 = e.dot(e);
-                        if d2 < r2 {
-                            let a = r2 - d2;
-                            let w = a * a * a;
-                            sum_w += w;
-                            sum_v += w * v3(ctrl_vel[p]);
-                        }
+    let x = g.cell_centre(g.coord(i));
+    let bc = ((x - b.origin) * b.inv_cell())
+        .floor()
+        .clamp(Vec3::ZERO, bmax)
+        .as_ivec3();
+    let mut sum_w = 0.0f32;
+    let mut sum_v = Vec3::ZERO;
+    for dz in -1..=1 {
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                let q = bc + IVec3::new(dx, dy, dz);
+                if q.cmplt(IVec3::ZERO).any() || q.as_uvec3().cmpge(b.dims).any() {
+                    continue;
+                }
+                let bi = b.index(q.as_uvec3());
+                for s in ranges[2 * bi]..ranges[2 * bi + 1] {
+                    let p = order[s as usize] as usize;
+                    let e = x - v3(ctrl_pos[p]);
+                    let d2 = e.dot(e);
+                    if d2 < r2 {
+                        let a = r2 - d2;
+                        let w = a * a * a;
+                        sum_w += w;
+                        sum_v += w * v3(ctrl_vel[p]);
                     }
                 }
             }
         }
-        let u = if sum_w > 0.0 { sum_v / sum_w } else { Vec3::ZERO };
-        *out = u.extend(0.0);
     }
+    let u = if sum_w > 0.0 { sum_v / sum_w } else { Vec3::ZERO };
+    u.extend(0.0)
+}
+
+/// [`shepard`] on every core: cells are independent, each gathered as the
+/// twin gathers it, so the field is the twin's bit for bit.
+pub fn shepard_par(
+    sim: &SimParams,
+    ranges: &[u32],
+    order: &[u32],
+    ctrl_pos: &[Vec4],
+    ctrl_vel: &[Vec4],
+    velocity: &mut [Vec4],
+) {
+    use rayon::prelude::*;
+    const BLOCK: usize = 4096;
+    let n = sim.grid.n_cells as usize;
+    velocity[..n].par_chunks_mut(BLOCK).enumerate().for_each(|(b, out)| {
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = shepard_cell(sim, ranges, order, ctrl_pos, ctrl_vel, b * BLOCK + k);
+        }
+    });
 }
 
 /// The CPU executor's control velocity: bin, then gather.
 pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
     let bins = binning::bin(&s.sim.bins(), &s.control_pos);
-    shepard(
+    let f = if s.parallel { shepard_par } else { shepard };
+    f(
         &s.sim,
         &bins.ranges,
         &bins.order,

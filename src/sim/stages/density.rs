@@ -41,6 +41,22 @@ pub fn density(grid: &Grid, points: &[Vec4], radius: u32) -> Result<Vec<f32>> {
     tent_blur_3d(grid.dims, radius, &f)
 }
 
+/// [`density`] on every core (the parallel CPU backend): the same splat,
+/// conversion and blur, each bit for bit the twin's.
+pub fn density_par(grid: &Grid, points: &[Vec4], radius: u32) -> Result<Vec<f32>> {
+    let scale = SplatScale::for_particles(points.len().max(1) as u64)?;
+    let mut fixed = vec![0i32; grid.n_cells()];
+    splat::splat_par(&SplatParams::new(grid, points.len() as u32, scale), points, &mut fixed);
+    let mut f = vec![0f32; grid.n_cells()];
+    let fp = splat::FixedParams {
+        n: grid.n_cells() as u32,
+        inv_scale: 1.0 / scale.one(),
+        _pad: [0; 2],
+    };
+    splat::fixed_to_f32_par(&fp, &fixed, &mut f);
+    crate::prims::blur::tent_blur_3d_par(grid.dims, radius, &f)
+}
+
 // ---- GPU host ----
 
 /// A density field on the device: splat, fixed → f32, blur into `blurred`.
@@ -67,14 +83,16 @@ impl DensityGpu {
     }
 }
 
-/// The CPU executor's marker density.
+/// The CPU executor's marker density (twin, or on every core).
 pub fn run_cpu_markers(s: &mut crate::sim::cpu::CpuSim) -> Result<()> {
-    s.marker_density = density(&s.sim.grid(), &s.marker_pos, s.marker_radius)?;
+    let f = if s.parallel { density_par } else { density };
+    s.marker_density = f(&s.sim.grid(), &s.marker_pos, s.marker_radius)?;
     Ok(())
 }
 
-/// The CPU executor's control density.
+/// The CPU executor's control density (twin, or on every core).
 pub fn run_cpu_controls(s: &mut crate::sim::cpu::CpuSim) -> Result<()> {
-    s.control_density = density(&s.sim.grid(), &s.control_pos, s.sim.control_radius_cells)?;
+    let f = if s.parallel { density_par } else { density };
+    s.control_density = f(&s.sim.grid(), &s.control_pos, s.sim.control_radius_cells)?;
     Ok(())
 }

@@ -122,6 +122,7 @@ pub fn summarise(
     let live = (fp.n_emitted as f64 - m[1]).max(0.0);
     FrameStats {
         frame: fp.frame,
+        backend: "",
         markers: fp.n_emitted,
         controls,
         energy,

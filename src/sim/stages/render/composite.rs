@@ -82,11 +82,108 @@ pub fn composite(r: &RenderParams, order: &[u32], positions: &[Vec4], shade: &[f
         .collect()
 }
 
+/// One sprite's footprint and colour, as [`composite`] computes them.
+#[derive(Clone, Copy)]
+struct Sprite {
+    px: f32,
+    py: f32,
+    rad: f32,
+    rgb: [f32; 3],
+    x0: u16,
+    x1: u16,
+    y0: u16,
+    y1: u16,
+}
+
+fn sprite(r: &RenderParams, m: &Mat4, color: Vec4, p: Vec4, s: f32) -> Option<Sprite> {
+    let (w, h) = (r.width as usize, r.height as usize);
+    let p = p.truncate();
+    if !p.is_finite() {
+        return None;
+    }
+    let c = *m * p.extend(1.0);
+    if !c.is_finite() || c.w <= 1e-4 {
+        return None;
+    }
+    let rad = (r.particle_size * r.px_scale / c.w).clamp(0.5, 64.0);
+    let px = (c.x / c.w * 0.5 + 0.5) * w as f32;
+    let py = (0.5 - c.y / c.w * 0.5) * h as f32;
+    let lit = 1.0 - r.strength * if s.is_finite() { s } else { 0.0 };
+    let rgb = (color.truncate() * lit).to_array();
+    let x0 = ((px - rad - 0.5).ceil().max(0.0)) as usize;
+    let x1 = ((px + rad - 0.5).ceil().min(w as f32)).max(0.0) as usize;
+    let y0 = ((py - rad - 0.5).ceil().max(0.0)) as usize;
+    let y1 = ((py + rad - 0.5).ceil().min(h as f32)).max(0.0) as usize;
+    // Images are at most 8192 pixels a side (the scene check).
+    let c16 = |v: usize| v.min(u16::MAX as usize) as u16;
+    (x0 < x1 && y0 < y1).then_some(Sprite {
+        px,
+        py,
+        rad,
+        rgb,
+        x0: c16(x0),
+        x1: c16(x1),
+        y0: c16(y0),
+        y1: c16(y1),
+    })
+}
+
+/// [`composite`] on every core: the sprites' footprints in parallel, then the
+/// image in bands of rows, each band drawing every sprite that touches it in
+/// the same back-to-front order with the same arithmetic per pixel, so the
+/// image is the twin's byte for byte. Pixels are kept as their 8-bit values
+/// (the twin keeps k/255 in f32, the same number).
+pub fn composite_par(r: &RenderParams, order: &[u32], positions: &[Vec4], shade: &[f32], count: usize) -> Vec<u8> {
+    use rayon::prelude::*;
+    let (w, h) = (r.width as usize, r.height as usize);
+    let m = Mat4::from_cols_array(&r.view_proj);
+    let color = Vec4::from_array(r.color);
+    let sprites: Vec<Sprite> = order[..count]
+        .par_iter()
+        .filter_map(|&mi| sprite(r, &m, color, positions[mi as usize], shade[mi as usize]))
+        .collect();
+    let unit: Vec<f32> = (0..256).map(|k| k as f32 / 255.0).collect();
+    let k8 = |x: f32| (x.clamp(0.0, 1.0) * 255.0).round() as u8;
+    let bg = Vec4::from_array(r.background);
+    let bgk = [k8(bg.x), k8(bg.y), k8(bg.z)];
+    let mut img = vec![0u8; w * h * 4];
+    const BAND: usize = 16;
+    img.par_chunks_mut(w * 4 * BAND).enumerate().for_each(|(b, band)| {
+        let (r0, r1) = (b * BAND, (b * BAND + band.len() / (w * 4)).min(h));
+        let mut px = vec![bgk; w * (r1 - r0)];
+        for sp in &sprites {
+            let (y0, y1) = ((sp.y0 as usize).max(r0), (sp.y1 as usize).min(r1));
+            for y in y0..y1 {
+                for x in sp.x0 as usize..sp.x1 as usize {
+                    let uv = glam::Vec2::new((x as f32 + 0.5 - sp.px) / sp.rad, (y as f32 + 0.5 - sp.py) / sp.rad);
+                    let r2 = uv.dot(uv);
+                    if r2 >= 1.0 {
+                        continue;
+                    }
+                    let a = color.w * (1.0 - r2);
+                    let d = &mut px[(y - r0) * w + x];
+                    for ch in 0..3 {
+                        d[ch] = k8(sp.rgb[ch] * a + unit[d[ch] as usize] * (1.0 - a));
+                    }
+                }
+            }
+        }
+        for (o, p) in band.chunks_mut(4).zip(&px) {
+            for ch in 0..3 {
+                o[ch] = (unit[p[ch] as usize] * 255.0).round() as u8;
+            }
+            o[3] = 255;
+        }
+    });
+    img
+}
+
 /// The CPU executor's compositing.
 pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
+    let f = if s.parallel { composite_par } else { composite };
     if let Some(r) = &mut s.render {
         let rp = r.rp;
-        let rgba = composite(
+        let rgba = f(
             &rp,
             &r.order,
             &s.marker_pos,

@@ -22,25 +22,54 @@ pub const PRIM_KERNELS: &[&str] = &["prims/radix_histogram.wgsl", "prims/radix_s
 /// Twin of `depth_keys.wgsl`.
 pub fn depth_keys(frame: &FrameParams, r: &RenderParams, positions: &[Vec4], keys: &mut [u32], order: &mut [u32]) {
     for i in 0..r.n_markers as usize {
-        let p = positions[i].truncate();
-        order[i] = i as u32;
-        keys[i] = if i as u32 >= frame.n_emitted || !p.is_finite() {
-            u32::MAX
-        } else {
-            !((idot(render_q(r, p), r.cam_f) + (1 << 29)) as u32)
-        };
+        (keys[i], order[i]) = depth_key(frame, r, positions, i);
     }
 }
 
-/// The CPU executor's depth sort.
+/// One marker of [`depth_keys`]: the kernel's thread.
+fn depth_key(frame: &FrameParams, r: &RenderParams, positions: &[Vec4], i: usize) -> (u32, u32) {
+    let p = positions[i].truncate();
+    let key = if i as u32 >= frame.n_emitted || !p.is_finite() {
+        u32::MAX
+    } else {
+        !((idot(render_q(r, p), r.cam_f) + (1 << 29)) as u32)
+    };
+    (key, i as u32)
+}
+
+/// [`depth_keys`] on every core (the same keys).
+pub fn depth_keys_par(frame: &FrameParams, r: &RenderParams, positions: &[Vec4], keys: &mut [u32], order: &mut [u32]) {
+    use rayon::prelude::*;
+    const BLOCK: usize = 16_384;
+    let n = r.n_markers as usize;
+    keys[..n]
+        .par_chunks_mut(BLOCK)
+        .zip(order[..n].par_chunks_mut(BLOCK))
+        .enumerate()
+        .for_each(|(b, (k, o))| {
+            for (j, (k, o)) in k.iter_mut().zip(o).enumerate() {
+                (*k, *o) = depth_key(frame, r, positions, b * BLOCK + j);
+            }
+        });
+}
+
+/// The CPU executor's depth sort: keys, then the stable sort (the twin's
+/// radix sort, or on every core the sort of (key, index) pairs, which gives
+/// the same order).
 pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
+    let parallel = s.parallel;
     if let Some(r) = &mut s.render {
         let m = r.rp.n_markers as usize;
         let mut keys = vec![0u32; m];
         r.order.clear();
         r.order.resize(m, 0);
-        depth_keys(fp, &r.rp, &s.marker_pos, &mut keys, &mut r.order);
-        radix_sort(&mut keys, Some(&mut r.order), 32);
+        if parallel {
+            depth_keys_par(fp, &r.rp, &s.marker_pos, &mut keys, &mut r.order);
+            crate::prims::sort::sort_indexed_par(&mut keys, &mut r.order);
+        } else {
+            depth_keys(fp, &r.rp, &s.marker_pos, &mut keys, &mut r.order);
+            radix_sort(&mut keys, Some(&mut r.order), 32);
+        }
     }
 }
 

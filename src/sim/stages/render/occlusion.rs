@@ -26,47 +26,90 @@ pub fn occlusion(
     occluders: &mut [u32],
     shade: &mut [f32],
 ) {
-    let res = r.shadow_res as i32;
-    let k = (r.kernel / 2) as i32;
     for i in 0..live(frame, r) {
-        let p = positions[i].truncate();
-        if !p.is_finite() {
-            continue;
-        }
-        let (t, depth) = light_texel(r, render_q(r, p), hash(sim.seed, frame.frame, 7, i as u32));
-        let mut count = 0u32;
-        if let Some((tx, ty)) = t {
-            for dy in -k..=k {
-                for dx in -k..=k {
-                    let (x, y) = (tx + dx, ty + dy);
-                    if x < 0 || y < 0 || x >= res || y >= res {
-                        continue;
-                    }
-                    let s = shadow[y as usize * r.shadow_res as usize + x as usize];
-                    if s != 0 && ((!s) as i32) < depth as i32 - r.bias {
-                        count += 1;
-                    }
-                }
-            }
-        }
-        occluders[i] = count;
-        let f = count as f32 / (r.kernel * r.kernel) as f32;
-        let old = shade[i];
-        shade[i] = if old.is_finite() {
-            r.smoothing * old + (1.0 - r.smoothing) * f
-        } else {
-            f
-        };
+        occlusion_one(sim, frame, r, positions, shadow, i, &mut occluders[i], &mut shade[i]);
     }
 }
 
-/// The CPU executor's occlusion.
+/// One marker of [`occlusion`]: the kernel's thread.
+#[allow(clippy::too_many_arguments)]
+fn occlusion_one(
+    sim: &SimParams,
+    frame: &FrameParams,
+    r: &RenderParams,
+    positions: &[Vec4],
+    shadow: &[u32],
+    i: usize,
+    occluders: &mut u32,
+    shade: &mut f32,
+) {
+    let res = r.shadow_res as i32;
+    let k = (r.kernel / 2) as i32;
+    let p = positions[i].truncate();
+    if !p.is_finite() {
+        return;
+    }
+    let (t, depth) = light_texel(r, render_q(r, p), hash(sim.seed, frame.frame, 7, i as u32));
+    let mut count = 0u32;
+    if let Some((tx, ty)) = t {
+        for dy in -k..=k {
+            for dx in -k..=k {
+                let (x, y) = (tx + dx, ty + dy);
+                if x < 0 || y < 0 || x >= res || y >= res {
+                    continue;
+                }
+                let s = shadow[y as usize * r.shadow_res as usize + x as usize];
+                if s != 0 && ((!s) as i32) < depth as i32 - r.bias {
+                    count += 1;
+                }
+            }
+        }
+    }
+    *occluders = count;
+    let f = count as f32 / (r.kernel * r.kernel) as f32;
+    let old = *shade;
+    *shade = if old.is_finite() {
+        r.smoothing * old + (1.0 - r.smoothing) * f
+    } else {
+        f
+    };
+}
+
+/// [`occlusion`] on every core: markers are independent, each counted and
+/// smoothed as the twin does it (the same bits).
+#[allow(clippy::too_many_arguments)]
+pub fn occlusion_par(
+    sim: &SimParams,
+    frame: &FrameParams,
+    r: &RenderParams,
+    positions: &[Vec4],
+    shadow: &[u32],
+    occluders: &mut [u32],
+    shade: &mut [f32],
+) {
+    use rayon::prelude::*;
+    const BLOCK: usize = 8192;
+    let n = live(frame, r);
+    occluders[..n]
+        .par_chunks_mut(BLOCK)
+        .zip(shade[..n].par_chunks_mut(BLOCK))
+        .enumerate()
+        .for_each(|(b, (o, s))| {
+            for (k, (o, s)) in o.iter_mut().zip(s).enumerate() {
+                occlusion_one(sim, frame, r, positions, shadow, b * BLOCK + k, o, s);
+            }
+        });
+}
+
+/// The CPU executor's occlusion (twin, or on every core).
 pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
     let sim = s.sim;
+    let parallel = s.parallel;
     if let Some(r) = &mut s.render {
         let RenderCpu { rp, shadow, shade, .. } = r;
         let mut occluders = vec![0u32; rp.n_markers as usize];
-        occlusion(&sim, fp, rp, &s.marker_pos, shadow, &mut occluders, shade);
+        let f = if parallel { occlusion_par } else { occlusion };
+        f(&sim, fp, rp, &s.marker_pos, shadow, &mut occluders, shade);
     }
 }
 

@@ -30,14 +30,56 @@ pub fn shadow_map(sim: &SimParams, frame: &FrameParams, r: &RenderParams, positi
     }
 }
 
-/// The CPU executor's shadow map.
+/// [`shadow_map`] on every core: the markers in chunks, each into a map of
+/// its own, merged by max. Max does not depend on order, so the map is the
+/// twin's bit for bit for any number of chunks.
+pub fn shadow_map_par(sim: &SimParams, frame: &FrameParams, r: &RenderParams, positions: &[Vec4], shadow: &mut [u32]) {
+    use rayon::prelude::*;
+    let n = live(frame, r);
+    let texels = shadow.len();
+    let parts = rayon::current_num_threads()
+        .min(((256usize << 20) / (texels * 4).max(1)).max(1))
+        .min(n / 16_384 + 1);
+    let chunk = n.div_ceil(parts.max(1)).max(1);
+    let maps: Vec<Vec<u32>> = (0..parts)
+        .into_par_iter()
+        .map(|k| {
+            let mut m = vec![0u32; texels];
+            let (lo, hi) = ((k * chunk).min(n), ((k + 1) * chunk).min(n));
+            for (i, p) in positions.iter().enumerate().take(hi).skip(lo) {
+                let p = p.truncate();
+                if !p.is_finite() {
+                    continue;
+                }
+                let (t, depth) = light_texel(r, render_q(r, p), hash(sim.seed, frame.frame, 7, i as u32));
+                if let Some((x, y)) = t {
+                    let k = y as usize * r.shadow_res as usize + x as usize;
+                    m[k] = m[k].max(!depth);
+                }
+            }
+            m
+        })
+        .collect();
+    const BLOCK: usize = 1 << 14;
+    shadow.par_chunks_mut(BLOCK).enumerate().for_each(|(b, out)| {
+        for m in &maps {
+            for (o, v) in out.iter_mut().zip(&m[b * BLOCK..]) {
+                *o = (*o).max(*v);
+            }
+        }
+    });
+}
+
+/// The CPU executor's shadow map (twin, or on every core).
 pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
     let sim = s.sim;
+    let parallel = s.parallel;
     if let Some(r) = &mut s.render {
         let RenderCpu { rp, shadow, .. } = r;
         shadow.clear();
         shadow.resize((rp.shadow_res * rp.shadow_res) as usize, 0);
-        shadow_map(&sim, fp, rp, &s.marker_pos, shadow);
+        let f = if parallel { shadow_map_par } else { shadow_map };
+        f(&sim, fp, rp, &s.marker_pos, shadow);
     }
 }
 
