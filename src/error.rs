@@ -22,6 +22,10 @@ pub enum WispError {
     #[error("GPU validation error in {context}: {message}")]
     Validation { context: String, message: String },
 
+    /// The device failed or was lost during a run.
+    #[error("GPU device error in {context}: {message}")]
+    Device { context: String, message: String },
+
     /// The device ran out of memory.
     #[error("out of device memory in {context}: {message}")]
     OutOfMemory { context: String, message: String },

@@ -35,6 +35,37 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     }
 }
 
+/// [`write_atomic`] for content produced piece by piece: `fill` writes into a
+/// buffered temporary file, which is then flushed, synced and renamed over
+/// `path`. On any error (from `fill` or the file system) the temporary file
+/// is removed and the destination is left as it was.
+pub fn write_atomic_with(path: &Path, fill: impl FnOnce(&mut dyn Write) -> Result<()>) -> Result<()> {
+    let io_err = |source: io::Error| WispError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let tmp = temp_path(path).map_err(io_err)?;
+    let result = (|| {
+        let file = File::create(&tmp).map_err(io_err)?;
+        let mut w = io::BufWriter::with_capacity(1 << 20, file);
+        fill(&mut w)?;
+        let file = w.into_inner().map_err(|e| io_err(e.into_error()))?;
+        file.sync_all().map_err(io_err)?;
+        drop(file);
+        fs::rename(&tmp, path).map_err(io_err)
+    })();
+    match result {
+        Ok(()) => {
+            sync_parent(path);
+            Ok(())
+        }
+        Err(e) => {
+            let _ = fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
 /// `.{filename}.tmp-{pid}` in the directory of `path`.
 fn temp_path(path: &Path) -> io::Result<PathBuf> {
     let name = path

@@ -37,6 +37,9 @@ struct Caps {
     pipelines_built: AtomicU64,
     /// Per-device objects built once and shared (pipeline sets), by type.
     cache: Mutex<HashMap<TypeId, Arc<dyn Any + Send + Sync>>>,
+    /// The first error wgpu reported outside any error scope, or the device
+    /// being lost, on a device wisp made (taken by [`GpuContext::take_error`]).
+    fault: Arc<Mutex<Option<String>>>,
 }
 
 impl GpuContext {
@@ -49,6 +52,7 @@ impl GpuContext {
             allocations: Default::default(),
             pipelines_built: AtomicU64::new(0),
             cache: Default::default(),
+            fault: Default::default(),
         };
         GpuContext {
             device,
@@ -82,7 +86,39 @@ impl GpuContext {
                 adapter: info.name.clone(),
                 message: e.to_string(),
             })?;
-        Ok(Self::from_device(device, queue))
+        let ctx = Self::from_device(device, queue);
+        ctx.catch_faults();
+        Ok(ctx)
+    }
+
+    /// On a device wisp made, errors outside any error scope and the device's
+    /// loss are recorded instead of panicking (wgpu's default for an
+    /// uncaptured error), and come back from [`GpuContext::take_error`].
+    /// A caller's own device keeps the caller's handlers.
+    fn catch_faults(&self) {
+        let f = self.inner.fault.clone();
+        self.device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut slot) = f.lock() {
+                slot.get_or_insert_with(|| e.to_string());
+            }
+        }));
+        let f = self.inner.fault.clone();
+        self.device.set_device_lost_callback(move |reason, message| {
+            if let Ok(mut slot) = f.lock() {
+                slot.get_or_insert_with(|| format!("the device was lost ({reason:?}): {message}"));
+            }
+        });
+    }
+
+    /// The first uncaptured error or device loss since the last call, as an error.
+    pub fn take_error(&self, context: &str) -> Result<()> {
+        match self.inner.fault.lock().ok().and_then(|mut s| s.take()) {
+            Some(message) => Err(WispError::Device {
+                context: context.to_string(),
+                message,
+            }),
+            None => Ok(()),
+        }
     }
 
     pub fn limits(&self) -> &wgpu::Limits {

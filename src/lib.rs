@@ -7,6 +7,7 @@
 
 pub mod backend;
 pub mod bench;
+pub mod checkpoint;
 pub mod error;
 pub mod export;
 pub mod gpu;
@@ -17,6 +18,7 @@ pub mod kernel;
 pub mod mesh;
 pub mod prims;
 pub mod rng;
+pub mod runner;
 pub mod scene;
 pub mod shaders;
 pub mod sim;

@@ -1,7 +1,6 @@
 //! The `wisp` command line: a thin user of the library.
 
 use clap::{Parser, Subcommand, ValueEnum};
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use wisp::sim::{self, BackendKind, Simulation};
@@ -59,18 +58,24 @@ enum Command {
     /// List the adapters wgpu finds, the one wisp would use, and the limits and
     /// features that matter to wisp.
     Info,
-    /// Run a scene: stats.jsonl (one JSON object per frame) and optional PLY point clouds.
+    /// Run a scene: stats.jsonl (one JSON object per frame), frames, optional
+    /// PLY point clouds; checkpoints, resumption and frame ranges.
     Run {
-        scene: PathBuf,
-        /// Frames to run (default: the scene's `frames`).
+        /// The scene file (not needed with --resume: the checkpoint names it).
+        #[arg(required_unless_present = "resume")]
+        scene: Option<PathBuf>,
+        /// Frames: N (the first N, default the scene's `frames`), or a range
+        /// A..B (frames A to B-1) or A..=B (A to B) of the run, written alone
+        /// (started from the latest checkpoint at or before A with --resume,
+        /// else simulated from frame 0).
         #[arg(long)]
-        frames: Option<u32>,
+        frames: Option<String>,
         #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
         backend: BackendArg,
         /// Override the scene's seed.
         #[arg(long)]
         seed: Option<u32>,
-        /// Output directory (default: out/<scene file stem>).
+        /// Output directory (default: out/<scene file stem>; with --resume, the resumed directory).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Write DIR/markers/NNNNN.ply and DIR/controls/NNNNN.ply.
@@ -79,6 +84,14 @@ enum Command {
         /// Export every K-th frame (and the last).
         #[arg(long, default_value_t = 1, requires = "export", value_parser = clap::value_parser!(u32).range(1..))]
         every: u32,
+        /// Write DIR/checkpoint/NNNNN.ckpt (the whole simulation state) every K frames.
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        checkpoint_every: Option<u32>,
+        /// Continue the run in DIR from its latest checkpoint (the scene and
+        /// options are the checkpoint's); the files from there on are those an
+        /// uninterrupted run writes.
+        #[arg(long, conflicts_with_all = ["scene", "seed", "export", "no_render"])]
+        resume: Option<PathBuf>,
         /// Leave per-stage times out of stats.jsonl (on a software adapter,
         /// timing waits for the device around every stage).
         #[arg(long)]
@@ -196,25 +209,29 @@ fn main() -> ExitCode {
             out,
             export,
             every,
+            checkpoint_every,
+            resume,
             no_timing,
             contact_sheet,
             preview,
             no_render,
-        } => run(
-            &scene,
+        } => run(RunArgs {
+            scene,
             frames,
             backend,
             seed,
             out,
             export,
             every,
-            !no_timing,
-            Images {
+            checkpoint_every,
+            resume,
+            timed: !no_timing,
+            images: Images {
                 contact_sheet,
                 preview,
                 no_render,
             },
-        ),
+        }),
         Command::Plan { scene } => plan(&scene),
         Command::Bench {
             scene,
@@ -274,43 +291,88 @@ fn backend_words(k: BackendKind) -> &'static str {
     }
 }
 
-/// Create the output directory and prove it writable before any work.
-fn prepare_out(dir: &Path, export: bool) -> Result<(), Failure> {
-    let io = |p: &Path, e: std::io::Error| {
-        Failure::from(WispError::Io {
-            path: p.to_path_buf(),
-            source: e,
-        })
-    };
-    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
-    let probe = dir.join(".wisp-write-probe");
-    std::fs::write(&probe, b"").map_err(|e| io(dir, e))?;
-    let _ = std::fs::remove_file(&probe);
-    if export {
-        for sub in ["markers", "controls"] {
-            std::fs::create_dir_all(dir.join(sub)).map_err(|e| io(&dir.join(sub), e))?;
-        }
-    }
-    Ok(())
-}
-
-#[allow(clippy::too_many_arguments)]
-fn run(
-    path: &Path,
-    frames: Option<u32>,
+/// `wisp run`'s arguments.
+struct RunArgs {
+    scene: Option<PathBuf>,
+    frames: Option<String>,
     backend: BackendArg,
     seed: Option<u32>,
     out: Option<PathBuf>,
-    export_fmt: Option<ExportArg>,
+    export: Option<ExportArg>,
     every: u32,
+    checkpoint_every: Option<u32>,
+    resume: Option<PathBuf>,
     timed: bool,
     images: Images,
-) -> Result<(), Failure> {
-    let mut scene = load(path, seed)?;
-    if images.no_render {
+}
+
+/// SIGINT and SIGTERM ask the run to stop after the current frame (a second
+/// one stops at once); the signal's number is kept for the exit status.
+fn install_stop() -> std::sync::Arc<std::sync::atomic::AtomicUsize> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let caught = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    for sig in [SIGINT, SIGTERM] {
+        let _ = signal_hook::flag::register_usize(sig, caught.clone(), sig as usize);
+        let term = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let _ = signal_hook::flag::register_conditional_shutdown(sig, 128 + sig, term.clone());
+        let _ = signal_hook::flag::register(sig, term);
+    }
+    caught
+}
+
+fn run(a: RunArgs) -> Result<(), Failure> {
+    use wisp::runner::{self, FrameRange, RunOptions};
+    let range_arg = a.frames.as_deref().map(FrameRange::parse).transpose()?;
+    // The options: the checkpoint's when resuming, else the command line's.
+    let (mut options, out_default) = match &a.resume {
+        Some(dir) => {
+            let first = range_arg.map(|r| r.first);
+            let (opts, path, meta) = runner::resume_options(dir, first)?;
+            say!(
+                "wisp: {} holds frame {} of {}",
+                path.display(),
+                meta.frame,
+                opts.scene.display()
+            );
+            (opts, dir.clone())
+        }
+        None => {
+            let path = a.scene.clone().expect("clap requires a scene without --resume");
+            let abs = std::fs::canonicalize(&path).unwrap_or(path.clone());
+            let opts = RunOptions {
+                scene: abs,
+                seed: a.seed,
+                no_render: a.images.no_render,
+                export: a.export.iter().map(|_| runner::Export::Ply).collect(),
+                every: a.every,
+                checkpoint_every: 0,
+                total_frames: 0,
+            };
+            let out = PathBuf::from("out").join(path.file_stem().unwrap_or_default());
+            (opts, out)
+        }
+    };
+    if let Some(k) = a.checkpoint_every {
+        options.checkpoint_every = k;
+    }
+    let mut scene = load(&options.scene, options.seed)?;
+    if options.no_render {
         scene.render = None;
     }
-    if (images.contact_sheet || images.preview.is_some()) && scene.render.is_none() {
+    if options.total_frames == 0 {
+        options.total_frames = scene.frames;
+    }
+    // A plain count N shortens (or lengthens) the run; a range picks frames of it.
+    let range = match range_arg {
+        Some(r) if r.first == 0 && a.frames.as_deref().is_some_and(|f| !f.contains("..")) => {
+            options.total_frames = r.end;
+            None
+        }
+        other => other,
+    };
+    scene.frames = options.total_frames;
+    let path = options.scene.clone();
+    if (a.images.contact_sheet || a.images.preview.is_some()) && scene.render.is_none() {
         return Err(WispError::invalid(
             "--contact-sheet/--preview",
             path.display(),
@@ -318,24 +380,7 @@ fn run(
         )
         .into());
     }
-    if let Some(f) = frames {
-        if f == 0 {
-            return Err(WispError::invalid("--frames", f, "at least 1").into());
-        }
-        scene.frames = f;
-    }
-    let dir = out.unwrap_or_else(|| PathBuf::from("out").join(path.file_stem().unwrap_or_default()));
-    prepare_out(&dir, export_fmt.is_some())?;
-    if scene.render.is_some() {
-        let f = dir.join("frames");
-        std::fs::create_dir_all(&f).map_err(|e| {
-            Failure::from(WispError::Io {
-                path: f.clone(),
-                source: e,
-            })
-        })?;
-    }
-    if let Some(p) = &images.preview {
+    if let Some(p) = &a.images.preview {
         let parent = p
             .parent()
             .filter(|d| !d.as_os_str().is_empty())
@@ -347,89 +392,67 @@ fn run(
             })
         })?;
     }
-    // Evenly spaced frames for the contact sheet (12), and up to 60 for the preview.
-    let n = scene.frames;
-    let count = 12.min(n);
-    let sheet_frames: Vec<u32> = (0..count)
-        .map(|k| if count > 1 { k * (n - 1) / (count - 1) } else { 0 })
-        .collect();
-    let preview_every = n.div_ceil(60).max(1);
-    let mut sheet = Vec::new();
-    let mut gif_frames = Vec::new();
-    let mut sim = make_sim(&scene, backend)?;
-    sim.set_timed(timed);
-    let bar = indicatif::ProgressBar::new(scene.frames as u64);
+    let dir = a.out.clone().unwrap_or(out_default);
+    let mut sim = make_sim(&scene, a.backend)?;
+    let caught = install_stop();
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let planned = range.map_or(options.total_frames, |r| r.end - r.first);
+    let bar = indicatif::ProgressBar::new(planned as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{spinner} frame {pos}/{len} [{bar:30}] {per_sec} eta {eta} {msg}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
             .progress_chars("=> "),
     );
-    // stats.jsonl grows in a temporary file and is renamed whole at the end.
-    let stats_path = dir.join("stats.jsonl");
-    let tmp_path = dir.join(".stats.jsonl.tmp");
-    let io = |p: &Path, e: std::io::Error| {
-        Failure::from(WispError::Io {
-            path: p.to_path_buf(),
-            source: e,
-        })
-    };
-    let mut stats_file = std::io::BufWriter::new(std::fs::File::create(&tmp_path).map_err(|e| io(&tmp_path, e))?);
-    let result = (|| -> Result<(), Failure> {
-        for f in 0..scene.frames {
-            sim.step()?;
-            let s = sim.stats()?;
-            let line = serde_json::to_string(&s).map_err(|e| Failure {
-                code: 1,
-                message: e.to_string(),
-            })?;
-            writeln!(stats_file, "{line}").map_err(|e| io(&tmp_path, e))?;
-            if export_fmt.is_some() && (f % every == 0 || f + 1 == scene.frames) {
-                let markers = sim.markers()?;
-                export::write_atomic(&dir.join(format!("markers/{f:05}.ply")), &export::markers_ply(&markers))?;
-                let (c, t, a) = sim.controls()?;
-                export::write_atomic(
-                    &dir.join(format!("controls/{f:05}.ply")),
-                    &export::controls_ply(&c, &t, &a),
-                )?;
-            }
-            if let Some(img) = sim.image()? {
-                export::write_atomic(&dir.join(format!("frames/{f:05}.png")), &img.png()?)?;
-                if images.contact_sheet && sheet_frames.contains(&f) {
-                    sheet.push(img.shrink(2));
-                }
-                if images.preview.is_some() && (f % preview_every == 0 || f + 1 == n) {
-                    gif_frames.push(img.shrink(2));
-                }
-            }
+    let first_written = range.map_or(0, |r| r.first);
+    let mut on_frame = |s: &wisp::sim::FrameStats| {
+        if s.frame >= first_written {
             bar.set_message(format!("inside {:.3} energy {:.3}", s.inside_fraction, s.energy));
             bar.inc(1);
         }
-        Ok(())
-    })();
+        if caught.load(std::sync::atomic::Ordering::Relaxed) != 0 {
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+    };
+    let mut tell = |m: &str| say!("{m}");
+    let result = runner::run(
+        &mut sim,
+        runner::Run {
+            options,
+            range,
+            out: dir.clone(),
+            resume: a.resume.clone(),
+            timed: a.timed,
+            images: runner::Images {
+                contact_sheet: a.images.contact_sheet,
+                preview: a.images.preview.clone(),
+            },
+            stop: &stop,
+            on_frame: &mut on_frame,
+            say: &mut tell,
+        },
+    );
     bar.finish_and_clear();
-    match result {
-        Ok(()) => {
-            stats_file.flush().map_err(|e| io(&tmp_path, e))?;
-            drop(stats_file);
-            std::fs::rename(&tmp_path, &stats_path).map_err(|e| io(&stats_path, e))?;
-            if let Some(sheet) = wisp::image::contact_sheet(&sheet, 4) {
-                export::write_atomic(&dir.join("contact-sheet.png"), &sheet.png()?)?;
-            }
-            if let Some(p) = &images.preview {
-                export::write_atomic(p, &wisp::image::gif(&gif_frames, 8)?)?;
-            }
-            let backend = backend_words(sim.backend());
+    let stats_path = dir.join("stats.jsonl");
+    match result? {
+        runner::Outcome::Done { frames } => {
             say!(
-                "wisp: {} frames on the {backend}; stats in {}",
-                scene.frames,
+                "wisp: {frames} frames on {}; stats in {}",
+                backend_words(sim.backend()),
                 stats_path.display()
             );
             Ok(())
         }
-        Err(e) => {
-            drop(stats_file);
-            let _ = std::fs::remove_file(&tmp_path);
-            Err(e)
+        runner::Outcome::Stopped { frame, checkpoint } => {
+            let sig = caught.load(std::sync::atomic::Ordering::Relaxed);
+            Err(Failure {
+                code: (128 + sig.clamp(1, 64)) as u8,
+                message: format!(
+                    "stopped by signal {sig} after frame {}; the files of frames so far are whole, and {} holds the state: continue with `wisp run --resume {}`",
+                    frame.saturating_sub(1),
+                    checkpoint.display(),
+                    dir.display()
+                ),
+            })
         }
     }
 }

@@ -88,3 +88,46 @@ fn binding_ranges_cover_everything_within_the_limits() {
         }
     }
 }
+
+/// A device lost mid-run (here destroyed) gives an error naming what failed,
+/// not a panic, from the frame or the stats that follow.
+#[test]
+fn a_lost_device_is_an_error_not_a_panic() {
+    if common::gpu("a_lost_device_is_an_error_not_a_panic").is_none() {
+        return;
+    }
+    let ctx = GpuContext::headless().unwrap();
+    let text = r#"
+frames = 10
+[domain]
+min = [-1.0, -1.0, -1.0]
+max = [1.0, 1.0, 1.0]
+cells = 16
+[[emitter]]
+shape = "box"
+center = [0.0, 0.0, 0.0]
+size = [1.0, 1.0, 1.0]
+markers = 2000
+[control]
+count = 100
+[[target]]
+shape = "sphere"
+radius = 0.5
+"#;
+    let sc = wisp::scene::Scene::parse(text, std::path::Path::new("lost.toml")).unwrap();
+    let mut sim = wisp::sim::Simulation::gpu(&sc, &ctx).unwrap();
+    sim.step().unwrap();
+    sim.stats().unwrap();
+    ctx.device.destroy();
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let a = sim.step();
+        let b = sim.stats();
+        (a.is_err() || b.is_err(), format!("{:?} / {:?}", a.err(), b.err()))
+    }));
+    let (failed, said) = r.expect("a lost device must not panic");
+    assert!(failed, "a lost device went unnoticed");
+    assert!(
+        said.contains("lost") || said.contains("device") || said.contains("Device"),
+        "{said}"
+    );
+}

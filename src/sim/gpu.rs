@@ -376,16 +376,27 @@ impl GpuSim {
     /// The frame's start: its parameters into the frame uniform (from a small
     /// buffer of its own, so any number of frames may be recorded before one
     /// submit), and the per-frame counts cleared.
-    pub fn begin_frame(&self, fp: &FrameParams, enc: &mut wgpu::CommandEncoder) {
+    pub fn begin_frame(&self, fp: &FrameParams, enc: &mut wgpu::CommandEncoder) -> Result<()> {
         let bytes = bytemuck::bytes_of(fp);
-        use wgpu::util::DeviceExt as _;
-        let staging = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        let staging = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("wisp.frame_params"),
-            contents: bytes,
+            size: bytes.len() as u64,
             usage: wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: true,
         });
+        // Not wgpu's create_buffer_init, which panics when the device is lost.
+        let mapped = staging.get_mapped_range_mut(..).map(|mut m| m.copy_from_slice(bytes));
+        staging.unmap();
+        if let Err(e) = mapped {
+            self.ctx.take_error("frame parameters")?;
+            return Err(crate::error::WispError::Device {
+                context: "frame parameters".into(),
+                message: e.to_string(),
+            });
+        }
         enc.copy_buffer_to_buffer(&staging, 0, &self.core.frame_u, 0, bytes.len() as u64);
         enc.clear_buffer(&self.core.misses, 0, None);
+        Ok(())
     }
 
     /// Record one stage of the frame `fp`.
@@ -446,11 +457,12 @@ impl GpuSim {
     }
 
     /// Record the whole frame into the caller's encoder; nothing is submitted.
-    pub fn record(&mut self, plan: &FramePlan, enc: &mut wgpu::CommandEncoder) {
-        self.begin_frame(&plan.params, enc);
+    pub fn record(&mut self, plan: &FramePlan, enc: &mut wgpu::CommandEncoder) -> Result<()> {
+        self.begin_frame(&plan.params, enc)?;
         for s in &plan.stages {
             self.record_stage(s.stage, &plan.params, enc);
         }
+        Ok(())
     }
 
     /// Run the frame on wisp's own encoder. With `timed`, stage spans are
@@ -465,7 +477,7 @@ impl GpuSim {
         let wall = timed && (ctx.info.device_type == wgpu::DeviceType::Cpu || self.timer.is_none());
         let mut enc = ctx.encoder("wisp.frame");
         if wall {
-            self.begin_frame(fp, &mut enc);
+            self.begin_frame(fp, &mut enc)?;
             ctx.submit_and_wait(enc)?;
             let mut times = Vec::new();
             for s in &plan.stages {
@@ -476,11 +488,14 @@ impl GpuSim {
                 times.push((s.stage.name().to_string(), t0.elapsed().as_secs_f64() * 1e3));
             }
             self.wall_times = times;
-            return Ok(());
+            return ctx.take_error("frame");
         }
         match (timed, self.timer.take()) {
             (true, Some(mut t)) => {
-                self.begin_frame(fp, &mut enc);
+                if let Err(e) = self.begin_frame(fp, &mut enc) {
+                    self.timer = Some(t);
+                    return Err(e);
+                }
                 for s in &plan.stages {
                     t.span(&mut enc, s.stage.name(), |e| self.record_stage(s.stage, fp, e));
                 }
@@ -489,11 +504,11 @@ impl GpuSim {
             }
             (_, t) => {
                 self.timer = t;
-                self.record(plan, &mut enc);
+                self.record(plan, &mut enc)?;
             }
         }
         ctx.checked("frame", || ctx.queue.submit([enc.finish()]))?;
-        Ok(())
+        ctx.take_error("frame")
     }
 
     /// Read back this frame's statistics (stalls; for stats, not the frame
@@ -518,6 +533,7 @@ impl GpuSim {
             }
         };
         self.pending_times = false;
+        ctx.take_error("stats")?;
         let (mp, cp) = self.stats.read(&ctx)?;
         let counters: Vec<u32> = twin::read(&ctx, &self.core.counters, 4)?;
         let misses: Vec<u32> = twin::read(&ctx, &self.core.misses, 1)?;
@@ -527,6 +543,12 @@ impl GpuSim {
             stats::add_vortex_stats(&mut s, &counters, &omega, &energy, self.core.sim.grid.cell);
         }
         Ok((s, times))
+    }
+
+    /// Forget which pose the SDF grid holds (after a checkpoint is loaded):
+    /// the next stats recompute a mesh target's grid.
+    pub fn forget_sdf(&mut self) {
+        self.sdf_tag = None;
     }
 
     /// Positions of the first `n` markers (xyz; w = 1 after the first step).

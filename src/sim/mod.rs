@@ -7,6 +7,7 @@ pub mod params;
 pub mod plan;
 pub mod shared;
 pub mod stages;
+pub mod state;
 pub mod view;
 
 use crate::error::Result;
@@ -210,7 +211,7 @@ impl Simulation {
     pub fn record_step(&mut self, enc: &mut wgpu::CommandEncoder) -> Result<()> {
         let plan = self.plan();
         match &mut self.imp {
-            Imp::Gpu(g) => g.record(&plan, enc),
+            Imp::Gpu(g) => g.record(&plan, enc)?,
             Imp::Cpu(c) => self.last_times = c.step(&plan)?,
         }
         self.frame += 1;
@@ -292,6 +293,35 @@ impl Simulation {
             Imp::Gpu(g) => Some(GpuView::new(g, self.live_markers(), self.frame)),
             Imp::Cpu(_) => None,
         }
+    }
+
+    /// The sections of this simulation's state (see [`state`]).
+    pub fn state_sections(&self) -> Vec<state::Section> {
+        state::sections(&self.scene)
+    }
+
+    /// Read one section of the state (GPU: reads the buffer back; stalls).
+    pub fn read_state(&mut self, s: &state::Section) -> Result<Vec<u8>> {
+        let bytes = match &mut self.imp {
+            Imp::Gpu(g) => state::read_gpu(g, s)?,
+            Imp::Cpu(c) => state::read_cpu(c, &s.name)?,
+        };
+        debug_assert_eq!(bytes.len() as u64, s.bytes);
+        Ok(bytes)
+    }
+
+    /// Overwrite one section of the state.
+    pub fn write_state(&mut self, s: &state::Section, bytes: &[u8]) -> Result<()> {
+        match &mut self.imp {
+            Imp::Gpu(g) => state::write_gpu(g, s, bytes),
+            Imp::Cpu(c) => state::write_cpu(c, &s.name, bytes),
+        }
+    }
+
+    /// Continue as if `frame` frames had run (after the state of a run that
+    /// had reached it was written back with [`Simulation::write_state`]).
+    pub fn set_frame(&mut self, frame: u32) {
+        self.frame = frame;
     }
 
     /// The CPU state (CPU backend; for tests and tools that compare backends).

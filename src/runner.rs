@@ -1,0 +1,343 @@
+//! `wisp run` as a library function: a scene run frame by frame into an
+//! output directory (stats.jsonl, PNG frames, PLY point clouds, the contact
+//! sheet and the GIF preview), with checkpoints every K frames, resumption
+//! from a checkpoint to the same bytes, frame ranges (the unit a render farm
+//! hands out), and a clean stop on request (SIGINT/SIGTERM in the CLI) that
+//! finishes the frame's files and writes a checkpoint. Every file is written
+//! whole or not at all; on an error, what was done so far stays on disk whole.
+
+use crate::checkpoint::{self, Meta};
+use crate::error::{Result, WispError};
+use crate::export;
+use crate::scene::Scene;
+use crate::sim::{BackendKind, FrameStats, Simulation};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Output formats beside stats.jsonl and frames.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Export {
+    Ply,
+}
+
+/// What a run writes and how; recorded in every checkpoint so that
+/// `--resume` continues the same run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunOptions {
+    /// The scene file (absolute when recorded in a checkpoint).
+    pub scene: PathBuf,
+    pub seed: Option<u32>,
+    pub no_render: bool,
+    pub export: Vec<Export>,
+    /// Export every K-th frame (and the last).
+    pub every: u32,
+    /// Write a checkpoint every K frames (0: only when stopped).
+    pub checkpoint_every: u32,
+    /// Frames of the whole run (the scene's `frames` unless overridden).
+    pub total_frames: u32,
+}
+
+/// Which frames this invocation writes: `first .. end` of the run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FrameRange {
+    pub first: u32,
+    pub end: u32,
+}
+
+impl FrameRange {
+    /// `N` (frames 0..N), `A..B` (half-open) or `A..=B` (inclusive).
+    pub fn parse(s: &str) -> Result<Self> {
+        let bad = || {
+            WispError::invalid(
+                "--frames",
+                s,
+                "a frame count N, or a range A..B (frames A to B-1) or A..=B (A to B), with A < B",
+            )
+        };
+        let num = |t: &str| t.trim().parse::<u32>().map_err(|_| bad());
+        let r = if let Some((a, b)) = s.split_once("..=") {
+            let (a, b) = (num(a)?, num(b)?);
+            FrameRange {
+                first: a,
+                end: b.checked_add(1).ok_or_else(bad)?,
+            }
+        } else if let Some((a, b)) = s.split_once("..") {
+            FrameRange {
+                first: num(a)?,
+                end: num(b)?,
+            }
+        } else {
+            FrameRange { first: 0, end: num(s)? }
+        };
+        if r.end == 0 || r.first >= r.end {
+            return Err(bad());
+        }
+        Ok(r)
+    }
+}
+
+/// Extra images for scenes with `[render]`.
+#[derive(Clone, Debug, Default)]
+pub struct Images {
+    pub contact_sheet: bool,
+    pub preview: Option<PathBuf>,
+}
+
+/// How a run ended.
+#[derive(Debug, PartialEq, Eq)]
+pub enum Outcome {
+    /// Every frame of the range ran.
+    Done { frames: u32 },
+    /// Stopped on request after `frame` frames; a checkpoint was written.
+    Stopped { frame: u32, checkpoint: PathBuf },
+}
+
+/// One run's inputs beyond its options.
+pub struct Run<'a> {
+    pub options: RunOptions,
+    /// The frames to write (None: the whole run).
+    pub range: Option<FrameRange>,
+    pub out: PathBuf,
+    /// Continue from the latest checkpoint in this directory (at or before the
+    /// range's first frame).
+    pub resume: Option<PathBuf>,
+    pub timed: bool,
+    pub images: Images,
+    /// Set to stop cleanly after the current frame.
+    pub stop: &'a AtomicBool,
+    /// Called after every frame with its stats.
+    pub on_frame: &'a mut dyn FnMut(&FrameStats),
+    /// Messages for the user (stderr in the CLI).
+    pub say: &'a mut dyn FnMut(&str),
+}
+
+/// The scene as the options make it.
+pub fn load(options: &RunOptions) -> Result<Scene> {
+    let mut scene = Scene::load(&options.scene)?;
+    if let Some(s) = options.seed {
+        scene.seed = s;
+    }
+    if options.no_render {
+        scene.render = None;
+    }
+    scene.frames = options.total_frames;
+    Ok(scene)
+}
+
+/// The options recorded in the latest checkpoint of `dir` at or before
+/// `frame`, and that checkpoint.
+pub fn resume_options(dir: &Path, frame: Option<u32>) -> Result<(RunOptions, PathBuf, Meta)> {
+    let (_, path) = checkpoint::latest(dir, frame).ok_or_else(|| WispError::Io {
+        path: dir.join("checkpoint"),
+        source: std::io::Error::new(
+            std::io::ErrorKind::NotFound,
+            match frame {
+                Some(f) => format!("no checkpoint at or before frame {f} to resume from"),
+                None => "no checkpoint to resume from".to_string(),
+            },
+        ),
+    })?;
+    let meta = checkpoint::read_meta(&path)?;
+    let opts: RunOptions = serde_json::from_value(meta.run.clone()).map_err(|e| WispError::Io {
+        path: path.clone(),
+        source: std::io::Error::new(std::io::ErrorKind::InvalidData, format!("its run options: {e}")),
+    })?;
+    Ok((opts, path, meta))
+}
+
+fn io(p: &Path) -> impl Fn(std::io::Error) -> WispError + '_ {
+    move |e| WispError::Io {
+        path: p.to_path_buf(),
+        source: e,
+    }
+}
+
+/// Run `sim` (built for `load(&run.options)`) as `run` says.
+pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
+    let opts = &run.options;
+    let total = opts.total_frames;
+    let range = run.range.unwrap_or(FrameRange { first: 0, end: total });
+    if range.end > total {
+        return Err(WispError::invalid(
+            "--frames",
+            format!("{}..{}", range.first, range.end),
+            &format!("frames within the run's {total}"),
+        ));
+    }
+    let partial = range.first > 0 || range.end < total;
+    if partial && (run.images.contact_sheet || run.images.preview.is_some()) {
+        return Err(WispError::invalid(
+            "--contact-sheet/--preview",
+            "a frame range",
+            "a whole run (they gather frames from all of it)",
+        ));
+    }
+    let dir = &run.out;
+    prepare_out(dir, opts, sim.scene().render.is_some())?;
+    // Stats lines of frames before this invocation's first (kept when
+    // continuing the same run in the same directory).
+    let mut lines: Vec<String> = Vec::new();
+    if let Some(from) = &run.resume {
+        // A range starts from the latest checkpoint at or before its first
+        // frame; a plain resume from the latest of all.
+        let before = run.range.map(|r| r.first);
+        let (_, path) = checkpoint::latest(from, before).ok_or_else(|| WispError::Io {
+            path: from.join("checkpoint"),
+            source: std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                match before {
+                    Some(f) => format!("no checkpoint at or before frame {f}"),
+                    None => "no checkpoint to resume from".to_string(),
+                },
+            ),
+        })?;
+        let meta = checkpoint::restore(&path, sim)?;
+        if meta.backend != sim.backend().name() && !(same_results(&meta.backend) && same_results(sim.backend().name()))
+        {
+            return Err(WispError::invalid(
+                "--backend",
+                sim.backend().name(),
+                &format!(
+                    "{}: the backend that wrote the checkpoint (backends differ in the last bits of their floats, so a resumed run would not continue the same bytes)",
+                    meta.backend
+                ),
+            ));
+        }
+        (run.say)(&format!("wisp: resumed from {} (frame {})", path.display(), meta.frame));
+        // Line k of stats.jsonl is frame k: keep the recorded ones this
+        // invocation writes.
+        let (a, b) = (range.first as usize, range.end as usize);
+        lines = meta.stats.into_iter().take(b).skip(a).collect();
+    }
+    let start = sim.frame();
+    if run.range.is_some() && start > range.first {
+        return Err(WispError::invalid(
+            "--frames",
+            range.first,
+            &format!("frames from {start}, the checkpoint's frame, on"),
+        ));
+    }
+    sim.set_timed(run.timed);
+    let stats_path = dir.join("stats.jsonl");
+    let write_stats = |lines: &[String]| -> Result<()> {
+        let mut text = String::with_capacity(lines.iter().map(|l| l.len() + 1).sum());
+        for l in lines {
+            text.push_str(l);
+            text.push('\n');
+        }
+        export::write_atomic(&stats_path, text.as_bytes())
+    };
+    // Evenly spaced frames for the contact sheet (12), and up to 60 for the preview.
+    let n = total;
+    let count = 12.min(n);
+    let sheet_frames: Vec<u32> = (0..count)
+        .map(|k| if count > 1 { k * (n - 1) / (count - 1) } else { 0 })
+        .collect();
+    let preview_every = n.div_ceil(60).max(1);
+    let (mut sheet, mut gif_frames) = (Vec::new(), Vec::new());
+    let fingerprint = checkpoint::fingerprint(sim.scene());
+    let meta_run = serde_json::to_value(opts).map_err(|e| WispError::invalid("run options", e, "serialisable"))?;
+    let checkpoint_at = |sim: &mut Simulation, lines: &[String]| -> Result<PathBuf> {
+        let f = sim.frame();
+        let path = checkpoint::path_for(dir, f);
+        let meta = Meta {
+            frame: f,
+            scene_fingerprint: fingerprint,
+            backend: sim.backend().name().to_string(),
+            run: meta_run.clone(),
+            stats: lines.to_vec(),
+        };
+        checkpoint::write(&path, sim, &meta)?;
+        Ok(path)
+    };
+    let result = (|| -> Result<Outcome> {
+        for f in start..range.end {
+            sim.step()?;
+            let s = sim.stats()?;
+            let writing = f >= range.first;
+            if writing {
+                let line = serde_json::to_string(&s).map_err(|e| WispError::invalid("stats", e, "serialisable"))?;
+                lines.push(line);
+                // The whole run's export frames, so a range writes the same files.
+                let last = f + 1 == total;
+                if !opts.export.is_empty() && (f % opts.every == 0 || last) {
+                    let markers = sim.markers()?;
+                    export::write_atomic(&dir.join(format!("markers/{f:05}.ply")), &export::markers_ply(&markers))?;
+                    let (c, t, a) = sim.controls()?;
+                    export::write_atomic(
+                        &dir.join(format!("controls/{f:05}.ply")),
+                        &export::controls_ply(&c, &t, &a),
+                    )?;
+                }
+                if let Some(img) = sim.image()? {
+                    export::write_atomic(&dir.join(format!("frames/{f:05}.png")), &img.png()?)?;
+                    if run.images.contact_sheet && sheet_frames.contains(&f) {
+                        sheet.push(img.shrink(2));
+                    }
+                    if run.images.preview.is_some() && (f % preview_every == 0 || f + 1 == n) {
+                        gif_frames.push(img.shrink(2));
+                    }
+                }
+            }
+            (run.on_frame)(&s);
+            let done = f + 1;
+            if opts.checkpoint_every > 0 && done % opts.checkpoint_every == 0 && done < total {
+                checkpoint_at(sim, &lines)?;
+                if writing {
+                    write_stats(&lines)?;
+                }
+            }
+            if run.stop.load(Ordering::Relaxed) && done < range.end {
+                let path = checkpoint_at(sim, &lines)?;
+                return Ok(Outcome::Stopped {
+                    frame: done,
+                    checkpoint: path,
+                });
+            }
+        }
+        Ok(Outcome::Done {
+            frames: range.end - range.first,
+        })
+    })();
+    // Whatever happened, the stats of the frames that ran stay on disk, whole.
+    if !lines.is_empty() || result.is_ok() {
+        write_stats(&lines)?;
+    }
+    let outcome = result?;
+    if let Outcome::Done { .. } = outcome {
+        if let Some(sheet) = crate::image::contact_sheet(&sheet, 4) {
+            export::write_atomic(&dir.join("contact-sheet.png"), &sheet.png()?)?;
+        }
+        if let Some(p) = &run.images.preview {
+            export::write_atomic(p, &crate::image::gif(&gif_frames, 8)?)?;
+        }
+    }
+    Ok(outcome)
+}
+
+/// The CPU backend and the twin compute the same bits.
+fn same_results(backend: &str) -> bool {
+    backend == BackendKind::Cpu.name() || backend == BackendKind::Twin.name()
+}
+
+/// Create the output directory and its subfolders and prove it writable before any work.
+fn prepare_out(dir: &Path, opts: &RunOptions, render: bool) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let probe = dir.join(".wisp-write-probe");
+    std::fs::write(&probe, b"").map_err(io(dir))?;
+    let _ = std::fs::remove_file(&probe);
+    let mut subs = Vec::new();
+    if !opts.export.is_empty() {
+        subs.extend(["markers", "controls"]);
+    }
+    if render {
+        subs.push("frames");
+    }
+    for sub in subs {
+        let p = dir.join(sub);
+        std::fs::create_dir_all(&p).map_err(io(&p))?;
+    }
+    Ok(())
+}
