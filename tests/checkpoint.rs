@@ -123,7 +123,7 @@ fn stopped_and_resumed_equals_uninterrupted(backend: &str) {
     let whole = d.join("whole");
     ok(wisp().args(run_args(&scene, backend, whole.to_str().unwrap())));
     let cut = d.join("cut");
-    let mut child = wisp()
+    let child = wisp()
         .args(run_args(&scene, backend, cut.to_str().unwrap()))
         .args(["--checkpoint-every", "6"])
         .stderr(Stdio::piped())
@@ -153,7 +153,7 @@ fn stopped_and_resumed_equals_uninterrupted(backend: &str) {
     let stats = std::fs::read_to_string(cut.join("stats.jsonl")).unwrap();
     let done = stats.lines().count();
     assert!(
-        done >= 6 && done < 48,
+        (6..48).contains(&done),
         "stopped mid-way, its frames on disk whole: {done}"
     );
     let said = ok(wisp().args([
