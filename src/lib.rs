@@ -15,6 +15,7 @@ pub mod info;
 pub mod kernel;
 pub mod mesh;
 pub mod prims;
+pub mod readback;
 pub mod rng;
 pub mod scene;
 pub mod shaders;

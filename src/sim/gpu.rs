@@ -8,9 +8,10 @@ use super::stages::{
     render, stats, target_switch, targets, vortex_removal, vortices,
 };
 use super::{FrameStats, StageTimes};
-use crate::error::Result;
+use crate::error::{Result, WispError};
 use crate::gpu::{range, GpuContext};
 use crate::prims::Primitives;
+use crate::readback::{PendingReadback, Readback};
 use crate::scene::Scene;
 use crate::timing::GpuTimer;
 use crate::twin;
@@ -501,15 +502,7 @@ impl GpuSim {
     pub fn stats(&mut self, fp: &FrameParams) -> Result<(FrameStats, StageTimes)> {
         let ctx = self.ctx.clone();
         let mut enc = ctx.encoder("wisp.stats");
-        // A mesh target's distance grid follows its animated pose.
-        if let Some((mp, m)) = mesh_of(&self.pipes, &self.meshes, fp) {
-            let want = mesh_targets::sdf_tag(fp, false, m.deforming());
-            if self.sdf_tag.as_ref() != Some(&want) {
-                m.record_sdf(mp, &mut enc, !m.deforming());
-                self.sdf_tag = Some(want);
-            }
-        }
-        self.stats.record(&self.pipes.core.stats, &mut enc);
+        self.record_stats(fp, &mut enc);
         let times = match (self.pending_times, self.timer.as_mut()) {
             (true, Some(t)) => t.finish(&ctx, enc)?,
             _ => {
@@ -529,6 +522,77 @@ impl GpuSim {
         Ok((s, times))
     }
 
+    /// The statistics kernels of frame `fp`, after a mesh target's distance
+    /// grid is brought to its animated pose.
+    fn record_stats(&mut self, fp: &FrameParams, enc: &mut wgpu::CommandEncoder) {
+        if let Some((mp, m)) = mesh_of(&self.pipes, &self.meshes, fp) {
+            let want = mesh_targets::sdf_tag(fp, false, m.deforming());
+            if self.sdf_tag.as_ref() != Some(&want) {
+                m.record_sdf(mp, enc, !m.deforming());
+                self.sdf_tag = Some(want);
+            }
+        }
+        self.stats.record(&self.pipes.core.stats, enc);
+    }
+
+    /// [`GpuSim::stats`] without waiting (no stage times): the kernels and one
+    /// copy of everything they produced are submitted, and the copy is mapped
+    /// asynchronously; [`GpuSim::parse_stats`] reads the result.
+    pub fn request_stats(&mut self, fp: &FrameParams) -> Result<PendingReadback> {
+        let ctx = self.ctx.clone();
+        let mut enc = ctx.encoder("wisp.stats_async");
+        self.record_stats(fp, &mut enc);
+        let mut parts = self.stats.partial_buffers().to_vec();
+        parts.push((&self.core.counters, 16));
+        parts.push((&self.core.misses, 4));
+        if let Some(v) = &self.vortex {
+            parts.extend(v.stats_buffers());
+        }
+        let rb = Readback::buffers(&ctx, &mut enc, &parts)?;
+        ctx.checked("stats", || ctx.queue.submit([enc.finish()]))?;
+        Ok(rb.map())
+    }
+
+    /// The statistics from the parts of a [`GpuSim::request_stats`] readback.
+    pub fn parse_stats(&self, fp: &FrameParams, parts: &[Vec<u8>]) -> Result<FrameStats> {
+        let want = 4 + 2 * self.vortex.is_some() as usize;
+        if parts.len() != want {
+            return Err(WispError::Map {
+                context: "stats readback".into(),
+                message: format!("{} parts, expected {want}", parts.len()),
+            });
+        }
+        // The parts are plain byte vectors: copy into aligned element vectors.
+        let v4 = |b: &[u8]| bytemuck::pod_collect_to_vec::<u8, glam::Vec4>(b);
+        let counters = bytemuck::pod_collect_to_vec::<u8, u32>(&parts[2]);
+        let misses = bytemuck::pod_collect_to_vec::<u8, u32>(&parts[3]);
+        let mut s = stats::summarise(fp, &v4(&parts[0]), &v4(&parts[1]), counters[0], misses[0]);
+        if self.vortex.is_some() {
+            let energy = bytemuck::pod_collect_to_vec::<u8, f32>(&parts[5]);
+            stats::add_vortex_stats(&mut s, &counters, &v4(&parts[4]), &energy, self.core.sim.grid.cell);
+        }
+        Ok(s)
+    }
+
+    /// Take the picture from `c` (scenes with `[render]`).
+    pub fn set_camera(&mut self, c: &render::Camera) -> Result<()> {
+        match &mut self.render {
+            Some(r) => r.set_camera(&self.ctx, c),
+            None => Err(no_render()),
+        }
+    }
+
+    /// Draw the last frame again with the current camera (`emitted` markers).
+    pub fn record_redraw(&self, enc: &mut wgpu::CommandEncoder, emitted: u32) -> Result<()> {
+        match (&self.render, &self.pipes.render) {
+            (Some(r), Some(p)) => {
+                r.record_redraw(p, &self.pipes.prims, enc, emitted, self.target_view.as_ref());
+                Ok(())
+            }
+            _ => Err(no_render()),
+        }
+    }
+
     /// Positions of the first `n` markers (xyz; w = 1 after the first step).
     pub fn read_markers(&self, n: u32) -> Result<Vec<glam::Vec4>> {
         twin::read(&self.ctx, &self.core.marker_pos, n as usize)
@@ -544,4 +608,9 @@ impl GpuSim {
         a.truncate(count);
         Ok((c, twin::read(&self.ctx, &self.core.target_world, n)?, a))
     }
+}
+
+/// A camera or redraw asked of a scene that renders nothing.
+pub fn no_render() -> WispError {
+    WispError::invalid("camera", "a scene without [render]", "a scene with a [render] table")
 }

@@ -15,6 +15,7 @@ use crate::scene::Scene;
 use glam::Vec4;
 pub use plan::{schedule, FramePlan, Planned, Stage, StageInfo};
 use serde::Serialize;
+pub use stages::render::Camera;
 pub use view::GpuView;
 
 /// Per-stage milliseconds of one frame, in stage order.
@@ -111,6 +112,17 @@ pub struct Simulation {
     imp: Imp,
     last_times: StageTimes,
     timed: bool,
+    /// The camera frames are drawn from (scenes with `[render]`).
+    camera: Option<Camera>,
+    pending_stats: Option<PendingStats>,
+}
+
+/// Statistics asked for with [`Simulation::request_stats`].
+enum PendingStats {
+    /// Being read back from the device: the frame, and the readback.
+    Gpu(u32, crate::readback::PendingReadback),
+    /// Computed already (the CPU twin).
+    Ready(Box<FrameStats>),
 }
 
 impl Simulation {
@@ -122,6 +134,8 @@ impl Simulation {
             imp: Imp::Gpu(Box::new(gpu::GpuSim::new(ctx, scene)?)),
             last_times: Vec::new(),
             timed: false,
+            camera: scene.render.as_ref().map(Camera::of),
+            pending_stats: None,
         })
     }
 
@@ -133,6 +147,8 @@ impl Simulation {
             imp: Imp::Cpu(Box::new(cpu::CpuSim::new(scene)?)),
             last_times: Vec::new(),
             timed: false,
+            camera: scene.render.as_ref().map(Camera::of),
+            pending_stats: None,
         })
     }
 
@@ -214,6 +230,97 @@ impl Simulation {
         Ok(s)
     }
 
+    /// Start reading the last frame's statistics back without waiting (on the
+    /// GPU: the stats kernels and one copy are submitted and the copy is mapped
+    /// asynchronously; on the CPU twin they are computed now). No stage times.
+    /// Returns false, doing nothing, while an earlier request is not collected.
+    pub fn request_stats(&mut self) -> Result<bool> {
+        if self.pending_stats.is_some() {
+            return Ok(false);
+        }
+        let f = self.frame.saturating_sub(1);
+        let fp = params::FrameParams::from_scene(&self.scene, f);
+        self.pending_stats = Some(match &mut self.imp {
+            Imp::Gpu(g) => PendingStats::Gpu(f, g.request_stats(&fp)?),
+            Imp::Cpu(c) => PendingStats::Ready(Box::new(c.stats(&fp))),
+        });
+        Ok(true)
+    }
+
+    /// The statistics asked for with [`Simulation::request_stats`], once the
+    /// device has delivered them: polls the device, never waits. None while
+    /// they are on their way, or when none were asked for.
+    pub fn poll_stats(&mut self) -> Option<Result<FrameStats>> {
+        let out = match self.pending_stats.as_ref()? {
+            PendingStats::Ready(_) => match self.pending_stats.take() {
+                Some(PendingStats::Ready(s)) => Ok(*s),
+                _ => return None,
+            },
+            PendingStats::Gpu(f, rb) => {
+                let Imp::Gpu(g) = &self.imp else { return None };
+                let data = match g_poll(g, rb)? {
+                    Ok(d) => d,
+                    Err(e) => {
+                        self.pending_stats = None;
+                        return Some(Err(e));
+                    }
+                };
+                let fp = params::FrameParams::from_scene(&self.scene, *f);
+                let r = g.parse_stats(&fp, &data);
+                self.pending_stats = None;
+                r
+            }
+        };
+        Some(out)
+    }
+
+    /// The camera frames are drawn from (scenes with `[render]`): the scene's,
+    /// until [`Simulation::set_camera`].
+    pub fn camera(&self) -> Option<Camera> {
+        self.camera
+    }
+
+    /// Draw frames from `camera` from now on, at its size, without rebuilding
+    /// anything (it rewrites the render uniform; wisp's own target is remade
+    /// when the size changes, and a target set with
+    /// [`Simulation::set_render_target`] must then be of the new size). The
+    /// simulation itself never depends on the camera: frames after a change
+    /// are those of a simulation built with that camera. Frames recorded but
+    /// not yet submitted are drawn with it too.
+    pub fn set_camera(&mut self, camera: Camera) -> Result<()> {
+        match &mut self.imp {
+            Imp::Gpu(g) => g.set_camera(&camera)?,
+            Imp::Cpu(c) => {
+                camera.check()?;
+                c.render.as_mut().ok_or_else(gpu::no_render)?.rp.set_camera(&camera);
+            }
+        }
+        self.camera = Some(camera);
+        Ok(())
+    }
+
+    /// Draw the last frame run again, with the current camera, into the render
+    /// target (the depth sort and the compositing only; on the CPU twin now).
+    /// For a camera change while no frame is being run. Before the first frame
+    /// there is nothing to draw, and nothing is recorded.
+    pub fn record_redraw(&mut self, enc: &mut wgpu::CommandEncoder) -> Result<()> {
+        if self.camera.is_none() {
+            return Err(gpu::no_render());
+        }
+        if self.frame == 0 {
+            return Ok(());
+        }
+        let fp = params::FrameParams::from_scene(&self.scene, self.frame - 1);
+        match &mut self.imp {
+            Imp::Gpu(g) => g.record_redraw(enc, fp.n_emitted),
+            Imp::Cpu(c) => {
+                stages::render::depth_sort::run_cpu(c, &fp);
+                stages::render::composite::run_cpu(c, &fp);
+                Ok(())
+            }
+        }
+    }
+
     /// Positions of the markers emitted so far.
     pub fn markers(&self) -> Result<Vec<Vec4>> {
         let n = self.live_markers() as usize;
@@ -272,4 +379,15 @@ impl Simulation {
             Imp::Gpu(_) => None,
         }
     }
+}
+
+/// Poll a GPU stats readback: None while pending.
+fn g_poll(g: &gpu::GpuSim, rb: &crate::readback::PendingReadback) -> Option<Result<Vec<Vec<u8>>>> {
+    Some(rb.poll(&g.ctx)?.and_then(|d| match d {
+        crate::readback::ReadbackData::Buffers(b) => Ok(b),
+        crate::readback::ReadbackData::Image(_) => Err(crate::error::WispError::Map {
+            context: "stats readback".into(),
+            message: "an image where buffers were expected".into(),
+        }),
+    }))
 }

@@ -245,6 +245,15 @@ impl StatsGpu {
         ControlStatsBinds::KERNEL.dispatch(enc, &p.controls, &self.control_bg, self.n_controls as usize);
     }
 
+    /// What [`StatsGpu::read`] reads, as (buffer, bytes), for a readback that
+    /// does not wait.
+    pub fn partial_buffers(&self) -> [(&wgpu::Buffer, u64); 2] {
+        [
+            (&self.marker_partials, self.n_markers.div_ceil(WORKGROUP) as u64 * 16),
+            (&self.control_partials, self.n_controls.div_ceil(WORKGROUP) as u64 * 16),
+        ]
+    }
+
     /// (marker partials, control partials), after [`StatsGpu::record`] was submitted.
     pub fn read(&self, ctx: &GpuContext) -> Result<(Vec<Vec4>, Vec<Vec4>)> {
         Ok((

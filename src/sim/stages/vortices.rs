@@ -782,4 +782,13 @@ impl VortexGpu {
             twin::read(ctx, &self.energy_partials, self.cells.div_ceil(WORKGROUP) as usize)?,
         ))
     }
+
+    /// What [`VortexGpu::read_stats`] reads, as (buffer, bytes), for a readback
+    /// that does not wait.
+    pub fn stats_buffers(&self) -> [(&wgpu::Buffer, u64); 2] {
+        [
+            (&self.omega, self.vp.capacity as u64 * 16),
+            (&self.energy_partials, self.cells.div_ceil(WORKGROUP) as u64 * 4),
+        ]
+    }
 }

@@ -159,7 +159,39 @@ pub struct CompositeGpu {
     rp: RenderParams,
 }
 
+/// wisp's own render target at `rp`'s size, and its view.
+fn target(ctx: &GpuContext, rp: &RenderParams) -> Result<(wgpu::Texture, wgpu::TextureView)> {
+    let target = ctx.checked("render target", || {
+        ctx.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("wisp.render_target"),
+            size: wgpu::Extent3d {
+                width: rp.width,
+                height: rp.height,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+                | wgpu::TextureUsages::COPY_SRC
+                | wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        })
+    })?;
+    let view = target.create_view(&Default::default());
+    Ok((target, view))
+}
+
 impl CompositeGpu {
+    /// A new target at `rp`'s size (a camera of another size); the bind group
+    /// does not name the target, so it stays.
+    pub fn resize(&mut self, ctx: &GpuContext, rp: &RenderParams) -> Result<()> {
+        (self.target, self.view) = target(ctx, rp)?;
+        self.rp = *rp;
+        Ok(())
+    }
+
     pub fn new(
         ctx: &GpuContext,
         p: &Pipelines,
@@ -169,25 +201,7 @@ impl CompositeGpu {
         order: &wgpu::Buffer,
         shade: &wgpu::Buffer,
     ) -> Result<Self> {
-        let target = ctx.checked("render target", || {
-            ctx.device.create_texture(&wgpu::TextureDescriptor {
-                label: Some("wisp.render_target"),
-                size: wgpu::Extent3d {
-                    width: rp.width,
-                    height: rp.height,
-                    depth_or_array_layers: 1,
-                },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format: FORMAT,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT
-                    | wgpu::TextureUsages::COPY_SRC
-                    | wgpu::TextureUsages::TEXTURE_BINDING,
-                view_formats: &[],
-            })
-        })?;
-        let view = target.create_view(&Default::default());
+        let (target, view) = target(ctx, rp)?;
         let layout = p.composite.get_bind_group_layout(0);
         let entries = [whole(ru), whole(order), whole(inp.positions), whole(shade)];
         let bg = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {

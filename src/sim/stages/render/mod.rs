@@ -6,7 +6,9 @@
 //! and depth keys are the same bits on every backend and in the twins.
 //!
 //! Kernels in `wgsl/render/`; hosts grouped in [`RenderGpu`]; CPU state
-//! [`RenderCpu`].
+//! [`RenderCpu`]. The [`Camera`] (where the picture is taken from, and its
+//! size) can change on a running simulation: it only rewrites the render
+//! uniform, as nothing the simulation keeps depends on it.
 
 pub mod composite;
 pub mod depth_sort;
@@ -59,8 +61,83 @@ fn axis_q(a: Vec3) -> [i32; 4] {
     [q.x, q.y, q.z, 0]
 }
 
+/// The camera part of `[render]`, and the picture's size in pixels. Only the
+/// depth sort and the compositing read it (through [`RenderParams`]); the shadow
+/// map and occlusion are the light's, so a simulation's state never depends on it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    pub position: Vec3,
+    pub look_at: Vec3,
+    /// Vertical field of view, degrees.
+    pub fov: f32,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Camera {
+    /// The scene's camera at the scene's picture size.
+    pub fn of(r: &Render) -> Self {
+        Camera {
+            position: Vec3::from_array(r.camera_position),
+            look_at: Vec3::from_array(r.camera_look_at),
+            fov: r.camera_fov,
+            width: r.width,
+            height: r.height,
+        }
+    }
+
+    /// The same rules as a scene's `[render]` camera keys.
+    pub fn check(&self) -> Result<()> {
+        if !(self.position.is_finite() && self.look_at.is_finite()) {
+            return Err(WispError::invalid(
+                "camera",
+                format!("{self:?}"),
+                "finite position and look_at",
+            ));
+        }
+        if (self.look_at - self.position).length() < 1e-6 {
+            return Err(WispError::invalid(
+                "camera.look_at",
+                format!("{:?}", self.look_at),
+                "a point other than the camera position",
+            ));
+        }
+        if !(self.fov.is_finite() && (1.0..=170.0).contains(&self.fov)) {
+            return Err(WispError::invalid("camera.fov", self.fov, "1 to 170 degrees"));
+        }
+        for (k, v) in [("camera.width", self.width), ("camera.height", self.height)] {
+            if !(16..=8192).contains(&v) {
+                return Err(WispError::invalid(k, v, "16 to 8192 pixels"));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl RenderParams {
     pub fn from_scene(scene: &Scene, r: &Render) -> Self {
+        let mut rp = Self::from_scene_light(scene, r);
+        rp.set_camera(&Camera::of(r));
+        rp
+    }
+
+    /// The camera's fields: its depth axis, projection, pixel scale and size.
+    pub fn set_camera(&mut self, c: &Camera) {
+        let (eye, at) = (c.position, c.look_at);
+        let f = (at - eye).normalize();
+        let up = if f.y.abs() < 0.99 { Vec3::Y } else { Vec3::Z };
+        let aspect = c.width as f32 / c.height as f32;
+        let fov = c.fov.to_radians();
+        self.cam_f = axis_q(f);
+        self.view_proj =
+            (Mat4::perspective_rh(fov, aspect, 0.01, 100.0) * Mat4::look_at_rh(eye, at, up)).to_cols_array();
+        self.px_scale = c.height as f32 / (2.0 * (fov * 0.5).tan());
+        self.width = c.width;
+        self.height = c.height;
+    }
+
+    /// Everything but the camera's fields (left zero).
+    fn from_scene_light(scene: &Scene, r: &Render) -> Self {
         let g = scene.grid();
         let (lo, hi) = (g.origin, g.max_corner());
         let centre = (lo + hi) * 0.5;
@@ -69,21 +146,14 @@ impl RenderParams {
         let helper = if w.y.abs() < 0.9 { Vec3::Y } else { Vec3::X };
         let u = helper.cross(w).normalize();
         let v = w.cross(u);
-        let eye = Vec3::from_array(r.camera_position);
-        let at = Vec3::from_array(r.camera_look_at);
-        let f = (at - eye).normalize();
-        let up = if f.y.abs() < 0.99 { Vec3::Y } else { Vec3::Z };
-        let aspect = r.width as f32 / r.height as f32;
-        let fov = r.camera_fov.to_radians();
-        let view_proj = Mat4::perspective_rh(fov, aspect, 0.01, 100.0) * Mat4::look_at_rh(eye, at, up);
         let qscale = 4096.0 / radius;
         RenderParams {
             light_u: axis_q(u),
             light_v: axis_q(v),
             light_w: axis_q(w),
-            cam_f: axis_q(f),
+            cam_f: [0; 4],
             centre: centre.extend(qscale).to_array(),
-            view_proj: view_proj.to_cols_array(),
+            view_proj: [0.0; 16],
             color: Vec3::from_array(r.color).extend(r.opacity).to_array(),
             background: Vec3::from_array(r.background).extend(1.0).to_array(),
             n_markers: scene.total_markers() as u32,
@@ -93,9 +163,9 @@ impl RenderParams {
             smoothing: r.shadow_smoothing,
             strength: r.shadow_strength,
             particle_size: r.particle_size,
-            px_scale: r.height as f32 / (2.0 * (fov * 0.5).tan()),
-            width: r.width,
-            height: r.height,
+            px_scale: 0.0,
+            width: 0,
+            height: 0,
             // Two particle radii of depth, in the 2^-26 R units of light depth.
             bias: (2.0 * r.particle_size / radius * 67_108_864.0) as i32,
             _pad: 0,
@@ -203,6 +273,8 @@ impl<'a> RenderInputs<'a> {
 #[derive(Debug)]
 pub struct RenderGpu {
     pub rp: RenderParams,
+    /// `rp` on the device (every render kernel's `rp` binding).
+    uniform: wgpu::Buffer,
     pub shadow_map: shadow_map::ShadowMapGpu,
     pub occlusion: occlusion::OcclusionGpu,
     pub depth_sort: depth_sort::DepthSortGpu,
@@ -246,10 +318,50 @@ impl RenderGpu {
         let composite = composite::CompositeGpu::new(ctx, p, inp, &rp, &ru, &depth_sort.order, &occlusion.shade)?;
         Ok(RenderGpu {
             rp,
+            uniform: ru,
             shadow_map,
             occlusion,
             depth_sort,
             composite,
         })
+    }
+
+    /// Take the picture from `c` from the next submit on: the uniform is
+    /// rewritten, and wisp's own target is remade when the size changes (a
+    /// caller's target set with `set_render_target` must then be of the new size).
+    pub fn set_camera(&mut self, ctx: &GpuContext, c: &Camera) -> Result<()> {
+        c.check()?;
+        let lim = ctx.limits().max_texture_dimension_2d;
+        if c.width.max(c.height) > lim {
+            return Err(WispError::invalid(
+                "camera size",
+                format!("{}x{}", c.width, c.height),
+                &format!("at most {lim}, this adapter's texture limit"),
+            ));
+        }
+        let resized = (c.width, c.height) != (self.rp.width, self.rp.height);
+        let mut rp = self.rp;
+        rp.set_camera(c);
+        if resized {
+            self.composite.resize(ctx, &rp)?;
+        }
+        self.rp = rp;
+        ctx.queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&self.rp));
+        Ok(())
+    }
+
+    /// Draw the last frame again (depth sort and compositing, e.g. after a
+    /// camera change while paused). The shadow map and occlusion are not run:
+    /// the markers' smoothed shadows, which carry over frames, stay as they were.
+    pub fn record_redraw(
+        &self,
+        p: &Pipelines,
+        pr: &Primitives,
+        enc: &mut wgpu::CommandEncoder,
+        emitted: u32,
+        view: Option<&wgpu::TextureView>,
+    ) {
+        self.depth_sort.record(p, pr, enc);
+        self.composite.record(p, enc, emitted, view);
     }
 }
