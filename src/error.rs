@@ -56,6 +56,14 @@ pub enum WispError {
     #[error("{}: {message}", file.display())]
     Mesh { file: PathBuf, message: String },
 
+    /// No window system to open a window on (`wisp view`).
+    #[error("no window system: {detail}; wisp view needs X11 or Wayland (DISPLAY or WAYLAND_DISPLAY set), e.g. a virtual screen: xvfb-run -s '-screen 0 1280x1024x24' wisp view SCENE")]
+    NoWindowSystem { detail: String },
+
+    /// The window or its surface failed (`wisp view`).
+    #[error("window: {message}")]
+    Window { message: String },
+
     /// A file could not be read or written.
     #[error("{}: {source}", path.display())]
     Io {

@@ -22,6 +22,8 @@ pub mod shaders;
 pub mod sim;
 pub mod timing;
 pub mod twin;
+#[cfg(feature = "view")]
+pub mod view;
 
 pub use error::{Result, WispError};
 pub use gpu::GpuContext;

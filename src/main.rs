@@ -95,6 +95,29 @@ enum Command {
     /// Without running: the stages the scene runs, each buffer and its size,
     /// bytes per marker, total device memory, and whether the adapter holds it.
     Plan { scene: PathBuf },
+    /// The simulation live in a window, restarted when the scene file or its
+    /// meshes are saved. Mouse: left drag orbits, right (or shift) drag pans,
+    /// wheel zooms. Keys: space pause, . one frame, r restart, l loop at the
+    /// last frame, s save the frame (out/<scene>/snapshots/), c the scene's
+    /// camera, Esc quit.
+    #[cfg(feature = "view")]
+    View {
+        scene: PathBuf,
+        /// auto and gpu: the window's GPU device; cpu: the CPU twin, its frames uploaded.
+        #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+        backend: BackendArg,
+        /// Override the scene's seed.
+        #[arg(long)]
+        seed: Option<u32>,
+        /// Run N frames, then quit (the scene's frame count becomes N, as with
+        /// `wisp run --frames N`; a reload starts the count again).
+        #[arg(long)]
+        frames: Option<u32>,
+        /// On quitting, write the last presented frame here as PNG (with
+        /// --frames N: frame N-1, numbered as `wisp run` numbers its PNGs).
+        #[arg(long)]
+        screenshot: Option<PathBuf>,
+    },
 }
 
 /// Which extra images `wisp run` writes for a scene with `[render]`.
@@ -118,7 +141,8 @@ impl From<WispError> for Failure {
             | WispError::Mesh { .. }
             | WispError::InvalidParameter { .. }
             | WispError::Io { .. }
-            | WispError::NoAdapter { .. } => 2,
+            | WispError::NoAdapter { .. }
+            | WispError::NoWindowSystem { .. } => 2,
             _ => 1,
         };
         Failure {
@@ -163,6 +187,14 @@ fn main() -> ExitCode {
             },
         ),
         Command::Plan { scene } => plan(&scene),
+        #[cfg(feature = "view")]
+        Command::View {
+            scene,
+            backend,
+            seed,
+            frames,
+            screenshot,
+        } => view(scene, backend, seed, frames, screenshot),
         Command::Bench {
             scene,
             markers,
@@ -387,6 +419,28 @@ fn run(
             Err(e)
         }
     }
+}
+
+#[cfg(feature = "view")]
+fn view(
+    path: PathBuf,
+    backend: BackendArg,
+    seed: Option<u32>,
+    frames: Option<u32>,
+    screenshot: Option<PathBuf>,
+) -> Result<(), Failure> {
+    let opts = wisp::view::ViewOptions {
+        snapshot_dir: PathBuf::from("out")
+            .join(path.file_stem().unwrap_or_default())
+            .join("snapshots"),
+        scene_path: path,
+        cpu: backend == BackendArg::Cpu,
+        seed,
+        frames,
+        screenshot,
+    };
+    let scene = opts.prepare(load(&opts.scene_path, seed)?)?;
+    Ok(wisp::view::run(opts, scene)?)
 }
 
 fn plan(path: &Path) -> Result<(), Failure> {

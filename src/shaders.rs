@@ -78,10 +78,11 @@ sources!(
     "render/depth_keys.wgsl",
     "render/occlusion.wgsl",
     "render/shadow_map.wgsl",
+    "view/blit.wgsl",
 );
 
 /// Files with vertex and fragment entry points (render pipelines), not compute kernels.
-pub const RENDER_SHADERS: &[&str] = &["render/composite.wgsl"];
+pub const RENDER_SHADERS: &[&str] = &["render/composite.wgsl", "view/blit.wgsl"];
 
 /// The raw text of one embedded file.
 pub fn source(name: &str) -> Option<&'static str> {

@@ -72,9 +72,11 @@ fn wgsl_folders_mirror_the_stage_modules() {
             }
         }
     }
-    // Mesh targets are part of target sampling/pose; stats are not a stage of the frame.
+    // Mesh targets are part of target sampling/pose; stats are not a stage of
+    // the frame; `view` is `wisp view`'s blit to a window (src/view/blit.rs).
     folders.insert("mesh_targets".into());
     folders.insert("stats".into());
+    folders.insert("view".into());
     let on_disk: BTreeSet<String> = std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/wgsl"))
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
