@@ -895,7 +895,7 @@ pub fn title(p: &TitleParts<'_>) -> String {
                 parts.push(format!("{v} vortices"));
             }
         }
-        None => parts.push("inside …".into()),
+        None => parts.push("inside -".into()),
     }
     parts.push(p.adapter.to_string());
     for (on, flag) in [(p.paused, "paused"), (p.looping, "looping"), (p.ended, "end")] {
@@ -903,7 +903,8 @@ pub fn title(p: &TitleParts<'_>) -> String {
             parts.push(format!("[{flag}]"));
         }
     }
-    parts.join(" · ")
+    // ASCII: window managers that draw the legacy (Latin-1) title show it too.
+    parts.join(" | ")
 }
 
 #[cfg(test)]
@@ -931,7 +932,7 @@ mod tests {
         let t = title(&parts(None, None));
         assert_eq!(
             t,
-            "wisp view scenes/sphere.toml · frame 42/90 · 29.6 fps · 200000 markers · inside … · llvmpipe · [paused]"
+            "wisp view scenes/sphere.toml | frame 42/90 | 29.6 fps | 200000 markers | inside - | llvmpipe | [paused]"
         );
         let s = FrameStats {
             frame: 41,
@@ -955,10 +956,10 @@ mod tests {
             Some("s.toml:3:14: control.attraction: invalid type\nmore"),
         ));
         assert!(
-            t.starts_with("ERROR s.toml:3:14: control.attraction: invalid type · wisp view"),
+            t.starts_with("ERROR s.toml:3:14: control.attraction: invalid type | wisp view"),
             "{t}"
         );
-        assert!(t.contains("inside 0.735 · 120 vortices · llvmpipe"), "{t}");
+        assert!(t.contains("inside 0.735 | 120 vortices | llvmpipe"), "{t}");
         assert!(!t.contains("more"));
     }
 
