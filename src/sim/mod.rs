@@ -251,27 +251,20 @@ impl Simulation {
     /// device has delivered them: polls the device, never waits. None while
     /// they are on their way, or when none were asked for.
     pub fn poll_stats(&mut self) -> Option<Result<FrameStats>> {
-        let out = match self.pending_stats.as_ref()? {
-            PendingStats::Ready(_) => match self.pending_stats.take() {
-                Some(PendingStats::Ready(s)) => Ok(*s),
-                _ => return None,
-            },
+        match self.pending_stats.take()? {
+            PendingStats::Ready(s) => Some(Ok(*s)),
             PendingStats::Gpu(f, rb) => {
                 let Imp::Gpu(g) = &self.imp else { return None };
-                let data = match g_poll(g, rb)? {
-                    Ok(d) => d,
-                    Err(e) => {
-                        self.pending_stats = None;
-                        return Some(Err(e));
+                match g_poll(g, &rb) {
+                    None => {
+                        self.pending_stats = Some(PendingStats::Gpu(f, rb));
+                        None
                     }
-                };
-                let fp = params::FrameParams::from_scene(&self.scene, *f);
-                let r = g.parse_stats(&fp, &data);
-                self.pending_stats = None;
-                r
+                    Some(Err(e)) => Some(Err(e)),
+                    Some(Ok(data)) => Some(g.parse_stats(&params::FrameParams::from_scene(&self.scene, f), &data)),
+                }
             }
-        };
-        Some(out)
+        }
     }
 
     /// The camera frames are drawn from (scenes with `[render]`): the scene's,
