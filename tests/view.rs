@@ -7,7 +7,7 @@
 //! `CI=true`, where that is a failure.
 #![cfg(feature = "view")]
 
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Write as _};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -72,7 +72,11 @@ fn xvfb_run(test: &str) -> Option<PathBuf> {
             std::env::var("CI").as_deref() != Ok("true"),
             "{test}: xvfb-run not found and CI=true (.ci/run installs Debian's xvfb)"
         );
-        eprintln!("{test}: SKIPPED (xvfb-run not found; apt-get install xvfb xauth)");
+        // Straight to the process's stderr, past the test harness's capture.
+        let _ = writeln!(
+            std::io::stderr().lock(),
+            "{test}: SKIPPED (xvfb-run not found; apt-get install xvfb xauth)"
+        );
     }
     found
 }
@@ -238,7 +242,7 @@ fn edits_while_it_runs_restart_it_and_a_broken_edit_does_not_stop_it() {
     let d = dir("edit");
     let scene = d.join("scene.toml");
     std::fs::write(&scene, SCENE).unwrap();
-    let frames = 24; // at 10 frames a second at most: 2.4 s for the edit to land
+    let frames = 30; // at 10 frames a second at most: 3 s for each edit to land
     let n = frames.to_string();
     let mut v = View::start(&xvfb, &["scene.toml", "--frames", &n, "--screenshot", "shot.png"], &d);
     v.wait_for("watching");
