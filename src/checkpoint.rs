@@ -58,12 +58,21 @@ impl Fnv {
 }
 
 /// What identifies a scene's simulation: every parsed value (the loaded
-/// meshes included) except the frame count, which only says where a run
-/// stops, and the file's path.
+/// meshes' contents included) except the frame count, which only says where
+/// a run stops, and the files' paths.
 pub fn fingerprint(scene: &Scene) -> u64 {
     let mut s = scene.clone();
     s.frames = 0;
     s.path = PathBuf::new();
+    // Mesh contents count; where the files were found from does not (a
+    // resumed run loads the scene by its absolute path).
+    for t in &mut s.targets {
+        if let Some(m) = &t.loaded {
+            let mut m = (**m).clone();
+            m.mesh.path = PathBuf::new();
+            t.loaded = Some(std::sync::Arc::new(m));
+        }
+    }
     let mut h = Fnv::default();
     h.update(format!("{s:?}").as_bytes());
     h.value()

@@ -17,6 +17,7 @@ pub mod info;
 pub mod kernel;
 pub mod mesh;
 pub mod prims;
+pub mod readback;
 pub mod rng;
 pub mod runner;
 pub mod scene;
@@ -24,6 +25,8 @@ pub mod shaders;
 pub mod sim;
 pub mod timing;
 pub mod twin;
+#[cfg(feature = "view")]
+pub mod view;
 
 pub use error::{Result, WispError};
 pub use gpu::GpuContext;

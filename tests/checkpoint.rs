@@ -290,3 +290,60 @@ fn foreign_old_truncated_and_damaged_checkpoints_are_refused() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("no checkpoint"));
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// A mesh scene resumes too (the scene is reloaded by its absolute path, its
+/// meshes found from there: the fingerprint is of their contents).
+#[test]
+fn a_mesh_scene_resumes() {
+    let d = tmp("mesh");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/teapot.toml");
+    let text = std::fs::read_to_string(&scene).unwrap();
+    // The mesh found relative to the scene file, the scene named relative to the working directory.
+    std::fs::create_dir_all(d.join("meshes")).unwrap();
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/meshes/teapot.obj"),
+        d.join("meshes/teapot.obj"),
+    )
+    .unwrap();
+    let path = d.join("teapot.toml");
+    std::fs::write(&path, text.replace("markers = 200000", "markers = 20000")).unwrap();
+    let whole = d.join("whole");
+    let cut = d.join("cut");
+    let args = |out: &Path| {
+        vec![
+            "run".to_string(),
+            "teapot.toml".into(),
+            "--backend".into(),
+            "cpu".into(),
+            "--no-render".into(),
+            "--no-timing".into(),
+            "--frames".into(),
+            "6".into(),
+            "--checkpoint-every".into(),
+            "3".into(),
+            "--out".into(),
+            out.to_str().unwrap().into(),
+        ]
+    };
+    ok(wisp().current_dir(&d).args(args(&whole)));
+    ok(wisp().current_dir(&d).args(args(&cut)));
+    // Drop the end of the run and resume it from its checkpoint at frame 3.
+    let lines: Vec<String> = std::fs::read_to_string(cut.join("stats.jsonl"))
+        .unwrap()
+        .lines()
+        .take(3)
+        .map(String::from)
+        .collect();
+    std::fs::write(cut.join("stats.jsonl"), lines.join("\n") + "\n").unwrap();
+    let said = ok(wisp().args([
+        "run",
+        "--resume",
+        cut.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--no-timing",
+    ]));
+    assert!(said.contains("frame 3"), "{said}");
+    assert_same(&whole, &cut, "teapot resumed");
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -16,6 +16,7 @@ use crate::scene::Scene;
 use glam::Vec4;
 pub use plan::{schedule, FramePlan, Planned, Stage, StageInfo};
 use serde::Serialize;
+pub use stages::render::Camera;
 pub use view::GpuView;
 
 /// Per-stage milliseconds of one frame, in stage order.
@@ -130,6 +131,17 @@ pub struct Simulation {
     imp: Imp,
     last_times: StageTimes,
     timed: bool,
+    /// The camera frames are drawn from (scenes with `[render]`).
+    camera: Option<Camera>,
+    pending_stats: Option<PendingStats>,
+}
+
+/// Statistics asked for with [`Simulation::request_stats`].
+enum PendingStats {
+    /// Being read back from the device: the frame, and the readback.
+    Gpu(u32, crate::readback::PendingReadback),
+    /// Computed already (the CPU twin).
+    Ready(Box<FrameStats>),
 }
 
 impl Simulation {
@@ -141,6 +153,8 @@ impl Simulation {
             imp: Imp::Gpu(Box::new(gpu::GpuSim::new(ctx, scene)?)),
             last_times: Vec::new(),
             timed: false,
+            camera: scene.render.as_ref().map(Camera::of),
+            pending_stats: None,
         })
     }
 
@@ -161,6 +175,8 @@ impl Simulation {
             imp: Imp::Cpu(Box::new(cpu::CpuSim::new(scene, parallel)?)),
             last_times: Vec::new(),
             timed: false,
+            camera: scene.render.as_ref().map(Camera::of),
+            pending_stats: None,
         })
     }
 
@@ -242,6 +258,100 @@ impl Simulation {
         }
         s.backend = self.backend().name();
         Ok(s)
+    }
+
+    /// Start reading the last frame's statistics back without waiting (on the
+    /// GPU: the stats kernels and one copy are submitted and the copy is mapped
+    /// asynchronously; on the CPU twin they are computed now). No stage times.
+    /// Returns false, doing nothing, while an earlier request is not collected.
+    pub fn request_stats(&mut self) -> Result<bool> {
+        if self.pending_stats.is_some() {
+            return Ok(false);
+        }
+        let f = self.frame.saturating_sub(1);
+        let fp = params::FrameParams::from_scene(&self.scene, f);
+        let backend = self.backend().name();
+        self.pending_stats = Some(match &mut self.imp {
+            Imp::Gpu(g) => PendingStats::Gpu(f, g.request_stats(&fp)?),
+            Imp::Cpu(c) => PendingStats::Ready(Box::new(FrameStats {
+                backend,
+                ..c.stats(&fp)
+            })),
+        });
+        Ok(true)
+    }
+
+    /// The statistics asked for with [`Simulation::request_stats`], once the
+    /// device has delivered them: polls the device, never waits. None while
+    /// they are on their way, or when none were asked for.
+    pub fn poll_stats(&mut self) -> Option<Result<FrameStats>> {
+        match self.pending_stats.take()? {
+            PendingStats::Ready(s) => Some(Ok(*s)),
+            PendingStats::Gpu(f, rb) => {
+                let Imp::Gpu(g) = &self.imp else { return None };
+                match g_poll(g, &rb) {
+                    None => {
+                        self.pending_stats = Some(PendingStats::Gpu(f, rb));
+                        None
+                    }
+                    Some(Err(e)) => Some(Err(e)),
+                    Some(Ok(data)) => Some(
+                        g.parse_stats(&params::FrameParams::from_scene(&self.scene, f), &data)
+                            .map(|s| FrameStats {
+                                backend: BackendKind::Gpu.name(),
+                                ..s
+                            }),
+                    ),
+                }
+            }
+        }
+    }
+
+    /// The camera frames are drawn from (scenes with `[render]`): the scene's,
+    /// until [`Simulation::set_camera`].
+    pub fn camera(&self) -> Option<Camera> {
+        self.camera
+    }
+
+    /// Draw frames from `camera` from now on, at its size, without rebuilding
+    /// anything (it rewrites the render uniform; wisp's own target is remade
+    /// when the size changes, and a target set with
+    /// [`Simulation::set_render_target`] must then be of the new size). The
+    /// simulation itself never depends on the camera: frames after a change
+    /// are those of a simulation built with that camera. Frames recorded but
+    /// not yet submitted are drawn with it too.
+    pub fn set_camera(&mut self, camera: Camera) -> Result<()> {
+        match &mut self.imp {
+            Imp::Gpu(g) => g.set_camera(&camera)?,
+            Imp::Cpu(c) => {
+                camera.check()?;
+                c.render.as_mut().ok_or_else(gpu::no_render)?.rp.set_camera(&camera);
+            }
+        }
+        self.camera = Some(camera);
+        Ok(())
+    }
+
+    /// Draw the last frame run again, with the current camera, into the render
+    /// target (the depth sort and the compositing only; on the CPU twin now).
+    /// For a camera change while no frame is being run. Before the first frame
+    /// there is nothing to draw, and nothing is recorded.
+    pub fn record_redraw(&mut self, enc: &mut wgpu::CommandEncoder) -> Result<()> {
+        if self.camera.is_none() {
+            return Err(gpu::no_render());
+        }
+        if self.frame == 0 {
+            return Ok(());
+        }
+        let fp = params::FrameParams::from_scene(&self.scene, self.frame - 1);
+        match &mut self.imp {
+            Imp::Gpu(g) => g.record_redraw(enc, fp.n_emitted),
+            Imp::Cpu(c) => {
+                stages::render::depth_sort::run_cpu(c, &fp);
+                stages::render::composite::run_cpu(c, &fp);
+                Ok(())
+            }
+        }
     }
 
     /// Positions of the markers emitted so far.
@@ -331,4 +441,15 @@ impl Simulation {
             Imp::Gpu(_) => None,
         }
     }
+}
+
+/// Poll a GPU stats readback: None while pending.
+fn g_poll(g: &gpu::GpuSim, rb: &crate::readback::PendingReadback) -> Option<Result<Vec<Vec<u8>>>> {
+    Some(rb.poll(&g.ctx)?.and_then(|d| match d {
+        crate::readback::ReadbackData::Buffers(b) => Ok(b),
+        crate::readback::ReadbackData::Image(_) => Err(crate::error::WispError::Map {
+            context: "stats readback".into(),
+            message: "an image where buffers were expected".into(),
+        }),
+    }))
 }
