@@ -19,6 +19,8 @@ pub mod shaders;
 pub mod sim;
 pub mod timing;
 pub mod twin;
+pub mod vdb;
+pub mod volume;
 
 pub use error::{Result, WispError};
 pub use gpu::GpuContext;

@@ -34,7 +34,10 @@ enum BenchBackend {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum ExportArg {
+    /// DIR/markers/NNNNN.ply and DIR/controls/NNNNN.ply.
     Ply,
+    /// DIR/volumes/NNNNN.vdb: OpenVDB grids `density` (and `vel` with `[export] vdb_velocity`).
+    Vdb,
 }
 
 #[derive(Subcommand)]
@@ -42,7 +45,7 @@ enum Command {
     /// List the adapters wgpu finds, the one wisp would use, and the limits and
     /// features that matter to wisp.
     Info,
-    /// Run a scene: stats.jsonl (one JSON object per frame) and optional PLY point clouds.
+    /// Run a scene: stats.jsonl (one JSON object per frame), optional PLY point clouds and VDB volumes.
     Run {
         scene: PathBuf,
         /// Frames to run (default: the scene's `frames`).
@@ -56,9 +59,10 @@ enum Command {
         /// Output directory (default: out/<scene file stem>).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Write DIR/markers/NNNNN.ply and DIR/controls/NNNNN.ply.
-        #[arg(long, value_enum)]
-        export: Option<ExportArg>,
+        /// Export formats, comma separated: ply (DIR/markers/NNNNN.ply and
+        /// DIR/controls/NNNNN.ply), vdb (DIR/volumes/NNNNN.vdb).
+        #[arg(long, value_enum, value_delimiter = ',')]
+        export: Vec<ExportArg>,
         /// Export every K-th frame (and the last).
         #[arg(long, default_value_t = 1, requires = "export")]
         every: u32,
@@ -227,7 +231,7 @@ fn make_sim(scene: &wisp::scene::Scene, backend: BackendArg) -> Result<Simulatio
 }
 
 /// Create the output directory and prove it writable before any work.
-fn prepare_out(dir: &Path, export: bool) -> Result<(), Failure> {
+fn prepare_out(dir: &Path, export: &[ExportArg]) -> Result<(), Failure> {
     let io = |p: &Path, e: std::io::Error| {
         Failure::from(WispError::Io {
             path: p.to_path_buf(),
@@ -238,10 +242,15 @@ fn prepare_out(dir: &Path, export: bool) -> Result<(), Failure> {
     let probe = dir.join(".wisp-write-probe");
     std::fs::write(&probe, b"").map_err(|e| io(dir, e))?;
     let _ = std::fs::remove_file(&probe);
-    if export {
-        for sub in ["markers", "controls"] {
-            std::fs::create_dir_all(dir.join(sub)).map_err(|e| io(&dir.join(sub), e))?;
-        }
+    let mut subs = Vec::new();
+    if export.contains(&ExportArg::Ply) {
+        subs.extend(["markers", "controls"]);
+    }
+    if export.contains(&ExportArg::Vdb) {
+        subs.push("volumes");
+    }
+    for sub in subs {
+        std::fs::create_dir_all(dir.join(sub)).map_err(|e| io(&dir.join(sub), e))?;
     }
     Ok(())
 }
@@ -253,7 +262,7 @@ fn run(
     backend: BackendArg,
     seed: Option<u32>,
     out: Option<PathBuf>,
-    export_fmt: Option<ExportArg>,
+    export_fmt: Vec<ExportArg>,
     every: u32,
     timed: bool,
     images: Images,
@@ -277,7 +286,7 @@ fn run(
         scene.frames = f;
     }
     let dir = out.unwrap_or_else(|| PathBuf::from("out").join(path.file_stem().unwrap_or_default()));
-    prepare_out(&dir, export_fmt.is_some())?;
+    prepare_out(&dir, &export_fmt)?;
     if scene.render.is_some() {
         let f = dir.join("frames");
         std::fs::create_dir_all(&f).map_err(|e| {
@@ -310,6 +319,11 @@ fn run(
     let mut gif_frames = Vec::new();
     let mut sim = make_sim(&scene, backend)?;
     sim.set_timed(timed);
+    let volumes = if export_fmt.contains(&ExportArg::Vdb) {
+        Some(wisp::volume::VolumeExporter::new(&sim)?)
+    } else {
+        None
+    };
     let bar = indicatif::ProgressBar::new(scene.frames as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{spinner} frame {pos}/{len} [{bar:30}] {per_sec} eta {eta} {msg}")
@@ -335,7 +349,11 @@ fn run(
                 message: e.to_string(),
             })?;
             writeln!(stats_file, "{line}").map_err(|e| io(&tmp_path, e))?;
-            if export_fmt.is_some() && (f % every == 0 || f + 1 == scene.frames) {
+            let exported = f % every == 0 || f + 1 == scene.frames;
+            if let Some(v) = volumes.as_ref().filter(|_| exported) {
+                export::write_atomic(&dir.join(format!("volumes/{f:05}.vdb")), &v.frame_file(&sim)?)?;
+            }
+            if export_fmt.contains(&ExportArg::Ply) && exported {
                 let markers = sim.markers()?;
                 export::write_atomic(&dir.join(format!("markers/{f:05}.ply")), &export::markers_ply(&markers))?;
                 let (c, t, a) = sim.controls()?;

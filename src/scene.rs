@@ -39,6 +39,9 @@ pub struct Scene {
     /// Frames to render; absent: no render stage runs and no render buffer exists.
     #[serde(default)]
     pub render: Option<Render>,
+    /// What `--export vdb` writes.
+    #[serde(default)]
+    pub export: Export,
     #[serde(rename = "target")]
     pub targets: Vec<Target>,
     /// The file it was read from (for messages), not a key.
@@ -262,6 +265,57 @@ impl Default for Render {
             color: [0.92, 0.92, 0.95],
             background: [0.04, 0.05, 0.07],
         }
+    }
+}
+
+/// The `[export]` table: the volumes `wisp run --export vdb` writes (see
+/// `crate::volume` for the density's scale).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Export {
+    /// Voxels along the domain's longest axis of the exported density;
+    /// absent: the domain's `cells` (the simulation grid).
+    pub vdb_cells: Option<u32>,
+    /// Also write the velocity field as a vec3 grid `vel`.
+    pub vdb_velocity: bool,
+    /// Multiplies the exported density (1: density 1 = all markers spread
+    /// through one eighth of the domain).
+    pub vdb_density_scale: f32,
+    pub vdb_compression: crate::vdb::Compression,
+}
+
+impl Default for Export {
+    fn default() -> Self {
+        Export {
+            vdb_cells: None,
+            vdb_velocity: false,
+            vdb_density_scale: 1.0,
+            vdb_compression: crate::vdb::Compression::Zlib,
+        }
+    }
+}
+
+impl Export {
+    fn check(&self, scene: &Scene) -> Result<()> {
+        if let Some(n) = self.vdb_cells {
+            let voxels = crate::volume::padded_voxels(&crate::volume::export_grid(scene));
+            if !(8..=1024).contains(&n) || voxels > crate::volume::MAX_EXPORT_VOXELS {
+                return Err(scene.err(
+                    "export.vdb_cells",
+                    format!(
+                        "{n} is out of range: 8 to 1024 voxels along the longest axis, at most 2^25 voxels in all (this domain: {voxels})"
+                    ),
+                ));
+            }
+        }
+        let s = self.vdb_density_scale;
+        if !(s.is_finite() && s > 0.0 && s <= 1e6) {
+            return Err(scene.err(
+                "export.vdb_density_scale",
+                format!("{s} is out of range: greater than 0, at most 1e6"),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -1011,7 +1065,7 @@ impl Scene {
                 }
             }
         }
-        Ok(())
+        self.export.check(self)
     }
 }
 

@@ -73,6 +73,8 @@ sources!(
     "occlusion.wgsl",
     "depth_keys.wgsl",
     "composite.wgsl",
+    "volume_blocks.wgsl",
+    "volume_gather.wgsl",
 );
 
 /// Files with vertex and fragment entry points (render pipelines), not compute kernels.

@@ -145,6 +145,16 @@ fn shared_struct_sizes_match() {
             "VortexParams",
             size_of::<wisp::sim::vortex::VortexParams>(),
         ),
+        (
+            "volume_blocks.wgsl",
+            "VolumeParams",
+            size_of::<wisp::volume::VolumeParams>(),
+        ),
+        (
+            "volume_gather.wgsl",
+            "VolumeParams",
+            size_of::<wisp::volume::VolumeParams>(),
+        ),
     ];
     for &(file, name, rust) in cases {
         assert_eq!(wgsl_struct_size(file, name) as usize, rust, "{file}: struct {name}");

@@ -67,6 +67,8 @@ pub const KERNELS: &[(&str, u32)] = &[
     ("shadow_map.wgsl", WORKGROUP),
     ("occlusion.wgsl", WORKGROUP),
     ("depth_keys.wgsl", WORKGROUP),
+    ("volume_blocks.wgsl", crate::volume::BLOCKS_WORKGROUP),
+    ("volume_gather.wgsl", crate::volume::GATHER_WORKGROUP),
 ];
 
 /// Workgroups for `n` items at `per_group` items each.

@@ -156,6 +156,9 @@ pub struct GpuSim {
     pub assignment: wgpu::Buffer,
     pub target_world: wgpu::Buffer,
     pub velocity: wgpu::Buffer,
+    /// The grid velocity markers are advected with: `velocity`, or with
+    /// turbulence the combined u_c + u_v (vec4 per cell).
+    pub advect_velocity: wgpu::Buffer,
     pub counters: wgpu::Buffer,
     ring: wgpu::Buffer,
     frame_uniform: wgpu::Buffer,
@@ -641,6 +644,7 @@ impl GpuSim {
             assignment,
             target_world,
             velocity,
+            advect_velocity,
             counters,
             ring,
             frame_uniform,

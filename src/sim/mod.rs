@@ -240,6 +240,24 @@ impl Simulation {
         }
     }
 
+    /// Every marker slot, emitted or not (NaN where not yet emitted): the
+    /// emitters fill their own ranges, so emitted markers need not be a prefix.
+    pub fn marker_slots(&self) -> Result<Vec<Vec4>> {
+        match &self.imp {
+            Imp::Gpu(g) => g.read_markers(g.sim.n_markers),
+            Imp::Cpu(c) => Ok(c.marker_pos.clone()),
+        }
+    }
+
+    /// The grid velocity the markers were last advected with (u_c, plus u_v
+    /// with turbulence), one vec4 per cell of the scene's grid.
+    pub fn advect_velocity(&self) -> Result<Vec<Vec4>> {
+        match &self.imp {
+            Imp::Gpu(g) => crate::twin::read(&g.ctx, &g.advect_velocity, self.scene.grid().n_cells()),
+            Imp::Cpu(c) => Ok(c.vortex.as_ref().map_or(&c.velocity, |v| &v.combined).clone()),
+        }
+    }
+
     /// The last frame's image (scenes with `[render]`; reads back on the GPU).
     pub fn image(&self) -> Result<Option<crate::render::Image>> {
         match &self.imp {

@@ -1,0 +1,562 @@
+//! Volume export (`wisp run --export vdb`): the markers' density at the
+//! export resolution, kept as the 8³ blocks that hold smoke, and written as an
+//! OpenVDB file ([`crate::vdb`]).
+//!
+//! The density is the simulation's own marker-density kernel run on the
+//! export grid: the fixed-point cloud-in-cell splat ([`SplatPlan`], exact on
+//! both backends) and the separable tent blur ([`BlurPlan`]) of radius
+//! `marker_radius`, in export voxels (rounded, 1 to 16). Then
+//! `volume_blocks.wgsl` flags the blocks holding a non-zero value, a scan
+//! numbers them, and `volume_gather.wgsl` packs just those blocks in OpenVDB's
+//! leaf order, so only the smoke's blocks are read back. Each kernel has its
+//! twin here; [`ActiveBlocks::from_dense`] runs the twins.
+//!
+//! **Scale.** A voxel's value is its marker count (after the blur) per cubic
+//! world unit, divided by [`VolumeSpec::unit`]: the density of all the scene's
+//! markers spread evenly through one eighth of the domain's volume, times
+//! `[export] vdb_density_scale`. So 1.0 is "all the smoke in a box half the
+//! domain's size on each axis"; a gathered shape reads about 1 to 3, which
+//! Blender's default Principled Volume (density 1) shows as smoke that is
+//! dense in its core and thin at its edges. Independent of the export
+//! resolution and of the frame.
+
+use glam::{UVec3, Vec3, Vec4};
+
+use crate::error::{Result, WispError};
+use crate::gpu::{dispatch, whole, GpuContext};
+use crate::grid::Grid;
+use crate::prims::blur::{tent_blur_3d, BlurPlan};
+use crate::prims::scan::{exclusive_scan, ScanPlan};
+use crate::prims::splat::{self, SplatParams, SplatPlan, SplatScale};
+use crate::prims::{groups, Primitives};
+use crate::scene::Scene;
+use crate::vdb::{self, AnyGrid, GridClass, Meta, SparseGrid, LEAF_VOXELS};
+
+/// Threads per workgroup of `volume_blocks.wgsl` (one block each: 512 reads).
+pub const BLOCKS_WORKGROUP: u32 = 64;
+/// Threads per workgroup of `volume_gather.wgsl`.
+pub const GATHER_WORKGROUP: u32 = 256;
+/// Edge of a block: one OpenVDB leaf.
+pub const BLOCK: u32 = 8;
+/// Most voxels of an export grid, counted in whole blocks: every buffer of
+/// the export then fits one 128 MiB storage binding (320³ fits).
+pub const MAX_EXPORT_VOXELS: u64 = 1 << 25;
+
+/// Mirrors WGSL `struct VolumeParams` (wgsl/volume_blocks.wgsl, wgsl/volume_gather.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct VolumeParams {
+    pub dims: [u32; 3],
+    pub n_blocks: u32,
+    pub blocks: [u32; 3],
+    pub _pad: u32,
+}
+
+impl VolumeParams {
+    pub fn new(grid: &Grid) -> Self {
+        let blocks = blocks_of(grid);
+        VolumeParams {
+            dims: grid.dims.to_array(),
+            n_blocks: blocks.x * blocks.y * blocks.z,
+            blocks: blocks.to_array(),
+            _pad: 0,
+        }
+    }
+}
+
+/// Blocks per axis covering `grid`.
+pub fn blocks_of(grid: &Grid) -> UVec3 {
+    (grid.dims + UVec3::splat(BLOCK - 1)) / BLOCK
+}
+
+/// Voxels of `grid` rounded up to whole blocks (what the export's buffers hold).
+pub fn padded_voxels(grid: &Grid) -> u64 {
+    let b = blocks_of(grid).as_u64vec3();
+    b.x * b.y * b.z * (BLOCK as u64).pow(3)
+}
+
+fn nonzero(v: f32) -> bool {
+    // The kernels' test, on the bits: +0 and −0 are both empty.
+    v.to_bits() & 0x7fff_ffff != 0
+}
+
+fn block_corner(params: &VolumeParams, b: u32) -> UVec3 {
+    let nb = params.blocks;
+    UVec3::new(b % nb[0], (b / nb[0]) % nb[1], b / (nb[0] * nb[1])) * BLOCK
+}
+
+/// Twin of `volume_blocks.wgsl`; buffers in binding order.
+pub fn volume_blocks(params: &VolumeParams, density: &[f32], flags: &mut [u32], offsets: &mut [u32]) {
+    let d = UVec3::from_array(params.dims);
+    for b in 0..params.n_blocks {
+        let lo = block_corner(params, b);
+        let hi = (lo + UVec3::splat(BLOCK)).min(d);
+        let mut any = 0u32;
+        for z in lo.z..hi.z {
+            for y in lo.y..hi.y {
+                for x in lo.x..hi.x {
+                    if nonzero(density[(x + d.x * (y + d.y * z)) as usize]) {
+                        any = 1;
+                    }
+                }
+            }
+        }
+        flags[b as usize] = any;
+        offsets[b as usize] = any;
+    }
+}
+
+/// Twin of `volume_gather.wgsl`; buffers in binding order.
+pub fn volume_gather(
+    params: &VolumeParams,
+    density: &[f32],
+    flags: &[u32],
+    offsets: &[u32],
+    packed: &mut [f32],
+    block_ids: &mut [u32],
+) {
+    let d = UVec3::from_array(params.dims);
+    for t in 0..params.n_blocks * LEAF_VOXELS as u32 {
+        let b = t >> 9;
+        if flags[b as usize] == 0 {
+            continue;
+        }
+        let l = t & 511;
+        let o = offsets[b as usize];
+        let c = block_corner(params, b) + UVec3::new(l >> 6, (l >> 3) & 7, l & 7);
+        let v = if c.cmplt(d).all() {
+            density[(c.x + d.x * (c.y + d.y * c.z)) as usize]
+        } else {
+            0.0
+        };
+        packed[(o * 512 + l) as usize] = v;
+        if l == 0 {
+            block_ids[o as usize] = b;
+        }
+    }
+}
+
+/// The blocks of an export grid that hold smoke: block indices (x fastest,
+/// ascending) and, per block, its 512 values in OpenVDB leaf order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ActiveBlocks {
+    pub grid: Grid,
+    pub ids: Vec<u32>,
+    pub values: Vec<f32>,
+}
+
+impl ActiveBlocks {
+    /// The CPU reference: the two kernels' twins around the scan's twin.
+    pub fn from_dense(grid: &Grid, density: &[f32]) -> Result<Self> {
+        if density.len() != grid.n_cells() {
+            return Err(WispError::invalid(
+                "volume density",
+                format!("{} values", density.len()),
+                &format!("one per cell of the {} export grid", grid.dims),
+            ));
+        }
+        let p = VolumeParams::new(grid);
+        let nb = p.n_blocks as usize;
+        let mut flags = vec![0u32; nb];
+        let mut offsets = vec![0u32; nb];
+        volume_blocks(&p, density, &mut flags, &mut offsets);
+        let count = exclusive_scan(&mut offsets) as usize;
+        let mut values = vec![0f32; count * LEAF_VOXELS];
+        let mut ids = vec![0u32; count];
+        volume_gather(&p, density, &flags, &offsets, &mut values, &mut ids);
+        Ok(ActiveBlocks {
+            grid: *grid,
+            ids,
+            values,
+        })
+    }
+
+    /// Index-space origin of block `id` (its corner voxel).
+    pub fn block_origin(&self, id: u32) -> [i32; 3] {
+        let c = block_corner(&VolumeParams::new(&self.grid), id);
+        [c.x as i32, c.y as i32, c.z as i32]
+    }
+
+    /// A sparse grid of these blocks with every value multiplied by `factor`
+    /// (in f32, the same on both backends); zeros after scaling are inactive.
+    /// Voxel (x, y, z) is the export grid's cell (x, y, z).
+    pub fn to_sparse(&self, name: &str, class: GridClass, factor: f32) -> Result<SparseGrid<f32>> {
+        let c = self.grid.cell_centre(UVec3::ZERO);
+        let mut g = SparseGrid::new(name, class, self.grid.cell as f64, [c.x as f64, c.y as f64, c.z as f64])?;
+        let mut leaf = [0f32; LEAF_VOXELS];
+        for (k, &id) in self.ids.iter().enumerate() {
+            let src = &self.values[k * LEAF_VOXELS..(k + 1) * LEAF_VOXELS];
+            for (d, s) in leaf.iter_mut().zip(src) {
+                *d = s * factor;
+            }
+            g.insert_leaf(self.block_origin(id), &leaf)?;
+        }
+        Ok(g)
+    }
+}
+
+/// Blurred marker counts per voxel of `grid` (the CPU twin of the GPU chain:
+/// splat, fixed → f32, tent blur of `radius` voxels). `markers` are vec4
+/// slots, xyz used; NaN slots (not emitted) are skipped.
+pub fn density_cpu(grid: &Grid, radius: u32, markers: &[Vec4]) -> Result<Vec<f32>> {
+    let n = u32::try_from(markers.len())
+        .map_err(|_| WispError::invalid("volume markers", markers.len(), "at most 2^31 - 1 markers"))?;
+    let scale = SplatScale::for_particles(n.max(1) as u64)?;
+    let mut fixed = vec![0i32; grid.n_cells()];
+    let mut status = [0u32; 2];
+    splat::splat(&SplatParams::new(grid, n, scale), markers, &mut fixed, &mut status);
+    let mut f = vec![0f32; grid.n_cells()];
+    let fp = splat::FixedParams {
+        n: grid.n_cells() as u32,
+        inv_scale: 1.0 / scale.one(),
+        _pad: [0; 2],
+    };
+    splat::fixed_to_f32(&fp, &fixed, &mut f);
+    tent_blur_3d(grid.dims, radius, &f)
+}
+
+/// The two volume kernels, built once per device.
+#[derive(Debug)]
+pub struct VolumePipelines {
+    pub blocks: wgpu::ComputePipeline,
+    pub gather: wgpu::ComputePipeline,
+}
+
+impl VolumePipelines {
+    pub fn new(ctx: &GpuContext) -> Result<Self> {
+        Ok(VolumePipelines {
+            blocks: ctx.compute_pipeline("volume_blocks.wgsl", &[])?,
+            gather: ctx.compute_pipeline("volume_gather.wgsl", &[])?,
+        })
+    }
+}
+
+fn check_size(ctx: &GpuContext, grid: &Grid) -> Result<()> {
+    let padded = padded_voxels(grid);
+    let limit = MAX_EXPORT_VOXELS.min(ctx.max_binding() / 4);
+    if padded > limit {
+        return Err(WispError::TooLarge {
+            what: format!("volume export grid {} (voxels in whole 8^3 blocks)", grid.dims),
+            needed: padded,
+            limit,
+        });
+    }
+    Ok(())
+}
+
+/// The blocks of `density` (a device buffer of `grid.n_cells()` f32) that
+/// hold a non-zero value, found and packed on the GPU; reads back only those.
+pub fn blocks_gpu(
+    ctx: &GpuContext,
+    prims: &Primitives,
+    pipes: &VolumePipelines,
+    density: &wgpu::Buffer,
+    grid: &Grid,
+) -> Result<ActiveBlocks> {
+    ctx.scoped("volume blocks", || {
+        check_size(ctx, grid)?;
+        let mut enc = ctx.encoder("wisp.volume");
+        let out = record_blocks(ctx, prims, pipes, density, grid, &mut enc)?;
+        ctx.submit_and_wait(enc)?;
+        out.read(ctx, grid)
+    })
+}
+
+/// Device buffers of one export, read back by [`Packed::read`].
+struct Packed {
+    total: wgpu::Buffer,
+    packed: wgpu::Buffer,
+    ids: wgpu::Buffer,
+    // Kept alive until the work is submitted.
+    _scan: ScanPlan,
+}
+
+fn record_blocks(
+    ctx: &GpuContext,
+    prims: &Primitives,
+    pipes: &VolumePipelines,
+    density: &wgpu::Buffer,
+    grid: &Grid,
+    enc: &mut wgpu::CommandEncoder,
+) -> Result<Packed> {
+    let p = VolumeParams::new(grid);
+    let nb = p.n_blocks as u64;
+    let flags = ctx.storage_buffer("wisp.volume.flags", nb * 4)?;
+    let offsets = ctx.storage_buffer("wisp.volume.offsets", nb * 4)?;
+    let packed = ctx.storage_buffer("wisp.volume.packed", nb * LEAF_VOXELS as u64 * 4)?;
+    let ids = ctx.storage_buffer("wisp.volume.block_ids", nb * 4)?;
+    let scan = ScanPlan::new(prims, &offsets, nb)?;
+    let u = ctx.uniform("wisp.volume.params", &p);
+    let bg_blocks = ctx.bind(
+        "wisp.volume_blocks",
+        &pipes.blocks,
+        &[whole(&u), whole(density), whole(&flags), whole(&offsets)],
+    );
+    let bg_gather = ctx.bind(
+        "wisp.volume_gather",
+        &pipes.gather,
+        &[
+            whole(&u),
+            whole(density),
+            whole(&flags),
+            whole(&offsets),
+            whole(&packed),
+            whole(&ids),
+        ],
+    );
+    dispatch(
+        enc,
+        "wisp.volume_blocks",
+        &pipes.blocks,
+        &bg_blocks,
+        groups(nb as usize, BLOCKS_WORKGROUP),
+        None,
+    );
+    scan.record(prims, enc);
+    dispatch(
+        enc,
+        "wisp.volume_gather",
+        &pipes.gather,
+        &bg_gather,
+        groups(nb as usize * LEAF_VOXELS, GATHER_WORKGROUP),
+        None,
+    );
+    Ok(Packed {
+        total: scan.total.clone(),
+        packed,
+        ids,
+        _scan: scan,
+    })
+}
+
+impl Packed {
+    fn read(&self, ctx: &GpuContext, grid: &Grid) -> Result<ActiveBlocks> {
+        let count = crate::twin::read::<u32>(ctx, &self.total, 1)?[0] as usize;
+        Ok(ActiveBlocks {
+            grid: *grid,
+            ids: crate::twin::read(ctx, &self.ids, count)?,
+            values: crate::twin::read(ctx, &self.packed, count * LEAF_VOXELS)?,
+        })
+    }
+}
+
+/// The markers' export density on the GPU: splat the first `count` vec4
+/// slots of `positions` (xyz; NaN = not live) into `grid`, blur by `radius`
+/// voxels, and read back the blocks that hold smoke. Matches
+/// [`density_cpu`] + [`ActiveBlocks::from_dense`]: the same blocks, values
+/// within the blur's float rounding (the splat itself is exact).
+pub fn density_blocks_gpu(
+    ctx: &GpuContext,
+    prims: &Primitives,
+    pipes: &VolumePipelines,
+    positions: &wgpu::Buffer,
+    count: u32,
+    grid: &Grid,
+    radius: u32,
+) -> Result<ActiveBlocks> {
+    ctx.scoped("volume density", || {
+        check_size(ctx, grid)?;
+        if count as u64 * 16 > positions.size() {
+            return Err(WispError::TooLarge {
+                what: "volume export marker slots (bytes)".into(),
+                needed: count as u64 * 16,
+                limit: positions.size(),
+            });
+        }
+        let splat = SplatPlan::new(prims, grid, positions, count, count.max(1))?;
+        let blurred = ctx.storage_buffer("wisp.volume.density", grid.n_cells() as u64 * 4)?;
+        let blur = BlurPlan::new(prims, grid.dims, radius, &splat.density, &blurred)?;
+        let mut enc = ctx.encoder("wisp.volume");
+        splat.record(prims, &mut enc);
+        splat.record_to_f32(prims, &mut enc);
+        blur.record(prims, &mut enc);
+        let out = record_blocks(ctx, prims, pipes, &blurred, grid, &mut enc)?;
+        ctx.submit_and_wait(enc)?;
+        let status = crate::twin::read::<u32>(ctx, &splat.status, 2)?;
+        if status[0] != 0 {
+            // Cannot happen while the plan's bound holds; say so rather than write wrong data.
+            return Err(WispError::TooLarge {
+                what: "volume splat fixed-point sums (overflowing adds)".into(),
+                needed: status[0] as u64,
+                limit: 0,
+            });
+        }
+        out.read(ctx, grid)
+    })
+}
+
+/// The export grid of a scene: the domain box with `[export] vdb_cells`
+/// cubic voxels along its longest axis (default: the domain's `cells`, so
+/// the simulation's own grid).
+pub fn export_grid(scene: &Scene) -> Grid {
+    let cells = scene.export.vdb_cells.unwrap_or(scene.domain.cells);
+    let min = Vec3::from_array(scene.domain.min);
+    let ext = Vec3::from_array(scene.domain.max) - min;
+    let cell = ext.max_element() / cells as f32;
+    let dims = (ext / cell).round().max(Vec3::ONE).as_uvec3();
+    Grid {
+        origin: min,
+        cell,
+        dims: dims.min(UVec3::splat(crate::grid::MAX_DIM)),
+    }
+}
+
+/// What a scene's volume export writes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VolumeSpec {
+    pub grid: Grid,
+    /// Blur radius in export voxels.
+    pub radius: u32,
+    /// Markers per cubic world unit that read as density 1 (before `vdb_density_scale`).
+    pub unit: f64,
+    /// Value per (blurred) marker in a voxel.
+    pub factor: f32,
+    pub velocity: bool,
+    pub compression: vdb::Compression,
+}
+
+impl VolumeSpec {
+    pub fn from_scene(scene: &Scene) -> Self {
+        let grid = export_grid(scene);
+        let radius = (scene.control.marker_radius / grid.cell).round().clamp(1.0, 16.0) as u32;
+        let ext = Vec3::from_array(scene.domain.max) - Vec3::from_array(scene.domain.min);
+        let volume = ext.x as f64 * ext.y as f64 * ext.z as f64;
+        let unit = scene.total_markers() as f64 / (volume / 8.0);
+        let voxel = (grid.cell as f64).powi(3);
+        VolumeSpec {
+            grid,
+            radius,
+            unit,
+            factor: (scene.export.vdb_density_scale as f64 / (voxel * unit)) as f32,
+            velocity: scene.export.vdb_velocity,
+            compression: scene.export.vdb_compression,
+        }
+    }
+
+    /// The `density` grid from the export's blocks, with the scale in its metadata.
+    pub fn density_grid(&self, blocks: &ActiveBlocks) -> Result<SparseGrid<f32>> {
+        let mut g = blocks.to_sparse("density", GridClass::FogVolume, self.factor)?;
+        g.meta
+            .push(("wisp_markers_per_unit".into(), Meta::Float(self.unit as f32)));
+        g.meta
+            .push(("wisp_density_per_marker".into(), Meta::Float(self.factor)));
+        Ok(g)
+    }
+}
+
+/// A `vel` grid (vec3, world units per second) from a velocity field on the
+/// simulation grid (one vec4 per cell, xyz used); zero vectors are inactive.
+pub fn velocity_grid(grid: &Grid, velocity: &[Vec4]) -> Result<SparseGrid<[f32; 3]>> {
+    let v: Vec<[f32; 3]> = velocity.iter().map(|v| v.truncate().to_array()).collect();
+    SparseGrid::from_dense("vel", GridClass::Unknown, grid, &v)
+}
+
+/// Writes a simulation's frames as VDB files: the GPU path when the
+/// simulation runs on a GPU, the CPU twins otherwise.
+pub struct VolumeExporter {
+    pub spec: VolumeSpec,
+    gpu: Option<(Primitives, VolumePipelines)>,
+}
+
+impl VolumeExporter {
+    pub fn new(sim: &crate::sim::Simulation) -> Result<Self> {
+        let spec = VolumeSpec::from_scene(&sim.scene);
+        let gpu = match sim.gpu_state() {
+            Some(g) => {
+                check_size(&g.ctx, &spec.grid)?;
+                Some((Primitives::new(&g.ctx)?, VolumePipelines::new(&g.ctx)?))
+            }
+            None => None,
+        };
+        Ok(VolumeExporter { spec, gpu })
+    }
+
+    /// The export density of the frame last run, as blocks.
+    pub fn blocks(&self, sim: &crate::sim::Simulation) -> Result<ActiveBlocks> {
+        let s = &self.spec;
+        match (&self.gpu, sim.gpu_state()) {
+            (Some((p, v)), Some(g)) => {
+                // Every slot, not just a prefix: emitters fill their own ranges.
+                density_blocks_gpu(&g.ctx, p, v, &g.marker_pos, g.sim.n_markers, &s.grid, s.radius)
+            }
+            _ => ActiveBlocks::from_dense(&s.grid, &density_cpu(&s.grid, s.radius, &sim.marker_slots()?)?),
+        }
+    }
+
+    /// The VDB file of the frame last run: `density`, and `vel` when the scene asks.
+    pub fn frame_file(&self, sim: &crate::sim::Simulation) -> Result<Vec<u8>> {
+        let mut grids: Vec<AnyGrid> = vec![self.spec.density_grid(&self.blocks(sim)?)?.into()];
+        if self.spec.velocity {
+            grids.push(velocity_grid(&sim.scene.grid(), &sim.advect_velocity()?)?.into());
+        }
+        vdb::encode(&grids, self.spec.compression)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sparse_density(grid: &Grid, seed: u32) -> Vec<f32> {
+        let mut s = crate::rng::Stream::new(seed, crate::rng::stage::TEST);
+        (0..grid.n_cells())
+            .map(|i| {
+                let c = grid.coord(i);
+                // A ball of smoke, a few stray cells, and −0.0 (empty).
+                let r = (c.as_vec3() - grid.dims.as_vec3() * 0.4).length();
+                if r < 6.0 {
+                    s.range(0.1, 5.0)
+                } else if s.next_u32() % 997 == 0 {
+                    1e-3
+                } else if i % 2 == 0 {
+                    -0.0
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn blocks_hold_exactly_the_nonzero_cells() {
+        for dims in [UVec3::splat(24), UVec3::new(19, 8, 33), UVec3::new(1, 1, 1)] {
+            let grid = Grid::new(Vec3::new(-1.0, 0.5, 2.0), 0.1, dims).unwrap();
+            let d = sparse_density(&grid, dims.x);
+            let b = ActiveBlocks::from_dense(&grid, &d).unwrap();
+            assert!(b.ids.windows(2).all(|w| w[0] < w[1]), "ascending block order");
+            assert_eq!(b.values.len(), b.ids.len() * LEAF_VOXELS);
+            // Through the blocks or straight from the dense array: one grid.
+            let via_blocks = b.to_sparse("density", GridClass::FogVolume, 1.0).unwrap();
+            let direct = SparseGrid::from_dense("density", GridClass::FogVolume, &grid, &d).unwrap();
+            assert_eq!(via_blocks, direct, "dims {dims}");
+            let nonzero = d.iter().filter(|v| **v != 0.0).count() as u64;
+            assert_eq!(direct.active_voxel_count(), nonzero);
+        }
+    }
+
+    #[test]
+    fn export_grid_defaults_to_the_simulation_grid() {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/sphere.toml")).unwrap();
+        let s = Scene::parse(&text, std::path::Path::new("sphere.toml")).unwrap();
+        assert_eq!(export_grid(&s), s.grid());
+        let spec = VolumeSpec::from_scene(&s);
+        assert_eq!(spec.radius, s.radius_cells(s.control.marker_radius));
+        // 200 000 markers in one eighth of a 2³ domain: 200 000 per cubic unit.
+        assert!((spec.unit - 200_000.0).abs() < 1e-6);
+        assert_eq!(spec.compression, vdb::Compression::Zlib);
+        assert!(!spec.velocity);
+    }
+
+    #[test]
+    fn density_twin_conserves_markers_inside() {
+        let grid = Grid::cube(-1.0, 2.0, 40).unwrap();
+        let mut s = crate::rng::Stream::new(3, crate::rng::stage::TEST);
+        let mut pts: Vec<Vec4> = (0..20_000)
+            .map(|_| Vec4::new(s.range(-0.5, 0.5), s.range(-0.5, 0.5), s.range(-0.5, 0.5), 0.0))
+            .collect();
+        pts.push(Vec4::splat(f32::NAN));
+        let d = density_cpu(&grid, 3, &pts).unwrap();
+        let total: f64 = d.iter().map(|&v| v as f64).sum();
+        assert!((total - 20_000.0).abs() < 1.0, "{total}");
+    }
+}
