@@ -547,6 +547,48 @@ mod tests {
         assert!(!spec.velocity);
     }
 
+    fn sphere_with(export: &str) -> crate::Result<Scene> {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/sphere.toml")).unwrap();
+        Scene::parse(&format!("{text}\n[export]\n{export}\n"), std::path::Path::new("x.toml"))
+    }
+
+    #[test]
+    fn export_table_is_read_and_checked() {
+        let s =
+            sphere_with("vdb_cells = 200\nvdb_velocity = true\nvdb_density_scale = 2.5\nvdb_compression = \"none\"")
+                .unwrap();
+        let spec = VolumeSpec::from_scene(&s);
+        assert_eq!(spec.grid.dims, UVec3::splat(200));
+        assert_eq!(spec.grid.origin, Vec3::splat(-1.0));
+        assert_eq!(spec.grid.cell, 0.01);
+        assert_eq!(spec.radius, 10, "marker_radius 0.1 in 0.01 voxels");
+        assert!(spec.velocity);
+        assert_eq!(spec.compression, vdb::Compression::None);
+        // value = count / (voxel volume · unit) · scale
+        let want = 2.5 / (1e-6 * 200_000.0);
+        assert!((spec.factor as f64 - want).abs() < 1e-6 * want, "{}", spec.factor);
+        // A very fine grid clamps the blur radius at 16 voxels.
+        assert_eq!(
+            VolumeSpec::from_scene(&sphere_with("vdb_cells = 320").unwrap()).radius,
+            16
+        );
+        for (bad, key, allowed) in [
+            ("vdb_cells = 4", "export.vdb_cells", "8 to 1024"),
+            ("vdb_cells = 1025", "export.vdb_cells", "8 to 1024"),
+            ("vdb_cells = 400", "export.vdb_cells", "at most 2^25 voxels"),
+            ("vdb_density_scale = 0.0", "export.vdb_density_scale", "greater than 0"),
+            ("vdb_density_scale = nan", "export.vdb_density_scale", "greater than 0"),
+            ("vdb_compression = \"blosc\"", "vdb_compression", "zlib"),
+            ("vdb_celss = 64", "vdb_celss", "vdb_cells"),
+        ] {
+            let e = sphere_with(bad).expect_err(bad).to_string();
+            assert!(e.starts_with("x.toml"), "{bad}: {e}");
+            assert!(e.contains(key) && e.contains(allowed), "{bad}: {e}");
+        }
+        // 320 cubed is 40^3 blocks of 512 voxels: 2^25 less a little, allowed.
+        assert!(sphere_with("vdb_cells = 320").is_ok());
+    }
+
     #[test]
     fn density_twin_conserves_markers_inside() {
         let grid = Grid::cube(-1.0, 2.0, 40).unwrap();
