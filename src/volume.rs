@@ -244,6 +244,95 @@ fn check_size(ctx: &GpuContext, grid: &Grid) -> Result<()> {
     Ok(())
 }
 
+/// The block search of one export grid over a caller's density buffer:
+/// flags, their scan, and the packed blocks, with the bind groups built once.
+#[derive(Debug)]
+pub struct BlocksPlan {
+    pub grid: Grid,
+    /// Per block: 1 where it holds a non-zero value.
+    pub flags: wgpu::Buffer,
+    /// Per block: its slot among the active blocks (the scanned flags).
+    pub offsets: wgpu::Buffer,
+    /// 512 values per active block, in slot order.
+    pub packed: wgpu::Buffer,
+    /// The block index of each slot.
+    pub block_ids: wgpu::Buffer,
+    scan: ScanPlan,
+    n_blocks: u32,
+    bg_blocks: wgpu::BindGroup,
+    bg_gather: wgpu::BindGroup,
+}
+
+impl BlocksPlan {
+    pub fn new(
+        ctx: &GpuContext,
+        prims: &Primitives,
+        pipes: &VolumePipelines,
+        density: &wgpu::Buffer,
+        grid: &Grid,
+    ) -> Result<Self> {
+        ctx.scoped("volume BlocksPlan::new", || {
+            check_size(ctx, grid)?;
+            let p = VolumeParams::new(grid);
+            let nb = p.n_blocks as u64;
+            let flags = ctx.storage_buffer("wisp.volume.flags", nb * 4)?;
+            let offsets = ctx.storage_buffer("wisp.volume.offsets", nb * 4)?;
+            let packed = ctx.storage_buffer("wisp.volume.packed", nb * LEAF_VOXELS as u64 * 4)?;
+            let block_ids = ctx.storage_buffer("wisp.volume.block_ids", nb * 4)?;
+            let scan = ScanPlan::new(prims, &offsets, nb)?;
+            let u = ctx.uniform("wisp.volume.params", &p);
+            let bg_blocks = ctx.bind(
+                "wisp.volume_blocks",
+                &pipes.blocks,
+                &[whole(&u), whole(density), whole(&flags), whole(&offsets)],
+            );
+            let bg_gather = ctx.bind(
+                "wisp.volume_gather",
+                &pipes.gather,
+                &[
+                    whole(&u),
+                    whole(density),
+                    whole(&flags),
+                    whole(&offsets),
+                    whole(&packed),
+                    whole(&block_ids),
+                ],
+            );
+            Ok(BlocksPlan {
+                grid: *grid,
+                flags,
+                offsets,
+                packed,
+                block_ids,
+                scan,
+                n_blocks: p.n_blocks,
+                bg_blocks,
+                bg_gather,
+            })
+        })
+    }
+
+    /// Flag, scan and pack (three kernels and the scan's passes).
+    pub fn record(&self, prims: &Primitives, pipes: &VolumePipelines, enc: &mut wgpu::CommandEncoder) {
+        let nb = self.n_blocks as usize;
+        let g = groups(nb, BLOCKS_WORKGROUP);
+        dispatch(enc, "wisp.volume_blocks", &pipes.blocks, &self.bg_blocks, g, None);
+        self.scan.record(prims, enc);
+        let g = groups(nb * LEAF_VOXELS, GATHER_WORKGROUP);
+        dispatch(enc, "wisp.volume_gather", &pipes.gather, &self.bg_gather, g, None);
+    }
+
+    /// Read back the active blocks only (after the recorded work ran).
+    pub fn read(&self, ctx: &GpuContext) -> Result<ActiveBlocks> {
+        let count = crate::twin::read::<u32>(ctx, &self.scan.total, 1)?[0] as usize;
+        Ok(ActiveBlocks {
+            grid: self.grid,
+            ids: crate::twin::read(ctx, &self.block_ids, count)?,
+            values: crate::twin::read(ctx, &self.packed, count * LEAF_VOXELS)?,
+        })
+    }
+}
+
 /// The blocks of `density` (a device buffer of `grid.n_cells()` f32) that
 /// hold a non-zero value, found and packed on the GPU; reads back only those.
 pub fn blocks_gpu(
@@ -253,90 +342,80 @@ pub fn blocks_gpu(
     density: &wgpu::Buffer,
     grid: &Grid,
 ) -> Result<ActiveBlocks> {
-    ctx.scoped("volume blocks", || {
-        check_size(ctx, grid)?;
-        let mut enc = ctx.encoder("wisp.volume");
-        let out = record_blocks(ctx, prims, pipes, density, grid, &mut enc)?;
-        ctx.submit_and_wait(enc)?;
-        out.read(ctx, grid)
-    })
+    let plan = BlocksPlan::new(ctx, prims, pipes, density, grid)?;
+    let mut enc = ctx.encoder("wisp.volume");
+    plan.record(prims, pipes, &mut enc);
+    ctx.scoped("volume blocks", || ctx.submit_and_wait(enc))?;
+    plan.read(ctx)
 }
 
-/// Device buffers of one export, read back by [`Packed::read`].
-struct Packed {
-    total: wgpu::Buffer,
-    packed: wgpu::Buffer,
-    ids: wgpu::Buffer,
-    // Kept alive until the work is submitted.
-    _scan: ScanPlan,
+/// The export density of the first `count` vec4 slots of a caller's marker
+/// buffer (xyz; NaN = not live) on one export grid: splat, blur and block
+/// search, buffers and bind groups built once and reused every frame.
+#[derive(Debug)]
+pub struct DensityPlan {
+    pub splat: SplatPlan,
+    pub blur: BlurPlan,
+    /// The blurred density, `grid.n_cells()` f32 (marker counts per voxel).
+    pub density: wgpu::Buffer,
+    pub blocks: BlocksPlan,
 }
 
-fn record_blocks(
-    ctx: &GpuContext,
-    prims: &Primitives,
-    pipes: &VolumePipelines,
-    density: &wgpu::Buffer,
-    grid: &Grid,
-    enc: &mut wgpu::CommandEncoder,
-) -> Result<Packed> {
-    let p = VolumeParams::new(grid);
-    let nb = p.n_blocks as u64;
-    let flags = ctx.storage_buffer("wisp.volume.flags", nb * 4)?;
-    let offsets = ctx.storage_buffer("wisp.volume.offsets", nb * 4)?;
-    let packed = ctx.storage_buffer("wisp.volume.packed", nb * LEAF_VOXELS as u64 * 4)?;
-    let ids = ctx.storage_buffer("wisp.volume.block_ids", nb * 4)?;
-    let scan = ScanPlan::new(prims, &offsets, nb)?;
-    let u = ctx.uniform("wisp.volume.params", &p);
-    let bg_blocks = ctx.bind(
-        "wisp.volume_blocks",
-        &pipes.blocks,
-        &[whole(&u), whole(density), whole(&flags), whole(&offsets)],
-    );
-    let bg_gather = ctx.bind(
-        "wisp.volume_gather",
-        &pipes.gather,
-        &[
-            whole(&u),
-            whole(density),
-            whole(&flags),
-            whole(&offsets),
-            whole(&packed),
-            whole(&ids),
-        ],
-    );
-    dispatch(
-        enc,
-        "wisp.volume_blocks",
-        &pipes.blocks,
-        &bg_blocks,
-        groups(nb as usize, BLOCKS_WORKGROUP),
-        None,
-    );
-    scan.record(prims, enc);
-    dispatch(
-        enc,
-        "wisp.volume_gather",
-        &pipes.gather,
-        &bg_gather,
-        groups(nb as usize * LEAF_VOXELS, GATHER_WORKGROUP),
-        None,
-    );
-    Ok(Packed {
-        total: scan.total.clone(),
-        packed,
-        ids,
-        _scan: scan,
-    })
-}
-
-impl Packed {
-    fn read(&self, ctx: &GpuContext, grid: &Grid) -> Result<ActiveBlocks> {
-        let count = crate::twin::read::<u32>(ctx, &self.total, 1)?[0] as usize;
-        Ok(ActiveBlocks {
-            grid: *grid,
-            ids: crate::twin::read(ctx, &self.ids, count)?,
-            values: crate::twin::read(ctx, &self.packed, count * LEAF_VOXELS)?,
+impl DensityPlan {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        ctx: &GpuContext,
+        prims: &Primitives,
+        pipes: &VolumePipelines,
+        positions: &wgpu::Buffer,
+        count: u32,
+        grid: &Grid,
+        radius: u32,
+    ) -> Result<Self> {
+        ctx.scoped("volume DensityPlan::new", || {
+            check_size(ctx, grid)?;
+            if count as u64 * 16 > positions.size() {
+                return Err(WispError::TooLarge {
+                    what: "volume export marker slots (bytes)".into(),
+                    needed: count as u64 * 16,
+                    limit: positions.size(),
+                });
+            }
+            let splat = SplatPlan::new(prims, grid, positions, count, count.max(1))?;
+            let density = ctx.storage_buffer("wisp.volume.density", grid.n_cells() as u64 * 4)?;
+            let blur = BlurPlan::new(prims, grid.dims, radius, &splat.density, &density)?;
+            let blocks = BlocksPlan::new(ctx, prims, pipes, &density, grid)?;
+            Ok(DensityPlan {
+                splat,
+                blur,
+                density,
+                blocks,
+            })
         })
+    }
+
+    pub fn record(&self, prims: &Primitives, pipes: &VolumePipelines, enc: &mut wgpu::CommandEncoder) {
+        self.splat.record(prims, enc);
+        self.splat.record_to_f32(prims, enc);
+        self.blur.record(prims, enc);
+        self.blocks.record(prims, pipes, enc);
+    }
+
+    /// Record, submit, wait and read back the active blocks.
+    pub fn run(&self, ctx: &GpuContext, prims: &Primitives, pipes: &VolumePipelines) -> Result<ActiveBlocks> {
+        let mut enc = ctx.encoder("wisp.volume");
+        self.record(prims, pipes, &mut enc);
+        ctx.scoped("volume density", || ctx.submit_and_wait(enc))?;
+        let status = crate::twin::read::<u32>(ctx, &self.splat.status, 2)?;
+        if status[0] != 0 {
+            // Cannot happen while the plan's bound holds; say so rather than write wrong data.
+            return Err(WispError::TooLarge {
+                what: "volume splat fixed-point sums (overflowing adds)".into(),
+                needed: status[0] as u64,
+                limit: 0,
+            });
+        }
+        self.blocks.read(ctx)
     }
 }
 
@@ -344,7 +423,8 @@ impl Packed {
 /// slots of `positions` (xyz; NaN = not live) into `grid`, blur by `radius`
 /// voxels, and read back the blocks that hold smoke. Matches
 /// [`density_cpu`] + [`ActiveBlocks::from_dense`]: the same blocks, values
-/// within the blur's float rounding (the splat itself is exact).
+/// within the blur's float rounding (the splat itself is exact). Builds a
+/// [`DensityPlan`] for one use; keep the plan to export many frames.
 pub fn density_blocks_gpu(
     ctx: &GpuContext,
     prims: &Primitives,
@@ -354,35 +434,7 @@ pub fn density_blocks_gpu(
     grid: &Grid,
     radius: u32,
 ) -> Result<ActiveBlocks> {
-    ctx.scoped("volume density", || {
-        check_size(ctx, grid)?;
-        if count as u64 * 16 > positions.size() {
-            return Err(WispError::TooLarge {
-                what: "volume export marker slots (bytes)".into(),
-                needed: count as u64 * 16,
-                limit: positions.size(),
-            });
-        }
-        let splat = SplatPlan::new(prims, grid, positions, count, count.max(1))?;
-        let blurred = ctx.storage_buffer("wisp.volume.density", grid.n_cells() as u64 * 4)?;
-        let blur = BlurPlan::new(prims, grid.dims, radius, &splat.density, &blurred)?;
-        let mut enc = ctx.encoder("wisp.volume");
-        splat.record(prims, &mut enc);
-        splat.record_to_f32(prims, &mut enc);
-        blur.record(prims, &mut enc);
-        let out = record_blocks(ctx, prims, pipes, &blurred, grid, &mut enc)?;
-        ctx.submit_and_wait(enc)?;
-        let status = crate::twin::read::<u32>(ctx, &splat.status, 2)?;
-        if status[0] != 0 {
-            // Cannot happen while the plan's bound holds; say so rather than write wrong data.
-            return Err(WispError::TooLarge {
-                what: "volume splat fixed-point sums (overflowing adds)".into(),
-                needed: status[0] as u64,
-                limit: 0,
-            });
-        }
-        out.read(ctx, grid)
-    })
+    DensityPlan::new(ctx, prims, pipes, positions, count, grid, radius)?.run(ctx, prims, pipes)
 }
 
 /// The export grid of a scene: the domain box with `[export] vdb_cells`
@@ -452,10 +504,12 @@ pub fn velocity_grid(grid: &Grid, velocity: &[Vec4]) -> Result<SparseGrid<[f32; 
 }
 
 /// Writes a simulation's frames as VDB files: the GPU path when the
-/// simulation runs on a GPU, the CPU twins otherwise.
+/// simulation runs on a GPU (its plan bound to that simulation's marker
+/// buffer, reused every frame), the CPU twins otherwise. Use it with the
+/// simulation it was made for.
 pub struct VolumeExporter {
     pub spec: VolumeSpec,
-    gpu: Option<(Primitives, VolumePipelines)>,
+    gpu: Option<(Primitives, VolumePipelines, DensityPlan)>,
 }
 
 impl VolumeExporter {
@@ -464,7 +518,19 @@ impl VolumeExporter {
         let gpu = match sim.gpu_state() {
             Some(g) => {
                 check_size(&g.ctx, &spec.grid)?;
-                Some((Primitives::new(&g.ctx)?, VolumePipelines::new(&g.ctx)?))
+                let prims = Primitives::new(&g.ctx)?;
+                let pipes = VolumePipelines::new(&g.ctx)?;
+                // Every slot, not just a prefix: emitters fill their own ranges.
+                let plan = DensityPlan::new(
+                    &g.ctx,
+                    &prims,
+                    &pipes,
+                    &g.marker_pos,
+                    g.sim.n_markers,
+                    &spec.grid,
+                    spec.radius,
+                )?;
+                Some((prims, pipes, plan))
             }
             None => None,
         };
@@ -475,10 +541,7 @@ impl VolumeExporter {
     pub fn blocks(&self, sim: &crate::sim::Simulation) -> Result<ActiveBlocks> {
         let s = &self.spec;
         match (&self.gpu, sim.gpu_state()) {
-            (Some((p, v)), Some(g)) => {
-                // Every slot, not just a prefix: emitters fill their own ranges.
-                density_blocks_gpu(&g.ctx, p, v, &g.marker_pos, g.sim.n_markers, &s.grid, s.radius)
-            }
+            (Some((p, v, plan)), Some(g)) => plan.run(&g.ctx, p, v),
             _ => ActiveBlocks::from_dense(&s.grid, &density_cpu(&s.grid, s.radius, &sim.marker_slots()?)?),
         }
     }

@@ -103,8 +103,16 @@ fn volume_blocks_and_gather_kernels_match_twins_exactly() {
     );
     assert_eq!(twin::read::<u32>(&g.ctx, &ids, count).unwrap(), ci);
 
-    // The host plan (blocks, scan, gather, readback of the active blocks only).
-    let got = volume::blocks_gpu(&g.ctx, &g.prims, pipes(g), &dbuf, &grid).unwrap();
+    // The host plan (blocks, scan, gather, readback of the active blocks only),
+    // outputs poisoned first.
+    let plan = volume::BlocksPlan::new(&g.ctx, &g.prims, pipes(g), &dbuf, &grid).unwrap();
+    for b in [&plan.flags, &plan.offsets, &plan.packed, &plan.block_ids] {
+        twin::poison(&g.ctx, b);
+    }
+    let mut enc = g.ctx.encoder("test");
+    plan.record(&g.prims, pipes(g), &mut enc);
+    g.ctx.submit_and_wait(enc).unwrap();
+    let got = plan.read(&g.ctx).unwrap();
     let want = ActiveBlocks::from_dense(&grid, &d).unwrap();
     assert_eq!(got.ids, want.ids);
     assert!(got
@@ -112,6 +120,8 @@ fn volume_blocks_and_gather_kernels_match_twins_exactly() {
         .iter()
         .zip(&want.values)
         .all(|(a, b)| a.to_bits() == b.to_bits()));
+    let once = volume::blocks_gpu(&g.ctx, &g.prims, pipes(g), &dbuf, &grid).unwrap();
+    assert_eq!(once, want);
 }
 
 fn markers(seed: u32, n: usize) -> Vec<Vec4> {
@@ -154,5 +164,32 @@ fn export_density_of_a_million_markers_matches_twin() {
         let err = twin::max_rel_error(&got.values, &want.values, 1e-6);
         assert!(err <= 1e-6, "{}: relative error {err}", grid.dims);
         assert!(want.ids.len() > 50, "{} blocks", want.ids.len());
+    }
+}
+
+#[test]
+fn a_density_plan_reused_for_new_positions_matches_twin() {
+    let Some(g) = common::gpu("a_density_plan_reused_for_new_positions_matches_twin") else {
+        return;
+    };
+    // One plan, as the exporter keeps it across frames: the second run must
+    // show only the second set of markers (nothing left from the first).
+    let grid = Grid::cube(-1.0, 2.0, 72).unwrap();
+    let first = markers(40, 200_000);
+    let second: Vec<Vec4> = markers(41, 200_000)
+        .iter()
+        .map(|p| *p + Vec4::new(0.5, 0.6, 0.0, 0.0))
+        .collect();
+    let buf = twin::upload(&g.ctx, "markers", &first).unwrap();
+    let plan = volume::DensityPlan::new(&g.ctx, &g.prims, pipes(g), &buf, first.len() as u32, &grid, 4).unwrap();
+    for (pts, tag) in [(&first, "first"), (&second, "second")] {
+        twin::write(&g.ctx, &buf, pts);
+        twin::poison(&g.ctx, &plan.density);
+        twin::poison(&g.ctx, &plan.blocks.packed);
+        let got = plan.run(&g.ctx, &g.prims, pipes(g)).unwrap();
+        let want = ActiveBlocks::from_dense(&grid, &volume::density_cpu(&grid, 4, pts).unwrap()).unwrap();
+        assert_eq!(got.ids, want.ids, "{tag}");
+        let err = twin::max_rel_error(&got.values, &want.values, 1e-6);
+        assert!(err <= 1e-6, "{tag}: relative error {err}");
     }
 }
