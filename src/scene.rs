@@ -282,6 +282,8 @@ pub struct Export {
     /// through one eighth of the domain).
     pub vdb_density_scale: f32,
     pub vdb_compression: crate::vdb::Compression,
+    /// Store values as 16-bit half floats (half the size, 3 significant digits).
+    pub vdb_half: bool,
 }
 
 impl Default for Export {
@@ -291,6 +293,7 @@ impl Default for Export {
             vdb_velocity: false,
             vdb_density_scale: 1.0,
             vdb_compression: crate::vdb::Compression::Zlib,
+            vdb_half: false,
         }
     }
 }

@@ -7,8 +7,10 @@
 //!   the standard root → 32³ → 16³ → 8³-leaf tree that every reader (Blender,
 //!   Houdini, OpenVDB's tools) knows. Only leaves holding an active voxel are
 //!   written; no tiles (a smoke density is almost never constant over 8³ voxels).
-//! - Background 0; inactive voxels are 0. Values are full 32-bit floats (no
-//!   half floats), so a reader gets back exactly the bits that were given.
+//! - Background 0; inactive voxels are 0. Values are full 32-bit floats, so a
+//!   reader gets back exactly the bits that were given; or, for a grid with
+//!   [`SparseGrid::save_half`], 16-bit half floats (OpenVDB's "saved as half":
+//!   the `_HalfFloat` type suffix, values rounded to nearest even, half the size).
 //! - Per-grid compression flags: always "active values" (`COMPRESS_ACTIVE_MASK`:
 //!   a node stores only its active values, since every inactive one is the
 //!   background), plus zlib (`COMPRESS_ZIP`, through `flate2`) unless
@@ -100,6 +102,10 @@ pub trait VoxelValue: Copy + PartialEq + std::fmt::Debug {
     const ZERO: Self;
     const BYTES: usize;
     fn push_le(&self, out: &mut Vec<u8>);
+    /// As 16-bit half floats (what a half-float grid stores).
+    fn push_half_le(&self, out: &mut Vec<u8>);
+    /// The value a reader gets back from a half-float grid.
+    fn to_half(&self) -> Self;
     fn is_finite(&self) -> bool;
     /// True for the background value (±0 in every component).
     fn is_zero(&self) -> bool;
@@ -111,6 +117,12 @@ impl VoxelValue for f32 {
     const BYTES: usize = 4;
     fn push_le(&self, out: &mut Vec<u8>) {
         out.extend_from_slice(&self.to_le_bytes());
+    }
+    fn push_half_le(&self, out: &mut Vec<u8>) {
+        out.extend_from_slice(&half::f16::from_f32(*self).to_le_bytes());
+    }
+    fn to_half(&self) -> Self {
+        half::f16::from_f32(*self).to_f32()
     }
     fn is_finite(&self) -> bool {
         f32::is_finite(*self)
@@ -128,6 +140,14 @@ impl VoxelValue for [f32; 3] {
         for c in self {
             out.extend_from_slice(&c.to_le_bytes());
         }
+    }
+    fn push_half_le(&self, out: &mut Vec<u8>) {
+        for c in self {
+            c.push_half_le(out);
+        }
+    }
+    fn to_half(&self) -> Self {
+        self.map(|c| c.to_half())
     }
     fn is_finite(&self) -> bool {
         self.iter().all(|c| c.is_finite())
@@ -165,8 +185,10 @@ pub struct SparseGrid<T: VoxelValue> {
     pub voxel_size: f64,
     /// World position of the centre of voxel (0, 0, 0).
     pub origin: [f64; 3],
-    /// Extra string metadata (for example `creator`).
+    /// Extra metadata (overrides wisp's own entries of the same name).
     pub meta: Vec<(String, Meta)>,
+    /// Store the values as 16-bit half floats (lossy: [`VoxelValue::to_half`]).
+    pub save_half: bool,
     leaves: BTreeMap<[i32; 3], Box<Leaf<T>>>,
 }
 
@@ -233,6 +255,7 @@ impl<T: VoxelValue> SparseGrid<T> {
             voxel_size,
             origin,
             meta: Vec::new(),
+            save_half: false,
             leaves: BTreeMap::new(),
         })
     }
@@ -470,12 +493,20 @@ fn write_meta(out: &mut Vec<u8>, entries: &[(String, Meta)]) {
 
 /// A node's values as `writeCompressedValues` stores them with the active-mask
 /// flag: the metadata byte, then only the active values, raw or as one zlib
-/// chunk (i64 size, negative for stored-uncompressed, then the bytes).
-fn write_values<T: VoxelValue>(out: &mut Vec<u8>, active: &[T], compression: Compression) -> Result<()> {
+/// chunk (i64 size, negative for stored-uncompressed, then the bytes). Half
+/// floats: OpenVDB's `HalfWriter` writes nothing at all for no values.
+fn write_values<T: VoxelValue>(out: &mut Vec<u8>, active: &[T], compression: Compression, half: bool) -> Result<()> {
     out.push(NO_MASK_OR_INACTIVE_VALS);
+    if half && active.is_empty() {
+        return Ok(());
+    }
     let mut raw = Vec::with_capacity(active.len() * T::BYTES);
     for v in active {
-        v.push_le(&mut raw);
+        if half {
+            v.push_half_le(&mut raw);
+        } else {
+            v.push_le(&mut raw);
+        }
     }
     match compression {
         Compression::None => out.extend_from_slice(&raw),
@@ -536,7 +567,8 @@ fn write_grid<T: VoxelValue>(out: &mut Vec<u8>, g: &SparseGrid<T>, compression: 
     // Grid descriptor: unique name, type, instance parent, then the absolute
     // positions of the grid, its buffers and its end (patched below).
     write_string(out, &g.name);
-    write_string(out, T::TREE_TYPE);
+    let suffix = if g.save_half { "_HalfFloat" } else { "" };
+    write_string(out, &format!("{}{suffix}", T::TREE_TYPE));
     write_string(out, "");
     let offsets_at = out.len();
     out.extend_from_slice(&[0u8; 24]);
@@ -556,7 +588,7 @@ fn write_grid<T: VoxelValue>(out: &mut Vec<u8>, g: &SparseGrid<T>, compression: 
         ),
         ("file_voxel_count".to_string(), Meta::Int64(count as i64)),
         ("is_local_space".to_string(), Meta::Bool(false)),
-        ("is_saved_as_half_float".to_string(), Meta::Bool(false)),
+        ("is_saved_as_half_float".to_string(), Meta::Bool(g.save_half)),
         ("name".to_string(), Meta::Str(g.name.clone())),
     ];
     if T::BYTES == 12 {
@@ -570,6 +602,15 @@ fn write_grid<T: VoxelValue>(out: &mut Vec<u8>, g: &SparseGrid<T>, compression: 
         }
     }
     write_meta(out, &meta);
+    if g.save_half {
+        if let Some((ijk, v)) = g.active_voxels().find(|(_, v)| !v.to_half().is_finite()) {
+            return Err(WispError::invalid(
+                "vdb half-float value",
+                format!("{v:?} at {ijk:?} in grid {}", g.name),
+                "magnitudes up to 65504 (the half-float range), or full floats",
+            ));
+        }
+    }
 
     // Transform: UniformScaleTranslateMap stores translation, scale, voxel
     // size, 1/scale, 1/scale² and 1/(2·scale), each three doubles.
@@ -600,7 +641,7 @@ fn write_grid<T: VoxelValue>(out: &mut Vec<u8>, g: &SparseGrid<T>, compression: 
         }
         write_mask(out, &child);
         write_mask(out, &[0u64; 512]);
-        write_values::<T>(out, &[], compression)?;
+        write_values::<T>(out, &[], compression, g.save_half)?;
         for leaves in lowers.values() {
             let mut child = vec![0u64; 64];
             for lf in leaves {
@@ -608,7 +649,7 @@ fn write_grid<T: VoxelValue>(out: &mut Vec<u8>, g: &SparseGrid<T>, compression: 
             }
             write_mask(out, &child);
             write_mask(out, &[0u64; 64]);
-            write_values::<T>(out, &[], compression)?;
+            write_values::<T>(out, &[], compression, g.save_half)?;
             for lf in leaves {
                 write_mask(out, &g.leaves[lf].mask);
             }
@@ -629,7 +670,7 @@ fn write_grid<T: VoxelValue>(out: &mut Vec<u8>, g: &SparseGrid<T>, compression: 
                         .filter(|&o| leaf.mask[o >> 6] >> (o & 63) & 1 == 1)
                         .map(|o| leaf.values[o]),
                 );
-                write_values(out, &active, compression)?;
+                write_values(out, &active, compression, g.save_half)?;
             }
         }
     }
@@ -830,6 +871,33 @@ mod tests {
         let a = encode(&[g.into()], Compression::None).unwrap();
         let b = encode(&[h.into()], Compression::None).unwrap();
         assert_ne!(a[21..57], b[21..57]);
+    }
+
+    #[test]
+    fn half_floats_round_and_refuse_what_they_cannot_hold() {
+        let mut g = grid_of(&[([0, 0, 0], 1.0 / 3.0), ([1, 0, 0], 7e-8)]);
+        assert_eq!(g.get([0, 0, 0]).unwrap().to_half(), 0.33325195);
+        let size = |g: &SparseGrid<f32>, half: bool, c: Compression| {
+            let mut g = g.clone();
+            g.save_half = half;
+            encode(&[g.into()], c).unwrap().len() as i64
+        };
+        // Half minus full: the "_HalfFloat" type suffix (+10), two values of 2
+        // bytes instead of 4 (−4); with zlib also no 8-byte chunk size for the
+        // two internal nodes' (empty) values (−16), as OpenVDB's HalfWriter.
+        assert_eq!(
+            size(&g, true, Compression::None) - size(&g, false, Compression::None),
+            6
+        );
+        assert_eq!(
+            size(&g, true, Compression::Zlib) - size(&g, false, Compression::Zlib),
+            -10
+        );
+        g.set([2, 0, 0], 7e4).unwrap();
+        g.save_half = true;
+        assert!(encode(&[g.clone().into()], Compression::Zlib).is_err());
+        g.save_half = false;
+        assert!(encode(&[g.into()], Compression::Zlib).is_ok());
     }
 
     #[test]

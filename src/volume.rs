@@ -465,6 +465,8 @@ pub struct VolumeSpec {
     pub factor: f32,
     pub velocity: bool,
     pub compression: vdb::Compression,
+    /// Half-float values.
+    pub half: bool,
 }
 
 impl VolumeSpec {
@@ -482,12 +484,14 @@ impl VolumeSpec {
             factor: (scene.export.vdb_density_scale as f64 / (voxel * unit)) as f32,
             velocity: scene.export.vdb_velocity,
             compression: scene.export.vdb_compression,
+            half: scene.export.vdb_half,
         }
     }
 
     /// The `density` grid from the export's blocks, with the scale in its metadata.
     pub fn density_grid(&self, blocks: &ActiveBlocks) -> Result<SparseGrid<f32>> {
         let mut g = blocks.to_sparse("density", GridClass::FogVolume, self.factor)?;
+        g.save_half = self.half;
         g.meta
             .push(("wisp_markers_per_unit".into(), Meta::Float(self.unit as f32)));
         g.meta
@@ -550,7 +554,9 @@ impl VolumeExporter {
     pub fn frame_file(&self, sim: &crate::sim::Simulation) -> Result<Vec<u8>> {
         let mut grids: Vec<AnyGrid> = vec![self.spec.density_grid(&self.blocks(sim)?)?.into()];
         if self.spec.velocity {
-            grids.push(velocity_grid(&sim.scene.grid(), &sim.advect_velocity()?)?.into());
+            let mut v = velocity_grid(&sim.scene.grid(), &sim.advect_velocity()?)?;
+            v.save_half = self.spec.half;
+            grids.push(v.into());
         }
         vdb::encode(&grids, self.spec.compression)
     }
@@ -607,7 +613,7 @@ mod tests {
         // 200 000 markers in one eighth of a 2³ domain: 200 000 per cubic unit.
         assert!((spec.unit - 200_000.0).abs() < 1e-6);
         assert_eq!(spec.compression, vdb::Compression::Zlib);
-        assert!(!spec.velocity);
+        assert!(!spec.velocity && !spec.half);
     }
 
     fn sphere_with(export: &str) -> crate::Result<Scene> {
@@ -618,14 +624,14 @@ mod tests {
     #[test]
     fn export_table_is_read_and_checked() {
         let s =
-            sphere_with("vdb_cells = 200\nvdb_velocity = true\nvdb_density_scale = 2.5\nvdb_compression = \"none\"")
+            sphere_with("vdb_cells = 200\nvdb_velocity = true\nvdb_density_scale = 2.5\nvdb_compression = \"none\"\nvdb_half = true")
                 .unwrap();
         let spec = VolumeSpec::from_scene(&s);
         assert_eq!(spec.grid.dims, UVec3::splat(200));
         assert_eq!(spec.grid.origin, Vec3::splat(-1.0));
         assert_eq!(spec.grid.cell, 0.01);
         assert_eq!(spec.radius, 10, "marker_radius 0.1 in 0.01 voxels");
-        assert!(spec.velocity);
+        assert!(spec.velocity && spec.half);
         assert_eq!(spec.compression, vdb::Compression::None);
         // value = count / (voxel volume · unit) · scale
         let want = 2.5 / (1e-6 * 200_000.0);

@@ -272,6 +272,49 @@ fn dense_density_reads_back_exactly_in_openvdb() {
 }
 
 #[test]
+fn half_float_density_reads_back_rounded_in_openvdb() {
+    let Some(t) = tools("half_float_density_reads_back_rounded_in_openvdb") else {
+        return;
+    };
+    let dir = scratch("half");
+    let (grid, vals) = test_grid();
+    // Within the half range (65504); the tiniest values round to 0 and stay active.
+    let vals: Vec<f32> = vals.iter().map(|v| v.clamp(-6e4, 6e4)).collect();
+    let nonzero = vals.iter().filter(|v| **v != 0.0).count() as u64;
+    for (c, tag) in [(Compression::None, "none"), (Compression::Zlib, "zlib")] {
+        let mut g = SparseGrid::from_dense("density", GridClass::FogVolume, &grid, &vals).unwrap();
+        g.save_half = true;
+        let file = dir.join(format!("{tag}.vdb"));
+        vdb::write_file(&file, &[g.into()], c).unwrap();
+        let text = vdb_print(&["-l", "-m"], &file);
+        assert!(text.contains("is_saved_as_half_float: true"), "{text}");
+        assert_eq!(printed_counts(&text), vec![(nonzero, 0)], "{text}");
+        let desc = py_read(&t, &file, "dense");
+        let gd = grid_named(&desc, "density");
+        assert_eq!(gd["active_voxel_count"].as_u64().unwrap(), nonzero);
+        let (dv, lo, hi) = dense_values(gd);
+        for (i, &v) in vals.iter().enumerate() {
+            let p = grid.coord(i);
+            let ijk = [p.x as i32, p.y as i32, p.z as i32];
+            let want = if v == 0.0 { 0.0 } else { vdb::VoxelValue::to_half(&v) };
+            assert_eq!(
+                dense_at(&dv, lo, hi, ijk).to_bits(),
+                want.to_bits(),
+                "voxel {ijk:?} ({v})"
+            );
+        }
+    }
+    let full = {
+        let file = dir.join("full.vdb");
+        vdb::write_density(&file, &grid, &vals, Compression::None).unwrap();
+        std::fs::metadata(&file).unwrap().len()
+    };
+    let half = std::fs::metadata(dir.join("none.vdb")).unwrap().len();
+    assert!(half < full, "half {half} bytes, full {full}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn sparse_voxels_across_tree_nodes_read_back_exactly() {
     let Some(t) = tools("sparse_voxels_across_tree_nodes_read_back_exactly") else {
         return;
@@ -360,6 +403,22 @@ fn density_and_velocity_in_one_file() {
         let cell = sim.index(UVec3::new(ijk[0] as u32, ijk[1] as u32, ijk[2] as u32));
         let want = vel[cell].truncate().to_array();
         assert_eq!(val, want, "vel at {ijk:?}");
+    }
+
+    // The velocity as half floats too (Vec3H on disk).
+    let mut vh = v.clone();
+    vh.save_half = true;
+    let file = dir.join("vel-half.vdb");
+    vdb::write_file(&file, &[vh.into()], Compression::Zlib).unwrap();
+    let text = vdb_print(&["-l", "-m"], &file);
+    assert!(text.contains("is_saved_as_half_float: true"), "{text}");
+    let desc = py_read(&t, &file, "voxels");
+    let got = voxels(grid_named(&desc, "vel"), 3);
+    assert_eq!(got.len() as u64, v.active_voxel_count());
+    for (ijk, val) in got {
+        let cell = sim.index(UVec3::new(ijk[0] as u32, ijk[1] as u32, ijk[2] as u32));
+        let want = vdb::VoxelValue::to_half(&vel[cell].truncate().to_array());
+        assert_eq!(val, want, "half vel at {ijk:?}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
