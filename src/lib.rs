@@ -25,8 +25,10 @@ pub mod shaders;
 pub mod sim;
 pub mod timing;
 pub mod twin;
+pub mod vdb;
 #[cfg(feature = "view")]
 pub mod view;
+pub mod volume;
 
 pub use error::{Result, WispError};
 pub use gpu::GpuContext;

@@ -50,7 +50,10 @@ enum BenchBackend {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum ExportArg {
+    /// DIR/markers/NNNNN.ply and DIR/controls/NNNNN.ply.
     Ply,
+    /// DIR/volumes/NNNNN.vdb: OpenVDB grids `density` (and `vel` with `[export] vdb_velocity`).
+    Vdb,
 }
 
 #[derive(Subcommand)]
@@ -78,9 +81,10 @@ enum Command {
         /// Output directory (default: out/<scene file stem>; with --resume, the resumed directory).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Write DIR/markers/NNNNN.ply and DIR/controls/NNNNN.ply.
-        #[arg(long, value_enum)]
-        export: Option<ExportArg>,
+        /// Export formats, comma separated: ply (DIR/markers/NNNNN.ply and
+        /// DIR/controls/NNNNN.ply), vdb (DIR/volumes/NNNNN.vdb).
+        #[arg(long, value_enum, value_delimiter = ',')]
+        export: Vec<ExportArg>,
         /// Export every K-th frame (and the last).
         #[arg(long, default_value_t = 1, requires = "export", value_parser = clap::value_parser!(u32).range(1..))]
         every: u32,
@@ -330,7 +334,7 @@ struct RunArgs {
     backend: BackendArg,
     seed: Option<u32>,
     out: Option<PathBuf>,
-    export: Option<ExportArg>,
+    export: Vec<ExportArg>,
     every: u32,
     checkpoint_every: Option<u32>,
     resume: Option<PathBuf>,
@@ -375,7 +379,14 @@ fn run(a: RunArgs) -> Result<(), Failure> {
                 scene: abs,
                 seed: a.seed,
                 no_render: a.images.no_render,
-                export: a.export.iter().map(|_| runner::Export::Ply).collect(),
+                export: a
+                    .export
+                    .iter()
+                    .map(|e| match e {
+                        ExportArg::Ply => runner::Export::Ply,
+                        ExportArg::Vdb => runner::Export::Vdb,
+                    })
+                    .collect(),
                 every: a.every,
                 checkpoint_every: 0,
                 total_frames: 0,

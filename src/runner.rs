@@ -19,7 +19,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Export {
+    /// DIR/markers/NNNNN.ply and DIR/controls/NNNNN.ply.
     Ply,
+    /// DIR/volumes/NNNNN.vdb (see `crate::volume`).
+    Vdb,
 }
 
 /// What a run writes and how; recorded in every checkpoint so that
@@ -252,6 +255,10 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
         checkpoint::write(&path, sim, &meta)?;
         Ok(path)
     };
+    let volumes = match opts.export.contains(&Export::Vdb) {
+        true => Some(crate::volume::VolumeExporter::new(sim)?),
+        false => None,
+    };
     let result = (|| -> Result<Outcome> {
         for f in start..range.end {
             sim.step()?;
@@ -261,8 +268,11 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
                 let line = serde_json::to_string(&s).map_err(|e| WispError::invalid("stats", e, "serialisable"))?;
                 lines.push(line);
                 // The whole run's export frames, so a range writes the same files.
-                let last = f + 1 == total;
-                if !opts.export.is_empty() && (f % opts.every == 0 || last) {
+                let exported = f % opts.every == 0 || f + 1 == total;
+                if let Some(v) = volumes.as_ref().filter(|_| exported) {
+                    export::write_atomic(&dir.join(format!("volumes/{f:05}.vdb")), &v.frame_file(sim)?)?;
+                }
+                if opts.export.contains(&Export::Ply) && exported {
                     let markers = sim.markers()?;
                     export::write_atomic(&dir.join(format!("markers/{f:05}.ply")), &export::markers_ply(&markers))?;
                     let (c, t, a) = sim.controls()?;
@@ -329,8 +339,11 @@ fn prepare_out(dir: &Path, opts: &RunOptions, render: bool) -> Result<()> {
     std::fs::write(&probe, b"").map_err(io(dir))?;
     let _ = std::fs::remove_file(&probe);
     let mut subs = Vec::new();
-    if !opts.export.is_empty() {
+    if opts.export.contains(&Export::Ply) {
         subs.extend(["markers", "controls"]);
+    }
+    if opts.export.contains(&Export::Vdb) {
+        subs.push("volumes");
     }
     if render {
         subs.push("frames");

@@ -79,6 +79,8 @@ sources!(
     "render/occlusion.wgsl",
     "render/shadow_map.wgsl",
     "view/blit.wgsl",
+    "volume/blocks.wgsl",
+    "volume/gather.wgsl",
 );
 
 /// Files with vertex and fragment entry points (render pipelines), not compute kernels.

@@ -11,6 +11,7 @@ use std::collections::BTreeSet;
 fn all_kernels() -> Vec<(&'static str, u32)> {
     let mut v: Vec<_> = wisp::prims::KERNELS.to_vec();
     v.extend(wisp::sim::stages::kernels().iter().map(|k| (k.file, k.workgroup)));
+    v.extend(wisp::volume::KERNELS.iter().map(|k| (k.file, k.workgroup)));
     v
 }
 
@@ -35,7 +36,10 @@ fn binding_structs_name_the_kernels_bindings_in_order() {
     // The stage hosts and the twin tests bind through these structs, and the
     // twins take their buffers in the same order: this is what keeps the three in step.
     let mut seen = BTreeSet::new();
-    for k in wisp::sim::stages::kernels() {
+    for k in wisp::sim::stages::kernels()
+        .into_iter()
+        .chain(wisp::volume::KERNELS.iter().copied())
+    {
         assert!(seen.insert(k.file), "{}: declared twice", k.file);
         assert_eq!(binding_names(k.file), k.bindings, "{}: binding struct fields", k.file);
         assert!(k.label.starts_with("wisp."), "{}: label {}", k.file, k.label);
@@ -77,6 +81,9 @@ fn wgsl_folders_mirror_the_stage_modules() {
     folders.insert("mesh_targets".into());
     folders.insert("stats".into());
     folders.insert("view".into());
+    // `volume` is the VDB export's density and block search (src/volume.rs),
+    // run on exported frames only.
+    folders.insert("volume".into());
     let on_disk: BTreeSet<String> = std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/wgsl"))
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
@@ -281,6 +288,16 @@ fn shared_struct_sizes_match() {
             "vortices/vortex_splat.wgsl",
             "VortexParams",
             size_of::<S::vortices::VortexParams>(),
+        ),
+        (
+            "volume/blocks.wgsl",
+            "VolumeParams",
+            size_of::<wisp::volume::VolumeParams>(),
+        ),
+        (
+            "volume/gather.wgsl",
+            "VolumeParams",
+            size_of::<wisp::volume::VolumeParams>(),
         ),
     ];
     for &(file, name, rust) in cases {

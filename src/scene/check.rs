@@ -18,7 +18,8 @@ impl Scene {
         self.check_turbulence(&grid)?;
         self.check_render(&grid)?;
         self.check_redistribute(&grid)?;
-        self.check_targets(&grid)
+        self.check_targets(&grid)?;
+        self.check_export(&grid)
     }
 
     fn ctx(&self, grid: Option<&Grid>) -> Ctx<'_> {
@@ -259,6 +260,21 @@ impl Scene {
         let r = &self.redistribute;
         self.float(&spec::REDISTRIBUTE_EPSILON, &[], r.epsilon, Some(grid))?;
         self.int(&spec::REDISTRIBUTE_TRIES, &[], r.tries as u64, Some(grid))
+    }
+
+    fn check_export(&self, grid: &Grid) -> Result<()> {
+        let e = &self.export;
+        if let Some(n) = e.vdb_cells {
+            self.int(&spec::EXPORT_VDB_CELLS, &[], n as u64, Some(grid))?;
+            let voxels = crate::volume::padded_voxels(&crate::volume::export_grid(self));
+            if voxels > crate::volume::MAX_EXPORT_VOXELS {
+                return Err(self.err(
+                    spec::EXPORT_VDB_CELLS.key,
+                    format!("{n}: {voxels} voxels in all for this domain, at most 2^25 voxels (whole 8³ blocks)"),
+                ));
+            }
+        }
+        self.float(&spec::EXPORT_VDB_DENSITY_SCALE, &[], e.vdb_density_scale, Some(grid))
     }
 
     fn check_targets(&mut self, grid: &Grid) -> Result<()> {

@@ -50,6 +50,9 @@ pub struct Scene {
     /// Frames to render; absent: no render stage runs and no render buffer exists.
     #[serde(default, deserialize_with = "de::opt_table")]
     pub render: Option<Render>,
+    /// What `--export vdb` writes.
+    #[serde(default, deserialize_with = "de::table")]
+    pub export: Export,
     #[serde(rename = "target", deserialize_with = "de::tables")]
     pub targets: Vec<Target>,
     /// The file it was read from (for messages), not a key.
@@ -149,6 +152,37 @@ impl Default for Control {
             attraction_ramp: const { CONTROL_ATTRACTION_RAMP.float() },
             damping: const { CONTROL_DAMPING.float() },
             velocity_radius: const { CONTROL_VELOCITY_RADIUS.float() },
+        }
+    }
+}
+
+/// The `[export]` table: the volumes `wisp run --export vdb` writes (see
+/// `crate::volume` for the density's scale).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Export {
+    /// Voxels along the domain's longest axis of the exported density;
+    /// absent: the domain's `cells` (the simulation grid).
+    pub vdb_cells: Option<u32>,
+    /// Also write the velocity field as a vec3 grid `vel`.
+    pub vdb_velocity: bool,
+    /// Multiplies the exported density (1: density 1 = all markers spread
+    /// through one eighth of the domain).
+    pub vdb_density_scale: f32,
+    pub vdb_compression: crate::vdb::Compression,
+    /// Store values as 16-bit half floats (half the size, 3 significant digits).
+    pub vdb_half: bool,
+}
+
+impl Default for Export {
+    fn default() -> Self {
+        use spec::*;
+        Export {
+            vdb_cells: None,
+            vdb_velocity: const { EXPORT_VDB_VELOCITY.bool() },
+            vdb_density_scale: const { EXPORT_VDB_DENSITY_SCALE.float() },
+            vdb_compression: crate::vdb::Compression::Zlib,
+            vdb_half: const { EXPORT_VDB_HALF.bool() },
         }
     }
 }

@@ -642,6 +642,13 @@ pub const RENDER: Key = Key {
     doc: "See [`[render]`](#render). Present (even empty), every frame is rendered to a PNG with the table's defaults for the keys left out.",
     ..K
 };
+pub const EXPORT: Key = Key {
+    key: "export",
+    ty: "table",
+    default: Def::Text("all defaults"),
+    doc: "See [`[export]`](#export): what `wisp run --export vdb` writes.",
+    ..K
+};
 
 // ---- [domain] ----
 
@@ -1287,6 +1294,53 @@ pub const RENDER_BACKGROUND: Key = Key {
     ..K
 };
 
+// ---- [export] ----
+
+pub const EXPORT_VDB_CELLS: Key = Key {
+    key: "export.vdb_cells",
+    ty: "integer (u32)",
+    default: Def::Text("the domain's `cells`"),
+    valid: from_to(8.0, 1024.0),
+    also: "; at most 2²⁵ voxels in all (whole 8³ blocks)",
+    unit: "voxels along the longest axis",
+    doc: "Resolution of the exported `density` grid: voxels along the domain's longest axis (cubic voxels). Finer than the simulation grid works; the markers are splatted again at this resolution.",
+    ..K
+};
+pub const EXPORT_VDB_VELOCITY: Key = Key {
+    key: "export.vdb_velocity",
+    ty: "bool",
+    default: Def::Bool(false),
+    doc: "Also write the velocity the markers move with as a vec3 grid `vel` (at the simulation grid's resolution).",
+    ..K
+};
+pub const EXPORT_VDB_DENSITY_SCALE: Key = Key {
+    key: "export.vdb_density_scale",
+    ty: "float",
+    default: Def::Float(1.0),
+    valid: Valid::Range {
+        lo: Lo::Above(Bound::Num(0.0)),
+        hi: Some(Bound::Num(1e6)),
+        form: Form::Any,
+    },
+    doc: "Multiplies the exported density. At 1, density 1 is all the scene's markers spread evenly through one eighth of the domain (see `docs/volumes.md`).",
+    ..K
+};
+pub const EXPORT_VDB_COMPRESSION: Key = Key {
+    key: "export.vdb_compression",
+    ty: "string",
+    default: Def::Word("zlib"),
+    valid: Valid::Text("`\"zlib\"` or `\"none\"`"),
+    doc: "How leaf values are stored: zlib-compressed (OpenVDB's reader accepts it) or raw.",
+    ..K
+};
+pub const EXPORT_VDB_HALF: Key = Key {
+    key: "export.vdb_half",
+    ty: "bool",
+    default: Def::Bool(false),
+    doc: "Store values as 16-bit half floats (about half the size; values beyond ±65504 are refused).",
+    ..K
+};
+
 /// Every key, table by table in the docs' order.
 pub static ALL: &[&Key] = &[
     &NAME,
@@ -1300,6 +1354,7 @@ pub static ALL: &[&Key] = &[
     &TURBULENCE,
     &TARGET,
     &RENDER,
+    &EXPORT,
     &DOMAIN_MIN,
     &DOMAIN_MAX,
     &DOMAIN_CELLS,
@@ -1370,6 +1425,11 @@ pub static ALL: &[&Key] = &[
     &RENDER_OPACITY,
     &RENDER_COLOR,
     &RENDER_BACKGROUND,
+    &EXPORT_VDB_CELLS,
+    &EXPORT_VDB_VELOCITY,
+    &EXPORT_VDB_DENSITY_SCALE,
+    &EXPORT_VDB_COMPRESSION,
+    &EXPORT_VDB_HALF,
 ];
 
 /// The key of that dotted name (`[]` for array indices).

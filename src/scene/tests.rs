@@ -1205,6 +1205,16 @@ fn defaults_come_from_the_key_table() {
         (&spec::RENDER_OPACITY, format!("{:?}", r.opacity)),
         (&spec::RENDER_COLOR, format!("{:?}", r.color)),
         (&spec::RENDER_BACKGROUND, format!("{:?}", r.background)),
+        (&spec::EXPORT_VDB_VELOCITY, s.export.vdb_velocity.to_string()),
+        (
+            &spec::EXPORT_VDB_DENSITY_SCALE,
+            format!("{:?}", s.export.vdb_density_scale),
+        ),
+        (
+            &spec::EXPORT_VDB_COMPRESSION,
+            format!("{:?}", s.export.vdb_compression).to_lowercase(),
+        ),
+        (&spec::EXPORT_VDB_HALF, s.export.vdb_half.to_string()),
     ];
     for (k, v) in &have {
         assert_eq!(&json(k), v, "{}", k.key);

@@ -363,6 +363,24 @@ impl Simulation {
         }
     }
 
+    /// Every marker slot, emitted or not (NaN where not yet emitted): the
+    /// emitters fill their own ranges, so emitted markers need not be a prefix.
+    pub fn marker_slots(&self) -> Result<Vec<Vec4>> {
+        match &self.imp {
+            Imp::Gpu(g) => g.read_markers(g.core.sim.n_markers),
+            Imp::Cpu(c) => Ok(c.marker_pos.clone()),
+        }
+    }
+
+    /// The grid velocity the markers were last advected with (u_c, plus u_v
+    /// with turbulence), one vec4 per cell of the scene's grid.
+    pub fn advect_velocity(&self) -> Result<Vec<Vec4>> {
+        match &self.imp {
+            Imp::Gpu(g) => crate::twin::read(&g.ctx, &g.core.advect_velocity, self.scene.grid().n_cells()),
+            Imp::Cpu(c) => Ok(c.vortex.as_ref().map_or(&c.velocity, |v| &v.combined).clone()),
+        }
+    }
+
     /// The last frame's image (scenes with `[render]`; reads back on the GPU).
     pub fn image(&self) -> Result<Option<crate::image::Image>> {
         match &self.imp {
@@ -432,6 +450,14 @@ impl Simulation {
     /// had reached it was written back with [`Simulation::write_state`]).
     pub fn set_frame(&mut self, frame: u32) {
         self.frame = frame;
+    }
+
+    /// The device the simulation runs on (GPU backend).
+    pub fn gpu_context(&self) -> Option<&GpuContext> {
+        match &self.imp {
+            Imp::Gpu(g) => Some(&g.ctx),
+            Imp::Cpu(_) => None,
+        }
     }
 
     /// The CPU state (CPU backend; for tests and tools that compare backends).
