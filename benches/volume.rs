@@ -42,7 +42,7 @@ fn main() {
         sim.step().expect("step");
     }
     let _ = sim.stats().expect("stats");
-    let state = sim.gpu_state().expect("GPU simulation");
+    let view = sim.view().expect("GPU simulation");
     let slots = sim.marker_slots().expect("markers");
     let prims = Primitives::new(&ctx).expect("pipelines");
     let pipes = VolumePipelines::new(&ctx).expect("volume pipelines");
@@ -61,7 +61,7 @@ fn main() {
             &ctx,
             &prims,
             &pipes,
-            &state.marker_pos,
+            view.markers.positions,
             slots.len() as u32,
             &g,
             spec.radius,
