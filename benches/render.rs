@@ -114,14 +114,14 @@ fn main() {
                 let c = best_ms(|| {
                     let t0 = Instant::now();
                     let (mut k, mut o) = (vec![0u32; n], vec![0u32; n]);
-                    depth_sort::depth_keys(&fp, &rp, &pos, &mut k, &mut o);
+                    depth_sort::depth_keys(&rp, &pos, &mut k, &mut o);
                     wisp::prims::sort::radix_sort(&mut k, Some(&mut o), 32);
                     t0.elapsed().as_secs_f64() * 1e3
                 });
                 let std_ms = best_ms(|| {
                     let t0 = Instant::now();
                     let (mut k, mut o) = (vec![0u32; n], vec![0u32; n]);
-                    depth_sort::depth_keys(&fp, &rp, &pos, &mut k, &mut o);
+                    depth_sort::depth_keys(&rp, &pos, &mut k, &mut o);
                     let mut kv: Vec<(u32, u32)> = k.into_iter().zip(o).collect();
                     kv.sort_by_key(|p| p.0);
                     t0.elapsed().as_secs_f64() * 1e3
@@ -144,8 +144,8 @@ fn main() {
                 );
             }
             let g = gpu(&|e| {
-                r.shadow_map.record(&pipes, e, m);
-                r.occlusion.record(&pipes, e, m);
+                r.shadow_map.record(&pipes, e);
+                r.occlusion.record(&pipes, e);
                 r.depth_sort.record(&pipes, &prims, e);
                 r.composite.record(&pipes, e, m, None);
             });
@@ -156,7 +156,7 @@ fn main() {
                 let (mut occ, mut shade) = (vec![0u32; n], vec![f32::NAN; n]);
                 occlusion::occlusion(&sim, &fp, &rp, &pos, &shadow_map, &mut occ, &mut shade);
                 let (mut k, mut o) = (vec![0u32; n], vec![0u32; n]);
-                depth_sort::depth_keys(&fp, &rp, &pos, &mut k, &mut o);
+                depth_sort::depth_keys(&rp, &pos, &mut k, &mut o);
                 wisp::prims::sort::radix_sort(&mut k, Some(&mut o), 32);
                 std::hint::black_box(composite::composite(&rp, &o, &pos, &shade, n));
                 t0.elapsed().as_secs_f64() * 1e3

@@ -348,3 +348,75 @@ fn a_needle_mesh_and_a_sliver_mesh() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Several emitters at rates: each fills its own slot range, so the emitted
+/// markers are not one prefix. Stats, exports, redistribution and rendering
+/// must follow the emitted ranges (no unemitted slot counted as NaN or moved
+/// into the smoke, every emitted marker drawn).
+#[test]
+fn emitters_at_rates_fill_their_own_ranges() {
+    let c = Case {
+        emitters: r#"[[emitter]]
+shape = "box"
+center = [-0.4, -0.5, 0.0]
+size = [0.5, 0.4, 0.5]
+markers = 12000
+rate = 700
+[[emitter]]
+shape = "sphere"
+center = [0.4, -0.4, 0.0]
+radius = 0.25
+markers = 9000
+start_frame = 3
+rate = 1100"#,
+        frames: 12,
+        ..case("emitters_at_rates")
+    };
+    let s = both(&c);
+    assert!(
+        s[8].markers > 12_000 / 2 && s[8].markers < 21_000,
+        "partly emitted: {}",
+        s[8].markers
+    );
+    // The exports hold exactly the emitted markers, all finite, from both emitters.
+    let text = c.text() + "\n[render]\nwidth = 120\nheight = 90\nshadow_resolution = 128\nshadow_kernel = 3\n";
+    let sc = Scene::parse(&text, Path::new("rates.toml")).unwrap();
+    let mut sims = vec![Simulation::twin(&sc).unwrap()];
+    if let Some(g) = common::gpu("emitters_at_rates_fill_their_own_ranges") {
+        sims.push(Simulation::gpu(&sc, &g.ctx).unwrap());
+    }
+    let mut images = Vec::new();
+    for sim in &mut sims {
+        for _ in 0..8 {
+            sim.step().unwrap();
+        }
+        let st = sim.stats().unwrap();
+        let m = sim.markers().unwrap();
+        assert_eq!(m.len() as u32, st.markers, "{:?}", sim.backend());
+        assert!(m.iter().all(|p| p.is_finite()), "only emitted markers are exported");
+        assert!(
+            m.iter().any(|p| p.x > 0.1) && m.iter().any(|p| p.x < -0.1),
+            "both emitters' markers"
+        );
+        assert_eq!(st.nan_count, 0);
+        let r = sim.emitted_ranges();
+        assert_eq!(r.len(), 2, "{r:?}");
+        assert_eq!(r.iter().map(|r| r.len() as u32).sum::<u32>(), st.markers);
+        images.push(sim.image().unwrap().unwrap());
+    }
+    // The second emitter's smoke is drawn (the right half is not background).
+    let img = &images[0];
+    let bg = &img.rgba[..4];
+    let right_lit = (0..img.height as usize)
+        .flat_map(|y| (img.width as usize / 2..img.width as usize).map(move |x| (y, x)))
+        .filter(|&(y, x)| img.rgba[(y * img.width as usize + x) * 4..][..3] != bg[..3])
+        .count();
+    assert!(
+        right_lit > 50,
+        "the sphere emitter's markers are drawn: {right_lit} pixels"
+    );
+    if images.len() == 2 {
+        let d = images[0].mean_abs_diff(&images[1]);
+        assert!(d <= 1.0, "GPU and twin frames differ by {d}/255");
+    }
+}

@@ -56,6 +56,10 @@ fn setup() -> (Scene, SimParams, FrameParams, RenderParams, Vec<Vec4>) {
     );
     pos.extend(common::points(3, 1000, -3.0, 3.0));
     pos[10] = Vec4::splat(f32::NAN);
+    // Slots not yet emitted are NaN (emitters fill their own ranges).
+    for p in &mut pos[fp.n_emitted as usize..] {
+        *p = Vec4::splat(f32::NAN);
+    }
     (sc, sim, fp, rp, pos)
 }
 
@@ -95,8 +99,8 @@ fn render_stages_match_twins() {
         f.frame = frame;
         twin::write(ctx, &frameu, std::slice::from_ref(&f));
         let mut enc = ctx.encoder("render");
-        r.shadow_map.record(&pipes, &mut enc, f.n_emitted);
-        r.occlusion.record(&pipes, &mut enc, f.n_emitted);
+        r.shadow_map.record(&pipes, &mut enc);
+        r.occlusion.record(&pipes, &mut enc);
         ctx.submit_and_wait(enc).unwrap();
         shadow.fill(0);
         shadow_map::shadow_map(&sim, &f, &rp, &pos, &mut shadow);
@@ -136,7 +140,7 @@ fn render_stages_match_twins() {
     r.depth_sort.record(&pipes, &g.prims, &mut enc);
     ctx.submit_and_wait(enc).unwrap();
     let (mut keys, mut order) = (vec![0u32; n], vec![0u32; n]);
-    depth_sort::depth_keys(&f, &rp, &pos, &mut keys, &mut order);
+    depth_sort::depth_keys(&rp, &pos, &mut keys, &mut order);
     wisp::prims::sort::radix_sort(&mut keys, Some(&mut order), 32);
     assert_eq!(
         twin::read::<u32>(ctx, &r.depth_sort.keys, n).unwrap(),

@@ -742,15 +742,30 @@ fn redistribution_moves_the_same_markers() {
     let sc = scene("[control]\ncount = 5000\n[redistribute]\ncount = 300000\nepsilon = 0.05\ntries = 4\n");
     let sim = SimParams::from_scene(&sc);
     let grid = sim.grid();
-    let fp = FrameParams::from_scene(&sc, 3);
+    let fp = FrameParams::from_scene(&sc, 1);
     let m = sim.n_markers as usize;
     let n = sim.n_controls as usize;
     let cdens = marker_density(&sim).iter().map(|d| d * 0.05).collect::<Vec<_>>();
     let cp = common::points(81, n, -0.5, 0.45);
     let mut pos = common::points(82, m, -1.0, 1.0);
-    for p in pos.iter_mut().skip(fp.n_emitted as usize) {
-        *p = Vec4::splat(f32::NAN);
+    // Emitted: each emitter's first markers (the box at a rate, the sphere
+    // since frame 1): two ranges, not one prefix.
+    let emitted = |i: usize| {
+        fp.emit.iter().any(|e| {
+            let end = (e[0] + e[1]) as usize;
+            i >= end - e[3] as usize && i < end
+        })
+    };
+    for (i, p) in pos.iter_mut().enumerate() {
+        if !emitted(i) {
+            *p = Vec4::splat(f32::NAN);
+        }
     }
+    // Frame 1: the box's first 240 000 and all the sphere's 100 000.
+    assert!(
+        emitted(300_000) && !emitted(250_000),
+        "the test spans both emitters' ranges"
+    );
     let counters = twin::upload(ctx, "counters", &[n as u32 - 7, 0, 0, 0]).unwrap();
     let cpb = twin::upload(ctx, "cp", &cp).unwrap();
     let db = twin::upload(ctx, "dens", &cdens).unwrap();
@@ -820,10 +835,8 @@ fn redistribution_moves_the_same_markers() {
     for &i in &moved_c {
         assert!(cdens[grid.cell_of(c_pos[i].truncate()) as usize] >= sim.epsilon);
     }
-    assert!(
-        moved_c.iter().all(|&i| i < fp.n_emitted as usize),
-        "only emitted markers are picked"
-    );
+    assert!(moved_c.iter().all(|&i| emitted(i)), "only emitted markers are picked");
+    assert!(moved_c.iter().any(|&i| i >= 300_000), "from both emitters");
 }
 
 #[test]

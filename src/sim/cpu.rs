@@ -127,7 +127,7 @@ impl CpuSim {
             Stage::Redistribute => redistribute::run_cpu(self, fp),
             Stage::ShadowMap => render::shadow_map::run_cpu(self, fp),
             Stage::Occlusion => render::occlusion::run_cpu(self, fp),
-            Stage::DepthSort => render::depth_sort::run_cpu(self, fp),
+            Stage::DepthSort => render::depth_sort::run_cpu(self),
             Stage::Composite => render::composite::run_cpu(self, fp),
         }
         Ok(())

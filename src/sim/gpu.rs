@@ -447,8 +447,8 @@ impl GpuSim {
                 if let (Some(r), Some(p)) = (&self.render, &self.pipes.render) {
                     let n = fp.n_emitted;
                     match stage {
-                        Stage::ShadowMap => r.shadow_map.record(p, enc, n),
-                        Stage::Occlusion => r.occlusion.record(p, enc, n),
+                        Stage::ShadowMap => r.shadow_map.record(p, enc),
+                        Stage::Occlusion => r.occlusion.record(p, enc),
                         Stage::DepthSort => r.depth_sort.record(p, pr, enc),
                         _ => r.composite.record(p, enc, n, self.target_view.as_ref()),
                     }

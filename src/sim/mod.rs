@@ -203,13 +203,32 @@ impl Simulation {
         FramePlan::new(&self.scene, self.frame)
     }
 
-    /// Markers emitted through the last frame run (the live prefix of the
-    /// marker buffers; 0 before the first frame).
+    /// Markers emitted through the last frame run (0 before the first frame).
     pub fn live_markers(&self) -> u32 {
         match self.frame {
             0 => 0,
             f => self.scene.emitted_through(f - 1) as u32,
         }
+    }
+
+    /// The marker slots emitted through the last frame run, emitter by
+    /// emitter: each emitter fills its own slot range from its start, so with
+    /// several emitters at a rate the emitted markers are these ranges, not
+    /// one prefix (slots outside them are NaN).
+    pub fn emitted_ranges(&self) -> Vec<std::ops::Range<u32>> {
+        if self.frame == 0 {
+            return Vec::new();
+        }
+        let fp = params::FrameParams::from_scene(&self.scene, self.frame - 1);
+        fp.emit
+            .iter()
+            .take(self.scene.emitters.len())
+            .map(|e| {
+                let end = e[0] + e[1];
+                end - e[3]..end
+            })
+            .filter(|r| !r.is_empty())
+            .collect()
     }
 
     /// Measure per-stage times on each [`Simulation::step`] (GPU timestamps,
@@ -347,20 +366,29 @@ impl Simulation {
         match &mut self.imp {
             Imp::Gpu(g) => g.record_redraw(enc, fp.n_emitted),
             Imp::Cpu(c) => {
-                stages::render::depth_sort::run_cpu(c, &fp);
+                stages::render::depth_sort::run_cpu(c);
                 stages::render::composite::run_cpu(c, &fp);
                 Ok(())
             }
         }
     }
 
-    /// Positions of the markers emitted so far.
+    /// Positions of the markers emitted so far, in slot order (emitter by
+    /// emitter; see [`Simulation::emitted_ranges`]).
     pub fn markers(&self) -> Result<Vec<Vec4>> {
-        let n = self.live_markers() as usize;
-        match &self.imp {
-            Imp::Gpu(g) => g.read_markers(n as u32),
-            Imp::Cpu(c) => Ok(c.marker_pos[..n].to_vec()),
+        let ranges = self.emitted_ranges();
+        let end = ranges.last().map_or(0, |r| r.end);
+        let all = match &self.imp {
+            Imp::Gpu(g) => g.read_markers(end)?,
+            Imp::Cpu(c) => c.marker_pos[..end as usize].to_vec(),
+        };
+        if ranges.len() == 1 && ranges[0].start == 0 {
+            return Ok(all);
         }
+        Ok(ranges
+            .into_iter()
+            .flat_map(|r| all[r.start as usize..r.end as usize].to_vec())
+            .collect())
     }
 
     /// Every marker slot, emitted or not (NaN where not yet emitted): the

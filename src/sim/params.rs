@@ -222,9 +222,13 @@ pub fn shape_sdf(kind: u32, s: Vec4, p: Vec3) -> f32 {
 impl FrameParams {
     pub fn from_scene(scene: &Scene, frame: u32) -> Self {
         let mut emit = [[0u32; 4]; 8];
+        let mut base = 0u64;
         for (e, slot) in emit.iter_mut().enumerate().take(scene.emitters.len()) {
             let (first, count) = scene.emission(e, frame);
-            *slot = [first as u32, count as u32, e as u32, 0];
+            // [3]: the emitter's markers emitted through this frame, the
+            // prefix of its slot range (base .. base + markers) that is live.
+            *slot = [first as u32, count as u32, e as u32, (first + count - base) as u32];
+            base += scene.emitters[e].markers;
         }
         let n_emitted = scene.emitted_through(frame) as u32;
         let redistribute_count = if scene.redistribute.enabled {

@@ -38,6 +38,19 @@ pub fn permute(x_in: u32, n: u32, key: u32) -> u32 {
     }
 }
 
+/// WGSL `emitted_slot`: the slot of the j-th emitted marker (j < n_emitted),
+/// emitter by emitter (each emitter's emitted markers start its slot range).
+pub fn emitted_slot(frame: &super::params::FrameParams, j: u32) -> u32 {
+    let mut left = j;
+    for em in &frame.emit {
+        if left < em[3] {
+            return em[0] + em[1] - em[3] + left;
+        }
+        left -= em[3];
+    }
+    j
+}
+
 /// WGSL `quantize`.
 pub fn quantize(g: &Grid, scale: f32, p: Vec3) -> IVec3 {
     let u = ((p - g.origin) * scale).floor();

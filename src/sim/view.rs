@@ -15,7 +15,11 @@ pub struct ParticleView<'a> {
     pub positions: &'a wgpu::Buffer,
     /// xyz velocity of the last step; w unused.
     pub velocities: &'a wgpu::Buffer,
-    /// Live particles: the first `live` slots (host-known, no readback).
+    /// Live particles (host-known, no readback). For markers these are the
+    /// first `live` slots when the scene has one emitter, or all emit at once;
+    /// with several emitters at a rate they are `Simulation::emitted_ranges`.
+    /// Slots not live hold NaN: a shader that skips non-finite positions may
+    /// simply draw all `capacity`.
     pub live: u32,
     /// Slots allocated.
     pub capacity: u32,

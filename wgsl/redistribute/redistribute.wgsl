@@ -25,7 +25,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         return;
     }
     let key = wisp_hash(sim.seed, frame.frame, 5u, 0xffffffffu);
-    let m = wisp_permute(k, frame.n_emitted, key);
+    let m = emitted_slot(frame, wisp_permute(k, frame.n_emitted, key));
     if (m < rp.first || m >= rp.first + rp.len) {
         return;
     }

@@ -1,14 +1,13 @@
 // Camera depth keys for the back-to-front sort: the integer depth along the
 // camera's forward axis, inverted so an ascending radix sort puts the farthest
-// first; markers not yet live get the largest key and sort last.
+// first; slots not yet emitted (NaN) get the largest key and sort last.
 // Twin: sim::stages::render::depth_sort::depth_keys.
 #include "shared/render.wgsl"
 
-@group(0) @binding(0) var<uniform> frame: FrameParams;
-@group(0) @binding(1) var<uniform> rp: RenderParams;
-@group(0) @binding(2) var<storage, read> positions: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read_write> keys: array<u32>;
-@group(0) @binding(4) var<storage, read_write> order: array<u32>;
+@group(0) @binding(0) var<uniform> rp: RenderParams;
+@group(0) @binding(1) var<storage, read> positions: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read_write> keys: array<u32>;
+@group(0) @binding(3) var<storage, read_write> order: array<u32>;
 
 @compute @workgroup_size(256)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -19,7 +18,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     let p = positions[i].xyz;
     order[i] = i;
-    if (i >= frame.n_emitted || !wisp_is_finite3(p)) {
+    if (!wisp_is_finite3(p)) {
         keys[i] = 0xffffffffu;
         return;
     }

@@ -15,7 +15,7 @@
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
     let i = wisp_workgroup_index(wid, nwg) * 256u + lid;
-    if (i >= min(frame.n_emitted, rp.n_markers)) {
+    if (i >= rp.n_markers) {
         return;
     }
     let p = positions[i].xyz;

@@ -56,7 +56,9 @@ struct FrameParams {
     redistribute_count: u32,
     // Dart acceptance: density_ratio * (N / n_emitted) * potential_scale.
     place_threshold: f32,
-    // (first marker, count, emitter, 0) per emitter this frame.
+    // Per emitter: (first marker emitted this frame, count, emitter, markers
+    // it has emitted through this frame). Each emitter fills its own slot
+    // range, so the emitted markers are one prefix per emitter, not one prefix.
     emit: array<vec4<u32>, 8>,
 }
 
@@ -169,4 +171,18 @@ fn quantize(g: Grid, scale: f32, p: vec3<f32>) -> vec3<i32> {
 fn dist2_q(a: vec3<i32>, b: vec3<i32>) -> u32 {
     let d = vec3<u32>(abs(a - b));
     return d.x * d.x + d.y * d.y + d.z * d.z;
+}
+
+// The slot of the j-th emitted marker (j < n_emitted), counting emitter by
+// emitter: each emitter's emitted markers are the start of its slot range.
+fn emitted_slot(frame: FrameParams, j: u32) -> u32 {
+    var left = j;
+    for (var e = 0u; e < 8u; e++) {
+        let em = frame.emit[e];
+        if (left < em.w) {
+            return em.x + em.y - em.w + left;
+        }
+        left -= em.w;
+    }
+    return j;
 }

@@ -43,7 +43,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let wg = wisp_workgroup_index(wid, nwg);
     let i = wg * 256u + lid;
     var v = vec4<f32>(0.0);
-    if (i < rp.len && rp.first + i < frame.n_emitted) {
+    // Emitted markers have a finite w (0, then 1 once they have moved); slots
+    // not yet emitted are NaN through and through. Emitters fill their own
+    // slot ranges, so emitted markers are not one prefix.
+    if (i < rp.len && wisp_is_finite(positions[i].w)) {
         let p = positions[i].xyz;
         if (wisp_is_finite3(p)) {
             var d = 0.0;

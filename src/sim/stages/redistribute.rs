@@ -1,5 +1,5 @@
 //! Stage **redistribute** (paper §6.2, Algorithm 2): C_redist markers chosen at
-//! random (distinct within a frame, by a keyed bijection, so threads never race
+//! random among those emitted (distinct within a frame, by a keyed bijection, so threads never race
 //! on one marker); a marker where the control density is below ε moves to a
 //! random point of the control particles' bounding box whose control density
 //! is at least ε (the paper's listing says "< ε" on the retry: a typo). Tries
@@ -16,7 +16,7 @@ use crate::prims::WORKGROUP;
 use crate::rng::{hash, next, u01};
 use crate::sim::gpu::Core;
 use crate::sim::params::{FrameParams, RangeParams, SimParams};
-use crate::sim::shared::{below, permute};
+use crate::sim::shared::{below, emitted_slot, permute};
 use glam::{UVec3, Vec3, Vec4};
 
 // ---- CPU twins ----
@@ -78,7 +78,7 @@ pub fn redistribute(
     let (clo, chi) = (cell_at(lo), cell_at(hi));
     let ext = chi - clo + UVec3::ONE;
     'picks: for k in 0..frame.redistribute_count {
-        let m = permute(k, frame.n_emitted, key);
+        let m = emitted_slot(frame, permute(k, frame.n_emitted, key));
         if m < rp.first || m >= rp.first + rp.len {
             continue;
         }

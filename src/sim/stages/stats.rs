@@ -58,7 +58,7 @@ pub fn marker_stats(
         let mut acc = Vec4::ZERO;
         for lid in 0..256 {
             let i = wg * 256 + lid;
-            if i < rp.len && rp.first + i < frame.n_emitted {
+            if i < rp.len && positions[i as usize].w.is_finite() {
                 let p = positions[i as usize].truncate();
                 acc += if p.is_finite() {
                     let d = if frame.target.kind == TARGET_MESH {

@@ -1,5 +1,5 @@
 //! Stage **depth sort** (paper §7.1): every marker's camera depth as a
-//! fixed-point key (farthest first; not-yet-emitted markers last), then the
+//! fixed-point key (farthest first; unemitted slots, which are NaN, last), then the
 //! portable radix sort of (key, marker index) pairs, so compositing draws back
 //! to front. Exact: the GPU order equals the twin's.
 //!
@@ -12,7 +12,6 @@ use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::sort::{radix_sort, SortPlan};
 use crate::prims::{Primitives, WORKGROUP};
-use crate::sim::params::FrameParams;
 use glam::Vec4;
 
 pub const PRIM_KERNELS: &[&str] = &["prims/radix_histogram.wgsl", "prims/radix_scatter.wgsl"];
@@ -20,16 +19,16 @@ pub const PRIM_KERNELS: &[&str] = &["prims/radix_histogram.wgsl", "prims/radix_s
 // ---- CPU twin ----
 
 /// Twin of `depth_keys.wgsl`.
-pub fn depth_keys(frame: &FrameParams, r: &RenderParams, positions: &[Vec4], keys: &mut [u32], order: &mut [u32]) {
+pub fn depth_keys(r: &RenderParams, positions: &[Vec4], keys: &mut [u32], order: &mut [u32]) {
     for i in 0..r.n_markers as usize {
-        (keys[i], order[i]) = depth_key(frame, r, positions, i);
+        (keys[i], order[i]) = depth_key(r, positions, i);
     }
 }
 
 /// One marker of [`depth_keys`]: the kernel's thread.
-fn depth_key(frame: &FrameParams, r: &RenderParams, positions: &[Vec4], i: usize) -> (u32, u32) {
+fn depth_key(r: &RenderParams, positions: &[Vec4], i: usize) -> (u32, u32) {
     let p = positions[i].truncate();
-    let key = if i as u32 >= frame.n_emitted || !p.is_finite() {
+    let key = if !p.is_finite() {
         u32::MAX
     } else {
         !((idot(render_q(r, p), r.cam_f) + (1 << 29)) as u32)
@@ -38,7 +37,7 @@ fn depth_key(frame: &FrameParams, r: &RenderParams, positions: &[Vec4], i: usize
 }
 
 /// [`depth_keys`] on every core (the same keys).
-pub fn depth_keys_par(frame: &FrameParams, r: &RenderParams, positions: &[Vec4], keys: &mut [u32], order: &mut [u32]) {
+pub fn depth_keys_par(r: &RenderParams, positions: &[Vec4], keys: &mut [u32], order: &mut [u32]) {
     use rayon::prelude::*;
     const BLOCK: usize = 16_384;
     let n = r.n_markers as usize;
@@ -48,7 +47,7 @@ pub fn depth_keys_par(frame: &FrameParams, r: &RenderParams, positions: &[Vec4],
         .enumerate()
         .for_each(|(b, (k, o))| {
             for (j, (k, o)) in k.iter_mut().zip(o).enumerate() {
-                (*k, *o) = depth_key(frame, r, positions, b * BLOCK + j);
+                (*k, *o) = depth_key(r, positions, b * BLOCK + j);
             }
         });
 }
@@ -56,7 +55,7 @@ pub fn depth_keys_par(frame: &FrameParams, r: &RenderParams, positions: &[Vec4],
 /// The CPU executor's depth sort: keys, then the stable sort (the twin's
 /// radix sort, or on every core the sort of (key, index) pairs, which gives
 /// the same order).
-pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
+pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
     let parallel = s.parallel;
     if let Some(r) = &mut s.render {
         let m = r.rp.n_markers as usize;
@@ -64,10 +63,10 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
         r.order.clear();
         r.order.resize(m, 0);
         if parallel {
-            depth_keys_par(fp, &r.rp, &s.marker_pos, &mut keys, &mut r.order);
+            depth_keys_par(&r.rp, &s.marker_pos, &mut keys, &mut r.order);
             crate::prims::sort::sort_indexed_par(&mut keys, &mut r.order);
         } else {
-            depth_keys(fp, &r.rp, &s.marker_pos, &mut keys, &mut r.order);
+            depth_keys(&r.rp, &s.marker_pos, &mut keys, &mut r.order);
             radix_sort(&mut keys, Some(&mut r.order), 32);
         }
     }
@@ -78,7 +77,7 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
 kernel! {
     /// `wgsl/render/depth_keys.wgsl`: one thread per marker slot.
     pub struct DepthKeysBinds("render/depth_keys.wgsl", "wisp.depth_keys", WORKGROUP) {
-        frame, rp, positions, keys, order
+        rp, positions, keys, order
     }
 }
 
@@ -108,7 +107,6 @@ impl DepthSortGpu {
         let order = ctx.storage_buffer("render.order", n * 4)?;
         let sort = SortPlan::new(pr, &keys, Some(&order), rp.n_markers, 32)?;
         let bg = DepthKeysBinds {
-            frame: whole(inp.frame_uniform),
             rp: whole(ru),
             positions: whole(inp.positions),
             keys: whole(&keys),

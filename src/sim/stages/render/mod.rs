@@ -22,7 +22,6 @@ use crate::prims::Primitives;
 use crate::rng::next;
 use crate::scene::{Render, Scene};
 use crate::sim::gpu::Core;
-use crate::sim::params::FrameParams;
 use glam::{IVec3, IVec4, Mat4, Vec3, Vec4};
 
 /// The render target's format.
@@ -198,10 +197,6 @@ pub fn light_texel(r: &RenderParams, q: IVec3, h: u32) -> (Option<(i32, i32)>, u
     let depth = (idot(q, r.light_w) + (1 << 29)) as u32;
     let inside = x >= 0 && y >= 0 && x < res && y < res;
     (inside.then_some((x, y)), depth)
-}
-
-pub fn live(frame: &FrameParams, r: &RenderParams) -> usize {
-    frame.n_emitted.min(r.n_markers) as usize
 }
 
 /// The render stages' state on the CPU.

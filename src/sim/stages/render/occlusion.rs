@@ -4,7 +4,7 @@
 //!
 //! Kernel `wgsl/render/occlusion.wgsl`; twin [`occlusion`]; host [`OcclusionGpu`].
 
-use super::{light_texel, live, render_q, Pipelines, RenderCpu, RenderInputs, RenderParams};
+use super::{light_texel, render_q, Pipelines, RenderCpu, RenderInputs, RenderParams};
 use crate::error::Result;
 use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
@@ -26,7 +26,7 @@ pub fn occlusion(
     occluders: &mut [u32],
     shade: &mut [f32],
 ) {
-    for i in 0..live(frame, r) {
+    for i in 0..r.n_markers as usize {
         occlusion_one(sim, frame, r, positions, shadow, i, &mut occluders[i], &mut shade[i]);
     }
 }
@@ -89,7 +89,7 @@ pub fn occlusion_par(
 ) {
     use rayon::prelude::*;
     const BLOCK: usize = 8192;
-    let n = live(frame, r);
+    let n = r.n_markers as usize;
     occluders[..n]
         .par_chunks_mut(BLOCK)
         .zip(shade[..n].par_chunks_mut(BLOCK))
@@ -116,7 +116,7 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
 // ---- GPU host ----
 
 kernel! {
-    /// `wgsl/render/occlusion.wgsl`: one thread per live marker.
+    /// `wgsl/render/occlusion.wgsl`: one thread per marker slot (unemitted slots are NaN and skip).
     pub struct OcclusionBinds("render/occlusion.wgsl", "wisp.occlusion", WORKGROUP) {
         sim, frame, rp, positions, shadow, occluders, shade
     }
@@ -164,7 +164,7 @@ impl OcclusionGpu {
         })
     }
 
-    pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder, emitted: u32) {
-        OcclusionBinds::KERNEL.dispatch(enc, &p.occlusion, &self.bg, emitted.min(self.n_markers) as usize);
+    pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder) {
+        OcclusionBinds::KERNEL.dispatch(enc, &p.occlusion, &self.bg, self.n_markers as usize);
     }
 }

@@ -4,7 +4,7 @@
 //!
 //! Kernel `wgsl/render/shadow_map.wgsl`; twin [`shadow_map`]; host [`ShadowMapGpu`].
 
-use super::{light_texel, live, render_q, Pipelines, RenderCpu, RenderInputs, RenderParams};
+use super::{light_texel, render_q, Pipelines, RenderCpu, RenderInputs, RenderParams};
 use crate::error::Result;
 use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
@@ -17,7 +17,7 @@ use glam::Vec4;
 
 /// Twin of `shadow_map.wgsl` (`shadow` holds inverted depths; 0 = empty).
 pub fn shadow_map(sim: &SimParams, frame: &FrameParams, r: &RenderParams, positions: &[Vec4], shadow: &mut [u32]) {
-    for (i, p) in positions.iter().enumerate().take(live(frame, r)) {
+    for (i, p) in positions.iter().enumerate().take(r.n_markers as usize) {
         let p = p.truncate();
         if !p.is_finite() {
             continue;
@@ -35,7 +35,7 @@ pub fn shadow_map(sim: &SimParams, frame: &FrameParams, r: &RenderParams, positi
 /// twin's bit for bit for any number of chunks.
 pub fn shadow_map_par(sim: &SimParams, frame: &FrameParams, r: &RenderParams, positions: &[Vec4], shadow: &mut [u32]) {
     use rayon::prelude::*;
-    let n = live(frame, r);
+    let n = r.n_markers as usize;
     let texels = shadow.len();
     let parts = rayon::current_num_threads()
         .min(((256usize << 20) / (texels * 4).max(1)).max(1))
@@ -86,7 +86,7 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
 // ---- GPU host ----
 
 kernel! {
-    /// `wgsl/render/shadow_map.wgsl`: one thread per live marker.
+    /// `wgsl/render/shadow_map.wgsl`: one thread per marker slot (unemitted slots are NaN and skip).
     pub struct ShadowMapBinds("render/shadow_map.wgsl", "wisp.shadow_map", WORKGROUP) {
         sim, frame, rp, positions, shadow
     }
@@ -127,8 +127,8 @@ impl ShadowMapGpu {
         })
     }
 
-    pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder, emitted: u32) {
+    pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder) {
         enc.clear_buffer(&self.shadow, 0, None);
-        ShadowMapBinds::KERNEL.dispatch(enc, &p.shadow_map, &self.bg, emitted.min(self.n_markers) as usize);
+        ShadowMapBinds::KERNEL.dispatch(enc, &p.shadow_map, &self.bg, self.n_markers as usize);
     }
 }
