@@ -58,6 +58,7 @@ sources!(
     "mesh_targets/target_pose_mesh.wgsl",
     "target_switch/switch_assign.wgsl",
     "target_switch/switch_keys.wgsl",
+    "correspondence/near_keys.wgsl",
     "correspondence/swap.wgsl",
     "attraction/attract.wgsl",
     "control_velocity/shepard.wgsl",

@@ -282,3 +282,70 @@ fn bad_render_tables_are_refused() {
         assert!(e.contains(key) && e.contains(needle), "{line}: {e}");
     }
 }
+
+/// `render.depth_bits` below 32: the cut keys, the sort on that many bits
+/// (fewer passes) and the order equal the twin's and the parallel CPU path's;
+/// the order is back to front up to the key's depth step, and dead markers
+/// still sort last.
+#[test]
+fn depth_sort_on_fewer_bits_matches_twin() {
+    let Some(g) = common::gpu("depth_sort_on_fewer_bits_matches_twin") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let (sc, sim, fp, mut rp, pos) = setup();
+    let n = pos.len();
+    let live = fp.n_emitted as usize;
+    let simu = ctx.uniform("sim", &sim);
+    let frameu = ctx.uniform("frame", &fp);
+    let pb = twin::upload(ctx, "pos", &pos).unwrap();
+    let pipes = rd::Pipelines::new(ctx).unwrap();
+    let g_ = sc.grid();
+    let radius = (g_.max_corner() - g_.origin).length() * 0.5;
+    let fwd = (glam::Vec3::from_array(_sc_look(&sc)) - glam::Vec3::new(0.3, 0.4, 2.6)).normalize();
+    for bits in [8u32, 12, 20] {
+        rp.depth_bits = bits;
+        let r = RenderGpu::new(
+            ctx,
+            &pipes,
+            &g.prims,
+            rp,
+            &RenderInputs {
+                sim_uniform: &simu,
+                frame_uniform: &frameu,
+                positions: &pb,
+            },
+        )
+        .unwrap();
+        twin::poison(ctx, &r.depth_sort.keys);
+        twin::poison(ctx, &r.depth_sort.order);
+        let mut enc = ctx.encoder("sort");
+        r.depth_sort.record(&pipes, &g.prims, &mut enc);
+        ctx.submit_and_wait(enc).unwrap();
+        let (mut keys, mut order) = (vec![0u32; n], vec![0u32; n]);
+        depth_sort::depth_keys(&fp, &rp, &pos, &mut keys, &mut order);
+        assert!(
+            keys.iter().all(|&k| k == u32::MAX || k < (1 << bits) - 1),
+            "{bits}-bit keys"
+        );
+        let (mut pk, mut po) = (keys.clone(), order.clone());
+        wisp::prims::sort::radix_sort(&mut keys, Some(&mut order), bits);
+        wisp::prims::sort::sort_indexed_par(&mut pk, &mut po);
+        assert_eq!(po, order, "{bits} bits: parallel CPU order");
+        let g_order: Vec<u32> = twin::read(ctx, &r.depth_sort.order, n).unwrap();
+        assert_eq!(g_order, order, "{bits} bits: back-to-front order");
+        // Back to front, to within one key step (R 2^(4 - bits)) and the rounding.
+        let step = radius * 2f32.powi(4 - bits as i32);
+        let depth = |i: u32| pos[i as usize].truncate().dot(fwd);
+        let drawn: Vec<u32> = order[..live]
+            .iter()
+            .copied()
+            .filter(|&i| pos[i as usize].is_finite() && (i as usize) < live)
+            .collect();
+        assert_eq!(drawn.len(), live - 1, "live markers first (one is NaN)");
+        assert!(
+            drawn.windows(2).all(|w| depth(w[0]) >= depth(w[1]) - step - 1e-3),
+            "{bits} bits"
+        );
+    }
+}

@@ -11,9 +11,12 @@ use wisp::prims::count::{count_add, CountAddBinds};
 use wisp::prims::scan::{exclusive_scan, ScanPlan};
 use wisp::prims::sort::{radix_sort, SortPlan};
 use wisp::scene::Scene;
+use wisp::scene::SwapPairs;
 use wisp::sim::params::*;
 use wisp::sim::shared::permute;
-use wisp::sim::stages::correspondence::{initial_assignment, swap, swap_batches, SwapBinds};
+use wisp::sim::stages::correspondence::{
+    initial_assignment, near_order, pair, swap, swap_batches_for, NearKeysBinds, SwapBinds,
+};
 use wisp::sim::stages::emit::{emit, EmitBinds, EmitterGpu};
 use wisp::sim::stages::place::{
     control_count, dart_batches, dart_rounds, place_commit, place_darts, place_potential, CommitBinds, DartsBinds,
@@ -398,27 +401,76 @@ fn swaps_reach_the_same_assignment_after_100_frames() {
     let Some(g) = common::gpu("swaps_reach_the_same_assignment_after_100_frames") else {
         return;
     };
+    swap_case(g, SwapPairs::Uniform, 10_000);
+}
+
+/// Near pairs (`control.swap_pairs = "near"`): the curve order (Morton keys of
+/// the live particles, dead ones last, then the radix sort) and every batch,
+/// near or uniform, give the twin's assignment bit for bit; some particles
+/// are not yet placed, so pairs past the live ones are skipped on both sides.
+#[test]
+fn near_swaps_reach_the_same_assignment_after_100_frames() {
+    let Some(g) = common::gpu("near_swaps_reach_the_same_assignment_after_100_frames") else {
+        return;
+    };
+    swap_case(g, SwapPairs::Near, 10_000 - 1234);
+}
+
+fn swap_case(g: &common::Gpu, pairs_from: SwapPairs, live: usize) {
     let ctx = &g.ctx;
     let sc = scene("[control]\ncount = 10000\nswaps = 50000\n");
     let sim = SimParams::from_scene(&sc);
     let n = sim.n_controls as usize;
-    let cp = common::points(41, n, -0.9, 0.9);
+    let mut cp = common::points(41, n, -0.9, 0.9);
+    for p in &mut cp[live..] {
+        *p = Vec4::splat(f32::NAN);
+    }
     let tp = common::points(42, n, -0.5, 0.5);
     let assign0 = initial_assignment(sc.seed, n as u32);
     let p_swap = SwapBinds::KERNEL.pipeline(ctx).unwrap();
-    let counters = twin::upload(ctx, "counters", &[n as u32, 0, 0, 0]).unwrap();
+    let counters = twin::upload(ctx, "counters", &[live as u32, 0, 0, 0]).unwrap();
     let cpos = twin::upload(ctx, "cpos", &cp).unwrap();
     let tpos = twin::upload(ctx, "tpos", &tp).unwrap();
     let assign = twin::upload(ctx, "assign", &assign0).unwrap();
-    let batches = swap_batches(n as u32, sc.control.swaps);
+    // The curve order: keys and sort on the GPU, the same on the twin.
+    let keys = twin::upload(ctx, "keys", &vec![0u32; n]).unwrap();
+    let order = twin::upload(ctx, "order", &vec![0u32; n]).unwrap();
+    let corder = near_order(&sim, &[live as u32], &cp);
+    if pairs_from == SwapPairs::Near {
+        twin::poison(ctx, &order);
+        NearKeysBinds {
+            sim: w(&u(ctx, &sim)),
+            counters: w(&counters),
+            ctrl_pos: w(&cpos),
+            keys: w(&keys),
+            vals: w(&order),
+        }
+        .run(ctx, &NearKeysBinds::KERNEL.pipeline(ctx).unwrap(), n)
+        .unwrap();
+        let sort = SortPlan::new(&g.prims, &keys, Some(&order), n as u32, 32).unwrap();
+        let mut enc = ctx.encoder("sort");
+        sort.record(&g.prims, &mut enc);
+        ctx.submit_and_wait(enc).unwrap();
+        let go: Vec<u32> = twin::read(ctx, &order, n).unwrap();
+        assert!(go == corder, "GPU and twin curve orders differ");
+        let mut sorted = corder.clone();
+        sorted.sort();
+        assert_eq!(sorted, (0..n as u32).collect::<Vec<_>>());
+        assert!(
+            corder[..live].iter().all(|&i| (i as usize) < live),
+            "live particles first"
+        );
+    }
+    let batches = swap_batches_for(n as u32, sc.control.swaps, pairs_from);
     assert_eq!(batches.iter().map(|b| b.pairs).sum::<u32>(), 50_000);
     let mut ca = assign0.clone();
     let energy = |a: &[u32]| -> f64 {
-        (0..n)
+        (0..live)
             .map(|i| (cp[i] - tp[a[i] as usize]).length_squared() as f64)
             .sum()
     };
     let e0 = energy(&ca);
+    let mut near_batches = 0;
     for frame in 0..100 {
         let mut fp = FrameParams::from_scene(&sc, 0);
         fp.frame = frame;
@@ -430,19 +482,38 @@ fn swaps_reach_the_same_assignment_after_100_frames() {
                 counters: w(&counters),
                 ctrl_pos: w(&cpos),
                 targets: w(&tpos),
+                order: w(&order),
                 assign: w(&assign),
             }
             .run(ctx, &p_swap, sp.pairs as usize)
             .unwrap();
-            swap(&sim, &fp, sp, &[n as u32], &cp, &tp, &mut ca);
+            swap(&sim, &fp, sp, &[live as u32], &cp, &tp, &corder, &mut ca);
+            // A near batch's first pair is two particles close along the curve.
+            if let Some((i, j)) = pair(&sim, &fp, sp, live as u32, &corder, 0) {
+                let (ri, rj) = (rank(&corder, i), rank(&corder, j));
+                near_batches += (ri.abs_diff(rj) < 64) as u32;
+            }
         }
     }
     let ga: Vec<u32> = twin::read(ctx, &assign, n).unwrap();
-    assert!(ga == ca, "GPU and twin assignments differ after 100 frames");
+    assert!(
+        ga == ca,
+        "{pairs_from:?}: GPU and twin assignments differ after 100 frames"
+    );
     let mut sorted = ga.clone();
     sorted.sort();
     assert_eq!(sorted, (0..n as u32).collect::<Vec<_>>(), "still a permutation");
     assert!(energy(&ca) < 0.2 * e0, "energy {} from {e0}", energy(&ca));
+    let all = 100 * batches.len() as u32;
+    match pairs_from {
+        // About three batches in four are near; a uniform pair is rarely that close.
+        SwapPairs::Near => assert!(near_batches > all / 2 && near_batches < all, "{near_batches} of {all}"),
+        SwapPairs::Uniform => assert!(near_batches < all / 20, "{near_batches} of {all}"),
+    }
+}
+
+fn rank(order: &[u32], i: u32) -> usize {
+    order.iter().position(|&x| x == i).unwrap()
 }
 
 /// The warm start at a target switch: Morton keys (exact), both sorts, and
@@ -655,11 +726,19 @@ fn shepard_gather_matches_twin() {
     );
 }
 
+/// Every integrator (the paper's AB2, forward Euler, midpoint RK2), each its
+/// own pipeline, against the twin.
 #[test]
 fn advection_in_ranges_matches_twin() {
     let Some(g) = common::gpu("advection_in_ranges_matches_twin") else {
         return;
     };
+    for it in wisp::scene::Integrator::ALL {
+        advection_case(g, it);
+    }
+}
+
+fn advection_case(g: &common::Gpu, it: wisp::scene::Integrator) {
     let ctx = &g.ctx;
     let sc = scene("");
     let sim = SimParams::from_scene(&sc);
@@ -677,7 +756,7 @@ fn advection_in_ranges_matches_twin() {
         })
         .collect();
     let vb = twin::upload(ctx, "vel", &vel).unwrap();
-    let p = advect::AdvectBinds::KERNEL.pipeline(ctx).unwrap();
+    let p = advect::pipeline(ctx, it).unwrap();
     let ranges = [(0usize, 400_000usize), (400_000, 600_000)];
     let bufs: Vec<_> = ranges
         .iter()
@@ -707,7 +786,7 @@ fn advection_in_ranges_matches_twin() {
             }
             .run(ctx, &p, l)
             .unwrap();
-            advect::advect(&sim, &rp, &vel, &mut cp[f..f + l], &mut cv[f..f + l]);
+            advect::advect(&sim, &rp, &vel, &mut cp[f..f + l], &mut cv[f..f + l], it);
         }
     }
     let mut gp = Vec::new();
@@ -720,7 +799,7 @@ fn advection_in_ranges_matches_twin() {
         .iter()
         .map(|&i| (gp[i] - cp[i]).abs().max_element())
         .fold(0.0, f32::max);
-    assert!(err < 1e-5, "position error {err}");
+    assert!(err < 1e-5, "{it:?}: position error {err}");
     // Moved inside the grid, still outside it far away (zero velocity there).
     let far = live
         .iter()

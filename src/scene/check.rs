@@ -225,7 +225,21 @@ impl Scene {
         self.float(&TURBULENCE_REMOVE_MAGNITUDE, &[], t.remove_magnitude, g)?;
         self.float(&TURBULENCE_PSE_STRENGTH, &[], t.pse_strength, g)?;
         self.float(&TURBULENCE_PSE_DISTANCE, &[], t.pse_distance, g)?;
-        self.int(&TURBULENCE_SPAWN_DARTS, &[], t.spawn_darts as u64, g)
+        self.int(&TURBULENCE_SPAWN_DARTS, &[], t.spawn_darts as u64, g)?;
+        if let Some(b) = t.velocity_bits {
+            self.int(&TURBULENCE_VELOCITY_BITS, &[], b as u64, g)?;
+            // More bits than this could overflow a cell's i32 sum.
+            let safe = crate::sim::stages::vortices::safe_vel_bits(grid, t);
+            if b > safe {
+                return Err(self.err(
+                    TURBULENCE_VELOCITY_BITS.key,
+                    format!(
+                        "{b} is more than the largest safe value, {safe}, for this capacity, max_magnitude and radius"
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn check_render(&self, grid: &Grid) -> Result<()> {
@@ -247,6 +261,7 @@ impl Scene {
         self.vec3(&RENDER_LIGHT_DIRECTION, &[], r.light_direction, g)?;
         self.int(&RENDER_SHADOW_RESOLUTION, &[], r.shadow_resolution as u64, g)?;
         self.int(&RENDER_SHADOW_KERNEL, &[], r.shadow_kernel as u64, g)?;
+        self.int(&RENDER_DEPTH_BITS, &[], r.depth_bits as u64, g)?;
         self.float(&RENDER_SHADOW_SMOOTHING, &[], r.shadow_smoothing, g)?;
         self.float(&RENDER_SHADOW_STRENGTH, &[], r.shadow_strength, g)?;
         self.float(&RENDER_OPACITY, &[], r.opacity, g)?;

@@ -36,6 +36,9 @@ pub struct Scene {
     pub frames: u32,
     #[serde(default = "d_dt")]
     pub dt: f32,
+    /// How markers and vortices are advected (the paper's AB2 by default).
+    #[serde(default)]
+    pub integrator: Integrator,
     #[serde(deserialize_with = "de::table")]
     pub domain: Domain,
     #[serde(rename = "emitter", deserialize_with = "de::tables")]
@@ -96,6 +99,61 @@ pub struct Emitter {
     pub rate: u64,
 }
 
+/// The advection integrator (`integrator`): the paper's second-order
+/// Adams–Bashforth, or forward Euler, or the midpoint rule (RK2), so that the
+/// accuracy report can show the paper's choice against its neighbours.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Integrator {
+    #[default]
+    Ab2,
+    Euler,
+    Rk2,
+}
+
+impl Integrator {
+    pub const ALL: [Integrator; 3] = [Integrator::Euler, Integrator::Ab2, Integrator::Rk2];
+
+    /// The value as a scene file writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::Ab2 => "ab2",
+            Integrator::Euler => "euler",
+            Integrator::Rk2 => "rk2",
+        }
+    }
+
+    /// The WGSL `INTEGRATOR` override of `advect.wgsl`.
+    pub fn code(self) -> u32 {
+        match self {
+            Integrator::Ab2 => 0,
+            Integrator::Euler => 1,
+            Integrator::Rk2 => 2,
+        }
+    }
+}
+
+/// Where swap proposals are drawn (`control.swap_pairs`).
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SwapPairs {
+    /// The paper's: pairs of a random bijection of all control particles.
+    #[default]
+    Uniform,
+    /// Most batches pair control particles that are near each other along a
+    /// Morton curve of their positions; a quarter stay uniform.
+    Near,
+}
+
+impl SwapPairs {
+    pub fn name(self) -> &'static str {
+        match self {
+            SwapPairs::Uniform => "uniform",
+            SwapPairs::Near => "near",
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Placement {
@@ -122,6 +180,8 @@ pub struct Control {
     pub density_ratio: f32,
     /// C_opt: swap proposals per frame.
     pub swaps: u32,
+    /// Where the proposals are drawn.
+    pub swap_pairs: SwapPairs,
     /// S_a.
     pub attraction: f32,
     /// A_φ (domain units).
@@ -144,6 +204,7 @@ impl Default for Control {
             darts: const { CONTROL_DARTS.u32() },
             density_ratio: const { CONTROL_DENSITY_RATIO.float() },
             swaps: const { CONTROL_SWAPS.u32() },
+            swap_pairs: SwapPairs::default(),
             attraction: const { CONTROL_ATTRACTION.float() },
             attraction_offset: const { CONTROL_ATTRACTION_OFFSET.float() },
             attraction_ramp: const { CONTROL_ATTRACTION_RAMP.float() },
@@ -208,6 +269,8 @@ pub struct Turbulence {
     pub pse_distance: f32,
     /// Spinning (vortex stretching by the velocity Jacobian).
     pub spinning: bool,
+    /// The splat's fixed-point velocity bits; None: the largest safe value.
+    pub velocity_bits: Option<u32>,
 }
 
 impl Default for Turbulence {
@@ -228,6 +291,7 @@ impl Default for Turbulence {
             pse_strength: const { TURBULENCE_PSE_STRENGTH.float() },
             pse_distance: const { TURBULENCE_PSE_DISTANCE.float() },
             spinning: const { TURBULENCE_SPINNING.bool() },
+            velocity_bits: None,
         }
     }
 }
@@ -252,6 +316,8 @@ pub struct Render {
     pub shadow_resolution: u32,
     /// K of the K×K occlusion neighbourhood: odd, 1 to 15.
     pub shadow_kernel: u32,
+    /// Bits of the camera depth keys the back-to-front sort compares: 8 to 32.
+    pub depth_bits: u32,
     /// Temporal smoothing of each marker's shadow: s ← a·s + (1 − a)·new, 0 ≤ a < 1.
     pub shadow_smoothing: f32,
     /// How dark a fully shadowed marker is (0: no shadows, 1: black).
@@ -278,6 +344,7 @@ impl Default for Render {
             light_direction: const { RENDER_LIGHT_DIRECTION.vec3() },
             shadow_resolution: const { RENDER_SHADOW_RESOLUTION.u32() },
             shadow_kernel: const { RENDER_SHADOW_KERNEL.u32() },
+            depth_bits: const { RENDER_DEPTH_BITS.u32() },
             shadow_smoothing: const { RENDER_SHADOW_SMOOTHING.float() },
             shadow_strength: const { RENDER_SHADOW_STRENGTH.float() },
             particle_size: const { RENDER_PARTICLE_SIZE.float() },
@@ -402,6 +469,12 @@ impl Scene {
             ),
         })?;
         Scene::parse(&text, path)
+    }
+
+    /// Check a scene changed in code (a knob turned, a count scaled) as
+    /// reading a file would; mesh targets are loaded again.
+    pub fn recheck(&mut self) -> Result<()> {
+        self.check()
     }
 
     /// Parse and check scene text; `path` names it in messages.

@@ -594,6 +594,13 @@ pub const DT: Key = Key {
     doc: "Seconds per frame (the step used by attraction and advection).",
     ..K
 };
+pub const INTEGRATOR: Key = Key {
+    key: "integrator",
+    ty: "`\"ab2\"`, `\"euler\"` or `\"rk2\"`",
+    default: Def::Word("ab2"),
+    doc: "How markers and vortices move through the velocity grid each frame: `ab2` the paper's second-order Adams–Bashforth, x ← x + dt·(3/2·u(x) − 1/2·u_prev) (Euler on a particle's first step); `euler` forward Euler, x ← x + dt·u(x); `rk2` the midpoint rule, x ← x + dt·u(x + dt/2·u(x)) (two samples of the grid). See `docs/accuracy.md` for what each costs and buys.",
+    ..K
+};
 pub const DOMAIN: Key = Key {
     key: "domain",
     ty: "table",
@@ -790,6 +797,13 @@ pub const CONTROL_SWAPS: Key = Key {
     default: Def::Int(50_000),
     valid: from_to(0.0, 1e8),
     doc: "**C_opt**: swap proposals per frame in the correspondence step. A pair of control particles swaps targets when that lowers their summed squared distance.",
+    ..K
+};
+pub const CONTROL_SWAP_PAIRS: Key = Key {
+    key: "control.swap_pairs",
+    ty: "`\"uniform\"` or `\"near\"`",
+    default: Def::Word("uniform"),
+    doc: "Where swap proposals are drawn. `uniform` (the paper's): each batch pairs control particles through a random bijection of all of them. `near`: three batches in four pair particles that are close along a Morton curve of their positions (ranks k and k + d in curve order, d from 1 to 63, drawn per batch), the rest stay uniform so assignments still mix across the shape. Both are exact between backends; `docs/accuracy.md` compares them with the optimal assignment.",
     ..K
 };
 pub const CONTROL_ATTRACTION: Key = Key {
@@ -1001,6 +1015,15 @@ pub const TURBULENCE_PSE_DISTANCE: Key = Key {
     default: Def::Float(0.2),
     valid: HALF_CELL_TO_HALF_EXTENT,
     doc: "**d_max** (domain units): how far the exchange reaches.",
+    ..K
+};
+pub const TURBULENCE_VELOCITY_BITS: Key = Key {
+    key: "turbulence.velocity_bits",
+    ty: "integer (u32)",
+    default: Def::Text("the largest safe value"),
+    valid: from_to(0.0, 35.0),
+    also: ", and at most the largest safe value (see [Splat](#turbulence-splat))",
+    doc: "Fixed-point bits of the splat's velocity grid: steps of 2^−bits cell per second. Left out, the largest value at which no cell can overflow (see [Splat](#turbulence-splat)); fewer bits make the velocity coarser at no saving in time (for the accuracy report).",
     ..K
 };
 pub const TURBULENCE_SPINNING: Key = Key {
@@ -1236,6 +1259,14 @@ pub const RENDER_SHADOW_KERNEL: Key = Key {
     doc: "**K**: each marker counts occluders in the K × K texels around its own.",
     ..K
 };
+pub const RENDER_DEPTH_BITS: Key = Key {
+    key: "render.depth_bits",
+    ty: "integer (u32)",
+    default: Def::Int(32),
+    valid: from_to(8.0, 32.0),
+    doc: "Bits of the camera depth keys the back-to-front sort compares (one radix pass per 8 bits, so 8 bits sort in one pass, 32 in four). Below 32 the key is the depth in steps of R · 2^(4 − bits) (R the grid's half-diagonal): markers closer in depth than that keep their index order.",
+    ..K
+};
 pub const RENDER_SHADOW_SMOOTHING: Key = Key {
     key: "render.shadow_smoothing",
     ty: "float",
@@ -1293,6 +1324,7 @@ pub static ALL: &[&Key] = &[
     &SEED,
     &FRAMES,
     &DT,
+    &INTEGRATOR,
     &DOMAIN,
     &EMITTER,
     &CONTROL,
@@ -1317,6 +1349,7 @@ pub static ALL: &[&Key] = &[
     &CONTROL_DARTS,
     &CONTROL_DENSITY_RATIO,
     &CONTROL_SWAPS,
+    &CONTROL_SWAP_PAIRS,
     &CONTROL_ATTRACTION,
     &CONTROL_ATTRACTION_OFFSET,
     &CONTROL_ATTRACTION_RAMP,
@@ -1340,6 +1373,7 @@ pub static ALL: &[&Key] = &[
     &TURBULENCE_PSE_STRENGTH,
     &TURBULENCE_PSE_DISTANCE,
     &TURBULENCE_SPINNING,
+    &TURBULENCE_VELOCITY_BITS,
     &TARGET_SHAPE,
     &TARGET_FROM_FRAME,
     &TARGET_RADIUS,
@@ -1364,6 +1398,7 @@ pub static ALL: &[&Key] = &[
     &RENDER_LIGHT_DIRECTION,
     &RENDER_SHADOW_RESOLUTION,
     &RENDER_SHADOW_KERNEL,
+    &RENDER_DEPTH_BITS,
     &RENDER_SHADOW_SMOOTHING,
     &RENDER_SHADOW_STRENGTH,
     &RENDER_PARTICLE_SIZE,

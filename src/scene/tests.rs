@@ -781,6 +781,13 @@ fn refused() -> Vec<No> {
         no(with("", "[turbulence]\ncapacity = 0\n"), "turbulence.capacity", &["1 to 1048576"]),
         no(with("", "[turbulence]\nspawn_darts = 10000001\n"), "turbulence.spawn_darts", &["0 to 10000000"]),
         no(with("", "[turbulence]\npse_distance = nan\n"), "turbulence.pse_distance", &["out of range"]),
+        // The defaults on the test grid are safe at 14 bits (σ_max 4.16 cells).
+        no(with("", "[turbulence]\nvelocity_bits = 15\n"), "turbulence.velocity_bits", &["more than the largest safe value, 14"]),
+        no(with("", "[turbulence]\nvelocity_bits = 36\n"), "turbulence.velocity_bits", &["0 to 35"]),
+        no(with("", "[render]\ndepth_bits = 7\n"), "render.depth_bits", &["8 to 32"]),
+        no(with("", "[render]\ndepth_bits = 33\n"), "render.depth_bits", &["8 to 32"]),
+        no(with("", "[control]\nswap_pairs = \"far\"\n"), "control.swap_pairs", &["unknown variant", "uniform", "near"]),
+        no(with("integrator = \"rk4\"\n", ""), "integrator", &["unknown variant", "ab2", "euler", "rk2"]),
         // [render].
         no(with("", "[render]\ncamera_fov = 200\n"), "render.camera_fov", &["1 to 170 degrees"]),
         no(with("", "[render]\nshadow_kernel = 8\n"), "render.shadow_kernel", &["not allowed", "an odd number from 1 to 15"]),
@@ -1142,6 +1149,7 @@ fn defaults_come_from_the_key_table() {
         (&spec::SEED, s.seed.to_string()),
         (&spec::FRAMES, s.frames.to_string()),
         (&spec::DT, format!("{:?}", s.dt)),
+        (&spec::INTEGRATOR, s.integrator.name().to_string()),
         (&spec::DOMAIN_CELLS, s.domain.cells.to_string()),
         (&spec::EMITTER_START_FRAME, s.emitters[0].start_frame.to_string()),
         (&spec::EMITTER_RATE, s.emitters[0].rate.to_string()),
@@ -1155,6 +1163,7 @@ fn defaults_come_from_the_key_table() {
         (&spec::CONTROL_DARTS, s.control.darts.to_string()),
         (&spec::CONTROL_DENSITY_RATIO, format!("{:?}", s.control.density_ratio)),
         (&spec::CONTROL_SWAPS, s.control.swaps.to_string()),
+        (&spec::CONTROL_SWAP_PAIRS, s.control.swap_pairs.name().to_string()),
         (&spec::CONTROL_ATTRACTION, format!("{:?}", s.control.attraction)),
         (
             &spec::CONTROL_ATTRACTION_OFFSET,
@@ -1199,6 +1208,7 @@ fn defaults_come_from_the_key_table() {
         (&spec::RENDER_LIGHT_DIRECTION, format!("{:?}", r.light_direction)),
         (&spec::RENDER_SHADOW_RESOLUTION, r.shadow_resolution.to_string()),
         (&spec::RENDER_SHADOW_KERNEL, r.shadow_kernel.to_string()),
+        (&spec::RENDER_DEPTH_BITS, r.depth_bits.to_string()),
         (&spec::RENDER_SHADOW_SMOOTHING, format!("{:?}", r.shadow_smoothing)),
         (&spec::RENDER_SHADOW_STRENGTH, format!("{:?}", r.shadow_strength)),
         (&spec::RENDER_PARTICLE_SIZE, format!("{:?}", r.particle_size)),

@@ -26,6 +26,8 @@ pub struct CpuSim {
     /// single-threaded twins.
     pub parallel: bool,
     pub sim: SimParams,
+    /// The scene's advection integrator (the advect kernel's override).
+    pub integrator: crate::scene::Integrator,
     pub marker_radius: u32,
     pub batches: Vec<BatchParams>,
     pub swaps: Vec<correspondence::SwapParams>,
@@ -71,9 +73,10 @@ impl CpuSim {
         Ok(CpuSim {
             parallel,
             sim,
+            integrator: scene.integrator,
             marker_radius: scene.radius_cells(scene.control.marker_radius),
             batches: place::scene_batches(scene, &sim),
-            swaps: correspondence::swap_batches(sim.n_controls, scene.control.swaps),
+            swaps: correspondence::swap_batches_for(sim.n_controls, scene.control.swaps, scene.control.swap_pairs),
             emitters: emit::EmitterGpu::from_scene(scene),
             marker_pos: vec![nan; m],
             marker_vel: vec![Vec4::ZERO; m],

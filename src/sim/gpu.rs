@@ -302,8 +302,14 @@ impl GpuSim {
             Some(p) => Some(target_switch::SwitchGpu::new(ctx, p, pr, &core)?),
             None => None,
         };
-        let correspondence =
-            correspondence::CorrespondenceGpu::new(ctx, &cp.correspondence, &core, scene.control.swaps);
+        let correspondence = correspondence::CorrespondenceGpu::new(
+            ctx,
+            &cp.correspondence,
+            pr,
+            &core,
+            scene.control.swaps,
+            scene.control.swap_pairs,
+        )?;
         let attraction = attraction::AttractionGpu::new(ctx, &cp.attraction, &core);
         let control_velocity = control_velocity::ControlVelocityGpu::new(ctx, &cp.control_velocity, pr, &core)?;
         let vortex = match (&scene.turbulence, &pipes.vortices) {
@@ -321,7 +327,7 @@ impl GpuSim {
             (Some(v), Some(p)) => Some(vortex_removal::RemovalGpu::new(ctx, p, pr, &core, v, &markers.blurred)?),
             _ => None,
         };
-        let advect = advect::AdvectGpu::new(ctx, &cp.advect, &core, vortex.as_ref());
+        let advect = advect::AdvectGpu::new(ctx, &cp.advect, &core, vortex.as_ref(), scene.integrator);
         let redistribute = match Stage::Redistribute.in_scene(scene) {
             true => Some(redistribute::RedistributeGpu::new(
                 ctx,
@@ -411,7 +417,7 @@ impl GpuSim {
                     s.record(p, pr, enc);
                 }
             }
-            Stage::Correspondence => self.correspondence.record(&cp.correspondence, enc),
+            Stage::Correspondence => self.correspondence.record(&cp.correspondence, pr, enc),
             Stage::Attraction => self.attraction.record(&cp.attraction, enc),
             Stage::ControlDensity => self.controls.record(pr, enc),
             Stage::ControlVelocity => self.control_velocity.record(&cp.control_velocity, pr, enc),

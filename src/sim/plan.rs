@@ -138,6 +138,8 @@ impl Stage {
             Stage::Place => &["prims/scan_reduce.wgsl", "prims/scan_down.wgsl", "prims/count_add.wgsl"],
             Stage::TargetSampling => stages::targets::PRIM_KERNELS,
             Stage::TargetSwitch => stages::target_switch::PRIM_KERNELS,
+            // The radix sort of the curve order: with near swap pairs only.
+            Stage::Correspondence => stages::correspondence::PRIM_KERNELS,
             Stage::ControlVelocity => stages::control_velocity::PRIM_KERNELS,
             Stage::Vortices => stages::vortices::PRIM_KERNELS,
             Stage::VortexRemoval => stages::vortex_removal::PRIM_KERNELS,

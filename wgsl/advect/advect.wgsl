@@ -1,16 +1,34 @@
-// Second-order Adams-Bashforth advection on the trilinearly sampled velocity
-// grid: x += dt (3/2 u(x) - 1/2 u_prev), Euler on a particle's first step
-// (position w = 0); a particle inside the grid stays inside it. Non-finite particles
-// (not yet emitted) are left alone. Particles are bound in ranges, so the
-// count is not limited by one binding. Used for markers (and vortices).
+// Advection on the trilinearly sampled velocity grid, by the scene's
+// integrator (the override INTEGRATOR, so each is a pipeline of its own):
+// 0, the paper's second-order Adams-Bashforth, x += dt (3/2 u(x) - 1/2 u_prev),
+// Euler on a particle's first step (position w = 0); 1, forward Euler,
+// x += dt u(x); 2, the midpoint rule (RK2), x += dt u(x + dt/2 u(x)).
+// A particle inside the grid stays inside it. Non-finite particles (not yet
+// emitted) are left alone. Particles are bound in ranges, so the count is
+// not limited by one binding. Used for markers (and vortices).
 // Twin: sim::stages::advect::advect.
 #include "shared/sim.wgsl"
+
+override INTEGRATOR: u32 = 0u;
 
 @group(0) @binding(0) var<uniform> sim: SimParams;
 @group(0) @binding(1) var<uniform> rp: RangeParams;
 @group(0) @binding(2) var<storage, read> velocity: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read_write> positions: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> prev_vel: array<vec4<f32>>;
+
+fn sample_velocity(g: Grid, p: vec3<f32>) -> vec3<f32> {
+    let t = grid_trilinear(g, p);
+    var u = vec3<f32>(0.0);
+    for (var k = 0u; k < 8u; k++) {
+        var c = 0u;
+        let w = grid_corner_weight(g, t, k, &c);
+        if (w != 0.0) {
+            u += w * velocity[c].xyz;
+        }
+    }
+    return u;
+}
 
 @compute @workgroup_size(256)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -24,18 +42,13 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         return;
     }
     let g = sim.grid;
-    let t = grid_trilinear(g, p.xyz);
-    var u = vec3<f32>(0.0);
-    for (var k = 0u; k < 8u; k++) {
-        var c = 0u;
-        let w = grid_corner_weight(g, t, k, &c);
-        if (w != 0.0) {
-            u += w * velocity[c].xyz;
-        }
-    }
+    let u = sample_velocity(g, p.xyz);
     var step = u;
-    if (p.w != 0.0) {
+    if (INTEGRATOR == 0u && p.w != 0.0) {
         step = 1.5 * u - 0.5 * prev_vel[i].xyz;
+    }
+    if (INTEGRATOR == 2u) {
+        step = sample_velocity(g, p.xyz + (0.5 * sim.dt) * u);
     }
     // A particle inside the grid stops at its boundary instead of leaving it
     // (outside, the velocity is zero and it would stay there until redistributed).

@@ -1,6 +1,9 @@
 // Camera depth keys for the back-to-front sort: the integer depth along the
 // camera's forward axis, inverted so an ascending radix sort puts the farthest
-// first; markers not yet live get the largest key and sort last.
+// first; markers not yet live get the largest key and sort last. With fewer
+// than 32 depth bits the key is the top depth_bits of its 30 varying bits (a
+// live key's top two are always set: the depth plus 2^29 lies in (2^28, 3 2^28)),
+// so the sort, on depth_bits bits, takes fewer passes.
 // Twin: sim::stages::render::depth_sort::depth_keys.
 #include "shared/render.wgsl"
 
@@ -23,5 +26,9 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         keys[i] = 0xffffffffu;
         return;
     }
-    keys[i] = ~u32(idot(render_q(rp, p), rp.cam_f) + (1 << 29u));
+    var k = ~u32(idot(render_q(rp, p), rp.cam_f) + (1 << 29u));
+    if (rp.depth_bits < 32u) {
+        k = (k & 0x3fffffffu) >> (30u - min(rp.depth_bits, 30u));
+    }
+    keys[i] = k;
 }

@@ -31,7 +31,8 @@ struct RenderParams {
     height: u32,
     // Depth units a texel must be in front by to occlude.
     bias: i32,
-    _pad: u32,
+    // Bits of the depth keys the back-to-front sort compares (8 to 32).
+    depth_bits: u32,
 }
 
 const RQ_LIMIT: i32 = 8192;

@@ -170,3 +170,21 @@ fn dist2_q(a: vec3<i32>, b: vec3<i32>) -> u32 {
     let d = vec3<u32>(abs(a - b));
     return d.x * d.x + d.y * d.y + d.z * d.z;
 }
+
+// Spread the low 10 bits of x to every third bit.
+fn spread3(x_in: u32) -> u32 {
+    var x = x_in & 0x3ffu;
+    x = (x | (x << 16u)) & 0x030000ffu;
+    x = (x | (x << 8u)) & 0x0300f00fu;
+    x = (x | (x << 4u)) & 0x030c30c3u;
+    x = (x | (x << 2u)) & 0x09249249u;
+    return x;
+}
+
+// 30-bit Morton key of a fixed-point position (the target switch's curve and
+// the near swap pairs'). Twin: sim::stages::target_switch::morton.
+fn morton(g: Grid, scale: f32, p: vec3<f32>) -> u32 {
+    let q = vec3<u32>(quantize(g, scale, p)) >> vec3<u32>(QUANT_BITS - 10u);
+    let c = min(q, vec3<u32>(1023u));
+    return spread3(c.x) | (spread3(c.y) << 1u) | (spread3(c.z) << 2u);
+}

@@ -1,6 +1,6 @@
 // A target switch, step 1: Morton keys of the live control particles' and the
 // new target particles' fixed-point positions (dead controls sort last), so a
-// sort of each puts both in one space-filling-curve order. Twin: sim::stages::target_switch::switch_keys.
+// sort of each puts both in one space-filling-curve order (`morton`, shared/sim.wgsl). Twin: sim::stages::target_switch::switch_keys.
 #include "shared/sim.wgsl"
 
 @group(0) @binding(0) var<uniform> sim: SimParams;
@@ -12,22 +12,6 @@
 @group(0) @binding(6) var<storage, read_write> tkeys: array<u32>;
 @group(0) @binding(7) var<storage, read_write> tvals: array<u32>;
 
-// Spread the low 10 bits of x to every third bit.
-fn spread3(x_in: u32) -> u32 {
-    var x = x_in & 0x3ffu;
-    x = (x | (x << 16u)) & 0x030000ffu;
-    x = (x | (x << 8u)) & 0x0300f00fu;
-    x = (x | (x << 4u)) & 0x030c30c3u;
-    x = (x | (x << 2u)) & 0x09249249u;
-    return x;
-}
-
-fn morton(p: vec3<f32>) -> u32 {
-    let q = vec3<u32>(quantize(sim.grid, sim.quant_scale, p)) >> vec3<u32>(QUANT_BITS - 10u);
-    let c = min(q, vec3<u32>(1023u));
-    return spread3(c.x) | (spread3(c.y) << 1u) | (spread3(c.z) << 2u);
-}
-
 @compute @workgroup_size(256)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
@@ -36,8 +20,8 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         return;
     }
     let live = i < min(counters[0], sim.n_controls);
-    ckeys[i] = select(0xffffffffu, morton(ctrl_pos[i].xyz), live);
+    ckeys[i] = select(0xffffffffu, morton(sim.grid, sim.quant_scale, ctrl_pos[i].xyz), live);
     cvals[i] = i;
-    tkeys[i] = morton(targets[i].xyz);
+    tkeys[i] = morton(sim.grid, sim.quant_scale, targets[i].xyz);
     tvals[i] = i;
 }

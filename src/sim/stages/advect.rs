@@ -1,7 +1,10 @@
 //! Stage **advect** (paper §6.1): markers (and vortices, with turbulence) move
 //! through the trilinearly sampled velocity grid (u_c + u_v with turbulence,
-//! else u_c) by second-order Adams–Bashforth, x ← x + dt·(3/2·u(x) −
-//! 1/2·u_prev), Euler on a particle's first step; a particle inside the
+//! else u_c) by the scene's `integrator`: the paper's second-order
+//! Adams–Bashforth, x ← x + dt·(3/2·u(x) − 1/2·u_prev), Euler on a particle's
+//! first step (the default); forward Euler; or the midpoint rule (RK2, two
+//! samples), so the accuracy report can set the paper's choice against its
+//! neighbours. Each integrator is its own pipeline (a WGSL override). A particle inside the
 //! grid that a fast step would carry out of it stops at its boundary (outside, the velocity is zero and it would sit there until
 //! redistributed). Markers are bound in ranges, so their count is not limited by one
 //! storage binding.
@@ -13,6 +16,7 @@ use crate::error::Result;
 use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
+use crate::scene::Integrator;
 use crate::sim::gpu::Core;
 use crate::sim::params::{RangeParams, SimParams};
 use crate::sim::shared::{sample_vec, v3};
@@ -20,22 +24,33 @@ use glam::{Vec3, Vec4};
 
 // ---- CPU twin ----
 
-/// Twin of `advect.wgsl` over one range.
-pub fn advect(sim: &SimParams, rp: &RangeParams, velocity: &[Vec4], positions: &mut [Vec4], prev_vel: &mut [Vec4]) {
+/// Twin of `advect.wgsl` over one range; `integrator` is the kernel's `INTEGRATOR` override.
+pub fn advect(
+    sim: &SimParams,
+    rp: &RangeParams,
+    velocity: &[Vec4],
+    positions: &mut [Vec4],
+    prev_vel: &mut [Vec4],
+    integrator: Integrator,
+) {
     for i in 0..rp.len as usize {
-        advect_one(sim, velocity, &mut positions[i], &mut prev_vel[i]);
+        advect_one(sim, velocity, &mut positions[i], &mut prev_vel[i], integrator);
     }
 }
 
 /// One particle of [`advect`]: the kernel's thread.
-fn advect_one(sim: &SimParams, velocity: &[Vec4], position: &mut Vec4, prev_vel: &mut Vec4) {
+fn advect_one(sim: &SimParams, velocity: &[Vec4], position: &mut Vec4, prev_vel: &mut Vec4, integrator: Integrator) {
     let g = sim.grid();
     let p = *position;
     if !p.truncate().is_finite() {
         return;
     }
     let u = sample_vec(&g, velocity, p.truncate());
-    let step = if p.w != 0.0 { 1.5 * u - 0.5 * v3(*prev_vel) } else { u };
+    let step = match integrator {
+        Integrator::Ab2 if p.w != 0.0 => 1.5 * u - 0.5 * v3(*prev_vel),
+        Integrator::Ab2 | Integrator::Euler => u,
+        Integrator::Rk2 => sample_vec(&g, velocity, p.truncate() + (0.5 * sim.dt) * u),
+    };
     let mut q = p.truncate() + sim.dt * step;
     let hi = Vec3::from_array(sim.grid.max);
     if p.truncate().cmpge(g.origin).all() && p.truncate().cmple(hi).all() {
@@ -47,7 +62,14 @@ fn advect_one(sim: &SimParams, velocity: &[Vec4], position: &mut Vec4, prev_vel:
 
 /// [`advect`] on every core: particles are independent, each moved as the
 /// twin moves it (the same bits).
-pub fn advect_par(sim: &SimParams, rp: &RangeParams, velocity: &[Vec4], positions: &mut [Vec4], prev_vel: &mut [Vec4]) {
+pub fn advect_par(
+    sim: &SimParams,
+    rp: &RangeParams,
+    velocity: &[Vec4],
+    positions: &mut [Vec4],
+    prev_vel: &mut [Vec4],
+    integrator: Integrator,
+) {
     use rayon::prelude::*;
     let n = rp.len as usize;
     positions[..n]
@@ -55,7 +77,7 @@ pub fn advect_par(sim: &SimParams, rp: &RangeParams, velocity: &[Vec4], position
         .zip(prev_vel[..n].par_chunks_mut(8192))
         .for_each(|(p, v)| {
             for (p, v) in p.iter_mut().zip(v) {
-                advect_one(sim, velocity, p, v);
+                advect_one(sim, velocity, p, v, integrator);
             }
         });
 }
@@ -65,6 +87,7 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
     let sim = s.sim;
     let all = s.all_markers();
     let markers = if s.parallel { advect_par } else { advect };
+    let it = s.integrator;
     match &mut s.vortex {
         Some(v) => {
             let vr = RangeParams {
@@ -73,10 +96,10 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
                 _pad: 0,
                 group_base: 0,
             };
-            advect(&sim, &vr, &v.combined, &mut v.pos, &mut v.prev);
-            markers(&sim, &all, &v.combined, &mut s.marker_pos, &mut s.marker_vel);
+            advect(&sim, &vr, &v.combined, &mut v.pos, &mut v.prev, it);
+            markers(&sim, &all, &v.combined, &mut s.marker_pos, &mut s.marker_vel, it);
         }
-        None => markers(&sim, &all, &s.velocity, &mut s.marker_pos, &mut s.marker_vel),
+        None => markers(&sim, &all, &s.velocity, &mut s.marker_pos, &mut s.marker_vel, it),
     }
 }
 
@@ -91,16 +114,35 @@ kernel! {
 
 pub const KERNELS: &[Kernel] = &[AdvectBinds::KERNEL];
 
+/// The advect kernel for one integrator (the `INTEGRATOR` override).
+pub fn pipeline(ctx: &GpuContext, integrator: Integrator) -> Result<wgpu::ComputePipeline> {
+    let k = AdvectBinds::KERNEL;
+    match integrator {
+        // The paper's: the kernel as it has always been built.
+        Integrator::Ab2 => k.pipeline(ctx),
+        _ => ctx.compute_pipeline(k.file, &[("INTEGRATOR", integrator.code() as f64)]),
+    }
+}
+
+/// One pipeline per integrator, in [`Integrator::code`] order.
 #[derive(Debug)]
 pub struct Pipelines {
-    pub advect: wgpu::ComputePipeline,
+    pub advect: [wgpu::ComputePipeline; 3],
 }
 
 impl Pipelines {
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         Ok(Pipelines {
-            advect: AdvectBinds::KERNEL.pipeline(ctx)?,
+            advect: [
+                pipeline(ctx, Integrator::Ab2)?,
+                pipeline(ctx, Integrator::Euler)?,
+                pipeline(ctx, Integrator::Rk2)?,
+            ],
         })
+    }
+
+    pub fn get(&self, integrator: Integrator) -> &wgpu::ComputePipeline {
+        &self.advect[integrator.code() as usize]
     }
 }
 
@@ -109,10 +151,18 @@ impl Pipelines {
 pub struct AdvectGpu {
     markers: Vec<(u32, wgpu::BindGroup)>,
     vortices: Option<(u32, wgpu::BindGroup)>,
+    integrator: Integrator,
 }
 
 impl AdvectGpu {
-    pub fn new(ctx: &GpuContext, p: &Pipelines, core: &Core, vortex: Option<&VortexGpu>) -> Self {
+    pub fn new(
+        ctx: &GpuContext,
+        p: &Pipelines,
+        core: &Core,
+        vortex: Option<&VortexGpu>,
+        integrator: Integrator,
+    ) -> Self {
+        let pl = p.get(integrator);
         let markers = core
             .ranges
             .iter()
@@ -124,7 +174,7 @@ impl AdvectGpu {
                     positions: core.marker_pos_range(r),
                     prev_vel: core.marker_vel_range(r),
                 }
-                .bind(ctx, &p.advect);
+                .bind(ctx, pl);
                 (r.rp.len, bg)
             })
             .collect();
@@ -146,15 +196,19 @@ impl AdvectGpu {
                 positions: whole(&v.pos),
                 prev_vel: whole(&v.prev),
             }
-            .bind(ctx, &p.advect);
+            .bind(ctx, pl);
             (cap, bg)
         });
-        AdvectGpu { markers, vortices }
+        AdvectGpu {
+            markers,
+            vortices,
+            integrator,
+        }
     }
 
     pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder) {
         for (len, bg) in self.vortices.iter().chain(&self.markers) {
-            AdvectBinds::KERNEL.dispatch(enc, &p.advect, bg, *len as usize);
+            AdvectBinds::KERNEL.dispatch(enc, p.get(self.integrator), bg, *len as usize);
         }
     }
 }

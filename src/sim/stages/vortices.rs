@@ -71,12 +71,20 @@ pub fn vel_bits(capacity: u32, max_magnitude: f32, max_sigma_cells: f32) -> u32 
     bits.clamp(0.0, 35.0) as u32
 }
 
+/// The largest velocity bits at which the scene's vortices cannot overflow a
+/// cell ([`vel_bits`] for its capacity, clamp and largest radius in cells):
+/// the default, and the most `turbulence.velocity_bits` may ask for.
+pub fn safe_vel_bits(grid: &Grid, t: &Turbulence) -> u32 {
+    let sigma_cells = (t.radius * (1.0 + t.radius_spread) * grid.inv_cell()).min(MAX_SIGMA_Q as f32 / VQ);
+    vel_bits(t.capacity, t.max_magnitude, sigma_cells)
+}
+
 impl VortexParams {
     pub fn from_scene(scene: &Scene, t: &Turbulence) -> Self {
         let grid = scene.grid();
         let bins = crate::sim::params::bin_grid(&grid, t.pse_distance);
-        let sigma_cells = (t.radius * (1.0 + t.radius_spread) * grid.inv_cell()).min(MAX_SIGMA_Q as f32 / VQ);
-        let bits = vel_bits(t.capacity, t.max_magnitude, sigma_cells);
+        // A scene may ask for a coarser velocity (the accuracy report's knob).
+        let bits = t.velocity_bits.unwrap_or_else(|| safe_vel_bits(&grid, t));
         VortexParams {
             bins: bins.gpu(),
             capacity: t.capacity,
@@ -766,13 +774,19 @@ impl VortexGpu {
             CommitBinds::KERNEL.dispatch(enc, &p.commit, &self.bg_commit, d);
             count::record(pr, enc, &self.bg_count_spawn);
         }
-        enc.clear_buffer(&self.vgrid, 0, None);
-        SplatBinds::KERNEL.dispatch(enc, &p.splat, &self.bg_splat, cap);
+        self.record_splat(p, enc);
         CombineBinds::KERNEL.dispatch(enc, &p.combine, &self.bg_combine, self.cells as usize);
         self.bins.record(pr, enc);
         PseBinds::KERNEL.dispatch(enc, &p.pse, &self.bg_pse, cap);
         enc.copy_buffer_to_buffer(&self.omega_tmp, 0, &self.omega, 0, self.omega.size());
         SpinBinds::KERNEL.dispatch(enc, &p.spin, &self.bg_spin, cap);
+    }
+
+    /// The splat alone: the vortex velocity grid cleared, then every vortex
+    /// slot splatted (the accuracy harness measures it on the current vortices).
+    pub fn record_splat(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder) {
+        enc.clear_buffer(&self.vgrid, 0, None);
+        SplatBinds::KERNEL.dispatch(enc, &p.splat, &self.bg_splat, self.vp.capacity as usize);
     }
 
     /// (vortex ω, energy partials) for the stats.

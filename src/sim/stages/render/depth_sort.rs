@@ -32,9 +32,22 @@ fn depth_key(frame: &FrameParams, r: &RenderParams, positions: &[Vec4], i: usize
     let key = if i as u32 >= frame.n_emitted || !p.is_finite() {
         u32::MAX
     } else {
-        !((idot(render_q(r, p), r.cam_f) + (1 << 29)) as u32)
+        depth_key_bits(!((idot(render_q(r, p), r.cam_f) + (1 << 29)) as u32), r.depth_bits)
     };
     (key, i as u32)
+}
+
+/// A live marker's 32-bit key cut to `bits` (WGSL `depth_keys`): below 32,
+/// the top `bits` of its 30 varying bits (the depth plus 2^29 lies in
+/// (2^28, 3·2^28), so a live key's top two bits are always set). The dead
+/// markers' u32::MAX is then the largest `bits`-bit key too, and no live key
+/// reaches it.
+pub fn depth_key_bits(key: u32, bits: u32) -> u32 {
+    if bits >= 32 {
+        key
+    } else {
+        (key & 0x3fff_ffff) >> (30 - bits.min(30))
+    }
 }
 
 /// [`depth_keys`] on every core (the same keys).
@@ -54,8 +67,9 @@ pub fn depth_keys_par(frame: &FrameParams, r: &RenderParams, positions: &[Vec4],
 }
 
 /// The CPU executor's depth sort: keys, then the stable sort (the twin's
-/// radix sort, or on every core the sort of (key, index) pairs, which gives
-/// the same order).
+/// radix sort on `depth_bits` bits, or on every core the sort of (key, index)
+/// pairs, which gives the same order: live keys fit in `depth_bits` bits and
+/// the dead markers' u32::MAX sorts last either way).
 pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
     let parallel = s.parallel;
     if let Some(r) = &mut s.render {
@@ -68,7 +82,7 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
             crate::prims::sort::sort_indexed_par(&mut keys, &mut r.order);
         } else {
             depth_keys(fp, &r.rp, &s.marker_pos, &mut keys, &mut r.order);
-            radix_sort(&mut keys, Some(&mut r.order), 32);
+            radix_sort(&mut keys, Some(&mut r.order), r.rp.depth_bits);
         }
     }
 }
@@ -106,7 +120,7 @@ impl DepthSortGpu {
         let n = rp.n_markers as u64;
         let keys = ctx.storage_buffer("render.depth_keys", n * 4)?;
         let order = ctx.storage_buffer("render.order", n * 4)?;
-        let sort = SortPlan::new(pr, &keys, Some(&order), rp.n_markers, 32)?;
+        let sort = SortPlan::new(pr, &keys, Some(&order), rp.n_markers, rp.depth_bits)?;
         let bg = DepthKeysBinds {
             frame: whole(inp.frame_uniform),
             rp: whole(ru),

@@ -49,7 +49,8 @@ pub struct RenderParams {
     pub width: u32,
     pub height: u32,
     pub bias: i32,
-    pub _pad: u32,
+    /// Bits of the depth keys the sort compares (`render.depth_bits`, 8 to 32).
+    pub depth_bits: u32,
 }
 
 const RQ_LIMIT: i32 = 8192;
@@ -98,7 +99,7 @@ impl RenderParams {
             height: r.height,
             // Two particle radii of depth, in the 2^-26 R units of light depth.
             bias: (2.0 * r.particle_size / radius * 67_108_864.0) as i32,
-            _pad: 0,
+            depth_bits: r.depth_bits,
         }
     }
 }
