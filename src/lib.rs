@@ -5,6 +5,7 @@
 //! The library takes the caller's `wgpu::Device`/`Queue` ([`GpuContext::from_device`]),
 //! records into the caller's encoder, and exposes the buffers it owns.
 
+pub mod accuracy;
 pub mod backend;
 pub mod bench;
 pub mod error;

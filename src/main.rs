@@ -50,6 +50,14 @@ enum BenchBackend {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum AccuracyBackend {
+    /// Compute kernels on the wgpu adapter (lavapipe counts).
+    Gpu,
+    /// The parallel CPU path.
+    Cpu,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum ExportArg {
     Ply,
 }
@@ -111,6 +119,24 @@ enum Command {
         /// Also write the figures as JSON: {"adapter", "rows": [{"stage", "markers", "backend", "ms"}]}.
         #[arg(long)]
         json: Option<PathBuf>,
+    },
+    /// What accuracy costs in time: each knob at a ladder of values around the
+    /// scene's own, its error against an independent f64 reference and the time
+    /// it costs; DIR/accuracy.json, DIR/accuracy.md and DIR/accuracy.png.
+    Accuracy {
+        scene: PathBuf,
+        /// Knobs to measure (default: every knob the scene uses); `name=v1:v2:v3`
+        /// measures those values instead of the knob's ladder.
+        #[arg(long, value_delimiter = ',')]
+        knobs: Vec<String>,
+        /// The scene at a small size and short ladders (a minute or two on lavapipe).
+        #[arg(long)]
+        quick: bool,
+        #[arg(long, value_enum, default_value_t = AccuracyBackend::Gpu)]
+        backend: AccuracyBackend,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Without running: the stages the scene runs, each buffer and its size,
     /// bytes per marker, total device memory, and whether the adapter holds it.
@@ -224,6 +250,13 @@ fn main() -> ExitCode {
             frames,
             json,
         } => bench(&scene, &markers, &backend, warmup, frames, json),
+        Command::Accuracy {
+            scene,
+            knobs,
+            quick,
+            backend,
+            out,
+        } => accuracy(&scene, &knobs, quick, backend, &out),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -628,5 +661,58 @@ fn bench(
         export::write_atomic(&p, text.as_bytes())?;
         say!("wisp: figures in {}", p.display());
     }
+    Ok(())
+}
+
+fn accuracy(path: &Path, knobs: &[String], quick: bool, backend: AccuracyBackend, out: &Path) -> Result<(), Failure> {
+    use wisp::accuracy::{self, Backend, Options, Request};
+    let scene = load(path, None)?;
+    prepare_out(out, false)?;
+    let opts = Options {
+        knobs: knobs
+            .iter()
+            .filter(|k| !k.trim().is_empty())
+            .map(|k| Request::parse(k))
+            .collect(),
+        quick,
+    };
+    let be = match backend {
+        AccuracyBackend::Gpu => Backend::Gpu(GpuContext::headless()?),
+        AccuracyBackend::Cpu => Backend::Cpu,
+    };
+    say!("wisp: accuracy of {} on {}", path.display(), be.adapter());
+    let bar = indicatif::ProgressBar::new(0).with_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {elapsed_precise} {msg}")
+            .expect("a valid template"),
+    );
+    let report = accuracy::run(&scene, &opts, &be, &bar)?;
+    bar.finish_and_clear();
+    let write = |name: &str, bytes: &[u8]| -> Result<(), Failure> {
+        export::write_atomic(&out.join(name), bytes)?;
+        Ok(())
+    };
+    write("accuracy.json", report.json().as_bytes())?;
+    write("accuracy.md", report.markdown().as_bytes())?;
+    write("accuracy.png", &accuracy::plot::draw(&report)?.png()?)?;
+    for k in report.knobs() {
+        let rows = report.rows_of(k);
+        let line: Vec<String> = rows
+            .iter()
+            .map(|r| {
+                let v = if r.scene_value {
+                    format!("[{}]", r.value)
+                } else {
+                    r.value.clone()
+                };
+                format!(
+                    "{v}: {} ({} ms)",
+                    accuracy::report::num(r.error),
+                    accuracy::report::num(r.stage_ms)
+                )
+            })
+            .collect();
+        out!("{k:<18} {}", line.join(", "));
+    }
+    say!("wisp: accuracy.json, accuracy.md and accuracy.png in {}", out.display());
     Ok(())
 }
