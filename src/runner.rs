@@ -332,12 +332,18 @@ fn same_results(backend: &str) -> bool {
     backend == BackendKind::Cpu.name() || backend == BackendKind::Twin.name()
 }
 
-/// Create the output directory and its subfolders and prove it writable before any work.
-fn prepare_out(dir: &Path, opts: &RunOptions, render: bool) -> Result<()> {
+/// Create `dir` and prove it writable, before any work is done into it.
+pub fn writable_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let probe = dir.join(".wisp-write-probe");
     std::fs::write(&probe, b"").map_err(io(dir))?;
     let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Create the output directory and its subfolders and prove it writable before any work.
+fn prepare_out(dir: &Path, opts: &RunOptions, render: bool) -> Result<()> {
+    writable_dir(dir)?;
     let mut subs = Vec::new();
     if opts.export.contains(&Export::Ply) {
         subs.extend(["markers", "controls"]);
