@@ -12,7 +12,7 @@ use wisp::sim::params::{FrameParams, SimParams};
 use wisp::sim::stages::render::{self as rd, composite, depth_sort, occlusion, shadow_map};
 use wisp::sim::stages::render::{RenderGpu, RenderInputs, RenderParams};
 use wisp::timing::GpuTimer;
-use wisp::{twin, GpuContext, Primitives};
+use wisp::{GpuContext, Primitives};
 
 fn scene(markers: usize, shadow: u32) -> Scene {
     let text = format!(
@@ -78,7 +78,7 @@ fn main() {
                 .collect();
             let simu = ctx.uniform("sim", &sim);
             let frameu = ctx.uniform("frame", &fp);
-            let pb = twin::upload(&ctx, "pos", &pos).unwrap();
+            let pb = wisp::SplitBuffer::upload(&ctx, "pos", &wisp::Layout::new(&ctx, n as u64).unwrap(), &pos).unwrap();
             let r = RenderGpu::new(
                 &ctx,
                 &pipes,

@@ -176,25 +176,34 @@ async fn run(out: &Path) -> Result<(), Box<dyn std::error::Error>> {
             mapped_at_creation: false,
         });
         queue.write_buffer(&ubuf, 0, bytemuck::cast_slice(&u));
-        let bg = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("embed.points"),
-            layout: &pipeline.get_bind_group_layout(0),
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: ubuf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: v.markers.positions.as_entire_binding(),
-                },
-            ],
-        });
+        // The markers come in pieces of at most one storage binding (one piece
+        // unless they outgrow it): one bind group and one draw per piece.
+        for piece in v.markers.positions.pieces() {
+            let bg = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("embed.points"),
+                layout: &pipeline.get_bind_group_layout(0),
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: ubuf.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::Buffer(v.markers.positions.piece_binding(piece.index)),
+                    },
+                ],
+            });
+            let live = (v.markers.live as u64).saturating_sub(piece.first).min(piece.len) as u32;
+            draws.push((bg, live));
+        }
         println!(
-            "embed: simulation {k}: {} frames recorded, {} live markers of {} (stride {} B)",
-            v.frames, v.markers.live, v.markers.capacity, v.markers.stride
+            "embed: simulation {k}: {} frames recorded, {} live markers of {} (stride {} B, {} piece(s))",
+            v.frames,
+            v.markers.live,
+            v.markers.capacity,
+            v.markers.stride,
+            v.markers.positions.n_pieces()
         );
-        draws.push((bg, v.markers.live));
     }
     {
         let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {

@@ -26,9 +26,15 @@ pub enum WispError {
     #[error("out of device memory in {context}: {message}")]
     OutOfMemory { context: String, message: String },
 
-    /// A request exceeds what the device (or wisp) supports.
+    /// A request exceeds what the device (or wisp) supports: names what, the
+    /// bytes (or elements) it needs and the limit, before anything is allocated.
     #[error("{what} needs {needed} but the limit is {limit}")]
     TooLarge { what: String, needed: u64, limit: u64 },
+
+    /// Host memory for a marker-sized array could not be had: refused before
+    /// allocating where the budget is known, or by the allocator.
+    #[error("{what} needs {needed} bytes of host memory but {limit}")]
+    HostMemory { what: String, needed: u64, limit: String },
 
     /// A parameter outside its valid range.
     #[error("invalid parameter {name} = {value}: {allowed}")]

@@ -74,18 +74,68 @@ fn sync_parent(path: &Path) {
 /// Binary little-endian PLY of marker positions (xyz of each `Vec4`; every point
 /// given is written).
 pub fn markers_ply(positions: &[Vec4]) -> Vec<u8> {
-    let header = format!(
-        "ply\nformat binary_little_endian 1.0\ncomment wisp markers\n\
-         element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
-         end_header\n",
-        positions.len()
-    );
+    let header = markers_ply_header(positions.len() as u64);
     let mut out = Vec::with_capacity(header.len() + positions.len() * 12);
     out.extend_from_slice(header.as_bytes());
     for p in positions {
         push_xyz(&mut out, *p);
     }
     out
+}
+
+fn markers_ply_header(count: u64) -> String {
+    format!(
+        "ply\nformat binary_little_endian 1.0\ncomment wisp markers\n\
+         element vertex {count}\nproperty float x\nproperty float y\nproperty float z\n\
+         end_header\n"
+    )
+}
+
+/// The markers PLY of [`markers_ply`], written to `path` atomically (as
+/// [`write_atomic`]) from positions handed over in chunks by `source`, so the
+/// host holds one chunk, not the whole cloud. `count` points must come.
+pub fn write_markers_ply(
+    path: &Path,
+    count: u64,
+    source: impl FnOnce(&mut dyn FnMut(&[Vec4]) -> Result<()>) -> Result<()>,
+) -> Result<()> {
+    let io_err = |source: io::Error| WispError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let tmp = temp_path(path).map_err(io_err)?;
+    let result = (|| -> Result<()> {
+        let file = File::create(&tmp).map_err(io_err)?;
+        let mut w = io::BufWriter::with_capacity(1 << 20, file);
+        w.write_all(markers_ply_header(count).as_bytes()).map_err(io_err)?;
+        let mut written = 0u64;
+        let mut bytes = Vec::new();
+        source(&mut |chunk: &[Vec4]| {
+            bytes.clear();
+            for p in chunk {
+                push_xyz(&mut bytes, *p);
+            }
+            written += chunk.len() as u64;
+            w.write_all(&bytes).map_err(io_err)
+        })?;
+        if written != count {
+            return Err(io_err(io::Error::other(format!("{written} points of {count}"))));
+        }
+        let file = w.into_inner().map_err(|e| io_err(e.into_error()))?;
+        file.sync_all().map_err(io_err)?;
+        drop(file);
+        fs::rename(&tmp, path).map_err(io_err)
+    })();
+    match result {
+        Ok(()) => {
+            sync_parent(path);
+            Ok(())
+        }
+        Err(e) => {
+            let _ = fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
 }
 
 /// Binary little-endian PLY of control particles (`kind` 0) followed by target
@@ -405,6 +455,21 @@ mod tests {
             controls_ply(&pts, &targets, &assignment),
             controls_ply(&pts.clone(), &targets.clone(), &assignment.clone())
         );
+    }
+
+    #[test]
+    fn streamed_markers_equal_the_whole_file() {
+        let pts = sample_points(1000);
+        let dir = scratch_dir("stream");
+        let path = dir.join("m.ply");
+        write_markers_ply(&path, 1000, |f| pts.chunks(333).try_for_each(f)).unwrap();
+        assert_eq!(fs::read(&path).unwrap(), markers_ply(&pts));
+        // Too few points: an error, and nothing left behind.
+        let short = dir.join("short.ply");
+        assert!(write_markers_ply(&short, 1001, |f| f(&pts)).is_err());
+        assert!(!short.exists());
+        assert_eq!(entries(&dir), vec!["m.ply".to_string()]);
+        let _ = fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -66,6 +66,18 @@ impl GpuContext {
     }
 
     pub async fn headless_async() -> Result<Self> {
+        Self::headless_with_limits_async(env_limits).await
+    }
+
+    /// [`GpuContext::headless`] on a device requested with `limits(adapter's
+    /// limits)`: lower limits make a small device that behaves like a smaller
+    /// adapter (tests run the splitting of marker buffers at modest sizes on a
+    /// 1 MiB binding and a 4 MiB buffer).
+    pub fn headless_with_limits(limits: impl FnOnce(wgpu::Limits) -> wgpu::Limits) -> Result<Self> {
+        pollster::block_on(Self::headless_with_limits_async(limits))
+    }
+
+    pub async fn headless_with_limits_async(limits: impl FnOnce(wgpu::Limits) -> wgpu::Limits) -> Result<Self> {
         let instance = new_instance();
         let adapter = choose_adapter(&instance).await?;
         let info = adapter.get_info();
@@ -74,7 +86,7 @@ impl GpuContext {
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("wisp"),
                 required_features: features,
-                required_limits: adapter.limits(),
+                required_limits: limits(adapter.limits()),
                 ..Default::default()
             })
             .await
@@ -310,6 +322,21 @@ impl GpuContext {
         self.device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) })
     }
+}
+
+/// Lower the storage-binding and buffer limits to `WISP_MAX_STORAGE_BINDING` and
+/// `WISP_MAX_BUFFER` (bytes) where set: a way to run any scene as if on a
+/// smaller adapter (the split of marker buffers then shows at small sizes).
+pub fn env_limits(mut l: wgpu::Limits) -> wgpu::Limits {
+    let var = |k: &str| std::env::var(k).ok().and_then(|v| v.trim().parse::<u64>().ok());
+    if let Some(b) = var("WISP_MAX_BUFFER") {
+        l.max_buffer_size = l.max_buffer_size.min(b);
+    }
+    if let Some(b) = var("WISP_MAX_STORAGE_BINDING") {
+        l.max_storage_buffer_binding_size = l.max_storage_buffer_binding_size.min(b);
+    }
+    l.max_storage_buffer_binding_size = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
+    l
 }
 
 /// Whole-buffer binding.

@@ -91,6 +91,11 @@ enum Command {
         /// Frames timed (per-stage times are their mean).
         #[arg(long, default_value_t = 3)]
         frames: u32,
+        /// Also write the figures as JSON: {"adapter", "scene", "warmup",
+        /// "frames", "rows": [{"stage", "markers", "backend", "ms"}, ...]},
+        /// a "frame" row per marker count and backend.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
     /// Without running: the stages the scene runs, each buffer and its size,
     /// bytes per marker, total device memory, and whether the adapter holds it.
@@ -118,7 +123,11 @@ impl From<WispError> for Failure {
             | WispError::Mesh { .. }
             | WispError::InvalidParameter { .. }
             | WispError::Io { .. }
-            | WispError::NoAdapter { .. } => 2,
+            | WispError::NoAdapter { .. }
+            // Asking for more than the machine holds: fewer markers fix it.
+            | WispError::TooLarge { .. }
+            | WispError::HostMemory { .. }
+            | WispError::OutOfMemory { .. } => 2,
             _ => 1,
         };
         Failure {
@@ -169,7 +178,8 @@ fn main() -> ExitCode {
             backend,
             warmup,
             frames,
-        } => bench(&scene, &markers, &backend, warmup, frames),
+            json,
+        } => bench(&scene, &markers, &backend, warmup, frames, json.as_deref()),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -336,8 +346,13 @@ fn run(
             })?;
             writeln!(stats_file, "{line}").map_err(|e| io(&tmp_path, e))?;
             if export_fmt.is_some() && (f % every == 0 || f + 1 == scene.frames) {
-                let markers = sim.markers()?;
-                export::write_atomic(&dir.join(format!("markers/{f:05}.ply")), &export::markers_ply(&markers))?;
+                // Streamed from the device (or the twin's arrays) in chunks:
+                // host memory does not grow with the marker count.
+                export::write_markers_ply(
+                    &dir.join(format!("markers/{f:05}.ply")),
+                    sim.live_markers() as u64,
+                    |chunk| sim.markers_chunks(chunk),
+                )?;
                 let (c, t, a) = sim.controls()?;
                 export::write_atomic(
                     &dir.join(format!("controls/{f:05}.ply")),
@@ -390,6 +405,7 @@ fn run(
 }
 
 fn plan(path: &Path) -> Result<(), Failure> {
+    use wisp::sim::memory;
     let scene = load(path, None)?;
     let grid = scene.grid();
     println!(
@@ -417,47 +433,98 @@ fn plan(path: &Path) -> Result<(), Failure> {
             return Ok(());
         }
     };
+    let m = scene.total_markers();
+    let list = memory::device(&scene);
+    let per_marker = memory::per_marker(&list);
+    let (budget, source, _) = memory::device_budget(&ctx);
+    // Build the scene itself when its marker buffers fit the budget; else a
+    // small version of it, which allocates the same buffers that do not grow
+    // with the marker count.
+    let probe_markers = if memory::bytes_for(&list, m) <= budget {
+        m
+    } else {
+        m.min(1 << 16)
+    };
+    let probe = if probe_markers == m {
+        scene.clone()
+    } else {
+        wisp::bench::scaled(&scene, probe_markers)
+    };
     let before = ctx.allocations().len();
-    let built = Simulation::gpu(&scene, &ctx);
+    let built = Simulation::gpu(&probe, &ctx);
     let allocs = ctx.allocations()[before..].to_vec();
-    let total: u64 = allocs.iter().map(|(_, b)| b).sum();
-    println!("device buffers on {} ({:?}):", ctx.info.name, ctx.info.backend);
+    let grows = |l: &str| list.iter().any(|b| b.label == l);
     let mut merged: Vec<(String, u64, u32)> = Vec::new();
     for (l, b) in &allocs {
-        match merged.iter_mut().find(|(n, s, _)| n == l && *s == *b) {
-            Some(e) => e.2 += 1,
+        match merged.iter_mut().find(|(n, _, _)| n == l) {
+            Some(e) => {
+                e.1 += b;
+                e.2 += 1;
+            }
             None => merged.push((l.clone(), *b, 1)),
         }
     }
+    match probe_markers == m {
+        true => println!("device buffers on {} ({:?}):", ctx.info.name, ctx.info.backend),
+        false => println!(
+            "device buffers on {} ({:?}), measured on a {probe_markers}-marker version of the scene \
+             (marker-sized buffers, marked *, scale with the count):",
+            ctx.info.name, ctx.info.backend
+        ),
+    }
     for (l, b, k) in &merged {
         let each = if *k > 1 {
-            format!(" ({k} x {})", human(*b))
+            format!(" ({k} buffers)")
         } else {
             String::new()
         };
-        println!("  {:<32} {:>12}{each}", l, human(b * *k as u64));
+        let mark = if grows(l) { "*" } else { " " };
+        println!("  {mark} {:<32} {:>12}{each}", l, human(*b));
     }
-    let per_marker: u64 = allocs
-        .iter()
-        .filter(|(l, _)| l.starts_with("markers."))
-        .map(|(_, b)| b)
-        .sum();
-    let m = scene.total_markers().max(1);
+    let fixed: u64 = allocs.iter().filter(|(l, _)| !grows(l)).map(|(_, b)| b).sum();
+    println!("bytes per marker: {per_marker:.2} (* above: every device buffer that grows with the marker count)");
+    for b in &list {
+        println!("  {:<26} {:>8.4}  {}", b.label, b.bytes, b.what);
+    }
+    let need = fixed + memory::bytes_for(&list, m);
     println!(
-        "bytes per marker: {} (markers.pos + markers.prev_vel: position, previous velocity)",
-        per_marker / m
+        "total device memory: {} ({} markers x {per_marker:.2} bytes + {} that does not grow)",
+        human(need),
+        m,
+        human(fixed)
     );
-    println!("total device memory: {}", human(total));
-    let limits = ctx.limits();
-    let biggest = allocs.iter().map(|(_, b)| *b).max().unwrap_or(0);
-    let fits = biggest <= limits.max_buffer_size;
+    let room = memory::largest(budget, fixed, per_marker);
+    let largest = room.min(wisp::scene::MAX_MARKERS);
+    println!("device memory: {source}");
     println!(
-        "adapter limits: largest buffer {} of max {}; storage bindings {} (marker buffers are bound in ranges): {}",
-        human(biggest),
+        "largest marker count for this scene on this adapter: {largest}{}",
+        match room > largest {
+            true => format!(" (the scene format's maximum, 2^28; the memory would hold {room})"),
+            false => String::new(),
+        }
+    );
+    let limits = ctx.limits();
+    let pieces = wisp::Layout::new(&ctx, m).ok().map(|l| {
+        let g = l.geometry("markers.pos", 16);
+        g.map(|g| (g.n_pieces(), g.n_buffers())).unwrap_or((0, 0))
+    });
+    let biggest = merged
+        .iter()
+        .filter(|(l, _, _)| !grows(l))
+        .map(|(_, b, k)| b / *k as u64)
+        .max();
+    println!(
+        "adapter limits: buffers of at most {}, storage bindings of at most {}; marker-sized buffers are \
+         cut into pieces of one binding at most{}",
         human(limits.max_buffer_size),
         human(limits.max_storage_buffer_binding_size),
-        if fits && built.is_ok() { "fits" } else { "does NOT fit" }
+        match pieces {
+            Some((p, b)) => format!(" (markers.pos: {p} piece(s) in {b} buffer(s))"),
+            None => String::new(),
+        }
     );
+    let fits = built.is_ok() && m <= largest && biggest.unwrap_or(0) <= limits.max_buffer_size;
+    println!("{} markers: {}", m, if fits { "fits" } else { "does NOT fit" });
     if let Err(e) = built {
         println!("building on this adapter failed: {e}");
     }
@@ -465,18 +532,18 @@ fn plan(path: &Path) -> Result<(), Failure> {
 }
 
 fn human(b: u64) -> String {
-    if b >= 1 << 30 {
-        format!("{:.2} GiB", b as f64 / (1u64 << 30) as f64)
-    } else if b >= 1 << 20 {
-        format!("{:.2} MiB", b as f64 / (1u64 << 20) as f64)
-    } else if b >= 1 << 10 {
-        format!("{:.1} KiB", b as f64 / 1024.0)
-    } else {
-        format!("{b} B")
-    }
+    wisp::host::human(b)
 }
 
-fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32, frames: u32) -> Result<(), Failure> {
+fn bench(
+    path: &Path,
+    markers: &[String],
+    backends: &[BenchBackend],
+    warmup: u32,
+    frames: u32,
+    json: Option<&Path>,
+) -> Result<(), Failure> {
+    use wisp::bench::Backend;
     let scene = load(path, None)?;
     let mut counts = Vec::new();
     for m in markers {
@@ -497,110 +564,91 @@ fn bench(path: &Path, markers: &[String], backends: &[BenchBackend], warmup: u32
     } else {
         None
     };
-    if let Some(c) = &ctx {
-        let clock = if c.info.device_type == wgpu::DeviceType::Cpu || !c.has_timestamps() {
-            "wall clock around a waited submit per stage (software adapter or no timestamps)"
-        } else {
-            "timestamp queries"
-        };
-        println!(
-            "GPU: {} ({:?}, {:?}); {clock}",
-            c.info.name, c.info.backend, c.info.device_type
-        );
-    }
+    let adapter = match &ctx {
+        Some(c) => {
+            let clock = if c.info.device_type == wgpu::DeviceType::Cpu || !c.has_timestamps() {
+                "wall clock around a waited submit per stage (software adapter or no timestamps)"
+            } else {
+                "timestamp queries"
+            };
+            println!(
+                "GPU: {} ({:?}, {:?}); {clock}",
+                c.info.name, c.info.backend, c.info.device_type
+            );
+            format!("{} ({:?}, {:?})", c.info.name, c.info.backend, c.info.device_type)
+        }
+        None => "none (CPU twin only)".to_string(),
+    };
     println!("CPU: the CPU twins, single-threaded; wall clock");
     println!(
         "scene {}: warm-up {warmup} frames, mean of {frames} timed frames",
         path.display()
     );
-    // Per marker count: stage -> (GPU ms, CPU ms).
-    // (GPU ms, CPU ms, ran only in warm-up)
-    type Rows = std::collections::BTreeMap<String, (f64, f64, bool)>;
-    let mut table: Vec<(u64, Rows)> = Vec::new();
-    for &m in &counts {
-        let sc = wisp::bench::scaled(&scene, m);
-        let mut rows = Rows::default();
-        for b in backends {
-            let mut sim = match (b, &ctx) {
-                (BenchBackend::Gpu, Some(c)) => Simulation::gpu(&sc, c)?,
-                _ => Simulation::cpu(&sc)?,
-            };
-            // Every frame is timed; a stage is reported as its mean over the
-            // timed frames, or, for stages that ran only during warm-up
-            // (emission, placement, target sampling on frame 0), over those.
-            sim.set_timed(true);
-            let mut warm: std::collections::BTreeMap<String, Vec<f64>> = Default::default();
-            let mut timed: std::collections::BTreeMap<String, Vec<f64>> = Default::default();
-            for f in 0..warmup + frames {
-                sim.step()?;
-                let s = sim.stats()?;
-                let into = if f < warmup { &mut warm } else { &mut timed };
-                for (k, v) in s.stage_ms.0 {
-                    into.entry(k).or_default().push(v);
-                }
-            }
-            let mut warm_only = std::collections::BTreeSet::new();
-            for (k, v) in warm {
-                if let std::collections::btree_map::Entry::Vacant(e) = timed.entry(k.clone()) {
-                    warm_only.insert(k);
-                    e.insert(v);
-                }
-            }
-            for (k, v) in timed {
-                let w = warm_only.contains(&k);
-                let e = rows.entry(k).or_insert((f64::NAN, f64::NAN, w));
-                let mean = v.iter().sum::<f64>() / v.len() as f64;
-                if *b == BenchBackend::Gpu {
-                    e.0 = mean;
-                } else {
-                    e.1 = mean;
-                }
-            }
-            eprint!(".");
-        }
-        table.push((m, rows));
-    }
+    let bs: Vec<Backend> = backends
+        .iter()
+        .map(|b| match b {
+            BenchBackend::Gpu => Backend::Gpu,
+            BenchBackend::Cpu => Backend::Cpu,
+        })
+        .collect();
+    let rows = wisp::bench::run(&scene, &counts, &bs, ctx.as_ref(), warmup, frames, |_, _| eprint!("."))?;
     eprintln!();
     println!(
-        "{:<26} {:>10} {:>12} {:>12} {:>9}",
-        "stage", "markers", "GPU ms", "CPU ms", "CPU/GPU"
+        "{:<26} {:>10} {:>11} {:>11} {:>8} {:>10} {:>10}",
+        "stage", "markers", "GPU ms", "CPU ms", "CPU/GPU", "GPU ns/m", "CPU ns/m"
     );
-    let order: Vec<&str> = sim::schedule(&scene).iter().map(|s| s.name).collect();
-    let rank = |k: &str| order.iter().position(|o| *o == k).unwrap_or(usize::MAX);
-    for (m, rows) in &table {
-        let mut tg = 0.0;
-        let mut tc = 0.0;
-        let mut rows: Vec<_> = rows.iter().collect();
-        rows.sort_by_key(|(k, _)| rank(k));
-        for (stage, (g, c, warm_only)) in rows {
-            let mark = if *warm_only { " (frame 0)" } else { "" };
+    let get = |stage: &str, m: u64, b: &str| {
+        rows.iter()
+            .find(|r| r.stage == stage && r.markers == m && r.backend == b)
+            .map(|r| (r.ms, r.warmup_only))
+    };
+    for &m in &counts {
+        let mut stages: Vec<&str> = Vec::new();
+        for r in rows.iter().filter(|r| r.markers == m) {
+            if !stages.contains(&r.stage.as_str()) {
+                stages.push(&r.stage);
+            }
+        }
+        // The frame row last.
+        stages.retain(|s| *s != "frame");
+        stages.push("frame");
+        for stage in stages {
+            let g = get(stage, m, "gpu");
+            let c = get(stage, m, "cpu");
+            let warm = g.or(c).is_some_and(|x| x.1);
+            let (g, c) = (g.map_or(f64::NAN, |x| x.0), c.map_or(f64::NAN, |x| x.0));
+            let per = |ms: f64| ms * 1e6 / m as f64;
+            let name = match (stage, warm) {
+                ("frame", _) => "frame total".to_string(),
+                (s, true) => format!("{s} (frame 0)"),
+                (s, false) => s.to_string(),
+            };
             println!(
-                "{:<26} {:>10} {:>12.3} {:>12.3} {:>9.2}",
-                format!("{stage}{mark}"),
+                "{:<26} {:>10} {:>11.3} {:>11.3} {:>8.2} {:>10.2} {:>10.2}",
+                name,
                 m,
                 g,
                 c,
-                c / g
+                c / g,
+                per(g),
+                per(c)
             );
-            if *warm_only {
-                continue;
-            }
-            if g.is_finite() {
-                tg += g;
-            }
-            if c.is_finite() {
-                tc += c;
-            }
         }
-        println!(
-            "{:<26} {:>10} {:>12.3} {:>12.3} {:>9.2}",
-            "frame total",
-            m,
-            tg,
-            tc,
-            tc / tg
-        );
         println!("  (stages marked frame 0 ran only in warm-up: their row is that frame, left out of the total)");
+    }
+    if let Some(p) = json {
+        let report = wisp::bench::Report {
+            adapter,
+            scene: path.display().to_string(),
+            warmup,
+            frames,
+            rows,
+        };
+        let text = serde_json::to_string_pretty(&report).map_err(|e| Failure {
+            code: 1,
+            message: e.to_string(),
+        })?;
+        export::write_atomic(p, text.as_bytes())?;
     }
     Ok(())
 }

@@ -75,6 +75,7 @@ sources!(
     "stats/control_stats.wgsl",
     "stats/marker_stats.wgsl",
     "render/composite.wgsl",
+    "render/composite_gather.wgsl",
     "render/depth_keys.wgsl",
     "render/occlusion.wgsl",
     "render/shadow_map.wgsl",

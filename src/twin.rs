@@ -3,7 +3,7 @@
 //! Readbacks stall the device; they are for tests, stats and export, never for
 //! the per-frame stage chain.
 
-use crate::error::{Result, WispError};
+use crate::error::Result;
 use crate::gpu::GpuContext;
 
 /// The 32-bit pattern written into outputs before a run, so that any element a
@@ -29,10 +29,39 @@ pub fn write<T: bytemuck::Pod>(ctx: &GpuContext, buf: &wgpu::Buffer, data: &[T])
 
 /// Fill the whole of `buf` with [`POISON`].
 pub fn poison(ctx: &GpuContext, buf: &wgpu::Buffer) {
+    fill_words(ctx, buf, POISON);
+}
+
+/// Copy the first `len` elements of `buf` back to the host (waits for the
+/// device). In staging chunks of at most [`crate::split::READ_CHUNK`] bytes,
+/// into a vector allocated fallibly.
+pub fn read<T: bytemuck::Pod>(ctx: &GpuContext, buf: &wgpu::Buffer, len: usize) -> Result<Vec<T>> {
+    let mut out = crate::host::try_with_capacity("readback", len)?;
+    crate::split::read_range(ctx, buf, 0, len, |c: &[T]| {
+        out.extend_from_slice(c);
+        Ok(())
+    })?;
+    Ok(out)
+}
+
+/// Write `data` into `buf` at byte `offset`, in pieces, so a large write
+/// needs no staging copy of its own size.
+pub fn write_at<T: bytemuck::Pod>(ctx: &GpuContext, buf: &wgpu::Buffer, offset: u64, data: &[T]) {
+    let bytes: &[u8] = bytemuck::cast_slice(data);
+    const CHUNK: usize = 1 << 24;
+    let mut at = 0usize;
+    while at < bytes.len() {
+        let n = CHUNK.min(bytes.len() - at);
+        ctx.queue.write_buffer(buf, offset + at as u64, &bytes[at..at + n]);
+        at += n;
+    }
+}
+
+/// Fill the whole of `buf` with the 32-bit `word`, in pieces.
+pub fn fill_words(ctx: &GpuContext, buf: &wgpu::Buffer, word: u32) {
     let words = (buf.size() / 4) as usize;
-    // In pieces, so poisoning a 256 MiB buffer does not need a 256 MiB staging vector.
-    const CHUNK: usize = 1 << 22;
-    let chunk = vec![POISON; CHUNK.min(words)];
+    const CHUNK: usize = 1 << 20;
+    let chunk = vec![word; CHUNK.min(words)];
     let mut at = 0usize;
     while at < words {
         let n = CHUNK.min(words - at);
@@ -40,53 +69,6 @@ pub fn poison(ctx: &GpuContext, buf: &wgpu::Buffer) {
             .write_buffer(buf, (at * 4) as u64, bytemuck::cast_slice(&chunk[..n]));
         at += n;
     }
-}
-
-/// Copy the first `len` elements of `buf` back to the host (waits for the device).
-pub fn read<T: bytemuck::Pod>(ctx: &GpuContext, buf: &wgpu::Buffer, len: usize) -> Result<Vec<T>> {
-    let bytes = (len * std::mem::size_of::<T>()) as u64;
-    if bytes == 0 {
-        return Ok(Vec::new());
-    }
-    let size = bytes.next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
-    let staging = ctx.checked("readback staging", || {
-        ctx.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("wisp.readback"),
-            size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        })
-    })?;
-    let mut enc = ctx.encoder("wisp.readback");
-    enc.copy_buffer_to_buffer(buf, 0, &staging, 0, size);
-    ctx.submit_and_wait(enc)?;
-    let (tx, rx) = std::sync::mpsc::channel();
-    staging.map_async(wgpu::MapMode::Read, .., move |r| {
-        let _ = tx.send(r);
-    });
-    ctx.device
-        .poll(wgpu::PollType::wait_indefinitely())
-        .map_err(|e| WispError::Map {
-            context: "readback".into(),
-            message: e.to_string(),
-        })?;
-    rx.recv()
-        .map_err(|e| WispError::Map {
-            context: "readback".into(),
-            message: e.to_string(),
-        })?
-        .map_err(|e| WispError::Map {
-            context: "readback".into(),
-            message: e.to_string(),
-        })?;
-    let view = staging.get_mapped_range(..).map_err(|e| WispError::Map {
-        context: "readback".into(),
-        message: e.to_string(),
-    })?;
-    let out: Vec<T> = bytemuck::cast_slice(&view[..bytes as usize]).to_vec();
-    drop(view);
-    staging.unmap();
-    Ok(out)
 }
 
 /// Largest relative error between two float slices, relative to

@@ -82,8 +82,8 @@ fn frames_recorded_into_one_encoder_equal_stepped_frames_bit_for_bit() {
     assert!(bits(&a) == bits(&b), "marker positions differ");
     let (va, vb) = (stepped.view().unwrap(), recorded.view().unwrap());
     let m = va.markers.capacity as usize;
-    let pa: Vec<Vec4> = twin::read(&g.ctx, va.markers.velocities, m).unwrap();
-    let pb: Vec<Vec4> = twin::read(&g.ctx, vb.markers.velocities, m).unwrap();
+    let pa: Vec<Vec4> = va.markers.velocities.read(&g.ctx, 0, m as u64).unwrap();
+    let pb: Vec<Vec4> = vb.markers.velocities.read(&g.ctx, 0, m as u64).unwrap();
     assert!(bits(&pa) == bits(&pb), "marker velocities differ");
     let (ca, cb) = (stepped.controls().unwrap(), recorded.controls().unwrap());
     assert!(
@@ -140,10 +140,10 @@ fn the_views_counts_are_the_stats_and_its_buffers_hold_the_simulation() {
         let counters: Vec<u32> = twin::read(&g.ctx, v.controls.counters, 4).unwrap();
         assert_eq!(counters[0], s.controls, "frame {f}: live control particles");
         assert_eq!(Some(counters[1]), s.vortices, "frame {f}: live vortices");
-        let pos: Vec<Vec4> = twin::read(&g.ctx, v.markers.positions, v.markers.live as usize).unwrap();
+        let pos: Vec<Vec4> = v.markers.positions.read(&g.ctx, 0, v.markers.live as u64).unwrap();
         assert!(bits(&pos) == bits(&sim.markers().unwrap()));
         assert!(pos.iter().all(|p| p.is_finite()), "the live prefix is finite");
-        let next: Vec<Vec4> = twin::read(&g.ctx, v.markers.positions, v.markers.capacity as usize).unwrap();
+        let next: Vec<Vec4> = v.markers.positions.read(&g.ctx, 0, v.markers.capacity as u64).unwrap();
         assert!(
             next[v.markers.live as usize..].iter().all(|p| p.x.is_nan()),
             "past it, NaN"
@@ -170,10 +170,10 @@ fn timing_never_submits_the_callers_encoder() {
     sim.record_step(&mut enc).unwrap();
     // Nothing ran yet: the markers are still the unemitted NaNs.
     let v = sim.view().unwrap();
-    let before: Vec<Vec4> = twin::read(&g.ctx, v.markers.positions, 400).unwrap();
+    let before: Vec<Vec4> = v.markers.positions.read(&g.ctx, 0, 400).unwrap();
     assert!(before.iter().all(|p| p.x.is_nan()), "record_step submitted work");
     g.ctx.submit_and_wait(enc).unwrap();
-    let after: Vec<Vec4> = twin::read(&g.ctx, v.markers.positions, 400).unwrap();
+    let after: Vec<Vec4> = v.markers.positions.read(&g.ctx, 0, 400).unwrap();
     assert!(
         after.iter().all(|p| p.is_finite()),
         "the caller's submit ran the frames"

@@ -200,8 +200,17 @@ fn plan_lists_stages_buffers_and_memory() {
         "a scene without turbulence lists no vortex stage: {s}"
     );
     if common::gpu("plan_lists_stages_buffers_and_memory").is_some() {
-        assert!(s.contains("markers.pos") && s.contains("bytes per marker: 32"), "{s}");
+        // Every buffer that grows with the marker count, rendering's included
+        // (it was 32: only the two simulation buffers were counted).
+        assert!(
+            s.contains("markers.pos") && s.contains("bytes per marker: 52.31"),
+            "{s}"
+        );
         assert!(s.contains("total device memory") && s.contains("fits"), "{s}");
+        assert!(
+            s.contains("largest marker count for this scene on this adapter: "),
+            "{s}"
+        );
     }
 }
 

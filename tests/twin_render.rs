@@ -10,6 +10,7 @@ use wisp::sim::params::*;
 use wisp::sim::stages::render::{self as rd, composite, depth_sort, occlusion, shadow_map};
 use wisp::sim::stages::render::{RenderGpu, RenderInputs, RenderParams};
 use wisp::twin;
+use wisp::{Layout, SplitBuffer};
 
 const SCENE: &str = r#"
 seed = 3
@@ -69,7 +70,7 @@ fn render_stages_match_twins() {
     let n = pos.len();
     let simu = ctx.uniform("sim", &sim);
     let frameu = ctx.uniform("frame", &fp);
-    let pb = twin::upload(ctx, "pos", &pos).unwrap();
+    let pb = SplitBuffer::upload(ctx, "pos", &Layout::new(ctx, n as u64).unwrap(), &pos).unwrap();
     let pipes = rd::Pipelines::new(ctx).unwrap();
     let r = RenderGpu::new(
         ctx,
@@ -83,8 +84,13 @@ fn render_stages_match_twins() {
         },
     )
     .unwrap();
-    for b in [&r.occlusion.occluders, &r.depth_sort.keys, &r.depth_sort.order] {
-        twin::poison(ctx, b);
+    let occluders = r
+        .occlusion
+        .occluders
+        .as_ref()
+        .expect("RenderGpu::new keeps occluder counts");
+    for b in [occluders, &r.depth_sort.keys, &r.depth_sort.order] {
+        b.fill_u32(ctx, twin::POISON);
     }
     // Two frames, so the temporal smoothing runs from a previous shade.
     let mut c_shade = vec![f32::NAN; n];
@@ -108,7 +114,7 @@ fn render_stages_match_twins() {
         );
     }
     let live = fp.n_emitted as usize;
-    let g_occ: Vec<u32> = twin::read(ctx, &r.occlusion.occluders, n).unwrap();
+    let g_occ: Vec<u32> = occluders.read(ctx, 0, n as u64).unwrap();
     let bad = (0..live).filter(|&i| pos[i].is_finite() && g_occ[i] != occ[i]).count();
     let first = (0..live).find(|&i| pos[i].is_finite() && g_occ[i] != occ[i]);
     assert_eq!(bad, 0, "occluder counts differ; first at {first:?}");
@@ -116,7 +122,7 @@ fn render_stages_match_twins() {
         occ.contains(&0) && occ.contains(&25),
         "some markers lit, some fully shadowed"
     );
-    let g_shade: Vec<f32> = twin::read(ctx, &r.occlusion.shade, n).unwrap();
+    let g_shade: Vec<f32> = r.occlusion.shade.read(ctx, 0, n as u64).unwrap();
     let err = g_shade[..live]
         .iter()
         .zip(&c_shade[..live])
@@ -139,11 +145,11 @@ fn render_stages_match_twins() {
     depth_sort::depth_keys(&f, &rp, &pos, &mut keys, &mut order);
     wisp::prims::sort::radix_sort(&mut keys, Some(&mut order), 32);
     assert_eq!(
-        twin::read::<u32>(ctx, &r.depth_sort.keys, n).unwrap(),
+        r.depth_sort.keys.read::<u32>(ctx, 0, n as u64).unwrap(),
         keys,
         "sorted depth keys"
     );
-    let g_order: Vec<u32> = twin::read(ctx, &r.depth_sort.order, n).unwrap();
+    let g_order: Vec<u32> = r.depth_sort.order.read(ctx, 0, n as u64).unwrap();
     assert_eq!(g_order, order, "back-to-front order");
     // Back to front along the camera's forward axis.
     let fwd = (glam::Vec3::from_array(_sc_look(&_sc)) - glam::Vec3::new(0.3, 0.4, 2.6)).normalize();
@@ -238,7 +244,7 @@ fn image_larger_than_the_adapter_allows_is_an_error_naming_the_key() {
     rp.width = g.ctx.limits().max_texture_dimension_2d + 1;
     let simu = g.ctx.uniform("sim", &sim);
     let frameu = g.ctx.uniform("frame", &fp);
-    let pb = twin::upload(&g.ctx, "pos", &pos).unwrap();
+    let pb = SplitBuffer::upload(&g.ctx, "pos", &Layout::new(&g.ctx, pos.len() as u64).unwrap(), &pos).unwrap();
     let e = RenderGpu::new(
         &g.ctx,
         &rd::Pipelines::new(&g.ctx).unwrap(),

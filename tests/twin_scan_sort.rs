@@ -87,7 +87,7 @@ fn gpu_sort(g: &common::Gpu, keys: &[u32], values: Option<&[u32]>, bits: u32) ->
     let kb = twin::upload(&g.ctx, "keys", keys).unwrap();
     let vb = values.map(|v| twin::upload(&g.ctx, "values", v).unwrap());
     let plan = SortPlan::new(&g.prims, &kb, vb.as_ref(), n as u32, bits).unwrap();
-    twin::poison(&g.ctx, &plan.hist);
+    plan.hist.fill_u32(&g.ctx, twin::POISON);
     let mut enc = g.ctx.encoder("test");
     plan.record(&g.prims, &mut enc);
     g.ctx.submit_and_wait(enc).unwrap();

@@ -11,6 +11,7 @@
 use super::{groups, Primitives, WORKGROUP as WG};
 use crate::error::{Result, WispError};
 use crate::gpu::{dispatch, range, whole, GpuContext};
+use crate::split::SplitBuffer;
 
 pub const WORKGROUP: u32 = WG;
 pub const ITEMS: u32 = 8;
@@ -93,51 +94,87 @@ pub struct ScanPlan {
 impl ScanPlan {
     pub fn new(p: &Primitives, data: &wgpu::Buffer, n: u64) -> Result<Self> {
         let ctx = p.ctx.clone();
-        ctx.scoped("ScanPlan::new", || Self::build(p, data, n))
+        ctx.scoped("ScanPlan::new", || {
+            if n > u32::MAX as u64 || n * 4 > data.size() {
+                return Err(WispError::TooLarge {
+                    what: "scan length (elements)".into(),
+                    needed: n,
+                    limit: (data.size() / 4).min(u32::MAX as u64),
+                });
+            }
+            let split = SplitBuffer::wrap(&ctx, "wisp.scan", data, 4, n, BLOCK as u64)?;
+            Self::build(p, &split)
+        })
     }
 
-    fn build(p: &Primitives, data: &wgpu::Buffer, n: u64) -> Result<Self> {
+    /// Scan every element of a split buffer as one sequence; its pieces (all
+    /// but the last) must be whole scan blocks.
+    pub fn split(p: &Primitives, data: &SplitBuffer) -> Result<Self> {
+        let ctx = p.ctx.clone();
+        ctx.scoped("ScanPlan::split", || Self::build(p, data))
+    }
+
+    fn build(p: &Primitives, data: &SplitBuffer) -> Result<Self> {
         let ctx = &p.ctx;
-        if n > u32::MAX as u64 || n * 4 > data.size() {
-            return Err(WispError::TooLarge {
-                what: "scan length (elements)".into(),
-                needed: n,
-                limit: (data.size() / 4).min(u32::MAX as u64),
-            });
+        let n = data.len();
+        if n > u32::MAX as u64 || data.elem() != 4 || (data.n_pieces() > 1 && data.piece_len() % BLOCK as u64 != 0) {
+            return Err(WispError::invalid(
+                "scan data",
+                data.label(),
+                "at most 2^32 u32 in pieces of whole scan blocks",
+            ));
         }
         let total = ctx.storage_buffer("wisp.scan.total", 4)?;
         let mut levels = Vec::new();
-        let mut buf = data.clone();
-        let mut len = n;
-        while len > 0 {
-            let nb = len.div_ceil(BLOCK as u64);
-            let partials = ctx.storage_buffer("wisp.scan.partials", nb * 4)?;
-            let mut ranges = Vec::new();
-            for (first, count) in block_ranges(ctx, len) {
+        if n == 0 {
+            return Ok(ScanPlan { n, total, levels });
+        }
+        // Level 0 runs over the caller's pieces; the partials of each level
+        // are one buffer, scanned in binding ranges by the next level.
+        let level0: Vec<_> = data
+            .pieces()
+            .filter(|pc| pc.len > 0)
+            .map(|pc| (data.binding(pc.first, pc.len), pc.first, pc.len))
+            .collect();
+        let mut nb = n.div_ceil(BLOCK as u64);
+        levels.push(Self::level(p, level0, nb)?);
+        while nb > 1 {
+            let below = levels.last().map(|l: &Level| l.partials.clone()).expect("a level");
+            let len = nb;
+            nb = len.div_ceil(BLOCK as u64);
+            let ranges: Vec<_> = block_ranges(ctx, len)
+                .into_iter()
+                .map(|(first, count)| (range(&below, first * 4, count * 4), first, count))
+                .collect();
+            levels.push(Self::level(p, ranges, nb)?);
+        }
+        Ok(ScanPlan { n, total, levels })
+    }
+
+    /// One level: reduce and down-sweep bind groups per (binding, first, count)
+    /// range of its data, into `n_blocks` partials.
+    fn level(p: &Primitives, ranges: Vec<(wgpu::BufferBinding<'_>, u64, u64)>, n_blocks: u64) -> Result<Level> {
+        let ctx = &p.ctx;
+        let partials = ctx.storage_buffer("wisp.scan.partials", n_blocks * 4)?;
+        let ranges = ranges
+            .into_iter()
+            .map(|(binding, first, count)| {
                 let params = ScanParams {
                     n: count as u32,
                     block_base: (first / BLOCK as u64) as u32,
                     _pad: [0; 2],
                 };
                 let u = ctx.uniform("wisp.scan.params", &params);
-                let data_range = range(&buf, first * 4, count * 4);
                 let r = ctx.bind(
                     "wisp.scan_reduce",
                     &p.scan_reduce,
-                    &[whole(&u), data_range.clone(), whole(&partials)],
+                    &[whole(&u), binding.clone(), whole(&partials)],
                 );
-                let d = ctx.bind(
-                    "wisp.scan_down",
-                    &p.scan_down,
-                    &[whole(&u), data_range, whole(&partials)],
-                );
-                ranges.push((r, d, groups(count as usize, BLOCK)));
-            }
-            buf = partials.clone();
-            levels.push(Level { partials, ranges });
-            len = if nb > 1 { nb } else { 0 };
-        }
-        Ok(ScanPlan { n, total, levels })
+                let d = ctx.bind("wisp.scan_down", &p.scan_down, &[whole(&u), binding, whole(&partials)]);
+                (r, d, groups(count as usize, BLOCK))
+            })
+            .collect();
+        Ok(Level { partials, ranges })
     }
 
     pub fn record(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {

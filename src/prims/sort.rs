@@ -7,13 +7,14 @@
 //! (single-pass "OneSweep" sorts hang or mis-sort on lavapipe). Sorting on
 //! fewer key bits takes fewer passes: 16-bit keys sort in two.
 //!
-//! Keys are bound whole, so a plan holds at most one storage binding of keys
-//! (32 Mi keys on lavapipe's 128 MiB).
+//! Keys larger than one storage binding are sorted in pieces, as one
+//! sequence ([`SortPlan`]); the twin [`radix_sort_with`] runs the same pieces.
 
 use super::scan::ScanPlan;
 use super::{groups, Primitives, WORKGROUP as WG};
 use crate::error::{Result, WispError};
-use crate::gpu::{dispatch, range, whole};
+use crate::gpu::{dispatch, whole};
+use crate::split::SplitBuffer;
 
 pub const WORKGROUP: u32 = WG;
 /// Keys per workgroup (WGSL `BLOCK`).
@@ -62,42 +63,120 @@ pub fn float_keys(params: &FloatKeyParams, values: &[f32], keys: &mut [u32]) {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct RadixParams {
+    /// Keys in this piece.
     pub n: u32,
     pub shift: u32,
+    /// Blocks in this piece.
     pub n_blocks: u32,
     pub mask: u32,
+    pub piece: u32,
+    pub n_pieces: u32,
+    /// The scatter's output window: first key (of the whole sort) and length.
+    pub out_first: u32,
+    pub out_len: u32,
 }
 
-/// The per-pass parameters for sorting `n` keys on their low `key_bits` bits.
-pub fn radix_passes(n: u32, key_bits: u32) -> Vec<RadixParams> {
-    let n_blocks = n.div_ceil(BLOCK);
+/// (shift, mask) of each pass sorting on the low `key_bits` bits.
+pub fn radix_digits(key_bits: u32) -> Vec<(u32, u32)> {
     (0..key_bits.div_ceil(RADIX_BITS))
         .map(|p| {
             let shift = p * RADIX_BITS;
             let bits = (key_bits - shift).min(RADIX_BITS);
-            RadixParams {
-                n,
-                shift,
-                n_blocks,
-                mask: (1u32 << bits) - 1,
-            }
+            (shift, (1u32 << bits) - 1)
         })
         .collect()
 }
 
-/// Twin of `radix_histogram.wgsl`: `hist[d * n_blocks + block]`.
-pub fn radix_histogram(params: &RadixParams, keys: &[u32], hist: &mut [u32]) {
+/// How a sort of `n` keys is cut into pieces of `piece` keys (each within one
+/// storage binding; a whole number of blocks unless there is only one). The
+/// histogram gives each piece a segment of [`SortPieces::segment`] entries,
+/// whole scan blocks, so the segments of all pieces scan as one buffer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SortPieces {
+    pub n: u32,
+    pub piece: u32,
+}
+
+impl SortPieces {
+    pub fn new(n: u32, piece: u32) -> Self {
+        SortPieces {
+            n,
+            piece: piece.max(1).min(n.max(1)),
+        }
+    }
+
+    /// All `n` keys as one piece.
+    pub fn one(n: u32) -> Self {
+        Self::new(n, n)
+    }
+
+    pub fn n_pieces(&self) -> u32 {
+        self.n.div_ceil(self.piece).max(1)
+    }
+
+    /// Piece `p` as (first key, keys).
+    pub fn range(&self, p: u32) -> (u32, u32) {
+        let first = p * self.piece;
+        (first, self.piece.min(self.n.saturating_sub(first)))
+    }
+
+    pub fn blocks(&self, p: u32) -> u32 {
+        self.range(p).1.div_ceil(BLOCK)
+    }
+
+    /// Histogram entries per piece: BUCKETS per block of a full piece, padded
+    /// to whole scan blocks.
+    pub fn segment(&self) -> u32 {
+        (BUCKETS * self.piece.div_ceil(BLOCK)).next_multiple_of(super::scan::BLOCK)
+    }
+
+    pub fn hist_len(&self) -> u64 {
+        let np = self.n_pieces();
+        let last = (BUCKETS * self.blocks(np - 1)).next_multiple_of(super::scan::BLOCK);
+        self.segment() as u64 * (np - 1) as u64 + last.max(super::scan::BLOCK) as u64
+    }
+
+    /// Digit totals per (digit, piece), and the key count after them.
+    pub fn totals_len(&self) -> u32 {
+        BUCKETS * self.n_pieces() + 1
+    }
+
+    /// The parameters of piece `p` scattering into window (piece) `q`.
+    pub fn params(&self, (shift, mask): (u32, u32), p: u32, q: u32) -> RadixParams {
+        let (_, n) = self.range(p);
+        let (out_first, out_len) = self.range(q);
+        RadixParams {
+            n,
+            shift,
+            n_blocks: n.div_ceil(BLOCK),
+            mask,
+            piece: p,
+            n_pieces: self.n_pieces(),
+            out_first,
+            out_len,
+        }
+    }
+}
+
+/// Twin of `radix_histogram.wgsl` over one piece: `hist` is the piece's
+/// segment (`hist[d * n_blocks + block]`); the piece's digit counts are added
+/// to `totals[d * n_pieces + piece]`.
+pub fn radix_histogram(params: &RadixParams, keys: &[u32], hist: &mut [u32], totals: &mut [u32]) {
     let nb = params.n_blocks as usize;
     hist[..BUCKETS as usize * nb].fill(0);
     for (i, &k) in keys[..params.n as usize].iter().enumerate() {
         let d = ((k >> params.shift) & params.mask) as usize;
         hist[d * nb + i / BLOCK as usize] += 1;
+        totals[d * params.n_pieces as usize + params.piece as usize] += 1;
     }
 }
 
-/// Twin of `radix_scatter.wgsl`. The kernel ranks each key among equal digits
-/// of its tile with a shared bit matrix; walking the block in order and
-/// bumping a per-digit cursor gives the same (stable) positions.
+/// Twin of `radix_scatter.wgsl`: piece `params.piece` of the keys into the
+/// output window `keys_out` (keys `out_first..out_first + out_len` of the
+/// whole output). `offsets` is the piece's scanned segment, `bases` the
+/// scanned totals with the key count appended. The kernel ranks each key among
+/// equal digits of its tile with a shared bit matrix; walking the block in
+/// order and bumping a per-digit cursor gives the same (stable) positions.
 pub fn radix_scatter(
     params: &RadixParams,
     keys_in: &[u32],
@@ -105,43 +184,145 @@ pub fn radix_scatter(
     keys_out: &mut [u32],
     mut vals_out: Option<&mut [u32]>,
     offsets: &[u32],
+    bases: &[u32],
 ) {
     let nb = params.n_blocks as usize;
     let n = params.n as usize;
+    let (np, p) = (params.n_pieces as usize, params.piece as usize);
+    let take: Vec<bool> = (0..BUCKETS as usize)
+        .map(|d| {
+            let (start, end) = (bases[d * np + p], bases[d * np + p + 1]);
+            start < end && start < params.out_first + params.out_len && end > params.out_first
+        })
+        .collect();
     for block in 0..nb {
-        let mut base: Vec<u32> = (0..BUCKETS as usize).map(|d| offsets[d * nb + block]).collect();
+        let mut base: Vec<u32> = (0..BUCKETS as usize)
+            .map(|d| bases[d * np + p].wrapping_add(offsets[d * nb + block].wrapping_sub(offsets[d * nb])))
+            .collect();
         let end = ((block + 1) * BLOCK as usize).min(n);
         for i in block * BLOCK as usize..end {
             let k = keys_in[i];
             let d = ((k >> params.shift) & params.mask) as usize;
-            let dst = base[d] as usize;
-            keys_out[dst] = k;
-            if let (Some(vi), Some(vo)) = (vals_in, vals_out.as_deref_mut()) {
-                vo[dst] = vi[i];
+            if !take[d] {
+                continue;
+            }
+            let dst = base[d].wrapping_sub(params.out_first);
+            if dst < params.out_len {
+                keys_out[dst as usize] = k;
+                if let (Some(vi), Some(vo)) = (vals_in, vals_out.as_deref_mut()) {
+                    vo[dst as usize] = vi[i];
+                }
             }
             base[d] += 1;
         }
     }
 }
 
-/// The whole sort on the CPU through the same passes as the GPU plan.
-pub fn radix_sort(keys: &mut [u32], mut vals: Option<&mut [u32]>, key_bits: u32) {
+/// Host scratch of a sort: the other side of the ping-pong, the histogram and
+/// the totals (allocated fallibly: a marker-sized host array).
+#[derive(Debug, Default)]
+pub struct SortScratch {
+    pub keys: Vec<u32>,
+    pub vals: Vec<u32>,
+    pub hist: Vec<u32>,
+    pub totals: Vec<u32>,
+}
+
+impl SortScratch {
+    pub fn new(what: &str, pieces: SortPieces, with_values: bool) -> Result<Self> {
+        let n = pieces.n as usize;
+        Ok(SortScratch {
+            keys: crate::host::try_vec(&format!("{what}.tmp"), n, 0)?,
+            vals: crate::host::try_vec(&format!("{what}.tmp_values"), if with_values { n } else { 0 }, 0)?,
+            hist: crate::host::try_vec(&format!("{what}.hist"), pieces.hist_len() as usize, 0)?,
+            totals: vec![0; pieces.totals_len() as usize],
+        })
+    }
+}
+
+/// The whole sort on the CPU through the same passes and pieces as the GPU
+/// plan, in the scratch given (sized for `pieces`).
+pub fn radix_sort_with(
+    keys: &mut [u32],
+    mut vals: Option<&mut [u32]>,
+    key_bits: u32,
+    pieces: SortPieces,
+    scratch: &mut SortScratch,
+) {
     let n = keys.len();
-    let mut tk = vec![0u32; n];
-    let mut tv = vec![0u32; if vals.is_some() { n } else { 0 }];
-    for params in radix_passes(n as u32, key_bits) {
-        let mut hist = vec![0u32; BUCKETS as usize * params.n_blocks as usize];
-        radix_histogram(&params, keys, &mut hist);
-        super::scan::exclusive_scan(&mut hist);
-        match vals.as_deref_mut() {
-            Some(v) => radix_scatter(&params, keys, Some(v), &mut tk, Some(&mut tv), &hist),
-            None => radix_scatter(&params, keys, None, &mut tk, None, &hist),
+    debug_assert_eq!(n, pieces.n as usize);
+    let np = pieces.n_pieces();
+    let seg = pieces.segment() as usize;
+    let nt = (BUCKETS * np) as usize;
+    let SortScratch {
+        keys: tk,
+        vals: tv,
+        hist,
+        totals,
+    } = scratch;
+    for digit in radix_digits(key_bits) {
+        totals[..nt].fill(0);
+        for p in 0..np {
+            let (first, len) = pieces.range(p);
+            let (first, len) = (first as usize, len as usize);
+            let h = &mut hist[p as usize * seg..];
+            radix_histogram(&pieces.params(digit, p, 0), &keys[first..first + len], h, totals);
         }
-        keys.copy_from_slice(&tk);
+        super::scan::exclusive_scan(&mut hist[..]);
+        totals[nt] = super::scan::exclusive_scan(&mut totals[..nt]);
+        for p in 0..np {
+            let (pf, pl) = pieces.range(p);
+            let (pf, pl) = (pf as usize, pl as usize);
+            for q in 0..np {
+                let (qf, ql) = pieces.range(q);
+                let (qf, ql) = (qf as usize, ql as usize);
+                let params = pieces.params(digit, p, q);
+                let off = &hist[p as usize * seg..];
+                match vals.as_deref() {
+                    Some(v) => radix_scatter(
+                        &params,
+                        &keys[pf..pf + pl],
+                        Some(&v[pf..pf + pl]),
+                        &mut tk[qf..qf + ql],
+                        Some(&mut tv[qf..qf + ql]),
+                        off,
+                        totals,
+                    ),
+                    None => radix_scatter(
+                        &params,
+                        &keys[pf..pf + pl],
+                        None,
+                        &mut tk[qf..qf + ql],
+                        None,
+                        off,
+                        totals,
+                    ),
+                }
+            }
+        }
+        keys.copy_from_slice(&tk[..n]);
         if let Some(v) = vals.as_deref_mut() {
-            v.copy_from_slice(&tv);
+            v.copy_from_slice(&tv[..n]);
         }
     }
+}
+
+/// [`radix_sort_with`] in pieces of `piece` keys, with scratch of its own.
+pub fn radix_sort_pieces(keys: &mut [u32], vals: Option<&mut [u32]>, key_bits: u32, piece: usize) {
+    let pieces = SortPieces::new(keys.len() as u32, piece as u32);
+    let mut scratch = SortScratch {
+        keys: vec![0; keys.len()],
+        vals: vec![0; if vals.is_some() { keys.len() } else { 0 }],
+        hist: vec![0; pieces.hist_len() as usize],
+        totals: vec![0; pieces.totals_len() as usize],
+    };
+    radix_sort_with(keys, vals, key_bits, pieces, &mut scratch);
+}
+
+/// The whole sort on the CPU through the same passes as the GPU plan, as one piece.
+pub fn radix_sort(keys: &mut [u32], vals: Option<&mut [u32]>, key_bits: u32) {
+    let n = keys.len();
+    radix_sort_pieces(keys, vals, key_bits, n);
 }
 
 /// Minimum number of key bits that hold every value up to `max_key`.
@@ -151,28 +332,39 @@ pub fn bits_for(max_key: u32) -> u32 {
 
 #[derive(Debug)]
 struct Pass {
-    histogram: wgpu::BindGroup,
-    scatter: wgpu::BindGroup,
+    /// Per piece: its histogram bind group and workgroups.
+    histograms: Vec<(wgpu::BindGroup, u32)>,
+    /// Per (piece, window): the scatter bind group and workgroups.
+    scatters: Vec<(wgpu::BindGroup, u32)>,
 }
 
 /// A stable sort of the first `n` keys (and values) of the caller's buffers,
-/// in place, on the low `key_bits` bits.
+/// in place, on the low `key_bits` bits. The keys may be a [`SplitBuffer`] of
+/// many pieces: they sort as one sequence (per-piece histograms, one scan
+/// over all of them, digit totals per piece, and a scatter per piece and
+/// destination window), exactly as the twin [`radix_sort_with`] does.
 #[derive(Debug)]
 pub struct SortPlan {
     pub n: u32,
     pub key_bits: u32,
     pub with_values: bool,
-    keys: wgpu::Buffer,
-    values: Option<wgpu::Buffer>,
-    tmp_keys: wgpu::Buffer,
-    tmp_values: Option<wgpu::Buffer>,
-    /// Per-block digit counts, scanned in place into output offsets.
-    pub hist: wgpu::Buffer,
-    scan: ScanPlan,
+    pub pieces: SortPieces,
+    keys: SplitBuffer,
+    values: Option<SplitBuffer>,
+    tmp_keys: SplitBuffer,
+    tmp_values: Option<SplitBuffer>,
+    /// Per-piece, per-block digit counts (each piece's segment), scanned in place.
+    pub hist: SplitBuffer,
+    /// Per (digit, piece) totals, scanned in place into each run's first
+    /// output slot, then the key count.
+    pub totals: wgpu::Buffer,
+    hist_scan: ScanPlan,
+    totals_scan: ScanPlan,
     passes: Vec<Pass>,
 }
 
 impl SortPlan {
+    /// Sort a caller's single buffers (cut into binding-sized pieces within them).
     pub fn new(
         p: &Primitives,
         keys: &wgpu::Buffer,
@@ -181,88 +373,167 @@ impl SortPlan {
         key_bits: u32,
     ) -> Result<Self> {
         let ctx = p.ctx.clone();
-        ctx.scoped("SortPlan::new", || Self::build(p, keys, values, n, key_bits))
+        ctx.scoped("SortPlan::new", || {
+            let bytes = n as u64 * 4;
+            if bytes > keys.size() || values.is_some_and(|v| bytes > v.size()) {
+                return Err(WispError::TooLarge {
+                    what: "radix sort keys (bytes)".into(),
+                    needed: bytes,
+                    limit: keys.size().min(values.map_or(u64::MAX, |v| v.size())),
+                });
+            }
+            let k = SplitBuffer::wrap(&ctx, "wisp.sort.keys", keys, 4, n as u64, BLOCK as u64)?;
+            let v = values
+                .map(|v| SplitBuffer::wrap(&ctx, "wisp.sort.values", v, 4, n as u64, BLOCK as u64))
+                .transpose()?;
+            Self::build(p, &k, v.as_ref(), n, key_bits)
+        })
     }
 
-    fn build(
+    /// Sort split buffers (cut alike, pieces of whole blocks).
+    pub fn split(
         p: &Primitives,
-        keys: &wgpu::Buffer,
-        values: Option<&wgpu::Buffer>,
+        keys: &SplitBuffer,
+        values: Option<&SplitBuffer>,
         n: u32,
         key_bits: u32,
     ) -> Result<Self> {
+        let ctx = p.ctx.clone();
+        ctx.scoped("SortPlan::split", || Self::build(p, keys, values, n, key_bits))
+    }
+
+    fn build(p: &Primitives, keys: &SplitBuffer, values: Option<&SplitBuffer>, n: u32, key_bits: u32) -> Result<Self> {
         let ctx = &p.ctx;
         if key_bits == 0 || key_bits > 32 {
             return Err(WispError::invalid("sort key_bits", key_bits, "1 to 32"));
         }
-        let bytes = n as u64 * 4;
-        if bytes > ctx.max_binding() || bytes > keys.size() || values.is_some_and(|v| bytes > v.size()) {
+        if (n as u64) > keys.len() || values.is_some_and(|v| (n as u64) > v.len()) {
             return Err(WispError::TooLarge {
-                what: "radix sort keys (bytes)".into(),
-                needed: bytes,
-                limit: ctx.max_binding().min(keys.size()),
+                what: format!("radix sort keys ({})", keys.label()),
+                needed: n as u64,
+                limit: keys.len(),
             });
         }
-        let tmp_keys = ctx.storage_buffer("wisp.sort.tmp_keys", bytes)?;
+        let piece = keys.piece_len();
+        let aligned = keys.n_pieces() == 1 || piece % BLOCK as u64 == 0;
+        if keys.elem() != 4 || !aligned || values.is_some_and(|v| v.piece_len() != piece || v.elem() != 4) {
+            return Err(WispError::invalid(
+                "radix sort buffers",
+                keys.label(),
+                "u32 keys (and values) cut alike, in pieces of whole 4096-key blocks",
+            ));
+        }
+        let pieces = SortPieces::new(n, piece.min(u32::MAX as u64) as u32);
+        let np = pieces.n_pieces();
+        let label = keys.label().to_string();
+        let tmp_keys = SplitBuffer::new(ctx, &format!("{label}.tmp"), 4, n as u64, piece)?;
         // Value buffers of the two directions. A keys-only scatter still binds
         // the value slots: two tiny placeholders (one buffer may not be bound
         // read-only and writable in one dispatch).
-        let (val_a, val_b) = match values {
-            Some(v) => (v.clone(), ctx.storage_buffer("wisp.sort.tmp_values", bytes)?),
-            None => (
+        let tmp_values = match values {
+            Some(v) => Some(SplitBuffer::new(
+                ctx,
+                &format!("{}.tmp", v.label()),
+                4,
+                n as u64,
+                piece,
+            )?),
+            None => None,
+        };
+        let placeholders = match values {
+            Some(_) => None,
+            None => Some((
                 ctx.storage_buffer("wisp.sort.no_values_in", 16)?,
                 ctx.storage_buffer("wisp.sort.no_values_out", 16)?,
-            ),
+            )),
         };
-        let tmp_values = values.map(|_| val_b.clone());
-        let n_blocks = n.div_ceil(BLOCK);
-        let hist = ctx.storage_buffer("wisp.sort.hist", (BUCKETS * n_blocks.max(1)) as u64 * 4)?;
-        let scan = ScanPlan::new(p, &hist, (BUCKETS * n_blocks) as u64)?;
+        let hist = SplitBuffer::new(
+            ctx,
+            &format!("{label}.hist"),
+            4,
+            pieces.hist_len(),
+            pieces.segment() as u64,
+        )?;
+        let hist_scan = ScanPlan::split(p, &hist)?;
+        let totals = ctx.storage_buffer("wisp.sort.totals", pieces.totals_len() as u64 * 4)?;
+        let totals_scan = ScanPlan::new(p, &totals, (BUCKETS * np) as u64)?;
         let scatter = if values.is_some() {
             &p.radix_scatter
         } else {
             &p.radix_scatter_keys
         };
+        fn bind_piece(pieces: SortPieces, b: &SplitBuffer, k: u32) -> wgpu::BufferBinding<'_> {
+            let (first, len) = pieces.range(k);
+            b.binding(first as u64, len as u64)
+        }
         let mut passes = Vec::new();
-        for (i, params) in radix_passes(n, key_bits).into_iter().enumerate() {
-            let u = ctx.uniform("wisp.sort.params", &params);
+        for (i, digit) in radix_digits(key_bits).into_iter().enumerate() {
             let (ks, kd) = if i % 2 == 0 {
                 (keys, &tmp_keys)
             } else {
                 (&tmp_keys, keys)
             };
-            let (vs, vd) = if i % 2 == 0 { (&val_a, &val_b) } else { (&val_b, &val_a) };
-            // The first n elements only: the caller's buffers may be larger than one binding.
-            fn bound(b: &wgpu::Buffer, bytes: u64) -> wgpu::BufferBinding<'_> {
-                range(b, 0, bytes.max(4).min(b.size()))
+            let vals = match (values, &tmp_values) {
+                (Some(v), Some(t)) => Some(if i % 2 == 0 { (v, t) } else { (t, v) }),
+                _ => None,
+            };
+            let mut histograms = Vec::new();
+            let mut scatters = Vec::new();
+            for pc in 0..np {
+                let u = ctx.uniform("wisp.sort.params", &pieces.params(digit, pc, 0));
+                histograms.push((
+                    ctx.bind(
+                        "wisp.radix_histogram",
+                        &p.radix_histogram,
+                        &[
+                            whole(&u),
+                            bind_piece(pieces, ks, pc),
+                            hist.piece_binding(pc as usize),
+                            whole(&totals),
+                        ],
+                    ),
+                    pieces.blocks(pc),
+                ));
+                for q in 0..np {
+                    let u = ctx.uniform("wisp.sort.params", &pieces.params(digit, pc, q));
+                    let (vs, vd) = match (vals, &placeholders) {
+                        (Some((vs, vd)), _) => (bind_piece(pieces, vs, pc), bind_piece(pieces, vd, q)),
+                        (None, Some((a, b))) => (whole(a), whole(b)),
+                        (None, None) => unreachable!("placeholders exist for a keys-only sort"),
+                    };
+                    scatters.push((
+                        ctx.bind(
+                            "wisp.radix_scatter",
+                            scatter,
+                            &[
+                                whole(&u),
+                                bind_piece(pieces, ks, pc),
+                                vs,
+                                bind_piece(pieces, kd, q),
+                                vd,
+                                hist.piece_binding(pc as usize),
+                                whole(&totals),
+                            ],
+                        ),
+                        pieces.blocks(pc),
+                    ));
+                }
             }
-            let (ks, kd) = (bound(ks, bytes), bound(kd, bytes));
-            let (vs, vd) = (bound(vs, bytes), bound(vd, bytes));
-            let histogram = ctx.bind(
-                "wisp.radix_histogram",
-                &p.radix_histogram,
-                &[whole(&u), ks.clone(), whole(&hist)],
-            );
-            let scatter_bg = ctx.bind(
-                "wisp.radix_scatter",
-                scatter,
-                &[whole(&u), ks, vs, kd, vd, whole(&hist)],
-            );
-            passes.push(Pass {
-                histogram,
-                scatter: scatter_bg,
-            });
+            passes.push(Pass { histograms, scatters });
         }
         Ok(SortPlan {
             n,
             key_bits,
             with_values: values.is_some(),
+            pieces,
             keys: keys.clone(),
             values: values.cloned(),
             tmp_keys,
             tmp_values,
             hist,
-            scan,
+            totals,
+            hist_scan,
+            totals_scan,
             passes,
         })
     }
@@ -271,33 +542,46 @@ impl SortPlan {
         if self.n <= 1 {
             return;
         }
-        let g = groups(self.n as usize, BLOCK);
+        let scatter = if self.with_values {
+            &p.radix_scatter
+        } else {
+            &p.radix_scatter_keys
+        };
+        let nt = (BUCKETS * self.pieces.n_pieces()) as u64 * 4;
         for pass in &self.passes {
-            dispatch(
-                enc,
-                "wisp.radix_histogram",
-                &p.radix_histogram,
-                &pass.histogram,
-                g,
-                None,
-            );
-            self.scan.record(p, enc);
-            let scatter = if self.with_values {
-                &p.radix_scatter
-            } else {
-                &p.radix_scatter_keys
-            };
-            dispatch(enc, "wisp.radix_scatter", scatter, &pass.scatter, g, None);
+            enc.clear_buffer(&self.totals, 0, Some(nt));
+            for (bg, g) in &pass.histograms {
+                dispatch(enc, "wisp.radix_histogram", &p.radix_histogram, bg, *g, None);
+            }
+            self.hist_scan.record(p, enc);
+            self.totals_scan.record(p, enc);
+            // The key count after the totals: where the last run ends.
+            enc.copy_buffer_to_buffer(&self.totals_scan.total, 0, &self.totals, nt, 4);
+            for (bg, g) in &pass.scatters {
+                dispatch(enc, "wisp.radix_scatter", scatter, bg, *g, None);
+            }
         }
         if self.passes.len() % 2 == 1 {
             // An odd number of passes ends in the scratch buffers: copy back.
-            let bytes = self.n as u64 * 4;
-            enc.copy_buffer_to_buffer(&self.tmp_keys, 0, &self.keys, 0, bytes);
-            if let (Some(t), Some(v)) = (&self.tmp_values, &self.values) {
-                enc.copy_buffer_to_buffer(t, 0, v, 0, bytes);
+            for k in 0..self.pieces.n_pieces() {
+                let (first, len) = self.pieces.range(k);
+                copy_range(enc, &self.tmp_keys, &self.keys, first as u64, len as u64);
+                if let (Some(t), Some(v)) = (&self.tmp_values, &self.values) {
+                    copy_range(enc, t, v, first as u64, len as u64);
+                }
             }
         }
     }
+}
+
+/// Copy elements [first, first + len) between split buffers (within one piece of each).
+fn copy_range(enc: &mut wgpu::CommandEncoder, src: &SplitBuffer, dst: &SplitBuffer, first: u64, len: u64) {
+    if len == 0 {
+        return;
+    }
+    let (sb, so) = src.locate(first);
+    let (db, doff) = dst.locate(first);
+    enc.copy_buffer_to_buffer(sb, so, db, doff, len * src.elem());
 }
 
 /// f32 values → sort keys (ascending, or descending for back-to-front).
@@ -392,6 +676,35 @@ mod tests {
             want.sort_by_key(|&(k, _)| k & mask);
             let got: Vec<(u32, u32)> = k.into_iter().zip(v).collect();
             assert_eq!(got, want, "n={n} bits={bits}");
+        }
+    }
+
+    #[test]
+    fn twin_sort_in_pieces_is_the_same_stable_sort() {
+        let mut s = crate::rng::Stream::new(6, 0);
+        for &(n, piece) in &[(9000usize, 4096usize), (20_000, 8192), (50_001, 4096), (12_288, 4096)] {
+            // Random keys, keys with one digit everywhere (every piece's run of
+            // that digit spans windows), and few distinct keys.
+            let sets: [Vec<u32>; 3] = [
+                (0..n).map(|_| s.next_u32()).collect(),
+                (0..n).map(|_| 0x5500_0000 | (s.next_u32() & 0xff)).collect(),
+                (0..n).map(|_| s.next_u32() % 3).collect(),
+            ];
+            for keys in sets {
+                let mut k = keys.clone();
+                let mut v: Vec<u32> = (0..n as u32).collect();
+                radix_sort_pieces(&mut k, Some(&mut v), 32, piece);
+                let mut want: Vec<(u32, u32)> = keys.iter().copied().zip(0..).collect();
+                want.sort_by_key(|&(k, _)| k);
+                let got: Vec<(u32, u32)> = k.into_iter().zip(v).collect();
+                assert!(got == want, "n={n} piece={piece}");
+                let mut k2 = keys.clone();
+                radix_sort_pieces(&mut k2, None, 32, piece);
+                assert!(
+                    k2.iter().copied().eq(want.iter().map(|w| w.0)),
+                    "keys only, n={n} piece={piece}"
+                );
+            }
         }
     }
 }

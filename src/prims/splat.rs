@@ -10,8 +10,9 @@
 
 use super::{groups, Primitives, WORKGROUP as WG};
 use crate::error::{Result, WispError};
-use crate::gpu::{dispatch, range, whole, GpuContext};
+use crate::gpu::{dispatch, whole, GpuContext};
 use crate::grid::{Grid, GridGpu};
+use crate::split::SplitBuffer;
 use glam::{IVec3, Vec3, Vec4};
 
 pub const WORKGROUP: u32 = WG;
@@ -159,10 +160,19 @@ pub struct SplatPlan {
 impl SplatPlan {
     pub fn new(p: &Primitives, grid: &Grid, points: &wgpu::Buffer, n: u32, max_particles: u32) -> Result<Self> {
         let ctx = p.ctx.clone();
-        ctx.scoped("SplatPlan::new", || Self::build(p, grid, points, n, max_particles))
+        ctx.scoped("SplatPlan::new", || {
+            let split = SplitBuffer::wrap(&ctx, "wisp.splat.points", points, 16, n as u64, 1)?;
+            Self::build(p, grid, &split, n, max_particles)
+        })
     }
 
-    fn build(p: &Primitives, grid: &Grid, points: &wgpu::Buffer, n: u32, max_particles: u32) -> Result<Self> {
+    /// A splat of the first `n` points of a split buffer (one dispatch per piece).
+    pub fn split(p: &Primitives, grid: &Grid, points: &SplitBuffer, n: u32, max_particles: u32) -> Result<Self> {
+        let ctx = p.ctx.clone();
+        ctx.scoped("SplatPlan::split", || Self::build(p, grid, points, n, max_particles))
+    }
+
+    fn build(p: &Primitives, grid: &Grid, points: &SplitBuffer, n: u32, max_particles: u32) -> Result<Self> {
         let ctx = &p.ctx;
         if n > max_particles {
             return Err(WispError::TooLarge {
@@ -176,19 +186,16 @@ impl SplatPlan {
         let fixed = ctx.storage_buffer("wisp.splat.fixed", cells * 4)?;
         let density = ctx.storage_buffer("wisp.splat.density", cells * 4)?;
         let status = ctx.storage_buffer("wisp.splat.status", 8)?;
-        let splat_groups = point_ranges(ctx, n as u64, 16)
-            .into_iter()
+        let splat_groups = points
+            .pieces()
+            .map(|pc| (pc.first, pc.len.min((n as u64).saturating_sub(pc.first))))
+            .filter(|&(_, len)| len > 0)
             .map(|(first, len)| {
                 let u = ctx.uniform("wisp.splat.params", &SplatParams::new(grid, len as u32, scale));
                 let bg = ctx.bind(
                     "wisp.splat",
                     &p.splat,
-                    &[
-                        whole(&u),
-                        range(points, first * 16, len.max(1) * 16),
-                        whole(&fixed),
-                        whole(&status),
-                    ],
+                    &[whole(&u), points.binding(first, len), whole(&fixed), whole(&status)],
                 );
                 (bg, len as u32)
             })

@@ -13,6 +13,7 @@ use super::stages::{
 };
 use super::{FrameStats, StageTimes};
 use crate::error::Result;
+use crate::host::try_vec;
 use crate::scene::Scene;
 use glam::Vec4;
 use std::time::Instant;
@@ -53,6 +54,8 @@ pub struct CpuSim {
 
 impl CpuSim {
     pub fn new(scene: &Scene) -> Result<Self> {
+        // Before any allocation: marker arrays the host cannot hold are an error.
+        super::memory::check_host(scene)?;
         let sim = SimParams::from_scene(scene);
         let grid = sim.grid();
         let m = sim.n_markers as usize;
@@ -69,8 +72,8 @@ impl CpuSim {
             batches: place::scene_batches(scene, &sim),
             swaps: correspondence::swap_batches(sim.n_controls, scene.control.swaps),
             emitters: emit::EmitterGpu::from_scene(scene),
-            marker_pos: vec![nan; m],
-            marker_vel: vec![Vec4::ZERO; m],
+            marker_pos: try_vec("markers.pos", m, nan)?,
+            marker_vel: try_vec("markers.prev_vel", m, Vec4::ZERO)?,
             control_pos: vec![nan; n],
             control_vel: vec![Vec4::ZERO; n],
             assignment: correspondence::initial_assignment(scene.seed, sim.n_controls),
@@ -85,7 +88,7 @@ impl CpuSim {
                 .turbulence
                 .as_ref()
                 .map(|t| VortexCpu::new(&sim, VortexParams::from_scene(scene, t))),
-            render: scene.render.as_ref().map(|r| RenderCpu::new(scene, r)),
+            render: scene.render.as_ref().map(|r| RenderCpu::new(scene, r)).transpose()?,
             sdf: vec![0.0; grid.n_cells()],
             meshes,
             sdf_tag: None,
@@ -140,7 +143,7 @@ impl CpuSim {
         Ok(times)
     }
 
-    pub fn stats(&mut self, fp: &FrameParams) -> FrameStats {
+    pub fn stats(&mut self, fp: &FrameParams) -> Result<FrameStats> {
         // A mesh target's distance grid follows its animated pose.
         let sim = self.sim;
         if let Some(m) = self.meshes[fp.target.target_id as usize].as_mut() {
@@ -151,7 +154,11 @@ impl CpuSim {
             }
         }
         let all = self.all_markers();
-        let mut mp = vec![Vec4::ZERO; sim.n_markers.div_ceil(256) as usize];
+        let mut mp = try_vec(
+            "stats.marker_partials",
+            sim.n_markers.div_ceil(256) as usize,
+            Vec4::ZERO,
+        )?;
         stats::marker_stats(&sim, fp, &all, &self.marker_pos, &self.marker_vel, &mut mp, &self.sdf);
         let mut cp = vec![Vec4::ZERO; sim.n_controls.div_ceil(256) as usize];
         stats::control_stats(
@@ -166,6 +173,6 @@ impl CpuSim {
         if let Some(v) = &self.vortex {
             stats::add_vortex_stats(&mut s, &self.counters, &v.omega, &v.energy_partials, sim.grid.cell);
         }
-        s
+        Ok(s)
     }
 }

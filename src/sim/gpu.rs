@@ -8,10 +8,11 @@ use super::stages::{
     render, stats, target_switch, targets, vortex_removal, vortices,
 };
 use super::{FrameStats, StageTimes};
-use crate::error::Result;
-use crate::gpu::{range, GpuContext};
+use crate::error::{Result, WispError};
+use crate::gpu::GpuContext;
 use crate::prims::Primitives;
 use crate::scene::Scene;
+use crate::split::{Layout, SplitBuffer};
 use crate::timing::GpuTimer;
 use crate::twin;
 use std::sync::Arc;
@@ -93,11 +94,18 @@ impl SimPipelines {
     }
 }
 
-/// One binding range of the marker buffers and its uniform.
+/// One base piece of the marker buffers and its uniform.
 #[derive(Debug)]
 pub struct MarkerRange {
     pub rp: RangeParams,
     pub uniform: wgpu::Buffer,
+}
+
+impl MarkerRange {
+    /// This range of a marker-sized split buffer (any element size), as a binding.
+    pub fn of<'a>(&self, b: &'a SplitBuffer) -> wgpu::BufferBinding<'a> {
+        b.binding(self.rp.first as u64, self.rp.len as u64)
+    }
 }
 
 /// The buffers the stages share, owned by the simulation.
@@ -109,11 +117,14 @@ pub struct Core {
     pub frame_u: wgpu::Buffer,
     /// [live control particles, live vortices, splat overflows, clamped vortices].
     pub counters: wgpu::Buffer,
+    /// How every marker-sized buffer is cut (the same marker indices for all).
+    pub layout: Layout,
     /// Marker positions (vec4: xyz; w = has a previous velocity; NaN = not emitted).
-    pub marker_pos: wgpu::Buffer,
+    pub marker_pos: SplitBuffer,
     /// Marker velocities of the previous step (vec4, xyz).
-    pub marker_vel: wgpu::Buffer,
-    /// The marker buffers' binding ranges (each within one storage binding).
+    pub marker_vel: SplitBuffer,
+    /// The layout's base pieces with their uniforms: kernels over markers
+    /// are dispatched once per range and bind that piece of each buffer.
     pub ranges: Vec<MarkerRange>,
     pub control_pos: wgpu::Buffer,
     pub control_vel: wgpu::Buffer,
@@ -137,10 +148,24 @@ impl Core {
         let cells = sim.grid.n_cells as u64;
         let (m, n) = (sim.n_markers as u64, sim.n_controls);
         let sb = |label: &str, bytes: u64| ctx.storage_buffer(label, bytes);
-        let marker_pos = sb("markers.pos", m * 16)?;
-        let marker_vel = sb("markers.prev_vel", m * 16)?;
+        // Grids are bound whole by the kernels that sample them: refuse one
+        // larger than a storage binding before allocating anything.
+        let g = sim.grid();
+        if cells * 16 > ctx.max_binding() {
+            return Err(WispError::TooLarge {
+                what: format!(
+                    "the grid of {}x{}x{} cells ([domain] cells; a vec4 grid is bound whole, 16 bytes a cell)",
+                    g.dims.x, g.dims.y, g.dims.z
+                ),
+                needed: cells * 16,
+                limit: ctx.max_binding(),
+            });
+        }
+        let layout = Layout::new(ctx, m)?;
+        let marker_pos = layout.buffer(ctx, "markers.pos", 16)?;
+        let marker_vel = layout.buffer(ctx, "markers.prev_vel", 16)?;
         // Not yet emitted: NaN positions, which every kernel skips.
-        super::shared::fill_nan(ctx, &marker_pos);
+        marker_pos.fill_u32(ctx, f32::NAN.to_bits());
         let control_pos = sb("controls.pos", n as u64 * 16)?;
         super::shared::fill_nan(ctx, &control_pos);
         let control_vel = sb("controls.vel", n as u64 * 16)?;
@@ -166,26 +191,13 @@ impl Core {
             mapped_at_creation: false,
         });
         let sim_u = ctx.uniform("wisp.sim", &sim);
-        let mut ranges = Vec::new();
-        let mut group_base = 0u32;
-        for (first, len) in crate::prims::splat::point_ranges(ctx, m, 16) {
-            let rp = RangeParams {
-                first: first as u32,
-                len: len as u32,
-                _pad: 0,
-                group_base,
-            };
-            group_base += (len as u32).div_ceil(crate::prims::WORKGROUP);
-            ranges.push(MarkerRange {
-                rp,
-                uniform: ctx.uniform("wisp.range", &rp),
-            });
-        }
+        let ranges = marker_ranges(ctx, &layout);
         Ok(Core {
             sim,
             sim_u,
             frame_u,
             counters,
+            layout,
             marker_pos,
             marker_vel,
             ranges,
@@ -203,13 +215,37 @@ impl Core {
 
     /// Range `r` of the marker positions, as a binding.
     pub fn marker_pos_range(&self, r: &MarkerRange) -> wgpu::BufferBinding<'_> {
-        range(&self.marker_pos, r.rp.first as u64 * 16, r.rp.len as u64 * 16)
+        r.of(&self.marker_pos)
     }
 
     /// Range `r` of the marker velocities, as a binding.
     pub fn marker_vel_range(&self, r: &MarkerRange) -> wgpu::BufferBinding<'_> {
-        range(&self.marker_vel, r.rp.first as u64 * 16, r.rp.len as u64 * 16)
+        r.of(&self.marker_vel)
     }
+}
+
+/// The layout's base pieces as ranges with their uniforms; `group_base`
+/// numbers each range's workgroups on from the ranges before it (stats
+/// partials are indexed by it).
+pub fn marker_ranges(ctx: &GpuContext, layout: &Layout) -> Vec<MarkerRange> {
+    let mut group_base = 0u32;
+    layout
+        .ranges()
+        .into_iter()
+        .map(|(first, len)| {
+            let rp = RangeParams {
+                first: first as u32,
+                len: len as u32,
+                _pad: 0,
+                group_base,
+            };
+            group_base += (len as u32).div_ceil(crate::prims::WORKGROUP);
+            MarkerRange {
+                rp,
+                uniform: ctx.uniform("wisp.range", &rp),
+            }
+        })
+        .collect()
 }
 
 /// The frame's target's mesh host, when it is a mesh (borrows two fields only,
@@ -260,6 +296,8 @@ pub struct GpuSim {
 
 impl GpuSim {
     pub fn new(ctx: &GpuContext, scene: &Scene) -> Result<Self> {
+        // Before any allocation: marker buffers the device cannot hold are an error.
+        super::memory::check_device(ctx, scene)?;
         let pipes = SimPipelines::for_scene(ctx, scene)?;
         ctx.scoped("GpuSim::new", || Self::build(ctx, scene, pipes))
     }
@@ -278,11 +316,12 @@ impl GpuSim {
             sim.n_markers,
             scene.radius_cells(scene.control.marker_radius),
         )?;
+        let control_pos = SplitBuffer::wrap(ctx, "controls.pos", &core.control_pos, 16, sim.n_controls as u64, 1)?;
         let controls = DensityGpu::new(
             pr,
             "grid.control_density",
             &grid,
-            &core.control_pos,
+            &control_pos,
             sim.n_controls,
             sim.control_radius_cells,
         )?;
@@ -333,12 +372,13 @@ impl GpuSim {
         };
         let stats = stats::StatsGpu::new(ctx, &cp.stats, &core)?;
         let render = match (&scene.render, &pipes.render) {
-            (Some(r), Some(p)) => Some(render::RenderGpu::new(
+            (Some(r), Some(p)) => Some(render::RenderGpu::with_options(
                 ctx,
                 p,
                 pr,
                 render::RenderParams::from_scene(scene, r),
                 &render::RenderInputs::of(&core),
+                render::RenderOptions::simulation(),
             )?),
             _ => None,
         };
@@ -531,7 +571,13 @@ impl GpuSim {
 
     /// Positions of the first `n` markers (xyz; w = 1 after the first step).
     pub fn read_markers(&self, n: u32) -> Result<Vec<glam::Vec4>> {
-        twin::read(&self.ctx, &self.core.marker_pos, n as usize)
+        self.core.marker_pos.read(&self.ctx, 0, n as u64)
+    }
+
+    /// Positions of the first `n` markers, streamed to `f` in chunks (host
+    /// memory stays one chunk, whatever the count).
+    pub fn read_markers_chunks(&self, n: u32, f: impl FnMut(&[glam::Vec4]) -> Result<()>) -> Result<()> {
+        self.core.marker_pos.read_chunks(&self.ctx, 0, n as u64, f)
     }
 
     /// Live control particles, all target particles, and the assignment.

@@ -3,6 +3,7 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod memory;
 pub mod params;
 pub mod plan;
 pub mod shared;
@@ -206,7 +207,7 @@ impl Simulation {
         let fp = params::FrameParams::from_scene(&self.scene, self.frame.saturating_sub(1));
         let (mut s, times) = match &mut self.imp {
             Imp::Gpu(g) => g.stats(&fp)?,
-            Imp::Cpu(c) => (c.stats(&fp), std::mem::take(&mut self.last_times)),
+            Imp::Cpu(c) => (c.stats(&fp)?, std::mem::take(&mut self.last_times)),
         };
         if self.timed {
             s.stage_ms = StageMs(times);
@@ -214,12 +215,31 @@ impl Simulation {
         Ok(s)
     }
 
-    /// Positions of the markers emitted so far.
+    /// Positions of the markers emitted so far (a host copy, allocated
+    /// fallibly; [`Simulation::markers_chunks`] streams them instead).
     pub fn markers(&self) -> Result<Vec<Vec4>> {
         let n = self.live_markers() as usize;
         match &self.imp {
             Imp::Gpu(g) => g.read_markers(n as u32),
-            Imp::Cpu(c) => Ok(c.marker_pos[..n].to_vec()),
+            Imp::Cpu(c) => {
+                let mut v = crate::host::try_with_capacity("markers (copy)", n)?;
+                v.extend_from_slice(&c.marker_pos[..n]);
+                Ok(v)
+            }
+        }
+    }
+
+    /// The positions of the markers emitted so far, handed to `f` in order in
+    /// chunks (from the device at most [`crate::split::READ_CHUNK`] bytes at
+    /// a time): what export uses, so host memory does not grow with the count.
+    pub fn markers_chunks(&self, mut f: impl FnMut(&[Vec4]) -> Result<()>) -> Result<()> {
+        let n = self.live_markers() as usize;
+        match &self.imp {
+            Imp::Gpu(g) => g.read_markers_chunks(n as u32, f),
+            Imp::Cpu(c) => {
+                let per = (crate::split::READ_CHUNK / 16) as usize;
+                c.marker_pos[..n].chunks(per).try_for_each(&mut f)
+            }
         }
     }
 

@@ -131,7 +131,11 @@ impl Stage {
             Stage::ShadowMap => own(stages::render::shadow_map::KERNELS),
             Stage::Occlusion => own(stages::render::occlusion::KERNELS),
             Stage::DepthSort => own(stages::render::depth_sort::KERNELS),
-            Stage::Composite => vec![stages::render::composite::SHADER],
+            Stage::Composite => {
+                let mut v = vec![stages::render::composite::SHADER];
+                v.extend(own(stages::render::composite::KERNELS));
+                v
+            }
         };
         let prims: &[&str] = match self {
             Stage::MarkerDensity | Stage::ControlDensity => stages::density::PRIM_KERNELS,

@@ -6,15 +6,20 @@
 
 use super::gpu::GpuSim;
 use crate::grid::Grid;
+use crate::split::SplitBuffer;
 
-/// A particle buffer pair: positions and previous velocities, `vec4<f32>` each.
+/// The markers: positions and previous velocities, `vec4<f32>` each, as
+/// [`SplitBuffer`]s: pieces of at most one storage binding each (one piece
+/// unless the markers outgrow a binding), cut at the same marker indices.
+/// Bind a piece with `positions.piece_binding(k)`; piece k holds markers
+/// `positions.piece(k).first ..` on.
 #[derive(Clone, Copy, Debug)]
 pub struct ParticleView<'a> {
     /// xyz position; w = 1 once the particle has a previous velocity. Slots
     /// past the live count (and never-emitted ones) hold NaN.
-    pub positions: &'a wgpu::Buffer,
+    pub positions: &'a SplitBuffer,
     /// xyz velocity of the last step; w unused.
-    pub velocities: &'a wgpu::Buffer,
+    pub velocities: &'a SplitBuffer,
     /// Live particles: the first `live` slots (host-known, no readback).
     pub live: u32,
     /// Slots allocated.
@@ -66,8 +71,9 @@ pub struct RenderView<'a> {
     pub view: &'a wgpu::TextureView,
     pub width: u32,
     pub height: u32,
-    /// `u32` marker indices, back to front, after this frame's depth sort.
-    pub order: &'a wgpu::Buffer,
+    /// `u32` marker indices, back to front, after this frame's depth sort
+    /// (in pieces, like the markers).
+    pub order: &'a SplitBuffer,
 }
 
 /// Borrowable buffers of a GPU simulation.

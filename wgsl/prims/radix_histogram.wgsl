@@ -1,22 +1,36 @@
-// Radix sort, pass phase 1: per-block digit counts. hist is digit-major
-// (hist[d * n_blocks + block]) so that one exclusive scan of it gives every
-// block's first output slot for every digit. Twin: prims::sort::radix_histogram.
+// Radix sort, pass phase 1: per-block digit counts of one piece of the keys.
+// The piece's histogram segment is digit-major (hist[d * n_blocks + block]);
+// the segments of all pieces are scanned as one sequence, and only
+// differences within a segment's digit row are used, so padding between
+// segments never matters. Each piece's digit totals are added into
+// totals[d * n_pieces + piece] (integer atomics: order-free), whose scan
+// gives every (digit, piece) its first output slot: the pieces sort as one
+// sequence. Twin: prims::sort::radix_histogram.
 #include "shared/common.wgsl"
 
 const WG: u32 = 256u;
 const BLOCK: u32 = 4096u;
 
 struct RadixParams {
+    // Keys in this piece.
     n: u32,
     shift: u32,
+    // Blocks in this piece.
     n_blocks: u32,
     // Digit mask: 0xff, or fewer bits on a last pass of a shorter key.
     mask: u32,
+    // This piece and how many there are.
+    piece: u32,
+    n_pieces: u32,
+    // The scatter's output window (global key index, length).
+    out_first: u32,
+    out_len: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: RadixParams;
 @group(0) @binding(1) var<storage, read> keys: array<u32>;
 @group(0) @binding(2) var<storage, read_write> hist: array<u32>;
+@group(0) @binding(3) var<storage, read_write> totals: array<atomic<u32>>;
 
 var<workgroup> counts: array<atomic<u32>, WG>;
 
@@ -35,6 +49,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     workgroupBarrier();
     if (block < params.n_blocks) {
-        hist[lid * params.n_blocks + block] = atomicLoad(&counts[lid]);
+        let c = atomicLoad(&counts[lid]);
+        hist[lid * params.n_blocks + block] = c;
+        if (c != 0u) {
+            atomicAdd(&totals[lid * params.n_pieces + params.piece], c);
+        }
     }
 }

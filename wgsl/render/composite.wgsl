@@ -1,14 +1,23 @@
 // Compositing: the sorted markers drawn back to front as point sprites
 // (instanced quads) with "over" blending, each shaded by its smoothed shadow.
 // Coverage: pixel centres inside the sprite's square; alpha = opacity (1 - r^2)
-// inside the unit disc. Twin: sim::stages::render::composite::composite (a CPU rasteriser with the
-// same rules).
+// inside the unit disc. Twin: sim::stages::render::composite::composite (a CPU
+// rasteriser with the same rules).
+//
+// Two ways to fetch a sprite, one vertex computation:
+// - vs_direct: positions[order[j]] when every marker buffer is one binding;
+// - vs_sprites: sprites[j], a window of the sorted order gathered piece by
+//   piece (composite_gather.wgsl) when positions span several bindings (a
+//   vertex shader cannot index across bindings without binding arrays, which
+//   are not portable). The same floats reach sprite(), so both draw the same.
 #include "shared/render.wgsl"
 
 @group(0) @binding(0) var<uniform> rp: RenderParams;
 @group(0) @binding(1) var<storage, read> order: array<u32>;
 @group(0) @binding(2) var<storage, read> positions: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> shade: array<f32>;
+// xyz position, w shade, in sorted order (one window).
+@group(0) @binding(4) var<storage, read> sprites: array<vec4<f32>>;
 
 struct Sprite {
     @builtin(position) clip: vec4<f32>,
@@ -16,11 +25,8 @@ struct Sprite {
     @location(1) @interpolate(flat) rgb: vec3<f32>,
 }
 
-@vertex
-fn vs_main(@builtin(vertex_index) v: u32, @builtin(instance_index) j: u32) -> Sprite {
+fn sprite(p: vec3<f32>, s: f32, v: u32) -> Sprite {
     var out: Sprite;
-    let m = order[j];
-    let p = positions[m].xyz;
     let c = rp.view_proj * vec4<f32>(p, 1.0);
     // Two triangles: corners (-1,-1) (1,-1) (-1,1) / (-1,1) (1,-1) (1,1).
     var corners = array<vec2<f32>, 6>(vec2(-1.0, -1.0), vec2(1.0, -1.0), vec2(-1.0, 1.0),
@@ -36,10 +42,21 @@ fn vs_main(@builtin(vertex_index) v: u32, @builtin(instance_index) j: u32) -> Sp
     let off = vec2<f32>(k.x * r * 2.0 / f32(rp.width), k.y * r * 2.0 / f32(rp.height)) * c.w;
     out.clip = vec4<f32>(c.xy + off, 0.5 * c.w, c.w);
     out.uv = k;
-    let s = shade[m];
     let lit = 1.0 - rp.strength * select(0.0, s, wisp_is_finite(s));
     out.rgb = rp.color.rgb * lit;
     return out;
+}
+
+@vertex
+fn vs_direct(@builtin(vertex_index) v: u32, @builtin(instance_index) j: u32) -> Sprite {
+    let m = order[j];
+    return sprite(positions[m].xyz, shade[m], v);
+}
+
+@vertex
+fn vs_sprites(@builtin(vertex_index) v: u32, @builtin(instance_index) j: u32) -> Sprite {
+    let s = sprites[j];
+    return sprite(s.xyz, s.w, v);
 }
 
 @fragment

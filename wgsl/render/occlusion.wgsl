@@ -1,24 +1,29 @@
 // Occlusion: each live marker counts the texels of its K x K neighbourhood
 // that lie in front of it (by more than the bias); the fraction is its shadow
-// this frame, smoothed over frames per marker. Twin: sim::stages::render::occlusion::occlusion.
+// this frame, smoothed over frames per marker. Dispatched once per range of
+// markers (one piece of each marker buffer). The occluder counts themselves
+// are written only when asked (rp.occluders; twin tests): the next frame
+// needs only the shade. Twin: sim::stages::render::occlusion::occlusion.
 #include "shared/render.wgsl"
 
 @group(0) @binding(0) var<uniform> sim: SimParams;
 @group(0) @binding(1) var<uniform> frame: FrameParams;
 @group(0) @binding(2) var<uniform> rp: RenderParams;
-@group(0) @binding(3) var<storage, read> positions: array<vec4<f32>>;
-@group(0) @binding(4) var<storage, read> shadow: array<u32>;
-@group(0) @binding(5) var<storage, read_write> occluders: array<u32>;
-@group(0) @binding(6) var<storage, read_write> shade: array<f32>;
+@group(0) @binding(3) var<uniform> range: RangeParams;
+@group(0) @binding(4) var<storage, read> positions: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> shadow: array<u32>;
+@group(0) @binding(6) var<storage, read_write> occluders: array<u32>;
+@group(0) @binding(7) var<storage, read_write> shade: array<f32>;
 
 @compute @workgroup_size(256)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
-    let i = wisp_workgroup_index(wid, nwg) * 256u + lid;
-    if (i >= min(frame.n_emitted, rp.n_markers)) {
+    let li = wisp_workgroup_index(wid, nwg) * 256u + lid;
+    let i = range.first + li;
+    if (li >= range.len || i >= min(frame.n_emitted, rp.n_markers)) {
         return;
     }
-    let p = positions[i].xyz;
+    let p = positions[li].xyz;
     if (!wisp_is_finite3(p)) {
         return;
     }
@@ -41,9 +46,11 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             }
         }
     }
-    occluders[i] = count;
+    if (rp.occluders != 0u) {
+        occluders[li] = count;
+    }
     let f = f32(count) / f32(rp.kernel * rp.kernel);
-    let old = shade[i];
+    let old = shade[li];
     // NaN: the marker's first rendered frame.
-    shade[i] = select(rp.smoothing * old + (1.0 - rp.smoothing) * f, f, !wisp_is_finite(old));
+    shade[li] = select(rp.smoothing * old + (1.0 - rp.smoothing) * f, f, !wisp_is_finite(old));
 }

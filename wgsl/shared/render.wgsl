@@ -31,7 +31,9 @@ struct RenderParams {
     height: u32,
     // Depth units a texel must be in front by to occlude.
     bias: i32,
-    _pad: u32,
+    // 1: occlusion also writes each marker's occluder count (twin tests);
+    // simulations keep only the smoothed shade.
+    occluders: u32,
 }
 
 const RQ_LIMIT: i32 = 8192;

@@ -13,6 +13,7 @@ use crate::grid::Grid;
 use crate::prims::blur::{tent_blur_3d, BlurPlan};
 use crate::prims::splat::{self, SplatParams, SplatPlan, SplatScale};
 use crate::prims::Primitives;
+use crate::split::SplitBuffer;
 use glam::Vec4;
 
 /// The primitive kernels this stage records.
@@ -53,8 +54,8 @@ pub struct DensityGpu {
 }
 
 impl DensityGpu {
-    pub fn new(p: &Primitives, label: &str, grid: &Grid, points: &wgpu::Buffer, n: u32, radius: u32) -> Result<Self> {
-        let splat = SplatPlan::new(p, grid, points, n, n.max(1))?;
+    pub fn new(p: &Primitives, label: &str, grid: &Grid, points: &SplitBuffer, n: u32, radius: u32) -> Result<Self> {
+        let splat = SplatPlan::split(p, grid, points, n, n.max(1))?;
         let blurred = p.ctx.storage_buffer(label, grid.n_cells() as u64 * 4)?;
         let blur = BlurPlan::new(p, grid.dims, radius, &splat.density, &blurred)?;
         Ok(DensityGpu { splat, blur, blurred })

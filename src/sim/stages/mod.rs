@@ -58,6 +58,7 @@ pub fn kernels() -> Vec<Kernel> {
         render::shadow_map::KERNELS,
         render::occlusion::KERNELS,
         render::depth_sort::KERNELS,
+        render::composite::KERNELS,
     ]
     .concat()
 }

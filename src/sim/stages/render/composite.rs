@@ -7,16 +7,19 @@
 //! (a CPU rasteriser with the same rules); host [`CompositeGpu`].
 
 use super::{Pipelines, RenderInputs, RenderParams, FORMAT};
-use crate::error::Result;
+use crate::error::{Result, WispError};
 use crate::gpu::{whole, GpuContext};
 use crate::image::Image;
+use crate::kernel::{kernel, Kernel};
+use crate::prims::WORKGROUP;
 use crate::sim::params::FrameParams;
+use crate::split::SplitBuffer;
 use crate::twin;
 use glam::{Mat4, Vec4};
 
 /// The shader file and its bindings, in order (a test checks them).
 pub const SHADER: &str = "render/composite.wgsl";
-pub const BINDINGS: &[&str] = &["rp", "order", "positions", "shade"];
+pub const BINDINGS: &[&str] = &["rp", "order", "positions", "shade", "sprites"];
 
 // ---- CPU twin ----
 
@@ -101,9 +104,43 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
 }
 
 // ---- GPU host ----
+//
+// How compositing reaches markers in several bindings. The vertex shader of
+// one draw can read only the bindings of its bind group, and an array of
+// bindings (binding arrays) is not portable. Measured choices (lavapipe,
+// docs/performance.md): drawing straight from positions[order[j]] when every
+// marker buffer is one binding (no extra pass, no extra memory: the common
+// case, and byte-identical frames to before); otherwise the sorted order is
+// cut into windows, each window gathered piece by piece into sprites (xyz,
+// shade) by a compute pass and drawn from them in order, window after window
+// into the same target, so the back-to-front order holds across pieces. The
+// window lives in the depth keys' buffer, free once the sort is done: no
+// memory beyond what the sort already holds. Several bindings chosen by a
+// switch would cap the marker count at the stage's binding limit (8 on
+// WebGPU); a compact encoding would change the frames.
 
-/// The compositing render pipeline.
-pub fn pipeline(ctx: &GpuContext) -> Result<wgpu::RenderPipeline> {
+kernel! {
+    /// `wgsl/render/composite_gather.wgsl`: one thread per sorted slot of a window.
+    pub struct GatherBinds("render/composite_gather.wgsl", "wisp.composite_gather", WORKGROUP) {
+        gp, order, positions, shade, sprites
+    }
+}
+
+pub const KERNELS: &[Kernel] = &[GatherBinds::KERNEL];
+
+/// Mirrors WGSL `struct GatherParams` (wgsl/render/composite_gather.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GatherParams {
+    pub window_len: u32,
+    pub piece_first: u32,
+    pub piece_len: u32,
+    pub _pad: u32,
+}
+
+/// A compositing render pipeline with vertex entry point `vs` (`vs_direct`
+/// or `vs_sprites`).
+pub fn pipeline(ctx: &GpuContext, vs: &str) -> Result<wgpu::RenderPipeline> {
     let src = crate::shaders::assemble(SHADER)?;
     ctx.count_pipeline();
     ctx.scoped(SHADER, || {
@@ -116,7 +153,7 @@ pub fn pipeline(ctx: &GpuContext) -> Result<wgpu::RenderPipeline> {
             layout: None,
             vertex: wgpu::VertexState {
                 module: &module,
-                entry_point: Some("vs_main"),
+                entry_point: Some(vs),
                 compilation_options: Default::default(),
                 buffers: &[],
             },
@@ -150,24 +187,55 @@ pub fn pipeline(ctx: &GpuContext) -> Result<wgpu::RenderPipeline> {
     })
 }
 
-/// The compositing bind group and wisp's own offscreen target.
+/// One window of the sorted order in the gathered path: its first slot, its
+/// length, a gather per piece of the positions, and the draw's bind group.
+#[derive(Debug)]
+struct Window {
+    first: u32,
+    len: u32,
+    gathers: Vec<wgpu::BindGroup>,
+    draw: wgpu::BindGroup,
+}
+
+#[derive(Debug)]
+enum Draw {
+    /// Every marker buffer is one binding: draw from positions[order[j]].
+    Direct(wgpu::BindGroup),
+    /// Gather each window of the order into sprites, then draw it.
+    Windows(Vec<Window>),
+}
+
+/// The compositing bind groups and wisp's own offscreen target.
 #[derive(Debug)]
 pub struct CompositeGpu {
     pub target: wgpu::Texture,
     pub view: wgpu::TextureView,
-    bg: wgpu::BindGroup,
+    draw: Draw,
     rp: RenderParams,
 }
 
+fn entries<'a>(bs: &'a [(u32, wgpu::BufferBinding<'a>)]) -> Vec<wgpu::BindGroupEntry<'a>> {
+    bs.iter()
+        .map(|(i, b)| wgpu::BindGroupEntry {
+            binding: *i,
+            resource: wgpu::BindingResource::Buffer(b.clone()),
+        })
+        .collect()
+}
+
 impl CompositeGpu {
+    /// `scratch` (the depth keys, free after the sort) holds the gather window
+    /// when the markers span several bindings.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: &GpuContext,
         p: &Pipelines,
         inp: &RenderInputs<'_>,
         rp: &RenderParams,
         ru: &wgpu::Buffer,
-        order: &wgpu::Buffer,
-        shade: &wgpu::Buffer,
+        order: &SplitBuffer,
+        shade: &SplitBuffer,
+        scratch: &SplitBuffer,
     ) -> Result<Self> {
         let target = ctx.checked("render target", || {
             ctx.device.create_texture(&wgpu::TextureDescriptor {
@@ -188,25 +256,118 @@ impl CompositeGpu {
             })
         })?;
         let view = target.create_view(&Default::default());
-        let layout = p.composite.get_bind_group_layout(0);
-        let entries = [whole(ru), whole(order), whole(inp.positions), whole(shade)];
-        let bg = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("wisp.composite"),
-            layout: &layout,
-            entries: &entries
-                .iter()
-                .enumerate()
-                .map(|(i, b)| wgpu::BindGroupEntry {
-                    binding: i as u32,
-                    resource: wgpu::BindingResource::Buffer(b.clone()),
-                })
-                .collect::<Vec<_>>(),
-        });
+        let n = rp.n_markers as u64;
+        let direct = (inp.positions.single(), order.single(), shade.single());
+        let draw = match direct {
+            (Some(pos), Some(ord), Some(sh)) => {
+                let bs = [(0, whole(ru)), (1, ord), (2, pos), (3, sh)];
+                Draw::Direct(ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("wisp.composite"),
+                    layout: &p.composite.get_bind_group_layout(0),
+                    entries: &entries(&bs),
+                }))
+            }
+            _ => {
+                // A window of W sprites (16 bytes) in the first piece of the
+                // scratch (4 bytes a marker): a quarter of that piece, which
+                // also divides the order's pieces, so no window crosses one.
+                let w = (scratch.piece(0).len / 4).max(1);
+                if w * 16 > scratch.piece(0).len.max(1) * 4 {
+                    return Err(WispError::TooLarge {
+                        what: "compositing window (sprites in the depth keys' first piece)".into(),
+                        needed: w * 16,
+                        limit: scratch.piece(0).len * 4,
+                    });
+                }
+                let sprites = scratch.binding(0, 4 * w);
+                let mut windows = Vec::new();
+                let mut first = 0u64;
+                while first < n {
+                    let len = w.min(n - first);
+                    let gathers = inp
+                        .positions
+                        .pieces()
+                        .map(|pc| {
+                            let u = ctx.uniform(
+                                "wisp.composite_gather",
+                                &GatherParams {
+                                    window_len: len as u32,
+                                    piece_first: pc.first as u32,
+                                    piece_len: pc.len as u32,
+                                    _pad: 0,
+                                },
+                            );
+                            GatherBinds {
+                                gp: whole(&u),
+                                order: order.binding(first, len),
+                                positions: inp.positions.piece_binding(pc.index),
+                                shade: shade.binding(pc.first, pc.len),
+                                sprites: sprites.clone(),
+                            }
+                            .bind(ctx, &p.gather)
+                        })
+                        .collect();
+                    let bs = [(0, whole(ru)), (4, sprites.clone())];
+                    let draw = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                        label: Some("wisp.composite_sprites"),
+                        layout: &p.composite_sprites.get_bind_group_layout(0),
+                        entries: &entries(&bs),
+                    });
+                    windows.push(Window {
+                        first: first as u32,
+                        len: len as u32,
+                        gathers,
+                        draw,
+                    });
+                    first += len;
+                }
+                Draw::Windows(windows)
+            }
+        };
         Ok(CompositeGpu {
             target,
             view,
-            bg,
+            draw,
             rp: *rp,
+        })
+    }
+
+    /// Whether compositing gathers windows (markers in several bindings).
+    pub fn gathers(&self) -> bool {
+        matches!(self.draw, Draw::Windows(_))
+    }
+
+    fn pass<'e>(
+        &self,
+        enc: &'e mut wgpu::CommandEncoder,
+        view: &wgpu::TextureView,
+        clear: bool,
+    ) -> wgpu::RenderPass<'e> {
+        let bg = self.rp.background;
+        let load = match clear {
+            true => wgpu::LoadOp::Clear(wgpu::Color {
+                r: bg[0] as f64,
+                g: bg[1] as f64,
+                b: bg[2] as f64,
+                a: 1.0,
+            }),
+            false => wgpu::LoadOp::Load,
+        };
+        enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("wisp.composite"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load,
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
         })
     }
 
@@ -219,33 +380,31 @@ impl CompositeGpu {
         emitted: u32,
         view: Option<&wgpu::TextureView>,
     ) {
-        let bg = self.rp.background;
-        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("wisp.composite"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: view.unwrap_or(&self.view),
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color {
-                        r: bg[0] as f64,
-                        g: bg[1] as f64,
-                        b: bg[2] as f64,
-                        a: 1.0,
-                    }),
-                    store: wgpu::StoreOp::Store,
-                },
-            })],
-            depth_stencil_attachment: None,
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
-        pass.set_pipeline(&p.composite);
-        pass.set_bind_group(0, &self.bg, &[]);
-        pass.draw(0..6, 0..emitted.min(self.rp.n_markers));
+        let view = view.unwrap_or(&self.view);
+        let count = emitted.min(self.rp.n_markers);
+        match &self.draw {
+            Draw::Direct(bg) => {
+                let mut pass = self.pass(enc, view, true);
+                pass.set_pipeline(&p.composite);
+                pass.set_bind_group(0, bg, &[]);
+                pass.draw(0..6, 0..count);
+            }
+            Draw::Windows(windows) => {
+                // The target is cleared even when nothing is drawn.
+                drop(self.pass(enc, view, true));
+                for w in windows.iter().filter(|w| w.first < count) {
+                    let len = w.len.min(count - w.first);
+                    for g in &w.gathers {
+                        GatherBinds::KERNEL.dispatch(enc, &p.gather, g, len as usize);
+                    }
+                    let mut pass = self.pass(enc, view, false);
+                    pass.set_pipeline(&p.composite_sprites);
+                    pass.set_bind_group(0, &w.draw, &[]);
+                    pass.draw(0..6, 0..len);
+                }
+            }
+        }
     }
-
     /// Read wisp's render target back (stalls).
     pub fn read_image(&self, ctx: &GpuContext) -> Result<Image> {
         let (w, h) = (self.rp.width, self.rp.height);

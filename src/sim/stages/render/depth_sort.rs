@@ -10,12 +10,19 @@ use super::{idot, render_q, Pipelines, RenderInputs, RenderParams};
 use crate::error::Result;
 use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
-use crate::prims::sort::{radix_sort, SortPlan};
+use crate::prims::sort::{radix_sort_with, SortPieces, SortPlan};
 use crate::prims::{Primitives, WORKGROUP};
+use crate::sim::gpu::MarkerRange;
 use crate::sim::params::FrameParams;
+use crate::split::{Layout, SplitBuffer};
 use glam::Vec4;
 
-pub const PRIM_KERNELS: &[&str] = &["prims/radix_histogram.wgsl", "prims/radix_scatter.wgsl"];
+pub const PRIM_KERNELS: &[&str] = &[
+    "prims/radix_histogram.wgsl",
+    "prims/scan_reduce.wgsl",
+    "prims/scan_down.wgsl",
+    "prims/radix_scatter.wgsl",
+];
 
 // ---- CPU twin ----
 
@@ -32,24 +39,21 @@ pub fn depth_keys(frame: &FrameParams, r: &RenderParams, positions: &[Vec4], key
     }
 }
 
-/// The CPU executor's depth sort.
+/// The CPU executor's depth sort (in the scratch allocated with the render state).
 pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
     if let Some(r) = &mut s.render {
-        let m = r.rp.n_markers as usize;
-        let mut keys = vec![0u32; m];
-        r.order.clear();
-        r.order.resize(m, 0);
-        depth_keys(fp, &r.rp, &s.marker_pos, &mut keys, &mut r.order);
-        radix_sort(&mut keys, Some(&mut r.order), 32);
+        let pieces = SortPieces::one(r.rp.n_markers);
+        depth_keys(fp, &r.rp, &s.marker_pos, &mut r.keys, &mut r.order);
+        radix_sort_with(&mut r.keys, Some(&mut r.order), 32, pieces, &mut r.sort);
     }
 }
 
 // ---- GPU host ----
 
 kernel! {
-    /// `wgsl/render/depth_keys.wgsl`: one thread per marker slot.
+    /// `wgsl/render/depth_keys.wgsl`: one thread per marker slot of a range.
     pub struct DepthKeysBinds("render/depth_keys.wgsl", "wisp.depth_keys", WORKGROUP) {
-        frame, rp, positions, keys, order
+        frame, rp, range, positions, keys, order
     }
 }
 
@@ -57,46 +61,57 @@ pub const KERNELS: &[Kernel] = &[DepthKeysBinds::KERNEL];
 
 #[derive(Debug)]
 pub struct DepthSortGpu {
-    pub keys: wgpu::Buffer,
+    /// Depth keys, sorted after the sort; then free until the next frame's
+    /// depth keys (the compositor's gather window uses them in between).
+    pub keys: SplitBuffer,
     /// Marker indices, back to front after the sort.
-    pub order: wgpu::Buffer,
+    pub order: SplitBuffer,
     sort: SortPlan,
-    bg: wgpu::BindGroup,
-    n_markers: u32,
+    ranges: Vec<(u32, wgpu::BindGroup)>,
 }
 
 impl DepthSortGpu {
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: &GpuContext,
         p: &Pipelines,
         pr: &Primitives,
         inp: &RenderInputs<'_>,
+        layout: &Layout,
+        ranges: &[MarkerRange],
         rp: &RenderParams,
         ru: &wgpu::Buffer,
     ) -> Result<Self> {
-        let n = rp.n_markers as u64;
-        let keys = ctx.storage_buffer("render.depth_keys", n * 4)?;
-        let order = ctx.storage_buffer("render.order", n * 4)?;
-        let sort = SortPlan::new(pr, &keys, Some(&order), rp.n_markers, 32)?;
-        let bg = DepthKeysBinds {
-            frame: whole(inp.frame_uniform),
-            rp: whole(ru),
-            positions: whole(inp.positions),
-            keys: whole(&keys),
-            order: whole(&order),
-        }
-        .bind(ctx, &p.depth_keys);
+        let keys = layout.buffer(ctx, "render.depth_keys", 4)?;
+        let order = layout.buffer(ctx, "render.order", 4)?;
+        let sort = SortPlan::split(pr, &keys, Some(&order), rp.n_markers, 32)?;
+        let ranges = ranges
+            .iter()
+            .map(|r| {
+                let bg = DepthKeysBinds {
+                    frame: whole(inp.frame_uniform),
+                    rp: whole(ru),
+                    range: whole(&r.uniform),
+                    positions: r.of(inp.positions),
+                    keys: r.of(&keys),
+                    order: r.of(&order),
+                }
+                .bind(ctx, &p.depth_keys);
+                (r.rp.len, bg)
+            })
+            .collect();
         Ok(DepthSortGpu {
             keys,
             order,
             sort,
-            bg,
-            n_markers: rp.n_markers,
+            ranges,
         })
     }
 
     pub fn record(&self, p: &Pipelines, pr: &Primitives, enc: &mut wgpu::CommandEncoder) {
-        DepthKeysBinds::KERNEL.dispatch(enc, &p.depth_keys, &self.bg, self.n_markers as usize);
+        for (len, bg) in &self.ranges {
+            DepthKeysBinds::KERNEL.dispatch(enc, &p.depth_keys, bg, *len as usize);
+        }
         self.sort.record(pr, enc);
     }
 }

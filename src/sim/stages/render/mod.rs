@@ -15,12 +15,15 @@ pub mod shadow_map;
 
 use crate::error::{Result, WispError};
 use crate::gpu::GpuContext;
+use crate::host::try_vec;
 use crate::image::Image;
+use crate::prims::sort::{SortPieces, SortScratch};
 use crate::prims::Primitives;
 use crate::rng::next;
 use crate::scene::{Render, Scene};
 use crate::sim::gpu::Core;
 use crate::sim::params::FrameParams;
+use crate::split::{Layout, Limits, SplitBuffer};
 use glam::{IVec3, IVec4, Mat4, Vec3, Vec4};
 
 /// The render target's format.
@@ -49,7 +52,8 @@ pub struct RenderParams {
     pub width: u32,
     pub height: u32,
     pub bias: i32,
-    pub _pad: u32,
+    /// 1: occlusion also writes per-marker occluder counts (twin tests).
+    pub occluders: u32,
 }
 
 const RQ_LIMIT: i32 = 8192;
@@ -98,7 +102,7 @@ impl RenderParams {
             height: r.height,
             // Two particle radii of depth, in the 2^-26 R units of light depth.
             bias: (2.0 * r.particle_size / radius * 67_108_864.0) as i32,
-            _pad: 0,
+            occluders: 0,
         }
     }
 }
@@ -134,6 +138,11 @@ pub fn live(frame: &FrameParams, r: &RenderParams) -> usize {
     frame.n_emitted.min(r.n_markers) as usize
 }
 
+/// Live markers of the range [first, first + len) when the first `live` are.
+pub fn live_in(first: u32, len: u32, live: u32) -> u32 {
+    live.saturating_sub(first).min(len)
+}
+
 /// The render stages' state on the CPU.
 #[derive(Debug)]
 pub struct RenderCpu {
@@ -145,18 +154,27 @@ pub struct RenderCpu {
     /// Marker indices, back to front after the depth sort.
     pub order: Vec<u32>,
     pub image: Option<Image>,
+    /// The twins' per-frame scratch, allocated once (fallibly): occluder
+    /// counts, depth keys and the sort's ping-pong.
+    pub occluders: Vec<u32>,
+    pub keys: Vec<u32>,
+    pub sort: SortScratch,
 }
 
 impl RenderCpu {
-    pub fn new(scene: &Scene, r: &Render) -> Self {
+    pub fn new(scene: &Scene, r: &Render) -> Result<Self> {
         let rp = RenderParams::from_scene(scene, r);
-        RenderCpu {
+        let n = rp.n_markers as usize;
+        Ok(RenderCpu {
             rp,
             shadow: Vec::new(),
-            shade: vec![f32::NAN; rp.n_markers as usize],
-            order: Vec::new(),
+            shade: try_vec("render.shade", n, f32::NAN)?,
+            order: try_vec("render.order", n, 0)?,
             image: None,
-        }
+            occluders: try_vec("render.occluders", n, 0)?,
+            keys: try_vec("render.depth_keys", n, 0)?,
+            sort: SortScratch::new("render.depth_keys", SortPieces::one(rp.n_markers), true)?,
+        })
     }
 }
 
@@ -166,7 +184,11 @@ pub struct Pipelines {
     pub shadow_map: wgpu::ComputePipeline,
     pub occlusion: wgpu::ComputePipeline,
     pub depth_keys: wgpu::ComputePipeline,
+    /// Compositing reading positions through the order (one binding each).
     pub composite: wgpu::RenderPipeline,
+    /// Compositing a gathered window of sprites (positions in several bindings).
+    pub composite_sprites: wgpu::RenderPipeline,
+    pub gather: wgpu::ComputePipeline,
 }
 
 impl Pipelines {
@@ -175,7 +197,9 @@ impl Pipelines {
             shadow_map: shadow_map::ShadowMapBinds::KERNEL.pipeline(ctx)?,
             occlusion: occlusion::OcclusionBinds::KERNEL.pipeline(ctx)?,
             depth_keys: depth_sort::DepthKeysBinds::KERNEL.pipeline(ctx)?,
-            composite: composite::pipeline(ctx)?,
+            composite: composite::pipeline(ctx, "vs_direct")?,
+            composite_sprites: composite::pipeline(ctx, "vs_sprites")?,
+            gather: composite::GatherBinds::KERNEL.pipeline(ctx)?,
         })
     }
 }
@@ -185,8 +209,28 @@ impl Pipelines {
 pub struct RenderInputs<'a> {
     pub sim_uniform: &'a wgpu::Buffer,
     pub frame_uniform: &'a wgpu::Buffer,
-    /// Marker positions (vec4), one binding.
-    pub positions: &'a wgpu::Buffer,
+    /// Marker positions (vec4), in base pieces of a [`Layout`] (the render
+    /// buffers are cut the same way).
+    pub positions: &'a SplitBuffer,
+}
+
+/// What the render stages keep beyond what the next frame needs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RenderOptions {
+    /// Per-marker occluder counts (4 bytes a marker): the twin tests compare
+    /// them; a simulation needs only the smoothed shade.
+    pub occluders: bool,
+}
+
+impl RenderOptions {
+    /// Every intermediate output, for tests and benches.
+    pub fn full() -> Self {
+        RenderOptions { occluders: true }
+    }
+    /// Only what the frames need.
+    pub fn simulation() -> Self {
+        RenderOptions { occluders: false }
+    }
 }
 
 impl<'a> RenderInputs<'a> {
@@ -210,6 +254,7 @@ pub struct RenderGpu {
 }
 
 impl RenderGpu {
+    /// The render stages with every intermediate output kept ([`RenderOptions::full`]).
     pub fn new(
         ctx: &GpuContext,
         p: &Pipelines,
@@ -217,6 +262,18 @@ impl RenderGpu {
         rp: RenderParams,
         inp: &RenderInputs<'_>,
     ) -> Result<Self> {
+        Self::with_options(ctx, p, pr, rp, inp, RenderOptions::full())
+    }
+
+    pub fn with_options(
+        ctx: &GpuContext,
+        p: &Pipelines,
+        pr: &Primitives,
+        mut rp: RenderParams,
+        inp: &RenderInputs<'_>,
+        opts: RenderOptions,
+    ) -> Result<Self> {
+        rp.occluders = opts.occluders as u32;
         let lim = ctx.limits().max_texture_dimension_2d;
         for (k, v) in [
             ("render.width", rp.width),
@@ -231,19 +288,46 @@ impl RenderGpu {
                 ));
             }
         }
+        let map = rp.shadow_res as u64 * rp.shadow_res as u64 * 4;
+        if map > ctx.max_binding() {
+            return Err(WispError::invalid(
+                "render.shadow_resolution",
+                rp.shadow_res,
+                &format!(
+                    "a map of at most {} bytes (4 a texel), this adapter's storage-binding limit",
+                    ctx.max_binding()
+                ),
+            ));
+        }
         let n = rp.n_markers as u64;
-        if n * 16 > ctx.max_binding() {
+        if inp.positions.len() < n || inp.positions.elem() != 16 {
             return Err(WispError::TooLarge {
-                what: "rendered markers (one binding of positions)".into(),
-                needed: n * 16,
-                limit: ctx.max_binding(),
+                what: "rendered markers (vec4 positions)".into(),
+                needed: n,
+                limit: inp.positions.len(),
             });
         }
+        // The render buffers are cut like the positions: one range per piece.
+        let layout = Layout {
+            len: n,
+            base: inp.positions.piece_len(),
+            limits: Limits::of(ctx),
+        };
+        let ranges = crate::sim::gpu::marker_ranges(ctx, &layout);
         let ru = ctx.uniform("wisp.render", &rp);
-        let shadow_map = shadow_map::ShadowMapGpu::new(ctx, p, inp, &rp, &ru)?;
-        let occlusion = occlusion::OcclusionGpu::new(ctx, p, inp, &rp, &ru, &shadow_map.shadow)?;
-        let depth_sort = depth_sort::DepthSortGpu::new(ctx, p, pr, inp, &rp, &ru)?;
-        let composite = composite::CompositeGpu::new(ctx, p, inp, &rp, &ru, &depth_sort.order, &occlusion.shade)?;
+        let shadow_map = shadow_map::ShadowMapGpu::new(ctx, p, inp, &ranges, &rp, &ru)?;
+        let occlusion = occlusion::OcclusionGpu::new(ctx, p, inp, &layout, &ranges, &rp, &ru, &shadow_map.shadow)?;
+        let depth_sort = depth_sort::DepthSortGpu::new(ctx, p, pr, inp, &layout, &ranges, &rp, &ru)?;
+        let composite = composite::CompositeGpu::new(
+            ctx,
+            p,
+            inp,
+            &rp,
+            &ru,
+            &depth_sort.order,
+            &occlusion.shade,
+            &depth_sort.keys,
+        )?;
         Ok(RenderGpu {
             rp,
             shadow_map,

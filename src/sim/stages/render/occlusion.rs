@@ -4,13 +4,15 @@
 //!
 //! Kernel `wgsl/render/occlusion.wgsl`; twin [`occlusion`]; host [`OcclusionGpu`].
 
-use super::{light_texel, live, render_q, Pipelines, RenderCpu, RenderInputs, RenderParams};
+use super::{light_texel, live, live_in, render_q, Pipelines, RenderCpu, RenderInputs, RenderParams};
 use crate::error::Result;
 use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
 use crate::rng::hash;
+use crate::sim::gpu::MarkerRange;
 use crate::sim::params::{FrameParams, SimParams};
+use crate::split::{Layout, SplitBuffer};
 use glam::Vec4;
 
 // ---- CPU twin ----
@@ -64,18 +66,23 @@ pub fn occlusion(
 pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
     let sim = s.sim;
     if let Some(r) = &mut s.render {
-        let RenderCpu { rp, shadow, shade, .. } = r;
-        let mut occluders = vec![0u32; rp.n_markers as usize];
-        occlusion(&sim, fp, rp, &s.marker_pos, shadow, &mut occluders, shade);
+        let RenderCpu {
+            rp,
+            shadow,
+            shade,
+            occluders,
+            ..
+        } = r;
+        occlusion(&sim, fp, rp, &s.marker_pos, shadow, occluders, shade);
     }
 }
 
 // ---- GPU host ----
 
 kernel! {
-    /// `wgsl/render/occlusion.wgsl`: one thread per live marker.
+    /// `wgsl/render/occlusion.wgsl`: one thread per live marker of a range.
     pub struct OcclusionBinds("render/occlusion.wgsl", "wisp.occlusion", WORKGROUP) {
-        sim, frame, rp, positions, shadow, occluders, shade
+        sim, frame, rp, range, positions, shadow, occluders, shade
     }
 }
 
@@ -83,45 +90,66 @@ pub const KERNELS: &[Kernel] = &[OcclusionBinds::KERNEL];
 
 #[derive(Debug)]
 pub struct OcclusionGpu {
-    pub occluders: wgpu::Buffer,
+    /// Occluder counts per marker, when the options keep them (else None:
+    /// a simulation's next frame needs only the shade).
+    pub occluders: Option<SplitBuffer>,
     /// Smoothed shadow per marker (NaN before its first rendered frame).
-    pub shade: wgpu::Buffer,
-    bg: wgpu::BindGroup,
+    pub shade: SplitBuffer,
+    ranges: Vec<(u32, u32, wgpu::BindGroup)>,
     n_markers: u32,
 }
 
 impl OcclusionGpu {
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: &GpuContext,
         p: &Pipelines,
         inp: &RenderInputs<'_>,
+        layout: &Layout,
+        ranges: &[MarkerRange],
         rp: &RenderParams,
         ru: &wgpu::Buffer,
         shadow: &wgpu::Buffer,
     ) -> Result<Self> {
-        let n = rp.n_markers as u64;
-        let occluders = ctx.storage_buffer("render.occluders", n * 4)?;
-        let shade = ctx.storage_buffer("render.shade", n * 4)?;
-        crate::sim::shared::fill_nan(ctx, &shade);
-        let bg = OcclusionBinds {
-            sim: whole(inp.sim_uniform),
-            frame: whole(inp.frame_uniform),
-            rp: whole(ru),
-            positions: whole(inp.positions),
-            shadow: whole(shadow),
-            occluders: whole(&occluders),
-            shade: whole(&shade),
-        }
-        .bind(ctx, &p.occlusion);
+        let occluders = match rp.occluders {
+            0 => None,
+            _ => Some(layout.buffer(ctx, "render.occluders", 4)?),
+        };
+        let placeholder = ctx.storage_buffer("render.no_occluders", 16)?;
+        let shade = layout.buffer(ctx, "render.shade", 4)?;
+        shade.fill_u32(ctx, f32::NAN.to_bits());
+        let ranges = ranges
+            .iter()
+            .map(|r| {
+                let bg = OcclusionBinds {
+                    sim: whole(inp.sim_uniform),
+                    frame: whole(inp.frame_uniform),
+                    rp: whole(ru),
+                    range: whole(&r.uniform),
+                    positions: r.of(inp.positions),
+                    shadow: whole(shadow),
+                    occluders: match &occluders {
+                        Some(o) => r.of(o),
+                        None => whole(&placeholder),
+                    },
+                    shade: r.of(&shade),
+                }
+                .bind(ctx, &p.occlusion);
+                (r.rp.first, r.rp.len, bg)
+            })
+            .collect();
         Ok(OcclusionGpu {
             occluders,
             shade,
-            bg,
+            ranges,
             n_markers: rp.n_markers,
         })
     }
 
     pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder, emitted: u32) {
-        OcclusionBinds::KERNEL.dispatch(enc, &p.occlusion, &self.bg, emitted.min(self.n_markers) as usize);
+        for (first, len, bg) in &self.ranges {
+            let live = live_in(*first, *len, emitted.min(self.n_markers));
+            OcclusionBinds::KERNEL.dispatch(enc, &p.occlusion, bg, live as usize);
+        }
     }
 }

@@ -4,12 +4,13 @@
 //!
 //! Kernel `wgsl/render/shadow_map.wgsl`; twin [`shadow_map`]; host [`ShadowMapGpu`].
 
-use super::{light_texel, live, render_q, Pipelines, RenderCpu, RenderInputs, RenderParams};
+use super::{light_texel, live, live_in, render_q, Pipelines, RenderCpu, RenderInputs, RenderParams};
 use crate::error::Result;
 use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
 use crate::rng::hash;
+use crate::sim::gpu::MarkerRange;
 use crate::sim::params::{FrameParams, SimParams};
 use glam::Vec4;
 
@@ -44,9 +45,9 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
 // ---- GPU host ----
 
 kernel! {
-    /// `wgsl/render/shadow_map.wgsl`: one thread per live marker.
+    /// `wgsl/render/shadow_map.wgsl`: one thread per live marker of a range.
     pub struct ShadowMapBinds("render/shadow_map.wgsl", "wisp.shadow_map", WORKGROUP) {
-        sim, frame, rp, positions, shadow
+        sim, frame, rp, range, positions, shadow
     }
 }
 
@@ -56,7 +57,8 @@ pub const KERNELS: &[Kernel] = &[ShadowMapBinds::KERNEL];
 pub struct ShadowMapGpu {
     /// res² inverted light depths (0 = empty).
     pub shadow: wgpu::Buffer,
-    bg: wgpu::BindGroup,
+    /// Per range of markers: (first, len, bind group).
+    ranges: Vec<(u32, u32, wgpu::BindGroup)>,
     n_markers: u32,
 }
 
@@ -65,28 +67,39 @@ impl ShadowMapGpu {
         ctx: &GpuContext,
         p: &Pipelines,
         inp: &RenderInputs<'_>,
+        ranges: &[MarkerRange],
         rp: &RenderParams,
         ru: &wgpu::Buffer,
     ) -> Result<Self> {
         let res2 = rp.shadow_res as u64 * rp.shadow_res as u64;
         let shadow = ctx.storage_buffer("render.shadow_map", res2 * 4)?;
-        let bg = ShadowMapBinds {
-            sim: whole(inp.sim_uniform),
-            frame: whole(inp.frame_uniform),
-            rp: whole(ru),
-            positions: whole(inp.positions),
-            shadow: whole(&shadow),
-        }
-        .bind(ctx, &p.shadow_map);
+        let ranges = ranges
+            .iter()
+            .map(|r| {
+                let bg = ShadowMapBinds {
+                    sim: whole(inp.sim_uniform),
+                    frame: whole(inp.frame_uniform),
+                    rp: whole(ru),
+                    range: whole(&r.uniform),
+                    positions: r.of(inp.positions),
+                    shadow: whole(&shadow),
+                }
+                .bind(ctx, &p.shadow_map);
+                (r.rp.first, r.rp.len, bg)
+            })
+            .collect();
         Ok(ShadowMapGpu {
             shadow,
-            bg,
+            ranges,
             n_markers: rp.n_markers,
         })
     }
 
     pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder, emitted: u32) {
         enc.clear_buffer(&self.shadow, 0, None);
-        ShadowMapBinds::KERNEL.dispatch(enc, &p.shadow_map, &self.bg, emitted.min(self.n_markers) as usize);
+        for (first, len, bg) in &self.ranges {
+            let live = live_in(*first, *len, emitted.min(self.n_markers));
+            ShadowMapBinds::KERNEL.dispatch(enc, &p.shadow_map, bg, live as usize);
+        }
     }
 }
