@@ -111,16 +111,6 @@ pub fn try_vec<T: Clone>(what: &str, n: usize, value: T) -> Result<Vec<T>> {
     Ok(v)
 }
 
-/// Resize `v` to `n` elements of `value`, fallibly.
-pub fn try_resize<T: Clone>(what: &str, v: &mut Vec<T>, n: usize, value: T) -> Result<()> {
-    if n > v.len() {
-        let bytes = (n as u64).saturating_mul(std::mem::size_of::<T>() as u64);
-        v.try_reserve_exact(n - v.len()).map_err(|_| refused(what, bytes))?;
-    }
-    v.resize(n, value);
-    Ok(())
-}
-
 /// Bytes in binary units, as `wisp plan` prints them.
 pub fn human(b: u64) -> String {
     if b >= 1 << 30 {

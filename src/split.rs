@@ -263,27 +263,6 @@ impl SplitBuffer {
         }
     }
 
-    /// Zero every buffer.
-    pub fn clear(&self, enc: &mut wgpu::CommandEncoder) {
-        for b in &self.buffers {
-            enc.clear_buffer(b, 0, None);
-        }
-    }
-
-    /// Copy the first `len` elements into `dst`, which is cut the same way.
-    pub fn copy_to(&self, enc: &mut wgpu::CommandEncoder, dst: &SplitBuffer, len: u64) {
-        debug_assert_eq!(self.geom, dst.geom);
-        for (k, (s, d)) in self.buffers.iter().zip(&dst.buffers).enumerate() {
-            let n = self
-                .geom
-                .buffer_len(k as u64)
-                .min(len.saturating_sub(k as u64 * self.geom.per_buffer * self.geom.piece));
-            if n > 0 {
-                enc.copy_buffer_to_buffer(s, 0, d, 0, (n * self.geom.elem).next_multiple_of(4).min(s.size()));
-            }
-        }
-    }
-
     /// Write `data` at element `first` (split at buffer boundaries).
     pub fn write<T: bytemuck::Pod>(&self, ctx: &GpuContext, first: u64, data: &[T]) {
         debug_assert_eq!(std::mem::size_of::<T>() as u64, self.geom.elem);

@@ -93,7 +93,9 @@ fn small_limits_split_every_marker_buffer_and_change_nothing() {
             assert!(bytes <= 4 * MIB, "{label}: {bytes} bytes in one buffer");
         }
     }
-    for f in 0..3 {
+    // Two frames: emission and placement, then a frame that smooths the
+    // shade of the previous one and steps with Adams-Bashforth.
+    for f in 0..2 {
         for s in [&mut a, &mut b, &mut c] {
             s.step().unwrap();
         }
@@ -330,6 +332,59 @@ fn a_scene_larger_than_memory_ends_with_a_message_not_a_kill() {
         assert_eq!(out.status.code(), Some(2), "{b}: exit status {:?}: {err}", out.status);
         for needle in ["200000000 markers", "markers.pos", "bytes of host memory", "ulimit -v"] {
             assert!(err.contains(needle), "{b}: the message lacks {needle:?}: {err}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bench_writes_json_rows_with_a_frame_row_per_count_and_backend() {
+    let gpu = common::gpu("bench_writes_json_rows_with_a_frame_row_per_count_and_backend").is_some();
+    let dir = std::env::temp_dir().join(format!("wisp-test-{}-bench", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let json = dir.join("bench.json");
+    let backends = if gpu { "gpu,cpu" } else { "cpu" };
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wisp"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args([
+            "bench",
+            "scenes/sphere.toml",
+            "--markers",
+            "4e3,1e4",
+            "--backend",
+            backends,
+        ])
+        .args(["--warmup", "1", "--frames", "1", "--json", json.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("ns/m"), "the table has time per marker: {text}");
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert!(v["adapter"].is_string());
+    let rows = v["rows"].as_array().unwrap();
+    for b in backends.split(',') {
+        for m in [4000u64, 10_000] {
+            let set: Vec<_> = rows
+                .iter()
+                .filter(|r| r["backend"] == b && r["markers"].as_u64() == Some(m))
+                .collect();
+            let frames: Vec<_> = set.iter().filter(|r| r["stage"] == "frame").collect();
+            assert_eq!(frames.len(), 1, "{b} {m}: one frame row");
+            let per_frame: f64 = set
+                .iter()
+                .filter(|r| r["stage"] != "frame" && r.get("warmup_only").is_none())
+                .map(|r| r["ms"].as_f64().unwrap())
+                .sum();
+            let frame = frames[0]["ms"].as_f64().unwrap();
+            assert!(
+                frame > 0.0 && (frame - per_frame).abs() < 1e-6 * frame.max(1.0),
+                "{b} {m}"
+            );
+            for stage in ["advect", "depth sort", "composite"] {
+                assert!(set.iter().any(|r| r["stage"] == stage), "{b} {m}: no {stage} row");
+            }
         }
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -10,7 +10,7 @@
 
 use super::{groups, Primitives, WORKGROUP as WG};
 use crate::error::{Result, WispError};
-use crate::gpu::{dispatch, whole, GpuContext};
+use crate::gpu::{dispatch, whole};
 use crate::grid::{Grid, GridGpu};
 use crate::split::SplitBuffer;
 use glam::{IVec3, Vec3, Vec4};
@@ -251,11 +251,6 @@ impl SplatPlan {
             None,
         );
     }
-}
-
-/// Ranges (first, len) of `n` points of `elem_size` bytes, each within one storage binding.
-pub fn point_ranges(ctx: &GpuContext, n: u64, elem_size: u64) -> Vec<(u64, u64)> {
-    ctx.binding_ranges(n, elem_size, 1)
 }
 
 #[cfg(test)]
