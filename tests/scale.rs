@@ -22,6 +22,8 @@ use std::time::Instant;
 use wisp::export::markers_ply;
 use wisp::prims::sort::{radix_sort_pieces, SortPlan};
 use wisp::scene::Scene;
+use wisp::sim::params::FrameParams;
+use wisp::sim::stages::render::{depth_sort, RenderParams};
 use wisp::sim::{memory, Simulation};
 use wisp::{GpuContext, Layout, Primitives};
 
@@ -130,6 +132,21 @@ fn small_limits_split_every_marker_buffer_and_change_nothing() {
             .map(|(p, q)| (*p - *q).abs().max_element())
             .fold(0.0f32, f32::max);
         assert!(err < 1e-4, "frame {f}: GPU and twin markers differ by {err}");
+        // The depth sort over pieces: the twin's keys and sort of the GPU's
+        // own positions give the GPU's back-to-front order exactly.
+        let n = sc.total_markers();
+        let (va, vb) = (a.view().unwrap(), b.view().unwrap());
+        let oa: Vec<u32> = va.render.unwrap().order.read(&low, 0, n).unwrap();
+        let ob: Vec<u32> = vb.render.unwrap().order.read(&g.ctx, 0, n).unwrap();
+        assert!(oa == ob, "frame {f}: the order differs between the limits");
+        let fp = FrameParams::from_scene(&sc, f);
+        let rp = RenderParams::from_scene(&sc, sc.render.as_ref().unwrap());
+        let mut all = ma.clone();
+        all.resize(n as usize, Vec4::splat(f32::NAN));
+        let (mut keys, mut order) = (vec![0u32; n as usize], vec![0u32; n as usize]);
+        depth_sort::depth_keys(&fp, &rp, &all, &mut keys, &mut order);
+        wisp::prims::sort::radix_sort(&mut keys, Some(&mut order), 32);
+        assert!(order == oa, "frame {f}: the GPU's order over pieces is not the twin's");
     }
     eprintln!("small limits: {:.1} s", t0.elapsed().as_secs_f64());
 }
