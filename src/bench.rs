@@ -1,5 +1,5 @@
 //! Helpers for benchmarks, the CLI's `bench` and tests that run a shipped
-//! scene at another size.
+//! scene at another size; the per-stage timing loop `wisp bench` prints.
 
 use crate::scene::Scene;
 
@@ -46,6 +46,10 @@ pub struct Report {
     pub adapter: Option<String>,
     #[serde(skip)]
     pub clocks: Vec<(String, String)>,
+    /// The scene's name, warm-up and timed frames: what the figures are of.
+    pub scene: String,
+    pub warmup: u32,
+    pub frames: u32,
     pub rows: Vec<Row>,
 }
 
@@ -142,6 +146,9 @@ pub fn run(
     Ok(Report {
         adapter: ctx.map(|c| crate::backend::describe(&c.info)),
         clocks,
+        scene: scene.name.clone(),
+        warmup,
+        frames,
         rows,
     })
 }

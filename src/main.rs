@@ -133,7 +133,9 @@ enum Command {
         /// Frames timed (per-stage times are their mean).
         #[arg(long, default_value_t = 3)]
         frames: u32,
-        /// Also write the figures as JSON: {"adapter", "rows": [{"stage", "markers", "backend", "ms"}]}.
+        /// Also write the figures as JSON: {"adapter", "scene", "warmup",
+        /// "frames", "rows": [{"stage", "markers", "backend", "ms"}, ...]},
+        /// a "frame" row per marker count and backend.
         #[arg(long)]
         json: Option<PathBuf>,
     },
@@ -238,7 +240,11 @@ impl From<WispError> for Failure {
             | WispError::InvalidParameter { .. }
             | WispError::Io { .. }
             | WispError::NoAdapter { .. }
-            | WispError::NoWindowSystem { .. } => 2,
+            | WispError::NoWindowSystem { .. }
+            // Asking for more than the machine holds: fewer markers fix it.
+            | WispError::TooLarge { .. }
+            | WispError::HostMemory { .. }
+            | WispError::OutOfMemory { .. } => 2,
             _ => 1,
         };
         Failure {
@@ -559,6 +565,7 @@ fn view(
 }
 
 fn plan(path: &Path) -> Result<(), Failure> {
+    use wisp::sim::memory;
     let scene = load(path, None)?;
     let grid = scene.grid();
     out!(
@@ -586,47 +593,99 @@ fn plan(path: &Path) -> Result<(), Failure> {
             return Ok(());
         }
     };
+    let m = scene.total_markers();
+    let list = memory::device(&scene);
+    let per_marker = memory::per_marker(&list);
+    let (budget, source, _) = memory::device_budget(&ctx);
+    // Build the scene itself when its marker buffers fit the budget; else a
+    // small version of it, which allocates the same buffers that do not grow
+    // with the marker count.
+    let probe_markers = if memory::bytes_for(&list, m) <= budget {
+        m
+    } else {
+        m.min(1 << 16)
+    };
+    let probe = if probe_markers == m {
+        scene.clone()
+    } else {
+        wisp::bench::scaled(&scene, probe_markers)
+    };
     let before = ctx.allocations().len();
-    let built = Simulation::gpu(&scene, &ctx);
+    let built = Simulation::gpu(&probe, &ctx);
     let allocs = ctx.allocations()[before..].to_vec();
-    let total: u64 = allocs.iter().map(|(_, b)| b).sum();
-    out!("device buffers on {} ({:?}):", ctx.info.name, ctx.info.backend);
+    let grows = |l: &str| list.iter().any(|b| b.label == l);
     let mut merged: Vec<(String, u64, u32)> = Vec::new();
     for (l, b) in &allocs {
-        match merged.iter_mut().find(|(n, s, _)| n == l && *s == *b) {
-            Some(e) => e.2 += 1,
+        match merged.iter_mut().find(|(n, _, _)| n == l) {
+            Some(e) => {
+                e.1 += b;
+                e.2 += 1;
+            }
             None => merged.push((l.clone(), *b, 1)),
         }
     }
+    match probe_markers == m {
+        true => out!("device buffers on {} ({:?}):", ctx.info.name, ctx.info.backend),
+        false => out!(
+            "device buffers on {} ({:?}), measured on a {probe_markers}-marker version of the scene \
+             (marker-sized buffers, marked *, scale with the count):",
+            ctx.info.name,
+            ctx.info.backend
+        ),
+    }
     for (l, b, k) in &merged {
         let each = if *k > 1 {
-            format!(" ({k} x {})", human(*b))
+            format!(" ({k} buffers)")
         } else {
             String::new()
         };
-        out!("  {:<32} {:>12}{each}", l, human(b * *k as u64));
+        let mark = if grows(l) { "*" } else { " " };
+        out!("  {mark} {:<32} {:>12}{each}", l, human(*b));
     }
-    let per_marker: u64 = allocs
-        .iter()
-        .filter(|(l, _)| l.starts_with("markers."))
-        .map(|(_, b)| b)
-        .sum();
-    let m = scene.total_markers().max(1);
+    let fixed: u64 = allocs.iter().filter(|(l, _)| !grows(l)).map(|(_, b)| b).sum();
+    out!("bytes per marker: {per_marker:.2} (* above: every device buffer that grows with the marker count)");
+    for b in &list {
+        out!("  {:<26} {:>8.4}  {}", b.label, b.bytes, b.what);
+    }
+    let need = fixed + memory::bytes_for(&list, m);
     out!(
-        "bytes per marker: {} (markers.pos + markers.prev_vel: position, previous velocity)",
-        per_marker / m
+        "total device memory: {} ({} markers x {per_marker:.2} bytes + {} that does not grow)",
+        human(need),
+        m,
+        human(fixed)
     );
-    out!("total device memory: {}", human(total));
-    let limits = ctx.limits();
-    let biggest = allocs.iter().map(|(_, b)| *b).max().unwrap_or(0);
-    let fits = biggest <= limits.max_buffer_size;
+    let room = memory::largest(budget, fixed, per_marker);
+    let largest = room.min(wisp::scene::MAX_MARKERS);
+    out!("device memory: {source}");
     out!(
-        "adapter limits: largest buffer {} of max {}; storage bindings {} (marker buffers are bound in ranges): {}",
-        human(biggest),
+        "largest marker count for this scene on this adapter: {largest}{}",
+        match room > largest {
+            true => format!(" (the scene format's maximum, 2^28; the memory would hold {room})"),
+            false => String::new(),
+        }
+    );
+    let limits = ctx.limits();
+    let pieces = wisp::Layout::new(&ctx, m).ok().map(|l| {
+        let g = l.geometry("markers.pos", 16);
+        g.map(|g| (g.n_pieces(), g.n_buffers())).unwrap_or((0, 0))
+    });
+    let biggest = merged
+        .iter()
+        .filter(|(l, _, _)| !grows(l))
+        .map(|(_, b, k)| b / *k as u64)
+        .max();
+    out!(
+        "adapter limits: buffers of at most {}, storage bindings of at most {}; marker-sized buffers are \
+         cut into pieces of one binding at most{}",
         human(limits.max_buffer_size),
         human(limits.max_storage_buffer_binding_size),
-        if fits && built.is_ok() { "fits" } else { "does NOT fit" }
+        match pieces {
+            Some((p, b)) => format!(" (markers.pos: {p} piece(s) in {b} buffer(s))"),
+            None => String::new(),
+        }
     );
+    let fits = built.is_ok() && m <= largest && biggest.unwrap_or(0) <= limits.max_buffer_size;
+    out!("{} markers: {}", m, if fits { "fits" } else { "does NOT fit" });
     if let Err(e) = built {
         out!("building on this adapter failed: {e}");
     }
@@ -634,15 +693,7 @@ fn plan(path: &Path) -> Result<(), Failure> {
 }
 
 fn human(b: u64) -> String {
-    if b >= 1 << 30 {
-        format!("{:.2} GiB", b as f64 / (1u64 << 30) as f64)
-    } else if b >= 1 << 20 {
-        format!("{:.2} MiB", b as f64 / (1u64 << 20) as f64)
-    } else if b >= 1 << 10 {
-        format!("{:.1} KiB", b as f64 / 1024.0)
-    } else {
-        format!("{b} B")
-    }
+    wisp::host::human(b)
 }
 
 fn bench(
@@ -745,6 +796,11 @@ fn bench(
     }
     out!("  (stages marked frame 0 ran only in warm-up: their figure is that frame, left out of the frame total; ns/marker: the first backend's)");
     if let Some(p) = json {
+        // The scene as the user named it.
+        let report = wisp::bench::Report {
+            scene: path.display().to_string(),
+            ..report
+        };
         let text = serde_json::to_string_pretty(&report).map_err(|e| Failure {
             code: 1,
             message: e.to_string(),

@@ -273,8 +273,13 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
                     export::write_atomic(&dir.join(format!("volumes/{f:05}.vdb")), &v.frame_file(sim)?)?;
                 }
                 if opts.export.contains(&Export::Ply) && exported {
-                    let markers = sim.markers()?;
-                    export::write_atomic(&dir.join(format!("markers/{f:05}.ply")), &export::markers_ply(&markers))?;
+                    // Streamed from the device (or the CPU arrays) in chunks:
+                    // host memory does not grow with the marker count.
+                    export::write_markers_ply(
+                        &dir.join(format!("markers/{f:05}.ply")),
+                        sim.live_markers() as u64,
+                        |chunk| sim.markers_chunks(chunk),
+                    )?;
                     let (c, t, a) = sim.controls()?;
                     export::write_atomic(
                         &dir.join(format!("controls/{f:05}.ply")),

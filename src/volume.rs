@@ -30,6 +30,7 @@ use crate::prims::scan::{exclusive_scan, ScanPlan};
 use crate::prims::splat::{self, SplatParams, SplatPlan, SplatScale};
 use crate::prims::Primitives;
 use crate::scene::Scene;
+use crate::split::SplitBuffer;
 use crate::vdb::{self, AnyGrid, GridClass, Meta, SparseGrid, LEAF_VOXELS};
 use std::sync::Arc;
 
@@ -387,21 +388,22 @@ impl DensityPlan {
         ctx: &GpuContext,
         prims: &Primitives,
         pipes: &VolumePipelines,
-        positions: &wgpu::Buffer,
+        positions: &SplitBuffer,
         count: u32,
         grid: &Grid,
         radius: u32,
     ) -> Result<Self> {
         ctx.scoped("volume DensityPlan::new", || {
             check_size(ctx, grid)?;
-            if count as u64 * 16 > positions.size() {
+            if count as u64 > positions.len() || positions.elem() != 16 {
                 return Err(WispError::TooLarge {
-                    what: "volume export marker slots (bytes)".into(),
-                    needed: count as u64 * 16,
-                    limit: positions.size(),
+                    what: "volume export marker slots (vec4 positions)".into(),
+                    needed: count as u64,
+                    limit: positions.len(),
                 });
             }
-            let splat = SplatPlan::new(prims, grid, positions, count, count.max(1))?;
+            // Split like the simulation's marker buffers: one splat per piece.
+            let splat = SplatPlan::split(prims, grid, positions, count, count.max(1))?;
             let density = ctx.storage_buffer("wisp.volume.density", grid.n_cells() as u64 * 4)?;
             let blur = BlurPlan::new(prims, grid.dims, radius, &splat.density, &density)?;
             let blocks = BlocksPlan::new(ctx, prims, pipes, &density, grid)?;
@@ -449,7 +451,7 @@ pub fn density_blocks_gpu(
     ctx: &GpuContext,
     prims: &Primitives,
     pipes: &VolumePipelines,
-    positions: &wgpu::Buffer,
+    positions: &SplitBuffer,
     count: u32,
     grid: &Grid,
     radius: u32,

@@ -149,6 +149,7 @@ fn export_density_of_a_million_markers_matches_twin() {
     ] {
         let pts = markers(radius, n);
         let buf = twin::upload(&g.ctx, "markers", &pts).unwrap();
+        let buf = wisp::SplitBuffer::wrap(&g.ctx, "markers", &buf, 16, pts.len() as u64, 1).unwrap();
         let got =
             volume::density_blocks_gpu(&g.ctx, &g.prims, pipes(g), &buf, pts.len() as u32, &grid, radius).unwrap();
         let want = ActiveBlocks::from_dense(&grid, &volume::density_cpu(&grid, radius, &pts).unwrap()).unwrap();
@@ -181,7 +182,8 @@ fn a_density_plan_reused_for_new_positions_matches_twin() {
         .map(|p| *p + Vec4::new(0.5, 0.6, 0.0, 0.0))
         .collect();
     let buf = twin::upload(&g.ctx, "markers", &first).unwrap();
-    let plan = volume::DensityPlan::new(&g.ctx, &g.prims, pipes(g), &buf, first.len() as u32, &grid, 4).unwrap();
+    let split = wisp::SplitBuffer::wrap(&g.ctx, "markers", &buf, 16, first.len() as u64, 1).unwrap();
+    let plan = volume::DensityPlan::new(&g.ctx, &g.prims, pipes(g), &split, first.len() as u32, &grid, 4).unwrap();
     for (pts, tag) in [(&first, "first"), (&second, "second")] {
         twin::write(&g.ctx, &buf, pts);
         twin::poison(&g.ctx, &plan.density);

@@ -184,7 +184,7 @@ impl Probe {
         let fp = self.params(self.frame.saturating_sub(1));
         match &mut self.imp {
             Imp::Gpu(g) => Ok(g.stats(&fp)?.0),
-            Imp::Cpu(c) => Ok(c.stats(&fp)),
+            Imp::Cpu(c) => c.stats(&fp),
         }
     }
 
@@ -207,8 +207,8 @@ impl Probe {
         let vel = vec![Vec4::ZERO; pos.len()];
         match &mut self.imp {
             Imp::Gpu(g) => {
-                twin::write(&g.ctx, &g.core.marker_pos, pos);
-                twin::write(&g.ctx, &g.core.marker_vel, &vel);
+                g.core.marker_pos.write(&g.ctx, 0, pos);
+                g.core.marker_vel.write(&g.ctx, 0, &vel);
             }
             Imp::Cpu(c) => {
                 c.marker_pos[..pos.len()].copy_from_slice(pos);

@@ -13,6 +13,7 @@ use super::stages::{
 };
 use super::{FrameStats, StageTimes};
 use crate::error::Result;
+use crate::host::try_vec;
 use crate::scene::Scene;
 use glam::Vec4;
 use std::time::Instant;
@@ -60,6 +61,8 @@ impl CpuSim {
     /// `parallel`: the stages that dominate run on every core (each the same
     /// bits as its twin); otherwise every stage is its single-threaded twin.
     pub fn new(scene: &Scene, parallel: bool) -> Result<Self> {
+        // Before any allocation: marker arrays the host cannot hold are an error.
+        super::memory::check_host(scene)?;
         let sim = SimParams::from_scene(scene);
         let grid = sim.grid();
         let m = sim.n_markers as usize;
@@ -78,8 +81,8 @@ impl CpuSim {
             batches: place::scene_batches(scene, &sim),
             swaps: correspondence::swap_batches_for(sim.n_controls, scene.control.swaps, scene.control.swap_pairs),
             emitters: emit::EmitterGpu::from_scene(scene),
-            marker_pos: vec![nan; m],
-            marker_vel: vec![Vec4::ZERO; m],
+            marker_pos: try_vec("markers.pos", m, nan)?,
+            marker_vel: try_vec("markers.prev_vel", m, Vec4::ZERO)?,
             control_pos: vec![nan; n],
             control_vel: vec![Vec4::ZERO; n],
             assignment: correspondence::initial_assignment(scene.seed, sim.n_controls),
@@ -94,7 +97,7 @@ impl CpuSim {
                 .turbulence
                 .as_ref()
                 .map(|t| VortexCpu::new(&sim, VortexParams::from_scene(scene, t))),
-            render: scene.render.as_ref().map(|r| RenderCpu::new(scene, r)),
+            render: scene.render.as_ref().map(|r| RenderCpu::new(scene, r)).transpose()?,
             sdf: vec![0.0; grid.n_cells()],
             meshes,
             sdf_tag: None,
@@ -149,7 +152,7 @@ impl CpuSim {
         Ok(times)
     }
 
-    pub fn stats(&mut self, fp: &FrameParams) -> FrameStats {
+    pub fn stats(&mut self, fp: &FrameParams) -> Result<FrameStats> {
         // A mesh target's distance grid follows its animated pose.
         let sim = self.sim;
         if let Some(m) = self.meshes[fp.target.target_id as usize].as_mut() {
@@ -160,7 +163,11 @@ impl CpuSim {
             }
         }
         let all = self.all_markers();
-        let mut mp = vec![Vec4::ZERO; sim.n_markers.div_ceil(256) as usize];
+        let mut mp = try_vec(
+            "stats.marker_partials",
+            sim.n_markers.div_ceil(256) as usize,
+            Vec4::ZERO,
+        )?;
         stats::marker_stats(&sim, fp, &all, &self.marker_pos, &self.marker_vel, &mut mp, &self.sdf);
         let mut cp = vec![Vec4::ZERO; sim.n_controls.div_ceil(256) as usize];
         stats::control_stats(
@@ -175,6 +182,6 @@ impl CpuSim {
         if let Some(v) = &self.vortex {
             stats::add_vortex_stats(&mut s, &self.counters, &v.omega, &v.energy_partials, sim.grid.cell);
         }
-        s
+        Ok(s)
     }
 }

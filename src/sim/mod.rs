@@ -3,6 +3,7 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod memory;
 pub mod params;
 pub mod plan;
 pub mod shared;
@@ -270,7 +271,7 @@ impl Simulation {
         let fp = params::FrameParams::from_scene(&self.scene, self.frame.saturating_sub(1));
         let (mut s, times) = match &mut self.imp {
             Imp::Gpu(g) => g.stats(&fp)?,
-            Imp::Cpu(c) => (c.stats(&fp), std::mem::take(&mut self.last_times)),
+            Imp::Cpu(c) => (c.stats(&fp)?, std::mem::take(&mut self.last_times)),
         };
         if self.timed {
             s.stage_ms = StageMs(times);
@@ -294,7 +295,7 @@ impl Simulation {
             Imp::Gpu(g) => PendingStats::Gpu(f, g.request_stats(&fp)?),
             Imp::Cpu(c) => PendingStats::Ready(Box::new(FrameStats {
                 backend,
-                ..c.stats(&fp)
+                ..c.stats(&fp)?
             })),
         });
         Ok(true)
@@ -374,21 +375,16 @@ impl Simulation {
     }
 
     /// Positions of the markers emitted so far, in slot order (emitter by
-    /// emitter; see [`Simulation::emitted_ranges`]).
+    /// emitter; see [`Simulation::emitted_ranges`]): a host copy, allocated
+    /// fallibly; [`Simulation::markers_chunks`] streams them instead.
     pub fn markers(&self) -> Result<Vec<Vec4>> {
-        let ranges = self.emitted_ranges();
-        let end = ranges.last().map_or(0, |r| r.end);
-        let all = match &self.imp {
-            Imp::Gpu(g) => g.read_markers(end)?,
-            Imp::Cpu(c) => c.marker_pos[..end as usize].to_vec(),
-        };
-        if ranges.len() == 1 && ranges[0].start == 0 {
-            return Ok(all);
-        }
-        Ok(ranges
-            .into_iter()
-            .flat_map(|r| all[r.start as usize..r.end as usize].to_vec())
-            .collect())
+        let n: u32 = self.emitted_ranges().iter().map(|r| r.end - r.start).sum();
+        let mut v = crate::host::try_with_capacity("markers (copy)", n as usize)?;
+        self.markers_chunks(|c| {
+            v.extend_from_slice(c);
+            Ok(())
+        })?;
+        Ok(v)
     }
 
     /// Every marker slot, emitted or not (NaN where not yet emitted): the
@@ -396,8 +392,31 @@ impl Simulation {
     pub fn marker_slots(&self) -> Result<Vec<Vec4>> {
         match &self.imp {
             Imp::Gpu(g) => g.read_markers(g.core.sim.n_markers),
-            Imp::Cpu(c) => Ok(c.marker_pos.clone()),
+            Imp::Cpu(c) => {
+                let mut v = crate::host::try_with_capacity("marker slots (copy)", c.marker_pos.len())?;
+                v.extend_from_slice(&c.marker_pos);
+                Ok(v)
+            }
         }
+    }
+
+    /// The positions of the markers emitted so far, in slot order, handed to
+    /// `f` in chunks (from the device at most [`crate::split::READ_CHUNK`]
+    /// bytes at a time): what export uses, so host memory does not grow with
+    /// the count.
+    pub fn markers_chunks(&self, mut f: impl FnMut(&[Vec4]) -> Result<()>) -> Result<()> {
+        for r in self.emitted_ranges() {
+            match &self.imp {
+                Imp::Gpu(g) => g.read_markers_chunks(r.start, r.end - r.start, &mut f)?,
+                Imp::Cpu(c) => {
+                    let per = (crate::split::READ_CHUNK / 16) as usize;
+                    c.marker_pos[r.start as usize..r.end as usize]
+                        .chunks(per)
+                        .try_for_each(&mut f)?
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The grid velocity the markers were last advected with (u_c, plus u_v

@@ -12,6 +12,7 @@ use super::gpu::GpuSim;
 use super::params::SimParams;
 use crate::error::{Result, WispError};
 use crate::scene::Scene;
+use crate::split::SplitBuffer;
 use crate::twin;
 
 /// One section: a name and its length in bytes.
@@ -151,12 +152,32 @@ fn size_mismatch(name: &str, want: usize, got: usize) -> WispError {
     )
 }
 
-/// The device buffer holding section `name`, and the section's length.
-fn gpu_buffer<'a>(g: &'a GpuSim, name: &str, len: u64) -> Result<&'a wgpu::Buffer> {
+/// A section's device storage: one buffer, or a marker-sized buffer cut in pieces.
+enum Device<'a> {
+    One(&'a wgpu::Buffer),
+    Split(&'a SplitBuffer),
+}
+
+/// The split buffers of a simulation's state, by section name.
+fn split_buffer<'a>(g: &'a GpuSim, name: &str) -> Result<Option<&'a SplitBuffer>> {
+    Ok(match name {
+        "markers.pos" => Some(&g.core.marker_pos),
+        "markers.prev_vel" => Some(&g.core.marker_vel),
+        "render.shade" => Some(&g.render.as_ref().ok_or_else(|| missing(name))?.occlusion.shade),
+        _ => None,
+    })
+}
+
+/// The device storage holding section `name`, checked to hold `len` bytes.
+fn gpu_buffer<'a>(g: &'a GpuSim, name: &str, len: u64) -> Result<Device<'a>> {
+    if let Some(b) = split_buffer(g, name)? {
+        if b.bytes() < len {
+            return Err(size_mismatch(name, b.bytes() as usize, len as usize));
+        }
+        return Ok(Device::Split(b));
+    }
     let c = &g.core;
     let b = match name {
-        "markers.pos" => &c.marker_pos,
-        "markers.prev_vel" => &c.marker_vel,
         "controls.pos" => &c.control_pos,
         "controls.vel" => &c.control_vel,
         "controls.assignment" => &c.assignment,
@@ -177,7 +198,6 @@ fn gpu_buffer<'a>(g: &'a GpuSim, name: &str, len: u64) -> Result<&'a wgpu::Buffe
                 _ => &v.energy,
             }
         }
-        "render.shade" => &g.render.as_ref().ok_or_else(|| missing(name))?.occlusion.shade,
         _ => {
             let (i, field) = mesh_section(name).ok_or_else(|| missing(name))?;
             let m = g.meshes.get(i).and_then(|m| m.as_ref()).ok_or_else(|| missing(name))?;
@@ -192,20 +212,30 @@ fn gpu_buffer<'a>(g: &'a GpuSim, name: &str, len: u64) -> Result<&'a wgpu::Buffe
     if b.size() < len {
         return Err(size_mismatch(name, b.size() as usize, len as usize));
     }
-    Ok(b)
+    Ok(Device::One(b))
 }
 
 pub(crate) fn read_gpu(g: &GpuSim, s: &Section) -> Result<Vec<u8>> {
-    let b = gpu_buffer(g, &s.name, s.bytes)?;
-    twin::read(&g.ctx, b, s.bytes as usize)
+    match gpu_buffer(g, &s.name, s.bytes)? {
+        Device::One(b) => twin::read(&g.ctx, b, s.bytes as usize),
+        Device::Split(b) => match b.elem() {
+            16 => Ok(bytemuck::cast_slice(&b.read::<[u32; 4]>(&g.ctx, 0, s.bytes / 16)?).to_vec()),
+            _ => Ok(bytemuck::cast_slice(&b.read::<u32>(&g.ctx, 0, s.bytes / 4)?).to_vec()),
+        },
+    }
 }
 
 pub(crate) fn write_gpu(g: &mut GpuSim, s: &Section, bytes: &[u8]) -> Result<()> {
     if bytes.len() as u64 != s.bytes {
         return Err(size_mismatch(&s.name, s.bytes as usize, bytes.len()));
     }
-    let b = gpu_buffer(g, &s.name, s.bytes)?;
-    twin::write(&g.ctx, b, bytes);
+    match gpu_buffer(g, &s.name, s.bytes)? {
+        Device::One(b) => twin::write(&g.ctx, b, bytes),
+        Device::Split(b) => match b.elem() {
+            16 => b.write(&g.ctx, 0, &bytemuck::pod_collect_to_vec::<u8, [u32; 4]>(bytes)),
+            _ => b.write(&g.ctx, 0, &bytemuck::pod_collect_to_vec::<u8, u32>(bytes)),
+        },
+    }
     g.forget_sdf();
     Ok(())
 }

@@ -33,6 +33,9 @@ struct RenderParams {
     bias: i32,
     // Bits of the depth keys the back-to-front sort compares (8 to 32).
     depth_bits: u32,
+    // 1: occlusion also writes each marker's occluder count (twin tests);
+    // simulations keep only the smoothed shade.
+    occluders: u32,
 }
 
 const RQ_LIMIT: i32 = 8192;

@@ -10,6 +10,7 @@ use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
 use crate::rng::hash;
+use crate::sim::gpu::MarkerRange;
 use crate::sim::params::{FrameParams, SimParams};
 use glam::Vec4;
 
@@ -86,9 +87,9 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
 // ---- GPU host ----
 
 kernel! {
-    /// `wgsl/render/shadow_map.wgsl`: one thread per marker slot (unemitted slots are NaN and skip).
+    /// `wgsl/render/shadow_map.wgsl`: one thread per marker slot of a range (unemitted slots are NaN and skip).
     pub struct ShadowMapBinds("render/shadow_map.wgsl", "wisp.shadow_map", WORKGROUP) {
-        sim, frame, rp, positions, shadow
+        sim, frame, rp, range, positions, shadow
     }
 }
 
@@ -98,8 +99,8 @@ pub const KERNELS: &[Kernel] = &[ShadowMapBinds::KERNEL];
 pub struct ShadowMapGpu {
     /// res² inverted light depths (0 = empty).
     pub shadow: wgpu::Buffer,
-    bg: wgpu::BindGroup,
-    n_markers: u32,
+    /// Per range of markers: (first, len, bind group).
+    ranges: Vec<(u32, u32, wgpu::BindGroup)>,
 }
 
 impl ShadowMapGpu {
@@ -107,28 +108,34 @@ impl ShadowMapGpu {
         ctx: &GpuContext,
         p: &Pipelines,
         inp: &RenderInputs<'_>,
+        ranges: &[MarkerRange],
         rp: &RenderParams,
         ru: &wgpu::Buffer,
     ) -> Result<Self> {
         let res2 = rp.shadow_res as u64 * rp.shadow_res as u64;
         let shadow = ctx.storage_buffer("render.shadow_map", res2 * 4)?;
-        let bg = ShadowMapBinds {
-            sim: whole(inp.sim_uniform),
-            frame: whole(inp.frame_uniform),
-            rp: whole(ru),
-            positions: whole(inp.positions),
-            shadow: whole(&shadow),
-        }
-        .bind(ctx, &p.shadow_map);
-        Ok(ShadowMapGpu {
-            shadow,
-            bg,
-            n_markers: rp.n_markers,
-        })
+        let ranges = ranges
+            .iter()
+            .map(|r| {
+                let bg = ShadowMapBinds {
+                    sim: whole(inp.sim_uniform),
+                    frame: whole(inp.frame_uniform),
+                    rp: whole(ru),
+                    range: whole(&r.uniform),
+                    positions: r.of(inp.positions),
+                    shadow: whole(&shadow),
+                }
+                .bind(ctx, &p.shadow_map);
+                (r.rp.first, r.rp.len, bg)
+            })
+            .collect();
+        Ok(ShadowMapGpu { shadow, ranges })
     }
 
     pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder) {
         enc.clear_buffer(&self.shadow, 0, None);
-        ShadowMapBinds::KERNEL.dispatch(enc, &p.shadow_map, &self.bg, self.n_markers as usize);
+        for (_, len, bg) in &self.ranges {
+            ShadowMapBinds::KERNEL.dispatch(enc, &p.shadow_map, bg, *len as usize);
+        }
     }
 }
