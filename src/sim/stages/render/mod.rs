@@ -57,6 +57,8 @@ pub struct RenderParams {
     pub depth_bits: u32,
     /// 1: occlusion also writes per-marker occluder counts (twin tests).
     pub occluders: u32,
+    /// WGSL rounds the struct up to 16 bytes.
+    pub _pad: [u32; 3],
 }
 
 const RQ_LIMIT: i32 = 8192;
@@ -175,6 +177,7 @@ impl RenderParams {
             bias: (2.0 * r.particle_size / radius * 67_108_864.0) as i32,
             depth_bits: r.depth_bits,
             occluders: 0,
+            _pad: [0; 3],
         }
     }
 }
