@@ -35,7 +35,8 @@ pub struct Row {
     pub ms: f64,
     /// The stage ran only in the warm-up frames (emission, placement, target
     /// sampling on frame 0): its figure is that frame's, left out of "frame".
-    #[serde(skip)]
+    /// In the JSON as `"warmup_only": true`, only where it is.
+    #[serde(rename = "warmup_only", skip_serializing_if = "std::ops::Not::not")]
     pub warm_only: bool,
 }
 
@@ -43,7 +44,8 @@ pub struct Row {
 /// backend used, and every figure.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Report {
-    pub adapter: Option<String>,
+    /// The GPU adapter timed, or "none" when only CPU paths ran.
+    pub adapter: String,
     #[serde(skip)]
     pub clocks: Vec<(String, String)>,
     /// The scene's name, warm-up and timed frames: what the figures are of.
@@ -144,7 +146,7 @@ pub fn run(
         clocks.push((b.name().to_string(), clock));
     }
     Ok(Report {
-        adapter: ctx.map(|c| crate::backend::describe(&c.info)),
+        adapter: ctx.map_or_else(|| "none".to_string(), |c| crate::backend::describe(&c.info)),
         clocks,
         scene: scene.name.clone(),
         warmup,

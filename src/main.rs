@@ -740,9 +740,7 @@ fn bench(
         let _ = write!(std::io::stderr(), ".");
     })?;
     say!();
-    if let Some(a) = &report.adapter {
-        out!("adapter: {a}");
-    }
+    out!("adapter: {}", report.adapter);
     for (b, clock) in &report.clocks {
         out!("{b}: {clock}");
     }

@@ -262,6 +262,26 @@ fn strongest_attraction_without_damping() {
     assert!(last.energy / last.controls as f64 <= 0.05, "{last:?}");
 }
 
+/// Control particles with no markers near them: pulled hard to a target far
+/// across the domain, they outrun the smoke and the marker density at them
+/// falls to zero (the Shepard weights, the density-ratio test and the
+/// redistribution then see empty cells); the density ratio at both ends of
+/// its range, so placement accepts almost nothing or almost everything.
+#[test]
+fn control_particles_with_no_markers_near_them() {
+    for ratio in ["0.001", "1000.0"] {
+        let control = format!("attraction = 10000.0\ndamping = 0.0\ndensity_ratio = {ratio}");
+        let s = both(&Case {
+            control: &control,
+            targets: "[[target]]\nshape = \"sphere\"\nradius = 0.2\n[[target.keyframe]]\nframe = 0\nposition = [0.7, 0.7, 0.7]",
+            frames: 40,
+            ..case("control_particles_with_no_markers_near_them")
+        });
+        assert!(s.iter().all(|f| f.markers == 30_000), "ratio {ratio}: markers kept");
+        assert!(s.last().unwrap().controls > 0, "ratio {ratio}: {:?}", s.last());
+    }
+}
+
 #[test]
 fn the_longest_time_step() {
     both(&Case {

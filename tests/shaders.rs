@@ -261,6 +261,16 @@ fn shared_struct_sizes_match() {
             size_of::<wisp::mesh::LocatorGpu>(),
         ),
         ("emit/emit.wgsl", "RangeParams", size_of::<P::RangeParams>()),
+        (
+            "render/shadow_map.wgsl",
+            "RenderParams",
+            size_of::<S::render::RenderParams>(),
+        ),
+        (
+            "render/composite_gather.wgsl",
+            "GatherParams",
+            size_of::<S::render::composite::GatherParams>(),
+        ),
         ("advect/advect.wgsl", "RangeParams", size_of::<P::RangeParams>()),
         (
             "redistribute/redistribute.wgsl",
