@@ -13,6 +13,39 @@
 //! (trajectories against RK4), `render` (images against a finer render) and
 //! `quality` (the scene's own statistics at the end).
 
+/// The methods every knob that varies `domain.cells` shares (the density,
+/// velocity and quality families each measure the grid against their own
+/// reference, so only `name`, `metric`, `cost` and `ladder` differ).
+macro_rules! domain_cells_methods {
+    () => {
+        fn key(&self) -> &'static str {
+            "domain.cells"
+        }
+        fn scene_value(&self, scene: &Scene) -> Value {
+            Value::Int(scene.domain.cells as u64)
+        }
+        fn parse(&self, s: &str) -> std::result::Result<Value, String> {
+            super::density::parse_cells(s)
+        }
+        fn values_doc(&self) -> &'static str {
+            "cells along the longest axis, 8 to 512"
+        }
+        fn apply(&self, scene: &mut Scene, v: &Value) {
+            scene.domain.cells = v.as_u64() as u32;
+        }
+    };
+}
+
+/// `Knob::measure` for a family that measures each value on its own with
+/// its module's `measure_one`.
+macro_rules! measure_each {
+    () => {
+        fn measure(&self, cx: &Cx, scene: &Scene, values: &[Value]) -> Result<Vec<Measured>> {
+            values.iter().map(|v| measure_one(self, cx, scene, v)).collect()
+        }
+    };
+}
+
 mod advect;
 mod correspondence;
 mod density;

@@ -8,7 +8,7 @@
 //! target, `1 − inside_fraction` from the run's statistics (within one cell
 //! of the value's grid). `mean_abs_sdf` and `inside_fraction` are kept too.
 
-use super::density::{cells_ladder, parse_cells};
+use super::density::cells_ladder;
 use super::{mean_times, parse_int, Cost, Cx, Knob, Measured, Value};
 use crate::error::Result;
 use crate::scene::Scene;
@@ -27,17 +27,12 @@ impl Knob for Cells {
     fn name(&self) -> &'static str {
         "cells"
     }
-    fn key(&self) -> &'static str {
-        "domain.cells"
-    }
+    domain_cells_methods!();
     fn metric(&self) -> &'static str {
         METRIC
     }
     fn cost(&self) -> Cost {
         Cost::Frame
-    }
-    fn scene_value(&self, scene: &Scene) -> Value {
-        Value::Int(scene.domain.cells as u64)
     }
     fn ladder(&self, scene: &Scene, quick: bool) -> Vec<Value> {
         let c = scene.domain.cells as f64;
@@ -49,18 +44,7 @@ impl Knob for Cells {
                 .collect(),
         }
     }
-    fn parse(&self, s: &str) -> std::result::Result<Value, String> {
-        parse_cells(s)
-    }
-    fn values_doc(&self) -> &'static str {
-        "cells along the longest axis, 8 to 512"
-    }
-    fn apply(&self, scene: &mut Scene, v: &Value) {
-        scene.domain.cells = v.as_u64() as u32;
-    }
-    fn measure(&self, cx: &Cx, scene: &Scene, values: &[Value]) -> Result<Vec<Measured>> {
-        values.iter().map(|v| measure_one(self, cx, scene, v)).collect()
-    }
+    measure_each!();
 }
 
 impl Knob for Markers {
@@ -106,9 +90,7 @@ impl Knob for Markers {
             *scene = crate::bench::scaled(scene, m);
         }
     }
-    fn measure(&self, cx: &Cx, scene: &Scene, values: &[Value]) -> Result<Vec<Measured>> {
-        values.iter().map(|v| measure_one(self, cx, scene, v)).collect()
-    }
+    measure_each!();
 }
 
 fn measure_one(k: &dyn Knob, cx: &Cx, scene: &Scene, v: &Value) -> Result<Measured> {

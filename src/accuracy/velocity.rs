@@ -7,7 +7,7 @@
 //! the cell centres alone is exact up to f32 rounding — `centre_error` shows
 //! it — so the error is the grid's interpolation.)
 
-use super::density::{cells_ladder, parse_cells};
+use super::density::cells_ladder;
 use super::reference::{d3, rel_rms, shepard, Field};
 use super::{cost_ms, mean_times, parse_pos, spread, Cost, Cx, Knob, Measured, Value};
 use crate::error::Result;
@@ -61,45 +61,27 @@ impl Knob for Radius {
     fn apply(&self, scene: &mut Scene, v: &Value) {
         scene.control.velocity_radius = v.as_f64() as f32;
     }
-    fn measure(&self, cx: &Cx, scene: &Scene, values: &[Value]) -> Result<Vec<Measured>> {
-        values.iter().map(|v| measure_one(self, cx, scene, v)).collect()
-    }
+    measure_each!();
 }
 
 impl Knob for Cells {
     fn name(&self) -> &'static str {
         "velocity_cells"
     }
-    fn key(&self) -> &'static str {
-        "domain.cells"
-    }
+    domain_cells_methods!();
     fn metric(&self) -> &'static str {
         METRIC
     }
     fn cost(&self) -> Cost {
         COST
     }
-    fn scene_value(&self, scene: &Scene) -> Value {
-        Value::Int(scene.domain.cells as u64)
-    }
     fn ladder(&self, scene: &Scene, quick: bool) -> Vec<Value> {
         cells_ladder(scene.domain.cells, quick)
-    }
-    fn parse(&self, s: &str) -> std::result::Result<Value, String> {
-        parse_cells(s)
-    }
-    fn values_doc(&self) -> &'static str {
-        "cells along the longest axis, 8 to 512"
-    }
-    fn apply(&self, scene: &mut Scene, v: &Value) {
-        scene.domain.cells = v.as_u64() as u32;
     }
     fn finer_is_larger(&self) -> Option<bool> {
         Some(true)
     }
-    fn measure(&self, cx: &Cx, scene: &Scene, values: &[Value]) -> Result<Vec<Measured>> {
-        values.iter().map(|v| measure_one(self, cx, scene, v)).collect()
-    }
+    measure_each!();
 }
 
 fn measure_one(k: &dyn Knob, cx: &Cx, scene: &Scene, v: &Value) -> Result<Measured> {
