@@ -151,33 +151,48 @@ pub fn composite_par(r: &RenderParams, order: &[u32], positions: &[Vec4], shade:
     let bgk = [k8(bg.x), k8(bg.y), k8(bg.z)];
     let mut img = vec![0u8; w * h * 4];
     const BAND: usize = 16;
-    img.par_chunks_mut(w * 4 * BAND).enumerate().for_each(|(b, band)| {
-        let (r0, r1) = (b * BAND, (b * BAND + band.len() / (w * 4)).min(h));
-        let mut px = vec![bgk; w * (r1 - r0)];
-        for sp in &sprites {
-            let (y0, y1) = ((sp.y0 as usize).max(r0), (sp.y1 as usize).min(r1));
-            for y in y0..y1 {
-                for x in sp.x0 as usize..sp.x1 as usize {
-                    let uv = glam::Vec2::new((x as f32 + 0.5 - sp.px) / sp.rad, (y as f32 + 0.5 - sp.py) / sp.rad);
-                    let r2 = uv.dot(uv);
-                    if r2 >= 1.0 {
-                        continue;
-                    }
-                    let a = color.w * (1.0 - r2);
-                    let d = &mut px[(y - r0) * w + x];
-                    for ch in 0..3 {
-                        d[ch] = k8(sp.rgb[ch] * a + unit[d[ch] as usize] * (1.0 - a));
+    // Each band draws only the sprites that touch it, still back to front:
+    // one ordered pass hands every sprite to the bands it covers, so no band
+    // walks the whole list (the pixels see the same blends in the same order).
+    let n_bands = h.div_ceil(BAND);
+    let mut in_band: Vec<Vec<u32>> = vec![Vec::new(); n_bands];
+    for (i, sp) in sprites.iter().enumerate() {
+        if sp.y1 > sp.y0 {
+            for list in &mut in_band[sp.y0 as usize / BAND..=(sp.y1 as usize - 1) / BAND] {
+                list.push(i as u32);
+            }
+        }
+    }
+    img.par_chunks_mut(w * 4 * BAND)
+        .zip(&in_band)
+        .enumerate()
+        .for_each(|(b, (band, list))| {
+            let (r0, r1) = (b * BAND, (b * BAND + band.len() / (w * 4)).min(h));
+            let mut px = vec![bgk; w * (r1 - r0)];
+            for sp in list.iter().map(|&i| &sprites[i as usize]) {
+                let (y0, y1) = ((sp.y0 as usize).max(r0), (sp.y1 as usize).min(r1));
+                for y in y0..y1 {
+                    for x in sp.x0 as usize..sp.x1 as usize {
+                        let uv = glam::Vec2::new((x as f32 + 0.5 - sp.px) / sp.rad, (y as f32 + 0.5 - sp.py) / sp.rad);
+                        let r2 = uv.dot(uv);
+                        if r2 >= 1.0 {
+                            continue;
+                        }
+                        let a = color.w * (1.0 - r2);
+                        let d = &mut px[(y - r0) * w + x];
+                        for ch in 0..3 {
+                            d[ch] = k8(sp.rgb[ch] * a + unit[d[ch] as usize] * (1.0 - a));
+                        }
                     }
                 }
             }
-        }
-        for (o, p) in band.chunks_mut(4).zip(&px) {
-            for ch in 0..3 {
-                o[ch] = (unit[p[ch] as usize] * 255.0).round() as u8;
+            for (o, p) in band.chunks_mut(4).zip(&px) {
+                for ch in 0..3 {
+                    o[ch] = (unit[p[ch] as usize] * 255.0).round() as u8;
+                }
+                o[3] = 255;
             }
-            o[3] = 255;
-        }
-    });
+        });
     img
 }
 
