@@ -131,6 +131,16 @@ fn sprite(r: &RenderParams, m: &Mat4, color: Vec4, p: Vec4, s: f32) -> Option<Sp
     })
 }
 
+/// The twin's `(x.clamp(0, 1) * 255).round() as u8` without a libm call per
+/// channel (what the parallel compositor runs per pixel): for 0 <= v <= 255
+/// the fraction v - trunc(v) is exact, so rounding half away from zero is
+/// trunc(v) + (fraction >= 0.5), bit for bit; NaN gives 0 both ways.
+fn to_u8(x: f32) -> u8 {
+    let v = x.clamp(0.0, 1.0) * 255.0;
+    let t = v as u32;
+    (t + (v - t as f32 >= 0.5) as u32) as u8
+}
+
 /// [`composite`] on every core: the sprites' footprints in parallel, then the
 /// image in bands of rows, each band drawing every sprite that touches it in
 /// the same back-to-front order with the same arithmetic per pixel, so the
@@ -146,7 +156,7 @@ pub fn composite_par(r: &RenderParams, order: &[u32], positions: &[Vec4], shade:
         .filter_map(|&mi| sprite(r, &m, color, positions[mi as usize], shade[mi as usize]))
         .collect();
     let unit: Vec<f32> = (0..256).map(|k| k as f32 / 255.0).collect();
-    let k8 = |x: f32| (x.clamp(0.0, 1.0) * 255.0).round() as u8;
+    let k8 = to_u8;
     let bg = Vec4::from_array(r.background);
     let bgk = [k8(bg.x), k8(bg.y), k8(bg.z)];
     let mut img = vec![0u8; w * h * 4];
@@ -570,5 +580,31 @@ impl CompositeGpu {
             height: h,
             rgba,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// `to_u8` is the twin's rounding for every f32 from -0.5 to 1.5 (all
+    /// 2^23 in [0.5, 1) and a stride through the rest), NaN and the infinities.
+    #[test]
+    fn to_u8_is_the_twins_rounding() {
+        let twin = |x: f32| (x.clamp(0.0, 1.0) * 255.0).round() as u8;
+        let check = |x: f32| assert_eq!(super::to_u8(x), twin(x), "{x:e}");
+        for x in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 0.0, -0.0, 1.0] {
+            check(x);
+        }
+        let (lo, hi) = (0.5f32.to_bits(), 1.0f32.to_bits());
+        for b in lo..hi {
+            check(f32::from_bits(b));
+        }
+        for b in (0..1.5f32.to_bits()).step_by(61) {
+            check(f32::from_bits(b));
+            check(-f32::from_bits(b));
+        }
+        // Halves of every step land on the same side.
+        for k in 0..255 {
+            check((k as f32 + 0.5) / 255.0);
+        }
     }
 }
