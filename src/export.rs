@@ -134,10 +134,7 @@ pub fn write_markers_ply(
         path: path.to_path_buf(),
         source,
     };
-    let tmp = temp_path(path).map_err(io_err)?;
-    let result = (|| -> Result<()> {
-        let file = File::create(&tmp).map_err(io_err)?;
-        let mut w = io::BufWriter::with_capacity(1 << 20, file);
+    write_atomic_with(path, |w| {
         w.write_all(markers_ply_header(count).as_bytes()).map_err(io_err)?;
         let mut written = 0u64;
         let mut bytes = Vec::new();
@@ -152,21 +149,8 @@ pub fn write_markers_ply(
         if written != count {
             return Err(io_err(io::Error::other(format!("{written} points of {count}"))));
         }
-        let file = w.into_inner().map_err(|e| io_err(e.into_error()))?;
-        file.sync_all().map_err(io_err)?;
-        drop(file);
-        fs::rename(&tmp, path).map_err(io_err)
-    })();
-    match result {
-        Ok(()) => {
-            sync_parent(path);
-            Ok(())
-        }
-        Err(e) => {
-            let _ = fs::remove_file(&tmp);
-            Err(e)
-        }
-    }
+        Ok(())
+    })
 }
 
 /// Binary little-endian PLY of control particles (`kind` 0) followed by target
