@@ -335,6 +335,15 @@ fn translated(text: &str, dx: f64, stress: bool) -> String {
 }
 
 /// Broken versions of an OBJ file's text (or bytes).
+/// `obj` with every line that starts with `prefix` replaced by `line`.
+fn every_line(obj: &str, prefix: &str, line: &str) -> Vec<u8> {
+    obj.lines()
+        .map(|l| if l.starts_with(prefix) { line } else { l })
+        .collect::<Vec<_>>()
+        .join("\n")
+        .into_bytes()
+}
+
 fn obj_breakages(obj: &str, rng: &mut Stream) -> Vec<(String, Vec<u8>)> {
     let verts = obj.lines().filter(|l| l.starts_with("v ")).count();
     let first_face = obj.lines().position(|l| l.starts_with("f ")).unwrap_or(0);
@@ -392,34 +401,11 @@ fn obj_breakages(obj: &str, rng: &mut Stream) -> Vec<(String, Vec<u8>)> {
         "binary junk".into(),
         (0..4096u32).map(|i| (wisp::rng::mix(i) >> 24) as u8).collect(),
     ));
-    out.push(("every face degenerate".into(), {
-        let t: String = obj
-            .lines()
-            .map(|l| {
-                if l.starts_with("f ") {
-                    "f 1 1 2".to_string()
-                } else {
-                    l.to_string()
-                }
-            })
-            .collect::<Vec<_>>()
-            .join("\n");
-        t.into_bytes()
-    }));
-    out.push(("every vertex at one point".into(), {
-        let t: String = obj
-            .lines()
-            .map(|l| {
-                if l.starts_with("v ") {
-                    "v 0.1 0.1 0.1".to_string()
-                } else {
-                    l.to_string()
-                }
-            })
-            .collect::<Vec<_>>()
-            .join("\n");
-        t.into_bytes()
-    }));
+    out.push(("every face degenerate".into(), every_line(obj, "f ", "f 1 1 2")));
+    out.push((
+        "every vertex at one point".into(),
+        every_line(obj, "v ", "v 0.1 0.1 0.1"),
+    ));
     out.push((
         "an extra unused vertex".into(),
         format!("{obj}\nv 9 9 9\n").into_bytes(),
