@@ -51,27 +51,24 @@ fn unknown_adapter_name_is_a_clear_error() {
 /// a quiet exit or a clear error, never a panic.
 #[test]
 fn closed_stdout_full_disk_and_bad_counts_are_handled() {
-    use std::io::{BufRead, BufReader};
-    use std::process::Stdio;
     let dir = env!("CARGO_MANIFEST_DIR");
-    // `wisp plan ... | head -1`: read one line, close the pipe.
-    let mut child = wisp()
+    // `wisp plan ... | head -1` where head has already gone: the pipe's read
+    // end is closed before wisp writes a byte. (Reading one line first and
+    // then closing races: `plan`'s few lines fit the pipe's buffer, so wisp
+    // can finish before the close and rightly exit 0.)
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = wisp()
         .current_dir(dir)
         .args(["plan", "scenes/sphere.toml"])
         .env("WGPU_BACKEND", "vulkan")
         .env("VK_ICD_FILENAMES", "/nonexistent")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
+        .stdout(writer)
+        .output()
         .unwrap();
-    let mut first = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut first)
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(first.starts_with("scene scenes/sphere.toml"), "{first}");
     assert!(!err.contains("panicked"), "{err}");
+    assert!(err.is_empty(), "a closed pipe is no error to report: {err}");
     assert_eq!(
         out.status.code(),
         Some(141),
