@@ -91,6 +91,8 @@ fn main() {
         }
     };
     let prims = Primitives::new(&ctx).expect("pipelines");
+    let portable = (prims.ranking != sort::Ranking::Portable)
+        .then(|| Primitives::with_ranking(&ctx, sort::Ranking::Portable).expect("portable pipelines"));
     let mut timer = GpuTimer::new(&ctx, 1);
     let mut rows = Vec::new();
 
@@ -170,13 +172,29 @@ fn main() {
             sort::radix_sort(&mut k, Some(&mut v), 32);
         });
         rows.push(Row {
-            name: "radix sort",
+            name: match prims.ranking {
+                sort::Ranking::Subgroup => "radix sort (subgroup)",
+                sort::Ranking::Portable => "radix sort (portable)",
+            },
             n,
             detail: "u32 key + u32 value".into(),
             gpu_ms,
             clock,
             cpu_ms,
         });
+        // The portable ranking beside the device's own, on the same keys.
+        if let Some(pp) = &portable {
+            let so = SortPlan::new(pp, &kb, Some(&vb), n as u32, 32).unwrap();
+            let (gpu_ms, clock) = time_gpu(&ctx, &mut timer, &|e| so.record(pp, e));
+            rows.push(Row {
+                name: "radix sort (portable)",
+                n,
+                detail: "u32 key + u32 value".into(),
+                gpu_ms,
+                clock,
+                cpu_ms,
+            });
+        }
         let std_ms = time_cpu(|| {
             let mut kv: Vec<(u32, u32)> = keys.iter().copied().zip(vals.iter().copied()).collect();
             kv.sort_by_key(|p| p.0);

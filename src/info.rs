@@ -89,6 +89,15 @@ async fn report_async() -> String {
             );
             let _ = writeln!(
                 s,
+                "  radix sort ranking       : {}",
+                match crate::prims::sort::Ranking::for_adapter(f & gpu::OPTIONAL_FEATURES, &i) {
+                    crate::prims::sort::Ranking::Subgroup =>
+                        "subgroup ballots (WISP_SORT_RANKING=portable: the portable kernel)",
+                    crate::prims::sort::Ranking::Portable => "portable (shared bit matrix)",
+                }
+            );
+            let _ = writeln!(
+                s,
                 "  float32 atomics          : {}",
                 yes(f.contains(wgpu::Features::SHADER_FLOAT32_ATOMIC))
             );

@@ -39,6 +39,7 @@ sources!(
     "prims/grid_sample.wgsl",
     "prims/radix_histogram.wgsl",
     "prims/radix_scatter.wgsl",
+    "prims/radix_scatter_subgroup.wgsl",
     "prims/rng_fill.wgsl",
     "prims/scan_down.wgsl",
     "prims/scan_reduce.wgsl",

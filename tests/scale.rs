@@ -155,7 +155,12 @@ fn the_sort_orders_many_pieces_as_one_stable_sequence() {
         return;
     };
     let low = low_limits();
-    let prims = Primitives::new(&low).unwrap();
+    // Both rankings where the device has subgroups: the windows of a piece
+    // scatter are the kernel's to get right.
+    let mut all = vec![Primitives::new(&low).unwrap()];
+    if all[0].ranking != wisp::prims::sort::Ranking::Portable {
+        all.push(Primitives::with_ranking(&low, wisp::prims::sort::Ranking::Portable).unwrap());
+    }
     // 1.5 M keys: six 1 MiB pieces in two 4 MiB buffers.
     let n = 1_500_003usize;
     let layout = Layout::new(&low, n as u64).unwrap();
@@ -170,15 +175,16 @@ fn the_sort_orders_many_pieces_as_one_stable_sequence() {
         ("descending", (0..n as u32).rev().collect()),
         ("three keys", (0..n).map(|_| s.next_u32() % 3).collect()),
     ];
-    for (name, keys) in sets {
-        let kb = wisp::SplitBuffer::upload(&low, "keys", &layout, &keys).unwrap();
+    for (prims, (name, keys)) in all.iter().flat_map(|p| sets.iter().map(move |s| (p, s))) {
+        let name = format!("{name}, {} ranking", prims.ranking.name());
+        let kb = wisp::SplitBuffer::upload(&low, "keys", &layout, keys).unwrap();
         let idx: Vec<u32> = (0..n as u32).collect();
         let vb = wisp::SplitBuffer::upload(&low, "values", &layout, &idx).unwrap();
         assert!(kb.n_pieces() >= 6 && kb.buffers().len() >= 2);
-        let plan = SortPlan::split(&prims, &kb, Some(&vb), n as u32, 32).unwrap();
+        let plan = SortPlan::split(prims, &kb, Some(&vb), n as u32, 32).unwrap();
         plan.hist.fill_u32(&low, wisp::twin::POISON);
         let mut enc = low.encoder("sort");
-        plan.record(&prims, &mut enc);
+        plan.record(prims, &mut enc);
         low.submit_and_wait(enc).unwrap();
         let gk: Vec<u32> = kb.read(&low, 0, n as u64).unwrap();
         let gv: Vec<u32> = vb.read(&low, 0, n as u64).unwrap();

@@ -83,13 +83,23 @@ fn hard_keys(n: usize, seed: u32) -> Vec<(&'static str, Vec<u32>)> {
 }
 
 fn gpu_sort(g: &common::Gpu, keys: &[u32], values: Option<&[u32]>, bits: u32) -> (Vec<u32>, Option<Vec<u32>>) {
+    gpu_sort_with(g, &g.prims, keys, values, bits)
+}
+
+fn gpu_sort_with(
+    g: &common::Gpu,
+    prims: &wisp::Primitives,
+    keys: &[u32],
+    values: Option<&[u32]>,
+    bits: u32,
+) -> (Vec<u32>, Option<Vec<u32>>) {
     let n = keys.len();
     let kb = twin::upload(&g.ctx, "keys", keys).unwrap();
     let vb = values.map(|v| twin::upload(&g.ctx, "values", v).unwrap());
-    let plan = SortPlan::new(&g.prims, &kb, vb.as_ref(), n as u32, bits).unwrap();
+    let plan = SortPlan::new(prims, &kb, vb.as_ref(), n as u32, bits).unwrap();
     plan.hist.fill_u32(&g.ctx, twin::POISON);
     let mut enc = g.ctx.encoder("test");
-    plan.record(&g.prims, &mut enc);
+    plan.record(prims, &mut enc);
     g.ctx.submit_and_wait(enc).unwrap();
     let k = twin::read(&g.ctx, &kb, n).unwrap();
     let v = vb.map(|b| twin::read(&g.ctx, &b, n).unwrap());
@@ -102,17 +112,21 @@ fn check_sort(g: &common::Gpu, name: &str, keys: &[u32], bits: u32) {
     let mut want: Vec<(u32, u32)> = keys.iter().copied().zip(0..n as u32).collect();
     want.sort_by_key(|&(k, _)| k & mask); // std's stable sort is the reference
     let vals: Vec<u32> = (0..n as u32).collect();
-    let (k, v) = gpu_sort(g, keys, Some(&vals), bits);
-    let got: Vec<(u32, u32)> = k.into_iter().zip(v.unwrap()).collect();
-    assert!(
-        got == want,
-        "{name}, n = {n}, {bits} bits: key-value sort differs from std stable sort"
-    );
-    let (k, _) = gpu_sort(g, keys, None, bits);
-    assert!(
-        k.iter().zip(&want).all(|(a, b)| *a == b.0),
-        "{name}, n = {n}, {bits} bits: keys-only sort"
-    );
+    // Every ranking the device runs (subgroup and portable on lavapipe).
+    for prims in g.sort_prims() {
+        let r = prims.ranking.name();
+        let (k, v) = gpu_sort_with(g, prims, keys, Some(&vals), bits);
+        let got: Vec<(u32, u32)> = k.into_iter().zip(v.unwrap()).collect();
+        assert!(
+            got == want,
+            "{name}, n = {n}, {bits} bits, {r} ranking: key-value sort differs from std stable sort"
+        );
+        let (k, _) = gpu_sort_with(g, prims, keys, None, bits);
+        assert!(
+            k.iter().zip(&want).all(|(a, b)| *a == b.0),
+            "{name}, n = {n}, {bits} bits, {r} ranking: keys-only sort"
+        );
+    }
 }
 
 #[test]
@@ -120,6 +134,12 @@ fn sort_small_and_odd_sizes_on_hard_keys() {
     let Some(g) = common::gpu("sort_small_and_odd_sizes_on_hard_keys") else {
         return;
     };
+    // lavapipe (CI's adapter) has subgroups of 8: the subgroup ranking is
+    // the one it picks, so CI holds both kernels to the reference.
+    if g.ctx.info.name.contains("llvmpipe") && std::env::var("WISP_SORT_RANKING").is_err() {
+        assert_eq!(g.prims.ranking, sort::Ranking::Subgroup);
+        assert_eq!(g.sort_prims().len(), 2);
+    }
     for n in [0usize, 1, 2, 255, 256, 257, 4095, 4096, 4097, 100_000] {
         for (name, keys) in hard_keys(n, n as u32 + 1) {
             check_sort(g, name, &keys, 32);

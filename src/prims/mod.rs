@@ -32,6 +32,7 @@ pub const KERNELS: &[(&str, u32)] = &[
     ("prims/scan_down.wgsl", scan::WORKGROUP),
     ("prims/radix_histogram.wgsl", sort::WORKGROUP),
     ("prims/radix_scatter.wgsl", sort::WORKGROUP),
+    ("prims/radix_scatter_subgroup.wgsl", sort::SUBGROUP_WORKGROUP),
     ("prims/float_keys.wgsl", WORKGROUP),
     ("prims/bin_keys.wgsl", WORKGROUP),
     ("prims/bin_ranges.wgsl", WORKGROUP),
@@ -55,6 +56,8 @@ pub struct Primitives {
     pub scan_reduce: wgpu::ComputePipeline,
     pub scan_down: wgpu::ComputePipeline,
     pub radix_histogram: wgpu::ComputePipeline,
+    /// How the radix scatter ranks keys on this device (both give the same order).
+    pub ranking: sort::Ranking,
     pub radix_scatter: wgpu::ComputePipeline,
     pub radix_scatter_keys: wgpu::ComputePipeline,
     pub float_keys: wgpu::ComputePipeline,
@@ -73,7 +76,22 @@ impl Primitives {
     /// Build every primitive pipeline (tests and tools that want their own set;
     /// simulations share [`Primitives::shared`]).
     pub fn new(ctx: &GpuContext) -> Result<Self> {
+        Self::with_ranking(ctx, sort::Ranking::for_device(ctx))
+    }
+
+    /// [`Primitives::new`] with the radix scatter's ranking chosen by the
+    /// caller (tests run both on one device). `Subgroup` on a device without
+    /// [`sort::Ranking::for_device`]'s subgroups is an error.
+    pub fn with_ranking(ctx: &GpuContext, ranking: sort::Ranking) -> Result<Self> {
+        if ranking == sort::Ranking::Subgroup && sort::Ranking::for_device(ctx) != ranking {
+            return Err(crate::error::WispError::invalid(
+                "radix sort ranking",
+                "subgroup",
+                "an adapter with subgroups of 8 or more invocations",
+            ));
+        }
         let p = |f: &str| ctx.compute_pipeline(&format!("prims/{f}"), &[]);
+        let scatter = ranking.kernel();
         Ok(Primitives {
             ctx: ctx.clone(),
             rng_fill: p("rng_fill.wgsl")?,
@@ -84,8 +102,9 @@ impl Primitives {
             scan_reduce: p("scan_reduce.wgsl")?,
             scan_down: p("scan_down.wgsl")?,
             radix_histogram: p("radix_histogram.wgsl")?,
-            radix_scatter: p("radix_scatter.wgsl")?,
-            radix_scatter_keys: ctx.compute_pipeline("prims/radix_scatter.wgsl", &[("WITH_VALUES", 0.0)])?,
+            ranking,
+            radix_scatter: ctx.compute_pipeline(scatter, &[])?,
+            radix_scatter_keys: ctx.compute_pipeline(scatter, &[("WITH_VALUES", 0.0)])?,
             float_keys: p("float_keys.wgsl")?,
             bin_keys: p("bin_keys.wgsl")?,
             bin_ranges: p("bin_ranges.wgsl")?,

@@ -17,10 +17,60 @@ use crate::gpu::{dispatch, whole};
 use crate::split::SplitBuffer;
 
 pub const WORKGROUP: u32 = WG;
+/// Threads per workgroup of the subgroup-ranked scatter (one block each).
+pub const SUBGROUP_WORKGROUP: u32 = 64;
 /// Keys per workgroup (WGSL `BLOCK`).
 pub const BLOCK: u32 = 4096;
 pub const RADIX_BITS: u32 = 8;
 pub const BUCKETS: u32 = 1 << RADIX_BITS;
+
+/// How the scatter ranks each key among the equal digits before it in its
+/// block. Both kernels give the same (stable) order, the twin's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ranking {
+    /// `radix_scatter.wgsl`: a shared bit matrix and workgroup atomics per
+    /// tile of 256 keys; runs anywhere.
+    Portable,
+    /// `radix_scatter_subgroup.wgsl`: subgroup ballots, three barriers a
+    /// block; needs subgroups of at least 8 invocations (its workgroup of 64
+    /// keeps a count per subgroup and digit, at most 8 subgroups).
+    Subgroup,
+}
+
+impl Ranking {
+    /// `Subgroup` where the device has subgroups no smaller than 8, else
+    /// `Portable`. `WISP_SORT_RANKING=portable` forces the portable kernel
+    /// (a driver whose subgroups misbehave).
+    pub fn for_device(ctx: &crate::gpu::GpuContext) -> Self {
+        Self::for_adapter(ctx.features(), &ctx.info)
+    }
+
+    /// [`Ranking::for_device`] from a device's (or adapter's) features and info.
+    pub fn for_adapter(features: wgpu::Features, info: &wgpu::AdapterInfo) -> Self {
+        let forced = std::env::var("WISP_SORT_RANKING").is_ok_and(|v| v == "portable");
+        let sub = features.contains(wgpu::Features::SUBGROUP) && info.subgroup_min_size >= 8;
+        if sub && !forced {
+            Ranking::Subgroup
+        } else {
+            Ranking::Portable
+        }
+    }
+
+    /// The scatter kernel's file.
+    pub fn kernel(self) -> &'static str {
+        match self {
+            Ranking::Portable => "prims/radix_scatter.wgsl",
+            Ranking::Subgroup => "prims/radix_scatter_subgroup.wgsl",
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Ranking::Portable => "portable",
+            Ranking::Subgroup => "subgroup",
+        }
+    }
+}
 
 /// Order-preserving f32 → u32 key (twin of WGSL `wisp_float_to_key`):
 /// −∞ < … < −0 < +0 < … < +∞; NaNs sort beyond the infinities by sign.

@@ -34,6 +34,24 @@ pub fn gpu(test: &str) -> Option<&'static Gpu> {
     }
 }
 
+static PORTABLE: OnceLock<Primitives> = OnceLock::new();
+
+impl Gpu {
+    /// The primitives with every radix-scatter ranking this device runs:
+    /// the one `Primitives::new` picked, and the portable one beside a
+    /// subgroup one (so both kernels are held to the twin on one device).
+    pub fn sort_prims(&self) -> Vec<&Primitives> {
+        use wisp::prims::sort::Ranking;
+        let mut all = vec![&self.prims];
+        if self.prims.ranking != Ranking::Portable {
+            all.push(PORTABLE.get_or_init(|| {
+                Primitives::with_ranking(&self.ctx, Ranking::Portable).expect("the portable sort's pipelines")
+            }));
+        }
+        all
+    }
+}
+
 /// Seeded random vec4 points in [lo, hi)³ (w = 0).
 pub fn points(seed: u32, n: usize, lo: f32, hi: f32) -> Vec<glam::Vec4> {
     let mut s = wisp::rng::Stream::new(seed, wisp::rng::stage::TEST);
