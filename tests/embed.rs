@@ -100,23 +100,24 @@ fn frames_recorded_into_one_encoder_equal_stepped_frames_bit_for_bit() {
 
 #[test]
 fn a_second_simulation_on_one_device_compiles_no_pipeline() {
-    let Some(g) = common::gpu("a_second_simulation_on_one_device_compiles_no_pipeline") else {
+    if common::gpu("a_second_simulation_on_one_device_compiles_no_pipeline").is_none() {
         return;
-    };
+    }
+    // A device of this test's own: the other tests here build simulations on
+    // the shared one at the same time, and its count would move with them.
+    let ctx = wisp::GpuContext::headless().unwrap();
     let sc = scene();
-    let _first = Simulation::gpu(&sc, &g.ctx).unwrap();
-    let before = g.ctx.pipelines_built();
-    let _second = Simulation::gpu(&sc, &g.ctx).unwrap();
+    let _first = Simulation::gpu(&sc, &ctx).unwrap();
+    let before = ctx.pipelines_built();
+    // The count is real: the first simulation compiled its pipelines.
+    assert!(before >= 20, "{before}");
+    let _second = Simulation::gpu(&sc, &ctx).unwrap();
     // A different scene that needs no more pipeline groups than the first.
     let mut other = scene();
     other.turbulence = None;
     other.render = None;
-    let _third = Simulation::gpu(&other, &g.ctx).unwrap();
-    assert_eq!(g.ctx.pipelines_built(), before, "pipelines are built once per device");
-    // A fresh device compiles them again: the count is real.
-    let fresh = wisp::GpuContext::headless().unwrap();
-    let _on_fresh = Simulation::gpu(&other, &fresh).unwrap();
-    assert!(fresh.pipelines_built() >= 20, "{}", fresh.pipelines_built());
+    let _third = Simulation::gpu(&other, &ctx).unwrap();
+    assert_eq!(ctx.pipelines_built(), before, "pipelines are built once per device");
 }
 
 #[test]
