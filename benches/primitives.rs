@@ -172,9 +172,10 @@ fn main() {
             sort::radix_sort(&mut k, Some(&mut v), 32);
         });
         rows.push(Row {
-            name: match prims.ranking {
-                sort::Ranking::Subgroup => "radix sort (subgroup)",
-                sort::Ranking::Portable => "radix sort (portable)",
+            name: if prims.ranking == sort::Ranking::Subgroup {
+                "radix sort (subgroup)"
+            } else {
+                "radix sort (portable)"
             },
             n,
             detail: "u32 key + u32 value".into(),

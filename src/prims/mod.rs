@@ -80,10 +80,11 @@ impl Primitives {
     }
 
     /// [`Primitives::new`] with the radix scatter's ranking chosen by the
-    /// caller (tests run both on one device). `Subgroup` on a device without
-    /// [`sort::Ranking::for_device`]'s subgroups is an error.
+    /// caller (tests run both on one device), whatever `WISP_SORT_RANKING`
+    /// says. `Subgroup` on a device without subgroups of 8 or more is an
+    /// error. (It builds every primitive pipeline, not only the scatters.)
     pub fn with_ranking(ctx: &GpuContext, ranking: sort::Ranking) -> Result<Self> {
-        if ranking == sort::Ranking::Subgroup && sort::Ranking::for_device(ctx) != ranking {
+        if ranking == sort::Ranking::Subgroup && !sort::Ranking::subgroup_supported(ctx.features(), &ctx.info) {
             return Err(crate::error::WispError::invalid(
                 "radix sort ranking",
                 "subgroup",

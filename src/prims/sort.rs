@@ -27,6 +27,7 @@ pub const BUCKETS: u32 = 1 << RADIX_BITS;
 /// How the scatter ranks each key among the equal digits before it in its
 /// block. Both kernels give the same (stable) order, the twin's.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum Ranking {
     /// `radix_scatter.wgsl`: a shared bit matrix and workgroup atomics per
     /// tile of 256 keys; runs anywhere.
@@ -47,13 +48,18 @@ impl Ranking {
 
     /// [`Ranking::for_device`] from a device's (or adapter's) features and info.
     pub fn for_adapter(features: wgpu::Features, info: &wgpu::AdapterInfo) -> Self {
-        let forced = std::env::var("WISP_SORT_RANKING").is_ok_and(|v| v == "portable");
-        let sub = features.contains(wgpu::Features::SUBGROUP) && info.subgroup_min_size >= 8;
-        if sub && !forced {
+        let forced = std::env::var("WISP_SORT_RANKING").is_ok_and(|v| v.trim() == "portable");
+        if Self::subgroup_supported(features, info) && !forced {
             Ranking::Subgroup
         } else {
             Ranking::Portable
         }
+    }
+
+    /// Whether a device with these features and info can run the subgroup
+    /// kernel (whatever `WISP_SORT_RANKING` says).
+    pub fn subgroup_supported(features: wgpu::Features, info: &wgpu::AdapterInfo) -> bool {
+        features.contains(wgpu::Features::SUBGROUP) && info.subgroup_min_size >= 8
     }
 
     /// The scatter kernel's file.
@@ -397,6 +403,9 @@ struct Pass {
 pub struct SortPlan {
     pub n: u32,
     pub key_bits: u32,
+    /// The ranking of the [`Primitives`] that built it: its bind groups fit
+    /// only their pipelines, so it records with those.
+    pub ranking: Ranking,
     pub with_values: bool,
     pub pieces: SortPieces,
     keys: SplitBuffer,
@@ -574,6 +583,7 @@ impl SortPlan {
         Ok(SortPlan {
             n,
             key_bits,
+            ranking: p.ranking,
             with_values: values.is_some(),
             pieces,
             keys: keys.clone(),
@@ -588,7 +598,10 @@ impl SortPlan {
         })
     }
 
+    /// Record the sort with the [`Primitives`] that built the plan (or one
+    /// of the same ranking on the same device).
     pub fn record(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {
+        debug_assert_eq!(p.ranking, self.ranking, "a SortPlan records with its own Primitives");
         if self.n <= 1 {
             return;
         }

@@ -14,14 +14,31 @@
 // adds), after turning the counts into each subgroup's first output slot per
 // digit (subgroups in chunk order, so the result stays stable).
 //
-// Within a subgroup, successive steps' leaders for one digit may be different
-// invocations; the step's shuffle, which needs the previous leader's atomic
-// result, orders their updates of that counter (each is one atomic add).
+// An assumption, not a guarantee of the memory model: within a subgroup,
+// successive steps' leaders for one digit may be different invocations, and
+// their atomic adds on that digit's counter must land in step order. WGSL's
+// atomics are relaxed and subgroup operations do not synchronise, so only the
+// hardware makes this hold: a step's shuffle consumes its leader's result, so
+// that add has run before any invocation of the subgroup moves to the next
+// step. (A workgroupBarrier per step would make it sound, at 64 barriers a
+// block, more than the portable kernel's 48; naga 30's subgroupBarrier does
+// not order workgroup memory.) A driver that breaks it gives a permutation
+// that is not stable, which the sort tests catch; WISP_SORT_RANKING=portable
+// is the way round it.
 //
-// The workgroup has 64 invocations, so at most 8 subgroups of 8 or more; a
-// subgroup wider than the workgroup (128 on some mobile parts) holds all 64,
-// which is why steps count the active invocations rather than trust
-// subgroup_size. Twin: prims::sort::radix_scatter.
+// The subgroups number themselves (an atomic count taken by one invocation of
+// each) rather than trust the subgroup_id and num_subgroups builtins: naga
+// emulates those on D3D12 assuming waves of consecutive invocation indices,
+// which D3D12 does not promise, and stability only needs the chunks' order to
+// be the order the counts are turned into slots.
+//
+// The workgroup has 64 invocations, so at most 8 subgroups of 8 or more (the
+// host requires subgroup_min_size >= 8; a driver with partly filled
+// subgroups could make more: the extra ones would clamp onto the last
+// counters and the sort tests would fail). A subgroup wider than the
+// workgroup (128 on some mobile parts) holds all 64, which is why steps count
+// the active invocations rather than trust subgroup_size.
+// Twin: prims::sort::radix_scatter.
 #include "shared/common.wgsl"
 
 const WG: u32 = 64u;
@@ -56,6 +73,8 @@ struct RadixParams {
 var<workgroup> run: array<atomic<u32>, 2048>; // [subgroup * BUCKETS + digit]
 // 1 when this piece's keys of the digit land (partly) in the window.
 var<workgroup> take: array<u32, BUCKETS>;
+// How many subgroups have numbered themselves.
+var<workgroup> n_sub: atomic<u32>;
 
 // Ballot bits of the invocations below `lane`.
 fn lanes_below(lane: u32) -> vec4<u32> {
@@ -109,10 +128,11 @@ fn peers_of(d: u32, live: bool) -> vec4<u32> {
 @compute @workgroup_size(64)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32,
-        @builtin(subgroup_invocation_id) lane: u32,
-        @builtin(subgroup_id) sg: u32,
-        @builtin(num_subgroups) nsg: u32) {
+        @builtin(subgroup_invocation_id) lane: u32) {
     let block = wisp_workgroup_index(wid, nwg);
+    if (lid == 0u) {
+        atomicStore(&n_sub, 0u);
+    }
     for (var j = 0u; j < BUCKETS / WG; j++) {
         let d = lid + j * WG;
         let e = d * params.n_pieces + params.piece;
@@ -129,6 +149,15 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let in_sg = subgroupBallot(true);
     let width = count4(in_sg);
     let me = count4(in_sg & below);
+    // This subgroup's number: its lowest invocation takes the next one.
+    let head = lowest4(in_sg);
+    var mine = 0u;
+    if (lane == head) {
+        mine = atomicAdd(&n_sub, 1u);
+    }
+    let sg = min(subgroupShuffle(mine, head), MAX_SUBGROUPS - 1u);
+    workgroupBarrier();
+    let nsg = atomicLoad(&n_sub);
     let chunk = (BLOCK + nsg - 1u) / nsg;
     let first = block * BLOCK + min(sg * chunk, BLOCK);
     let last = min(min(first + chunk, block * BLOCK + BLOCK), params.n);
