@@ -32,7 +32,7 @@ pub enum Ranking {
     /// `radix_scatter.wgsl`: a shared bit matrix and workgroup atomics per
     /// tile of 256 keys; runs anywhere.
     Portable,
-    /// `radix_scatter_subgroup.wgsl`: subgroup ballots, three barriers a
+    /// `radix_scatter_subgroup.wgsl`: subgroup ballots, four barriers a
     /// block; needs subgroups of at least 8 invocations (its workgroup of 64
     /// keeps a count per subgroup and digit, at most 8 subgroups).
     Subgroup,

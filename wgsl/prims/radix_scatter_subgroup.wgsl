@@ -9,10 +9,11 @@
 // key per invocation, in order. A key's equal-digit peers within a step come
 // from 8 ballots (one per digit bit); the lowest peer, the step's leader for
 // that digit, bumps the subgroup's running count of the digit, and the
-// others read the old count from it by a shuffle. Three barriers a block:
-// after clearing, after counting each subgroup's digits (order-free atomic
-// adds), after turning the counts into each subgroup's first output slot per
-// digit (subgroups in chunk order, so the result stays stable).
+// others read the old count from it by a shuffle. Four barriers a block:
+// after clearing, after the subgroups number themselves, after counting each
+// subgroup's digits (order-free atomic adds), after turning the counts into
+// each subgroup's first output slot per digit (subgroups in chunk order, so
+// the result stays stable).
 //
 // An assumption, not a guarantee of the memory model: within a subgroup,
 // successive steps' leaders for one digit may be different invocations, and
