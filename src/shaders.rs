@@ -27,6 +27,7 @@ sources!(
     "shared/float_key.wgsl",
     "shared/grid.wgsl",
     "shared/mesh.wgsl",
+    "shared/radix.wgsl",
     "shared/render.wgsl",
     "shared/rng.wgsl",
     "shared/sim.wgsl",

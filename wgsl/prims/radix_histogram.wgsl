@@ -7,25 +7,9 @@
 // gives every (digit, piece) its first output slot: the pieces sort as one
 // sequence. Twin: prims::sort::radix_histogram.
 #include "shared/common.wgsl"
+#include "shared/radix.wgsl"
 
 const WG: u32 = 256u;
-const BLOCK: u32 = 4096u;
-
-struct RadixParams {
-    // Keys in this piece.
-    n: u32,
-    shift: u32,
-    // Blocks in this piece.
-    n_blocks: u32,
-    // Digit mask: 0xff, or fewer bits on a last pass of a shorter key.
-    mask: u32,
-    // This piece and how many there are.
-    piece: u32,
-    n_pieces: u32,
-    // The scatter's output window (global key index, length).
-    out_first: u32,
-    out_len: u32,
-}
 
 @group(0) @binding(0) var<uniform> params: RadixParams;
 @group(0) @binding(1) var<storage, read> keys: array<u32>;

@@ -15,24 +15,13 @@
 // whatever the keys. With one piece this is the plain single-window scatter.
 // Twin: prims::sort::radix_scatter.
 #include "shared/common.wgsl"
+#include "shared/radix.wgsl"
 
 const WG: u32 = 256u;
-const BLOCK: u32 = 4096u;
 const WORDS: u32 = 8u; // WG / 32 bits per digit row
 
 // false: sort keys only (the value bindings are then unused placeholders).
 override WITH_VALUES: bool = true;
-
-struct RadixParams {
-    n: u32,
-    shift: u32,
-    n_blocks: u32,
-    mask: u32,
-    piece: u32,
-    n_pieces: u32,
-    out_first: u32,
-    out_len: u32,
-}
 
 @group(0) @binding(0) var<uniform> params: RadixParams;
 @group(0) @binding(1) var<storage, read> keys_in: array<u32>;
@@ -54,7 +43,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let e = lid * params.n_pieces + params.piece;
     let start = bases[e];
     let end = bases[e + 1u];
-    take[lid] = select(0u, 1u, start < end && start < params.out_first + params.out_len && end > params.out_first);
+    take[lid] = select(0u, 1u, radix_run_meets_window(params, start, end));
     if (block < params.n_blocks) {
         let row = lid * params.n_blocks;
         // Within the piece's scanned segment only differences along a row

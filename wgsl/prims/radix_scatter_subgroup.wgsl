@@ -41,26 +41,15 @@
 // the active invocations rather than trust subgroup_size.
 // Twin: prims::sort::radix_scatter.
 #include "shared/common.wgsl"
+#include "shared/radix.wgsl"
 
 const WG: u32 = 64u;
-const BLOCK: u32 = 4096u;
 const BUCKETS: u32 = 256u;
 // WG / the smallest subgroup the host allows.
 const MAX_SUBGROUPS: u32 = 8u;
 
 // false: sort keys only (the value bindings are then unused placeholders).
 override WITH_VALUES: bool = true;
-
-struct RadixParams {
-    n: u32,
-    shift: u32,
-    n_blocks: u32,
-    mask: u32,
-    piece: u32,
-    n_pieces: u32,
-    out_first: u32,
-    out_len: u32,
-}
 
 @group(0) @binding(0) var<uniform> params: RadixParams;
 @group(0) @binding(1) var<storage, read> keys_in: array<u32>;
@@ -139,7 +128,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         let e = d * params.n_pieces + params.piece;
         let start = bases[e];
         let end = bases[e + 1u];
-        take[d] = select(0u, 1u, start < end && start < params.out_first + params.out_len && end > params.out_first);
+        take[d] = select(0u, 1u, radix_run_meets_window(params, start, end));
         for (var s = 0u; s < MAX_SUBGROUPS; s++) {
             atomicStore(&run[s * BUCKETS + d], 0u);
         }
