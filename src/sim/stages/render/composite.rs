@@ -141,68 +141,128 @@ fn to_u8(x: f32) -> u8 {
     (t + (v - t as f32 >= 0.5) as u32) as u8
 }
 
-/// [`composite`] on every core: the sprites' footprints in parallel, then the
-/// image in bands of rows, each band drawing every sprite that touches it in
-/// the same back-to-front order with the same arithmetic per pixel, so the
-/// image is the twin's byte for byte. Pixels are kept as their 8-bit values
-/// (the twin keeps k/255 in f32, the same number).
+/// One pixel's "over" blend of colour `rgb` at alpha `a`, as the twin does it
+/// per channel (`to_u8(rgb·a + d·(1 − a))`, `d` the pixel's 8-bit value as
+/// k/255), the three channels in the lanes of one SSE2 register: the same
+/// IEEE operations per lane, so the same bytes. SSE2 is part of every x86-64.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn blend(d: [u8; 3], rgb: &[f32; 3], a: f32, unit: &[f32]) -> [u8; 3] {
+    use std::arch::x86_64::*;
+    // SAFETY: value-only intrinsics (no memory access) of SSE2, which the
+    // x86_64 target always enables.
+    unsafe {
+        let c = _mm_setr_ps(rgb[0], rgb[1], rgb[2], 0.0);
+        let dv = _mm_setr_ps(unit[d[0] as usize], unit[d[1] as usize], unit[d[2] as usize], 0.0);
+        let x = _mm_add_ps(_mm_mul_ps(c, _mm_set1_ps(a)), _mm_mul_ps(dv, _mm_set1_ps(1.0 - a)));
+        // to_u8 per lane: clamp (no NaN reaches here: colours, alphas and
+        // pixels are finite), scale, truncate, and round the fraction up at ½.
+        let v = _mm_mul_ps(
+            _mm_min_ps(_mm_max_ps(x, _mm_setzero_ps()), _mm_set1_ps(1.0)),
+            _mm_set1_ps(255.0),
+        );
+        let t = _mm_cvttps_epi32(v);
+        let up = _mm_castps_si128(_mm_cmpge_ps(_mm_sub_ps(v, _mm_cvtepi32_ps(t)), _mm_set1_ps(0.5)));
+        let k = _mm_sub_epi32(t, up);
+        let bytes = _mm_packus_epi16(_mm_packs_epi32(k, k), _mm_setzero_si128());
+        let [b0, b1, b2, _] = _mm_cvtsi128_si32(bytes).to_le_bytes();
+        [b0, b1, b2]
+    }
+}
+
+/// [`blend`] channel by channel, where there is no SSE2.
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+fn blend(d: [u8; 3], rgb: &[f32; 3], a: f32, unit: &[f32]) -> [u8; 3] {
+    [0, 1, 2].map(|ch| to_u8(rgb[ch] * a + unit[d[ch] as usize] * (1.0 - a)))
+}
+
+/// [`composite`] on every core: the image in bands of rows, each band drawing
+/// every sprite that touches it in the same back-to-front order with the same
+/// arithmetic per pixel, so the image is the twin's byte for byte. Pixels are
+/// kept as their 8-bit values (the twin keeps k/255 in f32, the same number).
 pub fn composite_par(r: &RenderParams, order: &[u32], positions: &[Vec4], shade: &[f32], count: usize) -> Vec<u8> {
+    composite_bands(r, order, positions, shade, count, 1 << 15)
+}
+
+/// Rows per band of [`composite_par`]: a band's pixels (3 bytes each) stay in
+/// the core's cache while its sprites stream past.
+const BAND: usize = 16;
+
+/// [`composite_par`] with the sorted order cut into chunks of `chunk` sprites.
+/// Each chunk, in parallel, gathers its markers in a loop that does nothing
+/// else (the gather is random access into the marker buffers, and a bare loop
+/// keeps many of those loads in flight), computes their footprints and copies
+/// each into the list of every band it touches; a band then draws chunk after
+/// chunk, so it reads its sprites in sequence, still back to front.
+fn composite_bands(
+    r: &RenderParams,
+    order: &[u32],
+    positions: &[Vec4],
+    shade: &[f32],
+    count: usize,
+    chunk: usize,
+) -> Vec<u8> {
     use rayon::prelude::*;
     let (w, h) = (r.width as usize, r.height as usize);
     let m = Mat4::from_cols_array(&r.view_proj);
     let color = Vec4::from_array(r.color);
-    let sprites: Vec<Sprite> = order[..count]
-        .par_iter()
-        .filter_map(|&mi| sprite(r, &m, color, positions[mi as usize], shade[mi as usize]))
+    let n_bands = h.div_ceil(BAND);
+    let lists: Vec<Vec<Vec<Sprite>>> = order[..count]
+        .par_chunks(chunk.max(1))
+        .map(|ids| {
+            let marks: Vec<(Vec4, f32)> = ids
+                .iter()
+                .map(|&mi| (positions[mi as usize], shade[mi as usize]))
+                .collect();
+            let mut bands: Vec<Vec<Sprite>> = vec![Vec::new(); n_bands];
+            for sp in marks.into_iter().filter_map(|(p, s)| sprite(r, &m, color, p, s)) {
+                for list in &mut bands[sp.y0 as usize / BAND..=(sp.y1 as usize - 1) / BAND] {
+                    list.push(sp);
+                }
+            }
+            bands
+        })
         .collect();
     let unit: Vec<f32> = (0..256).map(|k| k as f32 / 255.0).collect();
     let k8 = to_u8;
     let bg = Vec4::from_array(r.background);
     let bgk = [k8(bg.x), k8(bg.y), k8(bg.z)];
     let mut img = vec![0u8; w * h * 4];
-    const BAND: usize = 16;
-    // Each band draws only the sprites that touch it, still back to front:
-    // one ordered pass hands every sprite to the bands it covers, so no band
-    // walks the whole list (the pixels see the same blends in the same order).
-    let n_bands = h.div_ceil(BAND);
-    let mut in_band: Vec<Vec<u32>> = vec![Vec::new(); n_bands];
-    for (i, sp) in sprites.iter().enumerate() {
-        if sp.y1 > sp.y0 {
-            for list in &mut in_band[sp.y0 as usize / BAND..=(sp.y1 as usize - 1) / BAND] {
-                list.push(i as u32);
+    img.par_chunks_mut(w * 4 * BAND).enumerate().for_each(|(b, band)| {
+        let (r0, r1) = (b * BAND, (b * BAND + band.len() / (w * 4)).min(h));
+        let mut px = vec![bgk; w * (r1 - r0)];
+        // The squared horizontal offsets of a sprite's columns, once per
+        // band; r² is then u² + v², the twin's `uv.dot(uv)` to the bit.
+        let mut u2 = vec![0f32; w];
+        for sp in lists.iter().flat_map(|l| &l[b]) {
+            let (x0, x1) = (sp.x0 as usize, sp.x1 as usize);
+            let (y0, y1) = ((sp.y0 as usize).max(r0), (sp.y1 as usize).min(r1));
+            let cols = &mut u2[..x1 - x0];
+            for (k, c) in cols.iter_mut().enumerate() {
+                let u = ((x0 + k) as f32 + 0.5 - sp.px) / sp.rad;
+                *c = u * u;
+            }
+            for y in y0..y1 {
+                let v = (y as f32 + 0.5 - sp.py) / sp.rad;
+                let v2 = v * v;
+                let row = &mut px[(y - r0) * w + x0..(y - r0) * w + x1];
+                for (d, &c) in row.iter_mut().zip(cols.iter()) {
+                    let r2 = c + v2;
+                    if r2 >= 1.0 {
+                        continue;
+                    }
+                    *d = blend(*d, &sp.rgb, color.w * (1.0 - r2), &unit);
+                }
             }
         }
-    }
-    img.par_chunks_mut(w * 4 * BAND)
-        .zip(&in_band)
-        .enumerate()
-        .for_each(|(b, (band, list))| {
-            let (r0, r1) = (b * BAND, (b * BAND + band.len() / (w * 4)).min(h));
-            let mut px = vec![bgk; w * (r1 - r0)];
-            for sp in list.iter().map(|&i| &sprites[i as usize]) {
-                let (y0, y1) = ((sp.y0 as usize).max(r0), (sp.y1 as usize).min(r1));
-                for y in y0..y1 {
-                    for x in sp.x0 as usize..sp.x1 as usize {
-                        let uv = glam::Vec2::new((x as f32 + 0.5 - sp.px) / sp.rad, (y as f32 + 0.5 - sp.py) / sp.rad);
-                        let r2 = uv.dot(uv);
-                        if r2 >= 1.0 {
-                            continue;
-                        }
-                        let a = color.w * (1.0 - r2);
-                        let d = &mut px[(y - r0) * w + x];
-                        for ch in 0..3 {
-                            d[ch] = k8(sp.rgb[ch] * a + unit[d[ch] as usize] * (1.0 - a));
-                        }
-                    }
-                }
+        for (o, p) in band.chunks_mut(4).zip(&px) {
+            for ch in 0..3 {
+                o[ch] = (unit[p[ch] as usize] * 255.0).round() as u8;
             }
-            for (o, p) in band.chunks_mut(4).zip(&px) {
-                for ch in 0..3 {
-                    o[ch] = (unit[p[ch] as usize] * 255.0).round() as u8;
-                }
-                o[3] = 255;
-            }
-        });
+            o[3] = 255;
+        }
+    });
     img
 }
 
@@ -585,6 +645,56 @@ impl CompositeGpu {
 
 #[cfg(test)]
 mod tests {
+    use super::{composite, composite_bands, RenderParams};
+    use crate::rng::{hash, next, u01};
+    use crate::sim::stages::render::Camera;
+    use bytemuck::Zeroable;
+    use glam::{Vec3, Vec4};
+
+    /// The banded compositor is the twin byte for byte whatever the chunking
+    /// of the order: sprites up to the 64-pixel radius, crossing bands and the
+    /// image's edges, off screen, behind the camera, NaN positions and shades.
+    #[test]
+    fn banded_compositor_is_the_twin_for_any_chunking() {
+        let mut rp = RenderParams::zeroed();
+        rp.set_camera(&Camera {
+            position: Vec3::new(0.0, 0.2, 2.5),
+            look_at: Vec3::ZERO,
+            fov: 45.0,
+            width: 97,
+            height: 61,
+        });
+        rp.color = [0.9, 0.7, 0.5, 0.35];
+        rp.background = [0.1, 0.2, 0.3, 1.0];
+        rp.particle_size = 0.02;
+        rp.strength = 0.8;
+        let n = 3000u32;
+        let u = |i: u32, k: u32| u01(next(hash(7, i, 0, 0), k));
+        let positions: Vec<Vec4> = (0..n)
+            .map(|i| match i % 97 {
+                0 => Vec4::splat(f32::NAN),
+                1 => Vec4::new(0.0, 0.0, 4.0, 0.0),  // behind the camera
+                2 => Vec4::new(0.0, 0.2, 2.48, 0.0), // a huge sprite, clamped to 64 px
+                _ => Vec4::new(3.0 * u(i, 0) - 1.5, 2.4 * u(i, 1) - 1.2, 2.0 * u(i, 2) - 1.0, 0.0),
+            })
+            .collect();
+        let shade: Vec<f32> = (0..n).map(|i| if i % 13 == 0 { f32::NAN } else { u(i, 3) }).collect();
+        // Any back-to-front order will do for the check: a shuffle.
+        let mut order: Vec<u32> = (0..n).collect();
+        order.sort_by_key(|&i| hash(9, i, 0, 0));
+        for count in [0, 1, 2000, n as usize] {
+            let twin = composite(&rp, &order, &positions, &shade, count);
+            assert!(
+                count < 2000 || twin.chunks(4).any(|p| p[..3] != twin[..3]),
+                "nothing drawn"
+            );
+            for chunk in [1, 7, 256, 1 << 15] {
+                let par = composite_bands(&rp, &order, &positions, &shade, count, chunk);
+                assert!(par == twin, "count {count}, chunk {chunk}");
+            }
+        }
+    }
+
     /// `to_u8` is the twin's rounding for every f32 from -0.5 to 1.5 (all
     /// 2^23 in [0.5, 1) and a stride through the rest), NaN and the infinities.
     #[test]

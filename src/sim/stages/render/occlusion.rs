@@ -68,17 +68,11 @@ fn occlusion_one(
         }
     }
     *occluders = count;
-    let f = count as f32 / (r.kernel * r.kernel) as f32;
-    let old = *shade;
-    *shade = if old.is_finite() {
-        r.smoothing * old + (1.0 - r.smoothing) * f
-    } else {
-        f
-    };
+    *shade = smooth(r, *shade, count);
 }
 
-/// [`occlusion`] on every core: markers are independent, each counted and
-/// smoothed as the twin does it (the same bits).
+/// [`occlusion`] on every core: markers are independent, each counted (by
+/// [`occluders_clamped`]) and smoothed as the twin does it (the same bits).
 #[allow(clippy::too_many_arguments)]
 pub fn occlusion_par(
     sim: &SimParams,
@@ -98,9 +92,48 @@ pub fn occlusion_par(
         .enumerate()
         .for_each(|(b, (o, s))| {
             for (k, (o, s)) in o.iter_mut().zip(s).enumerate() {
-                occlusion_one(sim, frame, r, positions, shadow, b * BLOCK + k, o, s);
+                let i = b * BLOCK + k;
+                let p = positions[i].truncate();
+                if !p.is_finite() {
+                    continue;
+                }
+                let (t, depth) = light_texel(r, render_q(r, p), hash(sim.seed, frame.frame, 7, i as u32));
+                let count = t.map_or(0, |(tx, ty)| occluders_clamped(r, shadow, tx, ty, depth));
+                *o = count;
+                *s = smooth(r, *s, count);
             }
         });
+}
+
+/// [`occlusion_one`]'s count with the window clamped to the map once instead
+/// of a bounds test per texel, and a branch-free test per texel over each row
+/// (the same count: the texels it skips are the ones the twin skips).
+fn occluders_clamped(r: &RenderParams, shadow: &[u32], tx: i32, ty: i32, depth: u32) -> u32 {
+    let (res, k) = (r.shadow_res as i32, (r.kernel / 2) as i32);
+    let (x0, x1) = ((tx - k).max(0), (tx + k).min(res - 1));
+    let (y0, y1) = ((ty - k).max(0), (ty + k).min(res - 1));
+    if x0 > x1 {
+        return 0;
+    }
+    let limit = depth as i32 - r.bias;
+    let mut count = 0u32;
+    for y in y0..=y1 {
+        let row = (y * res) as usize;
+        for &s in &shadow[row + x0 as usize..=row + x1 as usize] {
+            count += ((s != 0) & (((!s) as i32) < limit)) as u32;
+        }
+    }
+    count
+}
+
+/// The shade's smoothing over time of `count` occluders (NaN: the first frame).
+fn smooth(r: &RenderParams, old: f32, count: u32) -> f32 {
+    let f = count as f32 / (r.kernel * r.kernel) as f32;
+    if old.is_finite() {
+        r.smoothing * old + (1.0 - r.smoothing) * f
+    } else {
+        f
+    }
 }
 
 /// The CPU executor's occlusion (twin, or on every core).
@@ -190,6 +223,61 @@ impl OcclusionGpu {
     pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder) {
         for (_, len, bg) in &self.ranges {
             OcclusionBinds::KERNEL.dispatch(enc, &p.occlusion, bg, *len as usize);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{occlusion, occlusion_par, RenderParams};
+    use crate::rng::{hash, next, u01};
+    use crate::scene::Scene;
+    use crate::sim::params::{FrameParams, SimParams};
+    use bytemuck::Zeroable;
+    use glam::Vec4;
+
+    /// The parallel count (the window clamped once) is the twin's for markers
+    /// whose window crosses the map's edges or lies off it, at every kernel
+    /// size, with empty texels and NaN markers among them.
+    #[test]
+    fn parallel_occlusion_is_the_twin_at_the_map_edges() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/sphere.toml");
+        let scene = Scene::load(&path).unwrap();
+        let mut rp = RenderParams::from_scene(&scene, scene.render.as_ref().unwrap());
+        let (mut sim, mut frame) = (SimParams::zeroed(), FrameParams::zeroed());
+        (sim.seed, frame.frame) = (5, 3);
+        let n = 20_000usize;
+        rp.n_markers = n as u32;
+        rp.occluders = 1;
+        let u = |i: usize, k: u32| u01(next(hash(11, i as u32, 0, 0), k));
+        // Twice the domain: many windows run off the map.
+        let positions: Vec<Vec4> = (0..n)
+            .map(|i| match i % 101 {
+                0 => Vec4::splat(f32::NAN),
+                _ => Vec4::new(4.0 * u(i, 0) - 2.0, 4.0 * u(i, 1) - 2.0, 4.0 * u(i, 2) - 2.0, 0.0),
+            })
+            .collect();
+        for (res, kernel) in [(64u32, 1u32), (64, 7), (128, 15), (1024, 7)] {
+            (rp.shadow_res, rp.shadow_log2, rp.kernel) = (res, res.trailing_zeros(), kernel);
+            let shadow: Vec<u32> = (0..res * res)
+                .map(|t| match hash(13, t, 0, 0) % 4 {
+                    0 => 0,
+                    _ => !(hash(17, t, 0, 0) >> 2),
+                })
+                .collect();
+            let (mut o_twin, mut o_par) = (vec![7u32; n], vec![7u32; n]);
+            let mut s_twin: Vec<f32> = (0..n).map(|i| if i % 3 == 0 { f32::NAN } else { u(i, 3) }).collect();
+            let mut s_par = s_twin.clone();
+            occlusion(&sim, &frame, &rp, &positions, &shadow, &mut o_twin, &mut s_twin);
+            occlusion_par(&sim, &frame, &rp, &positions, &shadow, &mut o_par, &mut s_par);
+            assert!(o_twin == o_par, "res {res}, kernel {kernel}: counts differ");
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert!(
+                bits(&s_twin) == bits(&s_par),
+                "res {res}, kernel {kernel}: shades differ"
+            );
+            let hit = o_twin.iter().filter(|&&c| c > 0 && c != 7).count();
+            assert!(hit > n / 10, "res {res}, kernel {kernel}: only {hit} markers occluded");
         }
     }
 }
