@@ -97,7 +97,7 @@ impl Grid {
         if u.cmplt(Vec3::ZERO).any() || u.cmpge(lim).any() {
             return n;
         }
-        let c = u.floor().as_uvec3().min(self.dims - UVec3::ONE);
+        let c = floor3(u).as_uvec3().min(self.dims - UVec3::ONE);
         self.index(c) as u32
     }
 
@@ -110,7 +110,7 @@ impl Grid {
         if !(p.is_finite() && u.cmpgt(Vec3::splat(-1.0)).all() && u.cmplt(lim).all()) {
             return 0.0;
         }
-        let fl = u.floor();
+        let fl = floor3(u);
         let base = fl.as_ivec3();
         let f = u - fl;
         let mut acc = 0.0f32;
@@ -127,9 +127,85 @@ impl Grid {
     }
 }
 
+/// `f32::floor`, the same value for every f32 (the sign of a zero result
+/// too). On x86-64 below SSE4.1 (the baseline target) `floor` is a libm call;
+/// the CPU stages floor three coordinates per marker several times a frame.
+#[inline(always)]
+pub fn floor_f32(x: f32) -> f32 {
+    #[cfg(all(target_arch = "x86_64", not(target_feature = "sse4.1")))]
+    {
+        // |x| ≥ 2^23, the infinities and NaN are their own floor.
+        if x.is_nan() || x.abs() >= 8_388_608.0 {
+            return x;
+        }
+        let t = x as i32 as f32;
+        (if t > x { t - 1.0 } else { t }).copysign(x)
+    }
+    #[cfg(not(all(target_arch = "x86_64", not(target_feature = "sse4.1"))))]
+    x.floor()
+}
+
+/// `f32::ceil` as [`floor_f32`] is `floor`.
+#[inline(always)]
+pub fn ceil_f32(x: f32) -> f32 {
+    #[cfg(all(target_arch = "x86_64", not(target_feature = "sse4.1")))]
+    {
+        if x.is_nan() || x.abs() >= 8_388_608.0 {
+            return x;
+        }
+        let t = x as i32 as f32;
+        (if t < x { t + 1.0 } else { t }).copysign(x)
+    }
+    #[cfg(not(all(target_arch = "x86_64", not(target_feature = "sse4.1"))))]
+    x.ceil()
+}
+
+/// `Vec3::floor` through [`floor_f32`].
+#[inline(always)]
+pub fn floor3(v: Vec3) -> Vec3 {
+    Vec3::new(floor_f32(v.x), floor_f32(v.y), floor_f32(v.z))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The same bits as `floor` and `ceil` for a stride through every f32,
+    /// every float within 64 steps of the integers up to 300 and of the
+    /// powers of two where the fast path hands over, and the specials.
+    #[test]
+    fn floor_and_ceil_are_the_libm_ones() {
+        let check = |x: f32| {
+            assert_eq!(floor_f32(x).to_bits(), x.floor().to_bits(), "floor {x:e}");
+            assert_eq!(ceil_f32(x).to_bits(), x.ceil().to_bits(), "ceil {x:e}");
+        };
+        for b in (0..=u32::MAX).step_by(251) {
+            check(f32::from_bits(b));
+        }
+        let mut near: Vec<f32> = (-300..=300).map(|k| k as f32).collect();
+        near.extend([8_388_608.0f32, 16_777_216.0, 2_147_483_648.0, 0.5, 1.5]);
+        for c in near {
+            for s in [c, -c] {
+                let b = s.to_bits();
+                for d in 0..64 {
+                    check(f32::from_bits(b.wrapping_add(d)));
+                    check(f32::from_bits(b.wrapping_sub(d)));
+                }
+            }
+        }
+        for x in [
+            0.0,
+            -0.0,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            f32::MIN,
+            f32::MAX,
+            f32::MIN_POSITIVE,
+        ] {
+            check(x);
+        }
+    }
 
     #[test]
     fn index_and_coord_round_trip() {

@@ -692,20 +692,84 @@ impl FloatKeyPlan {
 /// [`radix_sort`] of (key, value) pairs on every core, for values that were
 /// distinct and ascending before the sort (indices 0..n, as the depth sort's
 /// are): the stable order by key is then exactly the order by (key, value),
-/// which an unstable parallel sort of packed pairs reaches. The twin's result,
-/// bit for bit, for any thread count.
+/// the one order of the packed pairs `key << 32 | value`, whatever the
+/// chunking. The twin's result, bit for bit, for any thread count.
+///
+/// One parallel pass scatters the pairs into up to 1024 buckets by their top
+/// bits above the smallest key (chunks of the input counted apart, each
+/// writing its own run of every bucket, so the input order holds within a
+/// bucket); then every bucket, in parallel and in cache, is sorted stably by
+/// its keys' low bits (8-bit LSD passes).
 pub fn sort_indexed_par(keys: &mut [u32], vals: &mut [u32]) {
     use rayon::prelude::*;
     debug_assert!(
         vals.windows(2).all(|w| w[0] < w[1]),
         "values must start ascending and distinct"
     );
-    let mut packed: Vec<u64> = keys
+    let n = keys.len();
+    let (lo, hi) = keys
         .par_iter()
-        .zip(vals.par_iter())
-        .map(|(&k, &v)| ((k as u64) << 32) | v as u64)
+        .fold(|| (u32::MAX, 0), |(a, b), &k| (a.min(k), b.max(k)))
+        .reduce(|| (u32::MAX, 0), |x, y| (x.0.min(y.0), x.1.max(y.1)));
+    if n < 2 || lo == hi {
+        return; // already in order: values ascending, keys all equal
+    }
+    let span_bits = 32 - (hi - lo).leading_zeros();
+    let top = span_bits.min(10);
+    let shift = span_bits - top;
+    let n_buckets = 1usize << top;
+    let bucket = move |k: u32| ((k - lo) >> shift) as usize;
+    let chunk = n.div_ceil(4 * rayon::current_num_threads()).max(1 << 14);
+    let counts: Vec<Vec<u32>> = keys
+        .par_chunks(chunk)
+        .map(|ks| {
+            let mut c = vec![0u32; n_buckets];
+            for &k in ks {
+                c[bucket(k)] += 1;
+            }
+            c
+        })
         .collect();
-    packed.par_sort_unstable();
+    // The output cut into one run per (bucket, chunk), bucket-major: each
+    // chunk gets its run of every bucket as a slice of its own.
+    let mut packed = vec![0u64; n];
+    let mut runs: Vec<Vec<&mut [u64]>> = (0..counts.len()).map(|_| Vec::with_capacity(n_buckets)).collect();
+    let mut buckets: Vec<usize> = Vec::with_capacity(n_buckets);
+    {
+        let mut rest: &mut [u64] = &mut packed;
+        for b in 0..n_buckets {
+            let mut size = 0;
+            for (c, cc) in counts.iter().enumerate() {
+                let (run, tail) = rest.split_at_mut(cc[b] as usize);
+                runs[c].push(run);
+                rest = tail;
+                size += cc[b] as usize;
+            }
+            buckets.push(size);
+        }
+    }
+    keys.par_chunks(chunk)
+        .zip(vals.par_chunks(chunk))
+        .zip(runs.par_iter_mut())
+        .for_each(|((ks, vs), run)| {
+            let mut at = vec![0usize; n_buckets];
+            for (&k, &v) in ks.iter().zip(vs) {
+                let b = bucket(k);
+                run[b][at[b]] = ((k as u64) << 32) | v as u64;
+                at[b] += 1;
+            }
+        });
+    drop(runs);
+    let mut slices: Vec<&mut [u64]> = Vec::with_capacity(n_buckets);
+    let mut rest: &mut [u64] = &mut packed;
+    for &size in &buckets {
+        let (b, tail) = rest.split_at_mut(size);
+        slices.push(b);
+        rest = tail;
+    }
+    slices
+        .into_par_iter()
+        .for_each_init(Vec::new, |tmp, b| lsd_low_bits(b, lo, shift, tmp));
     keys.par_iter_mut()
         .zip(vals.par_iter_mut())
         .zip(packed.par_iter())
@@ -713,6 +777,55 @@ pub fn sort_indexed_par(keys: &mut [u32], vals: &mut [u32]) {
             *k = (p >> 32) as u32;
             *v = p as u32;
         });
+}
+
+/// Stable sort of packed (key << 32 | value) pairs by the low `bits` bits of
+/// key − `lo`, 8 bits a pass (within a bucket the higher bits of key − lo are
+/// equal, those of the key itself need not be); `tmp` is scratch.
+fn lsd_low_bits(a: &mut [u64], lo: u32, bits: u32, tmp: &mut Vec<u64>) {
+    if a.len() < 2 || bits == 0 {
+        return;
+    }
+    if a.len() <= 32 {
+        // Few pairs: an insertion sort by the whole key is the same order
+        // (the high bits are equal within a bucket, the values ascending).
+        for i in 1..a.len() {
+            let x = a[i];
+            let mut j = i;
+            while j > 0 && (a[j - 1] >> 32) > (x >> 32) {
+                a[j] = a[j - 1];
+                j -= 1;
+            }
+            a[j] = x;
+        }
+        return;
+    }
+    tmp.clear();
+    tmp.resize(a.len(), 0);
+    let passes = bits.div_ceil(8);
+    let (mut src, mut dst): (&mut [u64], &mut [u64]) = (a, tmp.as_mut_slice());
+    let digit = move |x: u64, sh: u32| ((((x >> 32) as u32).wrapping_sub(lo) >> sh) & 0xff) as usize;
+    for pass in 0..passes {
+        let sh = 8 * pass;
+        let mut count = [0usize; 256];
+        for &x in src.iter() {
+            count[digit(x, sh)] += 1;
+        }
+        let mut sum = 0;
+        for c in count.iter_mut() {
+            (*c, sum) = (sum, sum + *c);
+        }
+        for &x in src.iter() {
+            let d = digit(x, sh);
+            dst[count[d]] = x;
+            count[d] += 1;
+        }
+        std::mem::swap(&mut src, &mut dst);
+    }
+    if passes % 2 == 1 {
+        // The result is in the scratch: copy it back.
+        dst.copy_from_slice(src);
+    }
 }
 
 #[cfg(test)]
@@ -743,6 +856,39 @@ mod tests {
         v.reverse();
         assert!(float_to_key(f32::NAN) > float_to_key(f32::INFINITY));
         assert!(float_to_key(-f32::NAN) < float_to_key(f32::NEG_INFINITY));
+    }
+
+    /// The parallel indexed sort is the twin's stable sort for keys of any
+    /// spread (all equal, a few, clustered in a few low bits, clustered high,
+    /// the full range, buckets of one), at several sizes and thread counts.
+    #[test]
+    fn parallel_indexed_sort_is_the_twin() {
+        let mut s = crate::rng::Stream::new(8, 0);
+        for n in [0usize, 1, 2, 33, 1000, 70_000, 300_001] {
+            let sets: [Vec<u32>; 7] = [
+                vec![42; n],
+                (0..n).map(|_| s.next_u32() % 3).collect(),
+                (0..n).map(|_| 0x7700_0000 | (s.next_u32() & 0xfff)).collect(),
+                (0..n).map(|_| s.next_u32() & 0xff80_0000).collect(),
+                (0..n).map(|_| s.next_u32()).collect(),
+                (0..n).map(|_| s.next_u32() >> 8).collect(),
+                (0..n as u32).rev().map(|i| i.wrapping_mul(2_654_435_761)).collect(),
+            ];
+            for keys in sets {
+                let (mut k1, mut v1) = (keys.clone(), (0..n as u32).collect::<Vec<_>>());
+                radix_sort(&mut k1, Some(&mut v1), 32);
+                for threads in [1, 2, 3] {
+                    let (mut k2, mut v2) = (keys.clone(), (0..n as u32).collect::<Vec<_>>());
+                    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                    pool.install(|| sort_indexed_par(&mut k2, &mut v2));
+                    assert!(
+                        k1 == k2 && v1 == v2,
+                        "n {n}, {threads} threads, keys {:x?}…",
+                        &keys[..n.min(3)]
+                    );
+                }
+            }
+        }
     }
 
     #[test]

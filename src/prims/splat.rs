@@ -98,9 +98,32 @@ pub fn splat(params: &SplatParams, points: &[Vec4], grid: &mut [i32], status: &m
         if u.cmple(Vec3::splat(-(ONE as f32))).any() || u.cmpge(lim).any() {
             continue;
         }
-        let q = u.floor().as_ivec3() - IVec3::splat(ONE / 2);
+        let q = crate::grid::floor3(u).as_ivec3() - IVec3::splat(ONE / 2);
         let base = q >> FRAC_BITS as i32;
         let f = q & IVec3::splat(ONE - 1);
+        if base.cmpge(IVec3::ZERO).all() && (base + IVec3::ONE).cmplt(dims).all() {
+            // All eight corners inside (nearly every particle): the loop
+            // below without its bounds tests, corners in the same order.
+            let (sy, sz) = (dims.x as usize, (dims.x * dims.y) as usize);
+            let i0 = (base.x + dims.x * (base.y + dims.y * base.z)) as usize;
+            let (lo, hi) = ((IVec3::splat(ONE) - f).as_uvec3(), f.as_uvec3());
+            for k in 0..8usize {
+                let wx = if k & 1 == 1 { hi.x } else { lo.x };
+                let wy = if k & 2 == 2 { hi.y } else { lo.y };
+                let wz = if k & 4 == 4 { hi.z } else { lo.z };
+                let contrib = (wx * wy * wz + params.half) >> params.shift;
+                if contrib == 0 {
+                    continue;
+                }
+                let idx = i0 + (k & 1) + ((k >> 1) & 1) * sy + (k >> 2) * sz;
+                let old = grid[idx];
+                grid[idx] = old.wrapping_add(contrib as i32);
+                if old < 0 || old > i32::MAX - contrib as i32 {
+                    status[0] += 1;
+                }
+            }
+            continue;
+        }
         for k in 0..8u32 {
             let o = IVec3::new((k & 1) as i32, ((k >> 1) & 1) as i32, ((k >> 2) & 1) as i32);
             let c = base + o;

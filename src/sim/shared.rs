@@ -53,7 +53,7 @@ pub fn emitted_slot(frame: &super::params::FrameParams, j: u32) -> u32 {
 
 /// WGSL `quantize`.
 pub fn quantize(g: &Grid, scale: f32, p: Vec3) -> IVec3 {
-    let u = ((p - g.origin) * scale).floor();
+    let u = crate::grid::floor3((p - g.origin) * scale);
     u.clamp(Vec3::ZERO, Vec3::splat((1u32 << QUANT_BITS) as f32)).as_ivec3()
 }
 
@@ -75,10 +75,28 @@ pub fn sample_vec(g: &Grid, values: &[Vec4], p: Vec3) -> Vec3 {
     if !(p.is_finite() && u.cmpgt(Vec3::splat(-1.0)).all() && u.cmplt(g.dims.as_vec3()).all()) {
         return Vec3::ZERO;
     }
-    let fl = u.floor();
+    let fl = crate::grid::floor3(u);
     let base = fl.as_ivec3();
     let f = u - fl;
     let mut acc = Vec3::ZERO;
+    if base.cmpge(IVec3::ZERO).all() && (base + IVec3::ONE).as_uvec3().cmplt(g.dims).all() {
+        // All eight corners inside (nearly every sample): the loop below
+        // without its bounds tests, corners in the same order, the same
+        // products, the same sum.
+        let (sy, sz) = (g.dims.x as usize, (g.dims.x * g.dims.y) as usize);
+        let i0 = g.index(base.as_uvec3());
+        let (lo, hi) = (Vec3::ONE - f, f);
+        for k in 0..8usize {
+            let wx = if k & 1 == 1 { hi.x } else { lo.x };
+            let wy = if k & 2 == 2 { hi.y } else { lo.y };
+            let wz = if k & 4 == 4 { hi.z } else { lo.z };
+            let w = wx * wy * wz;
+            if w != 0.0 {
+                acc += w * v3(values[i0 + (k & 1) + ((k >> 1) & 1) * sy + (k >> 2) * sz]);
+            }
+        }
+        return acc;
+    }
     for k in 0..8u32 {
         let o = IVec3::new((k & 1) as i32, ((k >> 1) & 1) as i32, ((k >> 2) & 1) as i32);
         let c = base + o;

@@ -56,8 +56,7 @@ fn shepard_cell(
     let r2 = sim.velocity_radius * sim.velocity_radius;
     let bmax = (b.dims - UVec3::ONE).as_vec3();
     let x = g.cell_centre(g.coord(i));
-    let bc = ((x - b.origin) * b.inv_cell())
-        .floor()
+    let bc = crate::grid::floor3((x - b.origin) * b.inv_cell())
         .clamp(Vec3::ZERO, bmax)
         .as_ivec3();
     let mut sum_w = 0.0f32;
@@ -89,7 +88,10 @@ fn shepard_cell(
 }
 
 /// [`shepard`] on every core: cells are independent, each gathered as the
-/// twin gathers it, so the field is the twin's bit for bit.
+/// twin gathers it, so the field is the twin's bit for bit. The control
+/// particles are first copied into their sorted order, so a bin's particles
+/// are read in sequence instead of through `order` (the same particles in the
+/// same order, so the same sums).
 pub fn shepard_par(
     sim: &SimParams,
     ranges: &[u32],
@@ -101,11 +103,52 @@ pub fn shepard_par(
     use rayon::prelude::*;
     const BLOCK: usize = 4096;
     let n = sim.grid.n_cells as usize;
+    let sorted: Vec<(Vec3, Vec3)> = order
+        .iter()
+        .map(|&p| (v3(ctrl_pos[p as usize]), v3(ctrl_vel[p as usize])))
+        .collect();
     velocity[..n].par_chunks_mut(BLOCK).enumerate().for_each(|(b, out)| {
         for (k, o) in out.iter_mut().enumerate() {
-            *o = shepard_cell(sim, ranges, order, ctrl_pos, ctrl_vel, b * BLOCK + k);
+            *o = shepard_cell_sorted(sim, ranges, &sorted, b * BLOCK + k);
         }
     });
+}
+
+/// [`shepard_cell`] over particles already in bin order.
+fn shepard_cell_sorted(sim: &SimParams, ranges: &[u32], sorted: &[(Vec3, Vec3)], i: usize) -> Vec4 {
+    let g = sim.grid();
+    let b = sim.bins();
+    let r2 = sim.velocity_radius * sim.velocity_radius;
+    let bmax = (b.dims - UVec3::ONE).as_vec3();
+    let x = g.cell_centre(g.coord(i));
+    let bc = crate::grid::floor3((x - b.origin) * b.inv_cell())
+        .clamp(Vec3::ZERO, bmax)
+        .as_ivec3();
+    let mut sum_w = 0.0f32;
+    let mut sum_v = Vec3::ZERO;
+    for dz in -1..=1 {
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                let q = bc + IVec3::new(dx, dy, dz);
+                if q.cmplt(IVec3::ZERO).any() || q.as_uvec3().cmpge(b.dims).any() {
+                    continue;
+                }
+                let bi = b.index(q.as_uvec3());
+                for &(p, v) in &sorted[ranges[2 * bi] as usize..ranges[2 * bi + 1] as usize] {
+                    let e = x - p;
+                    let d2 = e.dot(e);
+                    if d2 < r2 {
+                        let a = r2 - d2;
+                        let w = a * a * a;
+                        sum_w += w;
+                        sum_v += w * v;
+                    }
+                }
+            }
+        }
+    }
+    let u = if sum_w > 0.0 { sum_v / sum_w } else { Vec3::ZERO };
+    u.extend(0.0)
 }
 
 /// The CPU executor's control velocity: bin, then gather.

@@ -29,7 +29,7 @@ pub fn sdf_sample(g: &Grid, sdf: &[f32], p: Vec3) -> f32 {
     let q = p.clamp(lo, hi);
     let u = (q - g.origin) * g.inv_cell() - Vec3::splat(0.5);
     let top = (g.dims - UVec3::ONE).as_vec3();
-    let b = u.floor().min((top - Vec3::ONE).max(Vec3::ZERO));
+    let b = crate::grid::floor3(u).min((top - Vec3::ONE).max(Vec3::ZERO));
     let f = (u - b).clamp(Vec3::ZERO, Vec3::ONE);
     let base = b.as_uvec3();
     let mut s = 0.0f32;

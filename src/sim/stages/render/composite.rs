@@ -9,6 +9,7 @@
 use super::{Pipelines, RenderInputs, RenderParams, FORMAT};
 use crate::error::{Result, WispError};
 use crate::gpu::{whole, GpuContext};
+use crate::grid::ceil_f32;
 use crate::image::Image;
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
@@ -54,10 +55,10 @@ pub fn composite(r: &RenderParams, order: &[u32], positions: &[Vec4], shade: &[f
         let s = shade[mi as usize];
         let lit = 1.0 - r.strength * if s.is_finite() { s } else { 0.0 };
         let rgb = color.truncate() * lit;
-        let x0 = ((px - rad - 0.5).ceil().max(0.0)) as usize;
-        let x1 = ((px + rad - 0.5).ceil().min(w as f32)).max(0.0) as usize;
-        let y0 = ((py - rad - 0.5).ceil().max(0.0)) as usize;
-        let y1 = ((py + rad - 0.5).ceil().min(h as f32)).max(0.0) as usize;
+        let x0 = (ceil_f32(px - rad - 0.5).max(0.0)) as usize;
+        let x1 = (ceil_f32(px + rad - 0.5).min(w as f32)).max(0.0) as usize;
+        let y0 = (ceil_f32(py - rad - 0.5).max(0.0)) as usize;
+        let y1 = (ceil_f32(py + rad - 0.5).min(h as f32)).max(0.0) as usize;
         for y in y0..y1 {
             for x in x0..x1 {
                 let uv = glam::Vec2::new((x as f32 + 0.5 - px) / rad, (y as f32 + 0.5 - py) / rad);
@@ -113,10 +114,10 @@ fn sprite(r: &RenderParams, m: &Mat4, color: Vec4, p: Vec4, s: f32) -> Option<Sp
     let py = (0.5 - c.y / c.w * 0.5) * h as f32;
     let lit = 1.0 - r.strength * if s.is_finite() { s } else { 0.0 };
     let rgb = (color.truncate() * lit).to_array();
-    let x0 = ((px - rad - 0.5).ceil().max(0.0)) as usize;
-    let x1 = ((px + rad - 0.5).ceil().min(w as f32)).max(0.0) as usize;
-    let y0 = ((py - rad - 0.5).ceil().max(0.0)) as usize;
-    let y1 = ((py + rad - 0.5).ceil().min(h as f32)).max(0.0) as usize;
+    let x0 = (ceil_f32(px - rad - 0.5).max(0.0)) as usize;
+    let x1 = (ceil_f32(px + rad - 0.5).min(w as f32)).max(0.0) as usize;
+    let y0 = (ceil_f32(py - rad - 0.5).max(0.0)) as usize;
+    let y1 = (ceil_f32(py + rad - 0.5).min(h as f32)).max(0.0) as usize;
     // Images are at most 8192 pixels a side (the scene check).
     let c16 = |v: usize| v.min(u16::MAX as usize) as u16;
     (x0 < x1 && y0 < y1).then_some(Sprite {
@@ -185,6 +186,11 @@ pub fn composite_par(r: &RenderParams, order: &[u32], positions: &[Vec4], shade:
     composite_bands(r, order, positions, shade, count, 1 << 15)
 }
 
+/// k/255 for every 8-bit k: a pixel's value as the twin holds it.
+fn unit() -> Vec<f32> {
+    (0..256).map(|k| k as f32 / 255.0).collect()
+}
+
 /// Rows per band of [`composite_par`]: a band's pixels (3 bytes each) stay in
 /// the core's cache while its sprites stream past.
 const BAND: usize = 16;
@@ -224,7 +230,7 @@ fn composite_bands(
             bands
         })
         .collect();
-    let unit: Vec<f32> = (0..256).map(|k| k as f32 / 255.0).collect();
+    let unit = unit();
     let k8 = to_u8;
     let bg = Vec4::from_array(r.background);
     let bgk = [k8(bg.x), k8(bg.y), k8(bg.z)];
@@ -711,6 +717,11 @@ mod tests {
         for b in (0..1.5f32.to_bits()).step_by(61) {
             check(f32::from_bits(b));
             check(-f32::from_bits(b));
+        }
+        // Every 8-bit value comes back from its k/255 (the parallel
+        // compositor holds pixels as bytes, the twin as k/255).
+        for k in 0..=255u8 {
+            assert_eq!(super::to_u8(k as f32 / 255.0), k);
         }
         // Halves of every step land on the same side.
         for k in 0..255 {

@@ -185,8 +185,7 @@ impl RenderParams {
 /// WGSL `render_q`.
 pub fn render_q(r: &RenderParams, p: Vec3) -> IVec3 {
     let c = Vec4::from_array(r.centre);
-    ((p - c.truncate()) * c.w)
-        .floor()
+    crate::grid::floor3((p - c.truncate()) * c.w)
         .clamp(Vec3::splat(-(RQ_LIMIT as f32)), Vec3::splat(RQ_LIMIT as f32))
         .as_ivec3()
 }

@@ -86,6 +86,13 @@ pub fn occlusion_par(
     use rayon::prelude::*;
     const BLOCK: usize = 8192;
     let n = r.n_markers as usize;
+    // The twin's test per texel, `s != 0 && (!s as i32) < limit`, is
+    // `nearer[t] < limit` on this map (an empty texel never counts: no
+    // limit exceeds i32::MAX): one comparison a texel, which vectorises.
+    let nearer: Vec<i32> = shadow
+        .par_iter()
+        .map(|&s| if s == 0 { i32::MAX } else { (!s) as i32 })
+        .collect();
     occluders[..n]
         .par_chunks_mut(BLOCK)
         .zip(shade[..n].par_chunks_mut(BLOCK))
@@ -98,17 +105,17 @@ pub fn occlusion_par(
                     continue;
                 }
                 let (t, depth) = light_texel(r, render_q(r, p), hash(sim.seed, frame.frame, 7, i as u32));
-                let count = t.map_or(0, |(tx, ty)| occluders_clamped(r, shadow, tx, ty, depth));
+                let count = t.map_or(0, |(tx, ty)| occluders_clamped(r, &nearer, tx, ty, depth));
                 *o = count;
                 *s = smooth(r, *s, count);
             }
         });
 }
 
-/// [`occlusion_one`]'s count with the window clamped to the map once instead
-/// of a bounds test per texel, and a branch-free test per texel over each row
-/// (the same count: the texels it skips are the ones the twin skips).
-fn occluders_clamped(r: &RenderParams, shadow: &[u32], tx: i32, ty: i32, depth: u32) -> u32 {
+/// [`occlusion_one`]'s count on the `nearer` map of [`occlusion_par`], with
+/// the window clamped to the map once instead of a bounds test per texel (the
+/// same count: the texels it skips are the ones the twin skips).
+fn occluders_clamped(r: &RenderParams, nearer: &[i32], tx: i32, ty: i32, depth: u32) -> u32 {
     let (res, k) = (r.shadow_res as i32, (r.kernel / 2) as i32);
     let (x0, x1) = ((tx - k).max(0), (tx + k).min(res - 1));
     let (y0, y1) = ((ty - k).max(0), (ty + k).min(res - 1));
@@ -119,8 +126,8 @@ fn occluders_clamped(r: &RenderParams, shadow: &[u32], tx: i32, ty: i32, depth: 
     let mut count = 0u32;
     for y in y0..=y1 {
         let row = (y * res) as usize;
-        for &s in &shadow[row + x0 as usize..=row + x1 as usize] {
-            count += ((s != 0) & (((!s) as i32) < limit)) as u32;
+        for &t in &nearer[row + x0 as usize..=row + x1 as usize] {
+            count += (t < limit) as u32;
         }
     }
     count
