@@ -51,6 +51,16 @@ fn shepard_cell(
     ctrl_vel: &[Vec4],
     i: usize,
 ) -> Vec4 {
+    gather_cell(sim, ranges, i, |s| {
+        let p = order[s] as usize;
+        (v3(ctrl_pos[p]), v3(ctrl_vel[p]))
+    })
+}
+
+/// The Shepard sum of cell `i` over the particles of the 27 bins around it,
+/// `particle(s)` giving the (position, velocity) of sorted slot `s`.
+#[inline(always)]
+fn gather_cell(sim: &SimParams, ranges: &[u32], i: usize, particle: impl Fn(usize) -> (Vec3, Vec3)) -> Vec4 {
     let g = sim.grid();
     let b = sim.bins();
     let r2 = sim.velocity_radius * sim.velocity_radius;
@@ -70,14 +80,14 @@ fn shepard_cell(
                 }
                 let bi = b.index(q.as_uvec3());
                 for s in ranges[2 * bi]..ranges[2 * bi + 1] {
-                    let p = order[s as usize] as usize;
-                    let e = x - v3(ctrl_pos[p]);
+                    let (p, v) = particle(s as usize);
+                    let e = x - p;
                     let d2 = e.dot(e);
                     if d2 < r2 {
                         let a = r2 - d2;
                         let w = a * a * a;
                         sum_w += w;
-                        sum_v += w * v3(ctrl_vel[p]);
+                        sum_v += w * v;
                     }
                 }
             }
@@ -109,46 +119,9 @@ pub fn shepard_par(
         .collect();
     velocity[..n].par_chunks_mut(BLOCK).enumerate().for_each(|(b, out)| {
         for (k, o) in out.iter_mut().enumerate() {
-            *o = shepard_cell_sorted(sim, ranges, &sorted, b * BLOCK + k);
+            *o = gather_cell(sim, ranges, b * BLOCK + k, |s| sorted[s]);
         }
     });
-}
-
-/// [`shepard_cell`] over particles already in bin order.
-fn shepard_cell_sorted(sim: &SimParams, ranges: &[u32], sorted: &[(Vec3, Vec3)], i: usize) -> Vec4 {
-    let g = sim.grid();
-    let b = sim.bins();
-    let r2 = sim.velocity_radius * sim.velocity_radius;
-    let bmax = (b.dims - UVec3::ONE).as_vec3();
-    let x = g.cell_centre(g.coord(i));
-    let bc = crate::grid::floor3((x - b.origin) * b.inv_cell())
-        .clamp(Vec3::ZERO, bmax)
-        .as_ivec3();
-    let mut sum_w = 0.0f32;
-    let mut sum_v = Vec3::ZERO;
-    for dz in -1..=1 {
-        for dy in -1..=1 {
-            for dx in -1..=1 {
-                let q = bc + IVec3::new(dx, dy, dz);
-                if q.cmplt(IVec3::ZERO).any() || q.as_uvec3().cmpge(b.dims).any() {
-                    continue;
-                }
-                let bi = b.index(q.as_uvec3());
-                for &(p, v) in &sorted[ranges[2 * bi] as usize..ranges[2 * bi + 1] as usize] {
-                    let e = x - p;
-                    let d2 = e.dot(e);
-                    if d2 < r2 {
-                        let a = r2 - d2;
-                        let w = a * a * a;
-                        sum_w += w;
-                        sum_v += w * v;
-                    }
-                }
-            }
-        }
-    }
-    let u = if sum_w > 0.0 { sum_v / sum_w } else { Vec3::ZERO };
-    u.extend(0.0)
 }
 
 /// The CPU executor's control velocity: bin, then gather.
