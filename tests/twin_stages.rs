@@ -983,3 +983,98 @@ scale = 1.2
         assert!(sim.stats().unwrap().inside_fraction > 0.8);
     }
 }
+
+/// The per-frame statistics' kernels against their twins: 300 001 marker
+/// slots (unemitted NaN ones, emitted ones off in NaN, a partial last
+/// workgroup) and every control slot, counts exact, sums to f32 rounding.
+#[test]
+fn stats_partials_match_twins() {
+    use wisp::sim::stages::stats::{control_stats, marker_stats, ControlStatsBinds, MarkerStatsBinds};
+    let Some(g) = common::gpu("stats_partials_match_twins") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let sc = scene("[control]\ncount = 5000\n");
+    let sim = SimParams::from_scene(&sc);
+    let fp = FrameParams::from_scene(&sc, 3);
+    let n = 300_001usize;
+    let mut pos = common::points(41, n, -1.2, 1.2);
+    let vel = common::points(42, n, -3.0, 3.0);
+    for (i, p) in pos.iter_mut().enumerate() {
+        match i % 50 {
+            0 => *p = Vec4::splat(f32::NAN),               // not emitted
+            1 => *p = Vec4::new(f32::NAN, 0.0, 0.0, 1.0),  // emitted, lost
+            _ => p.w = if i % 3 == 0 { 0.0 } else { 1.0 }, // emitted
+        }
+    }
+    let rp = RangeParams {
+        first: 0,
+        len: n as u32,
+        _pad: 0,
+        group_base: 0,
+    };
+    let groups = n.div_ceil(256);
+    let (pb, vb) = (
+        twin::upload(ctx, "pos", &pos).unwrap(),
+        twin::upload(ctx, "vel", &vel).unwrap(),
+    );
+    let parts = ctx.storage_buffer("partials", groups as u64 * 16).unwrap();
+    let sdf = ctx.storage_buffer("sdf", 16).unwrap();
+    let p = MarkerStatsBinds::KERNEL.pipeline(ctx).unwrap();
+    MarkerStatsBinds {
+        sim: w(&u(ctx, &sim)),
+        frame: w(&u(ctx, &fp)),
+        rp: w(&u(ctx, &rp)),
+        positions: w(&pb),
+        prev_vel: w(&vb),
+        partials: w(&parts),
+        sdf: w(&sdf),
+    }
+    .run(ctx, &p, n)
+    .unwrap();
+    let gp: Vec<Vec4> = twin::read(ctx, &parts, groups).unwrap();
+    let mut cp = vec![Vec4::ZERO; groups];
+    marker_stats(&sim, &fp, &rp, &pos, &vel, &mut cp, &[]);
+    let close =
+        |a: Vec4, b: Vec4| a.x == b.x && a.y == b.y && ((a - b).abs().cmple(b.abs() * 1e-5 + Vec4::splat(1e-5))).all();
+    for k in 0..groups {
+        assert!(
+            close(gp[k], cp[k]),
+            "marker workgroup {k}: GPU {} twin {}",
+            gp[k],
+            cp[k]
+        );
+    }
+    assert!(cp.iter().map(|p| p.y).sum::<f32>() > 1000.0 && cp.iter().map(|p| p.x).sum::<f32>() > 1000.0);
+
+    let nc = sim.n_controls as usize;
+    let cpos = common::points(43, nc, -1.0, 1.0);
+    let tpos = common::points(44, nc, -0.5, 0.5);
+    let assign: Vec<u32> = (0..nc as u32).map(|i| (i * 7919) % nc as u32).collect();
+    let live = [nc as u32 - 123, 0, 0, 0];
+    let cgroups = nc.div_ceil(256);
+    let parts = ctx.storage_buffer("cpartials", cgroups as u64 * 16).unwrap();
+    let p = ControlStatsBinds::KERNEL.pipeline(ctx).unwrap();
+    ControlStatsBinds {
+        sim: w(&u(ctx, &sim)),
+        counters: w(&twin::upload(ctx, "counters", &live).unwrap()),
+        ctrl_pos: w(&twin::upload(ctx, "cpos", &cpos).unwrap()),
+        targets: w(&twin::upload(ctx, "tpos", &tpos).unwrap()),
+        assign: w(&twin::upload(ctx, "assign", &assign).unwrap()),
+        partials: w(&parts),
+    }
+    .run(ctx, &p, nc)
+    .unwrap();
+    let gp: Vec<Vec4> = twin::read(ctx, &parts, cgroups).unwrap();
+    let mut cp = vec![Vec4::ZERO; cgroups];
+    control_stats(&sim, &live, &cpos, &tpos, &assign, &mut cp);
+    for k in 0..cgroups {
+        assert!(
+            close(gp[k], cp[k]),
+            "control workgroup {k}: GPU {} twin {}",
+            gp[k],
+            cp[k]
+        );
+    }
+    assert_eq!(cp.iter().map(|p| p.y).sum::<f32>(), live[0] as f32);
+}

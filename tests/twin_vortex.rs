@@ -8,7 +8,9 @@ use std::path::Path;
 use wisp::scene::Scene;
 use wisp::sim::params::*;
 use wisp::sim::stages::vortex_removal::{self as vr, CompactBinds, KeepBinds};
-use wisp::sim::stages::vortices::{self as vx, PseBinds, SpawnBinds, SpinBinds, SplatBinds, VortexParams};
+use wisp::sim::stages::vortices::{
+    self as vx, CombineBinds, PseBinds, SpawnBinds, SpinBinds, SplatBinds, VortexParams,
+};
 use wisp::sim::Simulation;
 use wisp::twin;
 
@@ -139,6 +141,80 @@ fn vortex_splat_is_exact_and_close_to_the_direct_evaluation() {
     // Stated bound: quantisation of positions and radii (1/256 cell), ω (1/256)
     // and the kernel (1/1024) keeps the grid within 1% of the largest velocity.
     assert!(worst <= 0.01 * scale, "max error {worst} vs max velocity {scale}");
+}
+
+/// Combining on a real splat (10 000 vortices on 64³ cells) and a random
+/// control field: the combined field and the energy to the twin's rounding,
+/// and each workgroup's energy sum the twin's, summed in the same order.
+#[test]
+fn combine_matches_twin() {
+    let Some(g) = common::gpu("combine_matches_twin") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let sc = scene("capacity = 10000\nradius = 0.12\nmax_magnitude = 16.0\n", "");
+    let (sim, vp) = params(&sc);
+    let (pos, omega) = vortices(9, 10_000, -1.0, 1.0, 16.0, 0.03, 0.18);
+    let cells = sim.grid.n_cells as usize;
+    let mut vgrid = vec![0i32; cells * 3];
+    vx::vortex_splat(&sim, &vp, &mut [0, 10_000, 0, 0], &pos, &omega, &mut vgrid);
+    let mut s = wisp::rng::Stream::new(21, 0);
+    let control: Vec<Vec4> = (0..cells)
+        .map(|_| Vec4::new(s.range(-2.0, 2.0), s.range(-2.0, 2.0), s.range(-2.0, 2.0), 0.0))
+        .collect();
+    let groups = cells.div_ceil(256);
+    let (cb, vb) = (
+        twin::upload(ctx, "control", &control).unwrap(),
+        twin::upload(ctx, "vgrid", &vgrid).unwrap(),
+    );
+    let comb = ctx.storage_buffer("combined", cells as u64 * 16).unwrap();
+    let energy = ctx.storage_buffer("energy", cells as u64 * 4).unwrap();
+    let partials = ctx.storage_buffer("partials", groups as u64 * 4).unwrap();
+    let p = CombineBinds::KERNEL.pipeline(ctx).unwrap();
+    CombineBinds {
+        sim: w(&u(ctx, &sim)),
+        vp: w(&u(ctx, &vp)),
+        control_velocity: w(&cb),
+        vgrid: w(&vb),
+        combined: w(&comb),
+        energy: w(&energy),
+        partials: w(&partials),
+    }
+    .run(ctx, &p, cells)
+    .unwrap();
+    let (mut cc, mut ce, mut cp) = (vec![Vec4::ZERO; cells], vec![0f32; cells], vec![0f32; groups]);
+    vx::combine(&sim, &vp, &control, &vgrid, &mut cc, &mut ce, &mut cp);
+    let gc: Vec<Vec4> = twin::read(ctx, &comb, cells).unwrap();
+    let ge: Vec<f32> = twin::read(ctx, &energy, cells).unwrap();
+    let gp: Vec<f32> = twin::read(ctx, &partials, groups).unwrap();
+    let rel = |a: f32, b: f32| (a - b).abs() / b.abs().max(1e-6);
+    let worst_c = gc
+        .iter()
+        .zip(&cc)
+        .map(|(a, b)| (*a - *b).abs().max_element() / b.abs().max_element().max(1e-3))
+        .fold(0.0f32, f32::max);
+    assert!(worst_c < 1e-6, "combined: relative error {worst_c}");
+    let worst_e = ge.iter().zip(&ce).map(|(&a, &b)| rel(a, b)).fold(0.0f32, f32::max);
+    assert!(worst_e < 1e-6, "energy: relative error {worst_e}");
+    // Where the energies agree to the bit, so do the sums of a workgroup.
+    for k in 0..groups {
+        let cells_k = k * 256..((k + 1) * 256).min(cells);
+        if cells_k.clone().all(|i| ge[i].to_bits() == ce[i].to_bits()) {
+            assert_eq!(
+                gp[k].to_bits(),
+                cp[k].to_bits(),
+                "workgroup {k}: {} against {}",
+                gp[k],
+                cp[k]
+            );
+        } else {
+            assert!(rel(gp[k], cp[k]) < 1e-6, "workgroup {k}: {} against {}", gp[k], cp[k]);
+        }
+    }
+    assert!(
+        cp.iter().filter(|&&x| x > 0.0).count() > groups / 4,
+        "energy in many workgroups"
+    );
 }
 
 #[test]

@@ -23,13 +23,15 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     acc[lid] = v;
     workgroupBarrier();
-    for (var off = 128u; off > 0u; off >>= 1u) {
-        if (lid < off) {
-            acc[lid] += acc[lid + off];
-        }
-        workgroupBarrier();
-    }
+    // One invocation sums the workgroup's values in index order, as the
+    // twin does (the same sum wherever the values agree to the bit: all of
+    // them on lavapipe), and one barrier instead of a tree's nine (barriers
+    // are what a CPU Vulkan driver pays most for).
     if (lid == 0u) {
-        partials[wg] = acc[0];
+        var s = vec4<f32>(0.0);
+        for (var k = 0u; k < 256u; k++) {
+            s += acc[k];
+        }
+        partials[wg] = s;
     }
 }

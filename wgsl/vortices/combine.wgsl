@@ -27,13 +27,14 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     acc[lid] = e;
     workgroupBarrier();
-    for (var off = 128u; off > 0u; off >>= 1u) {
-        if (lid < off) {
-            acc[lid] += acc[lid + off];
-        }
-        workgroupBarrier();
-    }
+    // One invocation sums the workgroup's cells in index order: the twin's
+    // sum to the bit, and one barrier instead of a tree's nine (barriers are
+    // what a CPU Vulkan driver pays most for; the 256 adds are cheap).
     if (lid == 0u) {
-        partials[wg] = acc[0];
+        var s = 0.0;
+        for (var k = 0u; k < 256u; k++) {
+            s += acc[k];
+        }
+        partials[wg] = s;
     }
 }
