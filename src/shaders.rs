@@ -63,6 +63,7 @@ sources!(
     "correspondence/near_keys.wgsl",
     "correspondence/swap.wgsl",
     "attraction/attract.wgsl",
+    "control_velocity/bin_gather.wgsl",
     "control_velocity/shepard.wgsl",
     "vortices/combine.wgsl",
     "vortices/vortex_commit.wgsl",

@@ -702,20 +702,43 @@ fn shepard_gather_matches_twin() {
     let mut enc = ctx.encoder("bin");
     bins.record(&g.prims, &mut enc);
     ctx.submit_and_wait(enc).unwrap();
+    let (spb, svb) = (
+        ctx.storage_buffer("sorted_pos", n as u64 * 16).unwrap(),
+        ctx.storage_buffer("sorted_vel", n as u64 * 16).unwrap(),
+    );
+    let p = control_velocity::GatherBinds::KERNEL.pipeline(ctx).unwrap();
+    control_velocity::GatherBinds {
+        sim: w(&u(ctx, &sim)),
+        order: w(&bins.order),
+        ctrl_pos: w(&pb),
+        ctrl_vel: w(&vb),
+        sorted_pos: w(&spb),
+        sorted_vel: w(&svb),
+    }
+    .run(ctx, &p, n)
+    .unwrap();
+    let cb = wisp::prims::binning::bin(&sim.bins(), &cp);
+    let (mut sp, mut sv) = (vec![Vec4::ZERO; n], vec![Vec4::ZERO; n]);
+    control_velocity::bin_gather(&sim, &cb.order, &cp, &cv, &mut sp, &mut sv);
+    // The binning is exact (a stable sort), so the copies are the twin's bit for bit.
+    let bits = |v: &[Vec4]| v.iter().map(|x| x.to_array().map(f32::to_bits)).collect::<Vec<_>>();
+    let (gsp, gsv): (Vec<Vec4>, Vec<Vec4>) = (twin::read(ctx, &spb, n).unwrap(), twin::read(ctx, &svb, n).unwrap());
+    assert!(
+        bits(&gsp) == bits(&sp) && bits(&gsv) == bits(&sv),
+        "bin_gather differs from its twin"
+    );
     let p = control_velocity::ShepardBinds::KERNEL.pipeline(ctx).unwrap();
     control_velocity::ShepardBinds {
         sim: w(&u(ctx, &sim)),
         ranges: w(&bins.ranges),
-        order: w(&bins.order),
-        ctrl_pos: w(&pb),
-        ctrl_vel: w(&vb),
+        sorted_pos: w(&spb),
+        sorted_vel: w(&svb),
         velocity: w(&vel),
     }
     .run(ctx, &p, sim.grid().n_cells())
     .unwrap();
-    let cb = wisp::prims::binning::bin(&sim.bins(), &cp);
     let mut cvel = vec![Vec4::ZERO; sim.grid().n_cells()];
-    control_velocity::shepard(&sim, &cb.ranges, &cb.order, &cp, &cv, &mut cvel);
+    control_velocity::shepard(&sim, &cb.ranges, &sp, &sv, &mut cvel);
     let gvel: Vec<Vec4> = twin::read(ctx, &vel, cvel.len()).unwrap();
     let err = max_abs(&gvel, &cvel);
     assert!(err < 1e-4, "velocity error {err} (velocities up to 2)");

@@ -1,15 +1,15 @@
 // Control velocity on the grid by Shepard interpolation, as a gather: each
 // cell centre reads the control particles binned in the 3x3x3 bins around it
-// (bins are at least r_v wide). w = (r_v^2 - d^2)^3 inside r_v; zero velocity
-// where no particle reaches. Twin: sim::stages::control_velocity::shepard.
+// (bins are at least r_v wide), copied into bin order by bin_gather.wgsl.
+// w = (r_v^2 - d^2)^3 inside r_v; zero velocity where no particle reaches.
+// Twin: sim::stages::control_velocity::shepard.
 #include "shared/sim.wgsl"
 
 @group(0) @binding(0) var<uniform> sim: SimParams;
 @group(0) @binding(1) var<storage, read> ranges: array<u32>;
-@group(0) @binding(2) var<storage, read> order: array<u32>;
-@group(0) @binding(3) var<storage, read> ctrl_pos: array<vec4<f32>>;
-@group(0) @binding(4) var<storage, read> ctrl_vel: array<vec4<f32>>;
-@group(0) @binding(5) var<storage, read_write> velocity: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> sorted_pos: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> sorted_vel: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> velocity: array<vec4<f32>>;
 
 @compute @workgroup_size(256)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -34,14 +34,13 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
                 }
                 let bi = grid_index(b, vec3<u32>(q));
                 for (var s = ranges[2u * bi]; s < ranges[2u * bi + 1u]; s++) {
-                    let p = order[s];
-                    let e = x - ctrl_pos[p].xyz;
+                    let e = x - sorted_pos[s].xyz;
                     let d2 = dot(e, e);
                     if (d2 < r2) {
                         let a = r2 - d2;
                         let w = a * a * a;
                         sum_w += w;
-                        sum_v += w * ctrl_vel[p].xyz;
+                        sum_v += w * sorted_vel[s].xyz;
                     }
                 }
             }

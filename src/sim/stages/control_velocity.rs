@@ -4,8 +4,10 @@
 //! particles are binned by cell of a grid at least r_v wide (sorted by bin
 //! key), so each cell reads only the 3×3×3 bins around it.
 //!
-//! Kernel `wgsl/control_velocity/shepard.wgsl`, and the binning primitives
-//! (`bin_keys`, radix sort, `bin_ranges`); twin [`shepard`]; host
+//! Kernels `wgsl/control_velocity/{bin_gather,shepard}.wgsl` (the particles
+//! copied into bin order, so a bin's particles sit in consecutive slots; then
+//! the gather), and the binning primitives (`bin_keys`, radix sort,
+//! `bin_ranges`); twins [`bin_gather`], [`shepard`]; host
 //! [`ControlVelocityGpu`].
 
 use crate::error::Result;
@@ -27,34 +29,34 @@ pub const PRIM_KERNELS: &[&str] = &[
 
 // ---- CPU twin ----
 
-/// Twin of `shepard.wgsl`.
-pub fn shepard(
+/// Twin of `bin_gather.wgsl`: the first `sim.n_controls` sorted slots get the
+/// position and velocity of particle `order[s]`.
+pub fn bin_gather(
     sim: &SimParams,
-    ranges: &[u32],
     order: &[u32],
     ctrl_pos: &[Vec4],
     ctrl_vel: &[Vec4],
-    velocity: &mut [Vec4],
+    sorted_pos: &mut [Vec4],
+    sorted_vel: &mut [Vec4],
 ) {
+    for s in 0..sim.n_controls as usize {
+        let p = order[s] as usize;
+        sorted_pos[s] = ctrl_pos[p];
+        sorted_vel[s] = ctrl_vel[p];
+    }
+}
+
+/// Twin of `shepard.wgsl`, over the particles in bin order ([`bin_gather`]).
+pub fn shepard(sim: &SimParams, ranges: &[u32], sorted_pos: &[Vec4], sorted_vel: &[Vec4], velocity: &mut [Vec4]) {
     let g = sim.grid();
     for (i, out) in velocity.iter_mut().enumerate().take(g.n_cells()) {
-        *out = shepard_cell(sim, ranges, order, ctrl_pos, ctrl_vel, i);
+        *out = shepard_cell(sim, ranges, sorted_pos, sorted_vel, i);
     }
 }
 
 /// One cell of [`shepard`]: the kernel's thread.
-fn shepard_cell(
-    sim: &SimParams,
-    ranges: &[u32],
-    order: &[u32],
-    ctrl_pos: &[Vec4],
-    ctrl_vel: &[Vec4],
-    i: usize,
-) -> Vec4 {
-    gather_cell(sim, ranges, i, |s| {
-        let p = order[s] as usize;
-        (v3(ctrl_pos[p]), v3(ctrl_vel[p]))
-    })
+fn shepard_cell(sim: &SimParams, ranges: &[u32], sorted_pos: &[Vec4], sorted_vel: &[Vec4], i: usize) -> Vec4 {
+    gather_cell(sim, ranges, i, |s| (v3(sorted_pos[s]), v3(sorted_vel[s])))
 }
 
 /// The Shepard sum of cell `i` over the particles of the 27 bins around it,
@@ -98,28 +100,22 @@ fn gather_cell(sim: &SimParams, ranges: &[u32], i: usize, particle: impl Fn(usiz
 }
 
 /// [`shepard`] on every core: cells are independent, each gathered as the
-/// twin gathers it, so the field is the twin's bit for bit. The control
-/// particles are first copied into their sorted order, so a bin's particles
-/// are read in sequence instead of through `order` (the same particles in the
-/// same order, so the same sums).
-pub fn shepard_par(
-    sim: &SimParams,
-    ranges: &[u32],
-    order: &[u32],
-    ctrl_pos: &[Vec4],
-    ctrl_vel: &[Vec4],
-    velocity: &mut [Vec4],
-) {
+/// twin gathers it, so the field is the twin's bit for bit. Each sorted
+/// particle's position and velocity sit side by side (xyz only) for the
+/// gather: one cache line where the two buffers take two (measured: 40
+/// against 65 ms on the CPU at sphere-turbulent's 8 000 particles).
+pub fn shepard_par(sim: &SimParams, ranges: &[u32], sorted_pos: &[Vec4], sorted_vel: &[Vec4], velocity: &mut [Vec4]) {
     use rayon::prelude::*;
     const BLOCK: usize = 4096;
     let n = sim.grid.n_cells as usize;
-    let sorted: Vec<(Vec3, Vec3)> = order
+    let packed: Vec<(Vec3, Vec3)> = sorted_pos
         .iter()
-        .map(|&p| (v3(ctrl_pos[p as usize]), v3(ctrl_vel[p as usize])))
+        .zip(sorted_vel)
+        .map(|(p, v)| (v3(*p), v3(*v)))
         .collect();
     velocity[..n].par_chunks_mut(BLOCK).enumerate().for_each(|(b, out)| {
         for (k, o) in out.iter_mut().enumerate() {
-            *o = gather_cell(sim, ranges, b * BLOCK + k, |s| sorted[s]);
+            *o = gather_cell(sim, ranges, b * BLOCK + k, |s| packed[s]);
         }
     });
 }
@@ -127,36 +123,48 @@ pub fn shepard_par(
 /// The CPU executor's control velocity: bin, then gather.
 pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
     let bins = binning::bin(&s.sim.bins(), &s.control_pos);
-    let f = if s.parallel { shepard_par } else { shepard };
-    f(
+    let n = s.sim.n_controls as usize;
+    let (mut sorted_pos, mut sorted_vel) = (vec![Vec4::ZERO; n], vec![Vec4::ZERO; n]);
+    bin_gather(
         &s.sim,
-        &bins.ranges,
         &bins.order,
         &s.control_pos,
         &s.control_vel,
-        &mut s.velocity,
+        &mut sorted_pos,
+        &mut sorted_vel,
     );
+    let f = if s.parallel { shepard_par } else { shepard };
+    f(&s.sim, &bins.ranges, &sorted_pos, &sorted_vel, &mut s.velocity);
 }
 
 // ---- GPU host ----
 
 kernel! {
-    /// `wgsl/control_velocity/shepard.wgsl`: one thread per cell.
-    pub struct ShepardBinds("control_velocity/shepard.wgsl", "wisp.shepard", WORKGROUP) {
-        sim, ranges, order, ctrl_pos, ctrl_vel, velocity
+    /// `wgsl/control_velocity/bin_gather.wgsl`: one thread per sorted slot.
+    pub struct GatherBinds("control_velocity/bin_gather.wgsl", "wisp.bin_gather", WORKGROUP) {
+        sim, order, ctrl_pos, ctrl_vel, sorted_pos, sorted_vel
     }
 }
 
-pub const KERNELS: &[Kernel] = &[ShepardBinds::KERNEL];
+kernel! {
+    /// `wgsl/control_velocity/shepard.wgsl`: one thread per cell.
+    pub struct ShepardBinds("control_velocity/shepard.wgsl", "wisp.shepard", WORKGROUP) {
+        sim, ranges, sorted_pos, sorted_vel, velocity
+    }
+}
+
+pub const KERNELS: &[Kernel] = &[GatherBinds::KERNEL, ShepardBinds::KERNEL];
 
 #[derive(Debug)]
 pub struct Pipelines {
+    pub gather: wgpu::ComputePipeline,
     pub shepard: wgpu::ComputePipeline,
 }
 
 impl Pipelines {
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         Ok(Pipelines {
+            gather: GatherBinds::KERNEL.pipeline(ctx)?,
             shepard: ShepardBinds::KERNEL.pipeline(ctx)?,
         })
     }
@@ -165,31 +173,52 @@ impl Pipelines {
 #[derive(Debug)]
 pub struct ControlVelocityGpu {
     pub bins: BinPlan,
+    /// The control particles' positions and velocities in bin order.
+    pub sorted_pos: wgpu::Buffer,
+    pub sorted_vel: wgpu::Buffer,
+    bg_gather: wgpu::BindGroup,
     bg: wgpu::BindGroup,
+    n_controls: u32,
     n_cells: u32,
 }
 
 impl ControlVelocityGpu {
     pub fn new(ctx: &GpuContext, p: &Pipelines, pr: &Primitives, core: &Core) -> Result<Self> {
-        let bins = BinPlan::new(pr, &core.sim.bins(), &core.control_pos, core.sim.n_controls)?;
-        let bg = ShepardBinds {
+        let n = core.sim.n_controls;
+        let bins = BinPlan::new(pr, &core.sim.bins(), &core.control_pos, n)?;
+        let sorted_pos = ctx.storage_buffer("control.sorted_pos", n.max(1) as u64 * 16)?;
+        let sorted_vel = ctx.storage_buffer("control.sorted_vel", n.max(1) as u64 * 16)?;
+        let bg_gather = GatherBinds {
             sim: whole(&core.sim_u),
-            ranges: whole(&bins.ranges),
             order: whole(&bins.order),
             ctrl_pos: whole(&core.control_pos),
             ctrl_vel: whole(&core.control_vel),
+            sorted_pos: whole(&sorted_pos),
+            sorted_vel: whole(&sorted_vel),
+        }
+        .bind(ctx, &p.gather);
+        let bg = ShepardBinds {
+            sim: whole(&core.sim_u),
+            ranges: whole(&bins.ranges),
+            sorted_pos: whole(&sorted_pos),
+            sorted_vel: whole(&sorted_vel),
             velocity: whole(&core.velocity),
         }
         .bind(ctx, &p.shepard);
         Ok(ControlVelocityGpu {
             bins,
+            sorted_pos,
+            sorted_vel,
+            bg_gather,
             bg,
+            n_controls: n,
             n_cells: core.sim.grid.n_cells,
         })
     }
 
     pub fn record(&self, p: &Pipelines, pr: &Primitives, enc: &mut wgpu::CommandEncoder) {
         self.bins.record(pr, enc);
+        GatherBinds::KERNEL.dispatch(enc, &p.gather, &self.bg_gather, self.n_controls as usize);
         ShepardBinds::KERNEL.dispatch(enc, &p.shepard, &self.bg, self.n_cells as usize);
     }
 }
