@@ -1,4 +1,8 @@
-//! 2 000 frames of the turbulent sphere: finite, bounded, no splat overflow.
+//! The turbulent sphere over many frames: finite, bounded, no splat overflow.
+//! 2 000 frames on the path `--backend auto` takes (a hardware GPU, else the
+//! parallel CPU path), and 300 frames of the GPU executor on whatever adapter
+//! there is, lavapipe included (2 000 of them there took 17 minutes of a
+//! 2-core machine's CI; the 10 000-frame soak is `cargo bench --bench soak`).
 
 mod common;
 use std::path::Path;
@@ -10,8 +14,7 @@ use wisp::sim::Simulation;
 /// about 0.014; ten times that means the layer is running away.
 const VORTEX_ENERGY_BOUND: f64 = 0.15;
 
-#[test]
-fn two_thousand_turbulent_frames_stay_finite_and_bounded() {
+fn scene() -> Scene {
     let mut scene = Scene::load(Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/scenes/sphere-turbulent.toml"
@@ -19,28 +22,48 @@ fn two_thousand_turbulent_frames_stay_finite_and_bounded() {
     .unwrap();
     // Stability of the simulation is the question here, not pictures.
     scene.render = None;
-    let mut sim = match common::gpu("two_thousand_turbulent_frames_stay_finite_and_bounded") {
-        Some(g) => Simulation::gpu(&scene, &g.ctx).unwrap(),
-        None => Simulation::cpu(&scene).unwrap(),
-    };
+    scene
+}
+
+/// `frames` frames, checked every 25 (and the shape held at the end).
+fn run_checked(mut sim: Simulation, frames: u32, what: &str) {
     let mut peak = 0.0f64;
-    for f in 0..2000 {
+    for f in 0..frames {
         sim.step().unwrap();
-        if f % 25 == 24 {
+        if f % 25 == 24 || f + 1 == frames {
             let s = sim.stats().unwrap();
-            assert_eq!(s.nan_count, 0, "frame {f}: {s:?}");
-            assert_eq!(s.splat_overflows, Some(0), "frame {f}");
+            assert_eq!(s.nan_count, 0, "{what}, frame {f}: {s:?}");
+            assert_eq!(s.splat_overflows, Some(0), "{what}, frame {f}");
             let e = s.vortex_energy.unwrap();
             assert!(
                 e.is_finite() && e <= VORTEX_ENERGY_BOUND,
-                "frame {f}: vortex energy {e}"
+                "{what}, frame {f}: vortex energy {e}"
             );
-            assert!(s.mean_vorticity.unwrap() <= 16.0 + 1e-3);
+            assert!(s.mean_vorticity.unwrap() <= 16.0 + 1e-3, "{what}, frame {f}");
             peak = peak.max(e);
-            if f == 1999 {
-                assert!(s.inside_fraction >= 0.5, "{s:?}");
-                eprintln!("2000 frames: vortex energy peak {peak:.4}, last {s:?}");
+            if f + 1 == frames {
+                assert!(s.inside_fraction >= 0.5, "{what}: {s:?}");
+                eprintln!("{what}, {frames} frames: vortex energy peak {peak:.4}, last {s:?}");
             }
         }
     }
+}
+
+#[test]
+fn two_thousand_turbulent_frames_stay_finite_and_bounded() {
+    let scene = scene();
+    let hardware = common::gpu("two_thousand_turbulent_frames_stay_finite_and_bounded")
+        .filter(|g| !wisp::backend::is_software(&g.ctx.info));
+    match hardware {
+        Some(g) => run_checked(Simulation::gpu(&scene, &g.ctx).unwrap(), 2000, "gpu"),
+        None => run_checked(Simulation::cpu(&scene).unwrap(), 2000, "cpu (no hardware GPU)"),
+    }
+}
+
+#[test]
+fn three_hundred_turbulent_frames_on_the_gpu_executor_stay_bounded() {
+    let Some(g) = common::gpu("three_hundred_turbulent_frames_on_the_gpu_executor_stay_bounded") else {
+        return;
+    };
+    run_checked(Simulation::gpu(&scene(), &g.ctx).unwrap(), 300, "gpu executor");
 }
