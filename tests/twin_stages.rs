@@ -680,17 +680,28 @@ fn attraction_case(control: &str, substeps: u32) {
     assert!(gv.iter().all(|v| v.is_finite()), "d = 0 gives no force, not NaN");
 }
 
+/// The Shepard gather at three bin sizes against a 64³ grid of 0.031 cells:
+/// bins of 4–5 cells a side (the shipped scenes' shape, ragged), bins of
+/// 10–11 (over a thousand cells a bin: many rounds of the kernel's eight
+/// invocations), and bins narrower than a cell (a bin holds one cell or
+/// none).
 #[test]
 fn shepard_gather_matches_twin() {
     let Some(g) = common::gpu("shepard_gather_matches_twin") else {
         return;
     };
+    for (count, radius) in [(20_000, 0.15), (2_000, 0.3), (20_000, 0.02)] {
+        shepard_case(g, count, radius);
+    }
+}
+
+fn shepard_case(g: &common::Gpu, count: u32, radius: f32) {
     let ctx = &g.ctx;
-    let sc = scene("[control]\ncount = 20000\nvelocity_radius = 0.15\n");
+    let sc = scene(&format!("[control]\ncount = {count}\nvelocity_radius = {radius}\n"));
     let sim = SimParams::from_scene(&sc);
     let n = sim.n_controls as usize;
     let mut cp = common::points(61, n, -0.6, 0.5);
-    for p in cp.iter_mut().skip(n - 500) {
+    for p in cp.iter_mut().skip(n - n / 40) {
         *p = Vec4::splat(f32::NAN); // not yet placed
     }
     let cv = common::points(62, n, -2.0, 2.0);
@@ -735,17 +746,26 @@ fn shepard_gather_matches_twin() {
         sorted_vel: w(&svb),
         velocity: w(&vel),
     }
-    .run(ctx, &p, sim.grid().n_cells())
+    .run(ctx, &p, control_velocity::shepard_threads(&sim))
     .unwrap();
     let mut cvel = vec![Vec4::ZERO; sim.grid().n_cells()];
     control_velocity::shepard(&sim, &cb.ranges, &sp, &sv, &mut cvel);
     let gvel: Vec<Vec4> = twin::read(ctx, &vel, cvel.len()).unwrap();
     let err = max_abs(&gvel, &cvel);
-    assert!(err < 1e-4, "velocity error {err} (velocities up to 2)");
+    assert!(err < 1e-4, "r_v {radius}: velocity error {err} (velocities up to 2)");
+    // The kernel does the twin's operations in the twin's order (eight cells
+    // a thread, particles outside r_v adding a selected +0), so only a
+    // compiler that fuses a multiply and an add could change a bit; a CPU
+    // adapter (lavapipe) does not.
+    if ctx.info.device_type == wgpu::DeviceType::Cpu {
+        let bits = |v: &[Vec4]| v.iter().map(|x| x.to_array().map(f32::to_bits)).collect::<Vec<_>>();
+        let same = bits(&gvel).iter().zip(bits(&cvel)).filter(|(a, b)| **a == *b).count();
+        assert_eq!(same, cvel.len(), "r_v {radius}: cells equal to the twin's bit for bit");
+    }
     let nonzero = cvel.iter().filter(|v| **v != Vec4::ZERO).count();
     assert!(
         nonzero > 10_000 && nonzero < cvel.len(),
-        "covers filled and empty cells: {nonzero}"
+        "r_v {radius}: covers filled and empty cells: {nonzero}"
     );
 }
 

@@ -147,10 +147,22 @@ kernel! {
 }
 
 kernel! {
-    /// `wgsl/control_velocity/shepard.wgsl`: one thread per cell.
-    pub struct ShepardBinds("control_velocity/shepard.wgsl", "wisp.shepard", WORKGROUP) {
+    /// `wgsl/control_velocity/shepard.wgsl`: [`SHEPARD_PER_BIN`] threads
+    /// per bin, eight of the bin's cells each; dispatch [`shepard_threads`].
+    pub struct ShepardBinds("control_velocity/shepard.wgsl", "wisp.shepard", WORKGROUP_64) {
         sim, ranges, sorted_pos, sorted_vel, velocity
     }
+}
+
+/// `shepard.wgsl`'s workgroup: eight bins.
+const WORKGROUP_64: u32 = 64;
+
+/// Threads of `shepard.wgsl` that share one bin (`PER_BIN` there).
+pub const SHEPARD_PER_BIN: u32 = 8;
+
+/// The threads `shepard.wgsl` is dispatched with: [`SHEPARD_PER_BIN`] a bin.
+pub fn shepard_threads(sim: &SimParams) -> usize {
+    sim.bins().n_cells() * SHEPARD_PER_BIN as usize
 }
 
 pub const KERNELS: &[Kernel] = &[GatherBinds::KERNEL, ShepardBinds::KERNEL];
@@ -179,7 +191,7 @@ pub struct ControlVelocityGpu {
     bg_gather: wgpu::BindGroup,
     bg: wgpu::BindGroup,
     n_controls: u32,
-    n_cells: u32,
+    shepard_threads: usize,
 }
 
 impl ControlVelocityGpu {
@@ -212,13 +224,13 @@ impl ControlVelocityGpu {
             bg_gather,
             bg,
             n_controls: n,
-            n_cells: core.sim.grid.n_cells,
+            shepard_threads: shepard_threads(&core.sim),
         })
     }
 
     pub fn record(&self, p: &Pipelines, pr: &Primitives, enc: &mut wgpu::CommandEncoder) {
         self.bins.record(pr, enc);
         GatherBinds::KERNEL.dispatch(enc, &p.gather, &self.bg_gather, self.n_controls as usize);
-        ShepardBinds::KERNEL.dispatch(enc, &p.shepard, &self.bg, self.n_cells as usize);
+        ShepardBinds::KERNEL.dispatch(enc, &p.shepard, &self.bg, self.shepard_threads);
     }
 }
