@@ -91,8 +91,17 @@ fn main() {
         }
     };
     let prims = Primitives::new(&ctx).expect("pipelines");
-    let portable = (prims.ranking != sort::Ranking::Portable)
-        .then(|| Primitives::with_ranking(&ctx, sort::Ranking::Portable).expect("portable pipelines"));
+    // The device's own ranking first, then every other one it runs.
+    let others: Vec<Primitives> = sort::Ranking::ALL
+        .into_iter()
+        .filter(|r| *r != prims.ranking && r.supported(ctx.features(), &ctx.info))
+        .map(|r| Primitives::with_ranking(&ctx, r).expect("sort pipelines"))
+        .collect();
+    let sort_row = |r: sort::Ranking| match r {
+        sort::Ranking::Subgroup => "radix sort (subgroup)",
+        sort::Ranking::Serial => "radix sort (serial)",
+        _ => "radix sort (portable)",
+    };
     let mut timer = GpuTimer::new(&ctx, 1);
     let mut rows = Vec::new();
 
@@ -172,23 +181,19 @@ fn main() {
             sort::radix_sort(&mut k, Some(&mut v), 32);
         });
         rows.push(Row {
-            name: if prims.ranking == sort::Ranking::Subgroup {
-                "radix sort (subgroup)"
-            } else {
-                "radix sort (portable)"
-            },
+            name: sort_row(prims.ranking),
             n,
             detail: "u32 key + u32 value".into(),
             gpu_ms,
             clock,
             cpu_ms,
         });
-        // The portable ranking beside the device's own, on the same keys.
-        if let Some(pp) = &portable {
+        // The other rankings beside the device's own, on the same keys.
+        for pp in &others {
             let so = SortPlan::new(pp, &kb, Some(&vb), n as u32, 32).unwrap();
             let (gpu_ms, clock) = time_gpu(&ctx, &mut timer, &|e| so.record(pp, e));
             rows.push(Row {
-                name: "radix sort (portable)",
+                name: sort_row(pp.ranking),
                 n,
                 detail: "u32 key + u32 value".into(),
                 gpu_ms,

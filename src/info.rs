@@ -90,11 +90,7 @@ async fn report_async() -> String {
             let _ = writeln!(
                 s,
                 "  radix sort ranking       : {}",
-                match crate::prims::sort::Ranking::for_adapter(f & gpu::OPTIONAL_FEATURES, &i) {
-                    crate::prims::sort::Ranking::Subgroup =>
-                        "subgroup ballots (WISP_SORT_RANKING=portable: the portable kernel)",
-                    crate::prims::sort::Ranking::Portable => "portable (shared bit matrix)",
-                }
+                crate::prims::sort::Ranking::for_adapter(f & gpu::OPTIONAL_FEATURES, &i).describe()
             );
             let _ = writeln!(
                 s,

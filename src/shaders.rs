@@ -41,6 +41,7 @@ sources!(
     "prims/radix_histogram.wgsl",
     "prims/radix_scatter.wgsl",
     "prims/radix_scatter_subgroup.wgsl",
+    "prims/radix_scatter_serial.wgsl",
     "prims/rng_fill.wgsl",
     "prims/scan_down.wgsl",
     "prims/scan_reduce.wgsl",

@@ -155,12 +155,13 @@ fn the_sort_orders_many_pieces_as_one_stable_sequence() {
         return;
     };
     let low = low_limits();
-    // Both rankings where the device has subgroups: the windows of a piece
-    // scatter are the kernel's to get right.
-    let mut all = vec![Primitives::new(&low).unwrap()];
-    if all[0].ranking != wisp::prims::sort::Ranking::Portable {
-        all.push(Primitives::with_ranking(&low, wisp::prims::sort::Ranking::Portable).unwrap());
-    }
+    // Every ranking the device runs: the windows of a piece scatter are the
+    // kernel's to get right.
+    let all: Vec<Primitives> = wisp::prims::sort::Ranking::ALL
+        .into_iter()
+        .filter(|r| r.supported(low.features(), &low.info))
+        .map(|r| Primitives::with_ranking(&low, r).unwrap())
+        .collect();
     // 1.5 M keys: six 1 MiB pieces in two 4 MiB buffers.
     let n = 1_500_003usize;
     let layout = Layout::new(&low, n as u64).unwrap();

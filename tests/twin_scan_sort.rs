@@ -112,7 +112,7 @@ fn check_sort(g: &common::Gpu, name: &str, keys: &[u32], bits: u32) {
     let mut want: Vec<(u32, u32)> = keys.iter().copied().zip(0..n as u32).collect();
     want.sort_by_key(|&(k, _)| k & mask); // std's stable sort is the reference
     let vals: Vec<u32> = (0..n as u32).collect();
-    // Every ranking the device runs (subgroup and portable on lavapipe).
+    // Every ranking the device runs (all three on lavapipe).
     for prims in g.sort_prims() {
         let r = prims.ranking.name();
         let (k, v) = gpu_sort_with(g, prims, keys, Some(&vals), bits);
@@ -134,11 +134,12 @@ fn sort_small_and_odd_sizes_on_hard_keys() {
     let Some(g) = common::gpu("sort_small_and_odd_sizes_on_hard_keys") else {
         return;
     };
-    // lavapipe (CI's adapter) has subgroups of 8: the subgroup ranking is
-    // the one it picks, so CI holds both kernels to the reference.
+    // lavapipe (CI's adapter) is a CPU adapter with subgroups of 8: it picks
+    // the serial ranking and runs the other two, so CI holds all three
+    // kernels to the reference.
     if g.ctx.info.name.contains("llvmpipe") && std::env::var("WISP_SORT_RANKING").is_err() {
-        assert_eq!(g.prims.ranking, sort::Ranking::Subgroup);
-        assert_eq!(g.sort_prims().len(), 2);
+        assert_eq!(g.prims.ranking, sort::Ranking::Serial);
+        assert_eq!(g.sort_prims().len(), 3);
     }
     for n in [0usize, 1, 2, 255, 256, 257, 4095, 4096, 4097, 100_000] {
         for (name, keys) in hard_keys(n, n as u32 + 1) {

@@ -33,6 +33,7 @@ pub const KERNELS: &[(&str, u32)] = &[
     ("prims/radix_histogram.wgsl", sort::WORKGROUP),
     ("prims/radix_scatter.wgsl", sort::WORKGROUP),
     ("prims/radix_scatter_subgroup.wgsl", sort::SUBGROUP_WORKGROUP),
+    ("prims/radix_scatter_serial.wgsl", sort::SERIAL_WORKGROUP),
     ("prims/float_keys.wgsl", WORKGROUP),
     ("prims/bin_keys.wgsl", WORKGROUP),
     ("prims/bin_ranges.wgsl", WORKGROUP),
@@ -84,7 +85,7 @@ impl Primitives {
     /// says. `Subgroup` on a device without subgroups of 8 or more is an
     /// error. (It builds every primitive pipeline, not only the scatters.)
     pub fn with_ranking(ctx: &GpuContext, ranking: sort::Ranking) -> Result<Self> {
-        if ranking == sort::Ranking::Subgroup && !sort::Ranking::subgroup_supported(ctx.features(), &ctx.info) {
+        if !ranking.supported(ctx.features(), &ctx.info) {
             return Err(crate::error::WispError::invalid(
                 "radix sort ranking",
                 "subgroup",

@@ -19,13 +19,15 @@ use crate::split::SplitBuffer;
 pub const WORKGROUP: u32 = WG;
 /// Threads per workgroup of the subgroup-ranked scatter (one block each).
 pub const SUBGROUP_WORKGROUP: u32 = 64;
+/// Threads per workgroup of the serially ranked scatter (one block each).
+pub const SERIAL_WORKGROUP: u32 = 8;
 /// Keys per workgroup (WGSL `BLOCK`).
 pub const BLOCK: u32 = 4096;
 pub const RADIX_BITS: u32 = 8;
 pub const BUCKETS: u32 = 1 << RADIX_BITS;
 
 /// How the scatter ranks each key among the equal digits before it in its
-/// block. Both kernels give the same (stable) order, the twin's.
+/// block. Every kernel gives the same (stable) order, the twin's.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum Ranking {
@@ -36,24 +38,38 @@ pub enum Ranking {
     /// block; needs subgroups of at least 8 invocations (its workgroup of 64
     /// keeps a count per subgroup and digit, at most 8 subgroups).
     Subgroup,
+    /// `radix_scatter_serial.wgsl`: 8 invocations a block, each a counting
+    /// sort over its own run of 512 keys; runs anywhere, and is the fast one
+    /// where invocations are a CPU core's SIMD lanes (lavapipe: the depth
+    /// sort's scatter at 10⁶ keys 45 → 13 ms a pass).
+    Serial,
 }
 
 impl Ranking {
-    /// `Subgroup` where the device has subgroups no smaller than 8, else
-    /// `Portable`. `WISP_SORT_RANKING=portable` forces the portable kernel
-    /// (a driver whose subgroups misbehave).
+    pub const ALL: [Ranking; 3] = [Ranking::Portable, Ranking::Subgroup, Ranking::Serial];
+
+    /// `Serial` on a CPU adapter, else `Subgroup` where the device has
+    /// subgroups no smaller than 8, else `Portable`. `WISP_SORT_RANKING`
+    /// (`portable`, `subgroup`, `serial`) names one instead (a driver whose
+    /// subgroups misbehave; measurements); one the device cannot run is
+    /// ignored.
     pub fn for_device(ctx: &crate::gpu::GpuContext) -> Self {
         Self::for_adapter(ctx.features(), &ctx.info)
     }
 
     /// [`Ranking::for_device`] from a device's (or adapter's) features and info.
     pub fn for_adapter(features: wgpu::Features, info: &wgpu::AdapterInfo) -> Self {
-        let forced = std::env::var("WISP_SORT_RANKING").is_ok_and(|v| v.trim() == "portable");
-        if Self::subgroup_supported(features, info) && !forced {
+        let forced = std::env::var("WISP_SORT_RANKING")
+            .ok()
+            .and_then(|v| Self::ALL.into_iter().find(|r| r.name() == v.trim()))
+            .filter(|r| r.supported(features, info));
+        forced.unwrap_or(if info.device_type == wgpu::DeviceType::Cpu {
+            Ranking::Serial
+        } else if Self::subgroup_supported(features, info) {
             Ranking::Subgroup
         } else {
             Ranking::Portable
-        }
+        })
     }
 
     /// Whether a device with these features and info can run the subgroup
@@ -62,11 +78,17 @@ impl Ranking {
         features.contains(wgpu::Features::SUBGROUP) && info.subgroup_min_size >= 8
     }
 
+    /// Whether a device with these features and info can run this ranking.
+    pub fn supported(self, features: wgpu::Features, info: &wgpu::AdapterInfo) -> bool {
+        self != Ranking::Subgroup || Self::subgroup_supported(features, info)
+    }
+
     /// The scatter kernel's file.
     pub fn kernel(self) -> &'static str {
         match self {
             Ranking::Portable => "prims/radix_scatter.wgsl",
             Ranking::Subgroup => "prims/radix_scatter_subgroup.wgsl",
+            Ranking::Serial => "prims/radix_scatter_serial.wgsl",
         }
     }
 
@@ -74,6 +96,16 @@ impl Ranking {
         match self {
             Ranking::Portable => "portable",
             Ranking::Subgroup => "subgroup",
+            Ranking::Serial => "serial",
+        }
+    }
+
+    /// What the ranking is, for `wisp info`.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Ranking::Portable => "portable (shared bit matrix)",
+            Ranking::Subgroup => "subgroup ballots",
+            Ranking::Serial => "serial runs (a CPU adapter)",
         }
     }
 }

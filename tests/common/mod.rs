@@ -34,21 +34,22 @@ pub fn gpu(test: &str) -> Option<&'static Gpu> {
     }
 }
 
-static PORTABLE: OnceLock<Primitives> = OnceLock::new();
+static OTHER_RANKINGS: OnceLock<Vec<Primitives>> = OnceLock::new();
 
 impl Gpu {
     /// The primitives with every radix-scatter ranking this device runs:
-    /// the one `Primitives::new` picked, and the portable one beside a
-    /// subgroup one (so both kernels are held to the twin on one device).
+    /// the one `Primitives::new` picked first, then the others (so every
+    /// kernel is held to the twin on one device: all three on lavapipe).
     pub fn sort_prims(&self) -> Vec<&Primitives> {
         use wisp::prims::sort::Ranking;
-        let mut all = vec![&self.prims];
-        if self.prims.ranking != Ranking::Portable {
-            all.push(PORTABLE.get_or_init(|| {
-                Primitives::with_ranking(&self.ctx, Ranking::Portable).expect("the portable sort's pipelines")
-            }));
-        }
-        all
+        let others = OTHER_RANKINGS.get_or_init(|| {
+            Ranking::ALL
+                .into_iter()
+                .filter(|r| *r != self.prims.ranking && r.supported(self.ctx.features(), &self.ctx.info))
+                .map(|r| Primitives::with_ranking(&self.ctx, r).expect("the sort's pipelines"))
+                .collect()
+        });
+        std::iter::once(&self.prims).chain(others).collect()
     }
 }
 
