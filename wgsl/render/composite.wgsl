@@ -1,7 +1,10 @@
 // Compositing: the sorted markers drawn back to front as point sprites
-// (instanced quads) with "over" blending, each shaded by its smoothed shadow.
-// Coverage: pixel centres inside the sprite's square; alpha = opacity (1 - r^2)
-// inside the unit disc. Twin: sim::stages::render::composite::composite (a CPU
+// (one instanced triangle each, drawn around the sprite's disc) with "over"
+// blending, each shaded by its smoothed shadow. Coverage: pixel centres
+// inside the unit disc (the twin walks the disc's square and keeps the
+// same pixels); alpha = opacity (1 - r^2). One triangle rather than a quad's
+// two: a software rasteriser's cost is per triangle at these sizes (lavapipe
+// 860 -> 660 ms at 10^6 sprites). Twin: sim::stages::render::composite::composite (a CPU
 // rasteriser with the same rules).
 //
 // Two ways to fetch a sprite, one vertex computation:
@@ -28,9 +31,10 @@ struct Sprite {
 fn sprite(p: vec3<f32>, s: f32, v: u32) -> Sprite {
     var out: Sprite;
     let c = rp.view_proj * vec4<f32>(p, 1.0);
-    // Two triangles: corners (-1,-1) (1,-1) (-1,1) / (-1,1) (1,-1) (1,1).
-    var corners = array<vec2<f32>, 6>(vec2(-1.0, -1.0), vec2(1.0, -1.0), vec2(-1.0, 1.0),
-                                      vec2(-1.0, 1.0), vec2(1.0, -1.0), vec2(1.0, 1.0));
+    // An equilateral triangle around the unit disc, its inradius 1.005 so
+    // that no centre inside the disc falls outside it by rounding (pixels
+    // outside the disc are discarded below).
+    var corners = array<vec2<f32>, 3>(vec2(0.0, 2.01), vec2(-1.7407, -1.005), vec2(1.7407, -1.005));
     let k = corners[v];
     // Not emitted, behind the camera, or a non-finite projection (a camera
     // far away in f32): no sprite.

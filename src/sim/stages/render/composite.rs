@@ -1,7 +1,8 @@
 //! Stage **composite** (paper §7.1): the depth-sorted markers drawn back to
-//! front as point sprites (instanced quads) with "over" blending into an RGBA8
-//! target, each shaded by its smoothed shadow. Coverage: pixel centres inside
-//! the sprite's square; alpha = opacity (1 − r²) inside the unit disc.
+//! front as point sprites (one instanced triangle around each sprite's disc)
+//! with "over" blending into an RGBA8 target, each shaded by its smoothed
+//! shadow. Coverage: pixel centres inside the unit disc; alpha = opacity
+//! (1 − r²).
 //!
 //! Shader `wgsl/render/composite.wgsl` (a render pipeline); twin [`composite`]
 //! (a CPU rasteriser with the same rules); host [`CompositeGpu`].
@@ -30,7 +31,7 @@ fn quantise(x: f32) -> f32 {
 
 /// Twin of `composite.wgsl`: rasterise the first `count` sorted sprites back to
 /// front into an RGBA8 image (row-major, top row first), with the shader's
-/// coverage (pixel centres inside the sprite's square, then inside its disc)
+/// coverage (pixel centres inside the sprite's disc, found in its square)
 /// and "over" blending quantised to 8 bits after every sprite, as an 8-bit
 /// render target does.
 pub fn composite(r: &RenderParams, order: &[u32], positions: &[Vec4], shade: &[f32], count: usize) -> Vec<u8> {
@@ -590,7 +591,7 @@ impl CompositeGpu {
                 let mut pass = self.pass(enc, view, true);
                 pass.set_pipeline(&p.composite);
                 pass.set_bind_group(0, bg, &[]);
-                pass.draw(0..6, 0..count);
+                pass.draw(0..3, 0..count);
             }
             Draw::Windows(windows) => {
                 // The target is cleared even when nothing is drawn.
@@ -603,7 +604,7 @@ impl CompositeGpu {
                     let mut pass = self.pass(enc, view, false);
                     pass.set_pipeline(&p.composite_sprites);
                     pass.set_bind_group(0, &w.draw, &[]);
-                    pass.draw(0..6, 0..len);
+                    pass.draw(0..3, 0..len);
                 }
             }
         }
