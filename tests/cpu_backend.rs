@@ -119,3 +119,46 @@ fn the_parallel_primitives_are_the_twins_at_sizes_that_split() {
     in_pool(3, || sort::sort_indexed_par(&mut k2, &mut v2));
     assert!(k1 == k2 && v1 == v2, "sort");
 }
+
+/// The bin-by-bin Shepard gather of the parallel path against the twin's
+/// cell-by-cell one, bit for bit: bins of 4–5 cells a side (the shipped
+/// scenes' shape), of 10–11 (many rounds of eight cells a bin) and narrower
+/// than a cell (a bin holds one cell or none), at 1 and 3 threads.
+#[test]
+fn the_parallel_shepard_gather_is_the_twin() {
+    use wisp::sim::stages::control_velocity as cv;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/sphere-turbulent.toml");
+    for (count, radius) in [(20_000u32, 0.15f32), (2_000, 0.3), (20_000, 0.02)] {
+        let mut sc = Scene::load(&path).unwrap();
+        sc.control.count = count;
+        sc.control.velocity_radius = radius;
+        let sim = wisp::sim::params::SimParams::from_scene(&sc);
+        let n = count as usize;
+        let mut s = wisp::rng::Stream::new(count ^ radius.to_bits(), 0);
+        let mut r = |lo: f32, hi: f32| Vec4::new(s.range(lo, hi), s.range(lo, hi), s.range(lo, hi), 0.0);
+        let mut cp: Vec<Vec4> = (0..n).map(|_| r(-0.6, 0.5)).collect();
+        let cvel: Vec<Vec4> = (0..n).map(|_| r(-2.0, 2.0)).collect();
+        for p in cp.iter_mut().skip(n - n / 40) {
+            *p = Vec4::splat(f32::NAN); // not yet placed
+        }
+        let bins = wisp::prims::binning::bin(&sim.bins(), &cp);
+        let (mut sp, mut sv) = (vec![Vec4::ZERO; n], vec![Vec4::ZERO; n]);
+        cv::bin_gather(&sim, &bins.order, &cp, &cvel, &mut sp, &mut sv);
+        let cells = sim.grid().n_cells();
+        let mut twin = vec![Vec4::ZERO; cells];
+        cv::shepard(&sim, &bins.ranges, &sp, &sv, &mut twin);
+        let nonzero = twin.iter().filter(|v| **v != Vec4::ZERO).count();
+        assert!(
+            nonzero > 10_000 && nonzero < cells,
+            "r_v {radius}: {nonzero} cells reached"
+        );
+        for threads in [1, 3] {
+            let mut par = vec![Vec4::splat(f32::NAN); cells];
+            in_pool(threads, || cv::shepard_par(&sim, &bins.ranges, &sp, &sv, &mut par));
+            assert!(
+                bits(&par) == bits(&twin),
+                "r_v {radius}, {threads} threads: differs from the twin"
+            );
+        }
+    }
+}

@@ -99,25 +99,140 @@ fn gather_cell(sim: &SimParams, ranges: &[u32], i: usize, particle: impl Fn(usiz
     u.extend(0.0)
 }
 
-/// [`shepard`] on every core: cells are independent, each gathered as the
-/// twin gathers it, so the field is the twin's bit for bit. Each sorted
-/// particle's position and velocity sit side by side (xyz only) for the
-/// gather: one cache line where the two buffers take two (measured: 40
-/// against 65 ms on the CPU at sphere-turbulent's 8 000 particles).
+/// [`shepard`] on every core, bin by bin as `shepard.wgsl` splits it: the
+/// cells whose centres fall in one bin share its 27 neighbours, so each
+/// particle is read once for eight of them and tested against all eight in
+/// one vectorisable loop (a particle outside r_v adds a selected +0, which
+/// leaves a sum that is never −0 unchanged). Each cell's sum is the twin's
+/// term by term in the twin's order, so the field is the twin's bit for bit.
+/// Bins with the same z coordinate own one z-slab of cells, the unit of
+/// parallel work. The stage at sphere-turbulent (8 000 particles, 64³) on 2
+/// threads: 9 ms, where gathering a cell at a time, as the twin does, took 37.
 pub fn shepard_par(sim: &SimParams, ranges: &[u32], sorted_pos: &[Vec4], sorted_vel: &[Vec4], velocity: &mut [Vec4]) {
     use rayon::prelude::*;
-    const BLOCK: usize = 4096;
-    let n = sim.grid.n_cells as usize;
+    let g = sim.grid();
+    let b = sim.bins();
     let packed: Vec<(Vec3, Vec3)> = sorted_pos
         .iter()
         .zip(sorted_vel)
         .map(|(p, v)| (v3(*p), v3(*v)))
         .collect();
-    velocity[..n].par_chunks_mut(BLOCK).enumerate().for_each(|(b, out)| {
-        for (k, o) in out.iter_mut().enumerate() {
-            *o = gather_cell(sim, ranges, b * BLOCK + k, |s| packed[s]);
+    // The twin's bin coordinate of a cell, axis by axis (each component of
+    // the centre and of the floor depends on that axis alone; it never
+    // decreases along it), then per axis the first cell of each bin.
+    let bmax = (b.dims - UVec3::ONE).as_vec3();
+    let bin_of = |c: u32| {
+        crate::grid::floor3((g.cell_centre(UVec3::splat(c)) - b.origin) * b.inv_cell())
+            .clamp(Vec3::ZERO, bmax)
+            .as_uvec3()
+    };
+    let coords: Vec<UVec3> = (0..g.dims.max_element()).map(bin_of).collect();
+    let firsts = |a: usize| -> Vec<u32> {
+        (0..=b.dims[a])
+            .map(|k| {
+                (0..g.dims[a])
+                    .find(|&c| coords[c as usize][a] >= k)
+                    .unwrap_or(g.dims[a])
+            })
+            .collect()
+    };
+    let (fx, fy, fz) = (firsts(0), firsts(1), firsts(2));
+    let slab = (g.dims.x * g.dims.y) as usize;
+    let mut rest = &mut velocity[..g.n_cells()];
+    let mut slabs = Vec::with_capacity(b.dims.z as usize);
+    for bz in 0..b.dims.z as usize {
+        let (out, r) = rest.split_at_mut((fz[bz + 1] - fz[bz]) as usize * slab);
+        slabs.push((bz as u32, out));
+        rest = r;
+    }
+    slabs.into_par_iter().for_each(|(bz, out)| {
+        let z0 = fz[bz as usize];
+        let mut cells = Vec::new();
+        for by in 0..b.dims.y {
+            for bx in 0..b.dims.x {
+                let lo = UVec3::new(fx[bx as usize], fy[by as usize], z0);
+                let hi = UVec3::new(fx[bx as usize + 1], fy[by as usize + 1], fz[bz as usize + 1]);
+                cells.clear();
+                for z in lo.z..hi.z {
+                    for y in lo.y..hi.y {
+                        cells.extend((lo.x..hi.x).map(|x| UVec3::new(x, y, z)));
+                    }
+                }
+                for chunk in cells.chunks(8) {
+                    let u = shepard_eight(sim, ranges, &packed, UVec3::new(bx, by, bz), chunk);
+                    for (c, u) in chunk.iter().zip(u) {
+                        out[g.index(*c) - z0 as usize * slab] = u;
+                    }
+                }
+            }
         }
     });
+}
+
+/// The Shepard sums of up to eight cells of bin `bc` (the twin's
+/// [`gather_cell`] for each, lane by lane), in two blocks of four lanes:
+/// glam's `Vec4` operations are the IEEE operations of the scalar code, one
+/// SIMD instruction for four cells.
+fn shepard_eight(sim: &SimParams, ranges: &[u32], packed: &[(Vec3, Vec3)], bc: UVec3, cells: &[UVec3]) -> [Vec4; 8] {
+    #[derive(Clone, Copy, Default)]
+    struct Four {
+        w: Vec4,
+        vx: Vec4,
+        vy: Vec4,
+        vz: Vec4,
+    }
+    let g = sim.grid();
+    let b = sim.bins();
+    let r2 = sim.velocity_radius * sim.velocity_radius;
+    let r2v = Vec4::splat(r2);
+    // Past the end: repeats of the last cell, computed and not used.
+    let centre = |j: usize| g.cell_centre(cells[j.min(cells.len() - 1)]);
+    let block = |k: usize| {
+        let c: [Vec3; 4] = std::array::from_fn(|j| centre(4 * k + j));
+        (
+            Vec4::new(c[0].x, c[1].x, c[2].x, c[3].x),
+            Vec4::new(c[0].y, c[1].y, c[2].y, c[3].y),
+            Vec4::new(c[0].z, c[1].z, c[2].z, c[3].z),
+        )
+    };
+    let xs = [block(0), block(1)];
+    let mut sums = [Four::default(); 2];
+    let bc = bc.as_ivec3();
+    for dz in -1..=1 {
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                let q = bc + IVec3::new(dx, dy, dz);
+                if q.cmplt(IVec3::ZERO).any() || q.as_uvec3().cmpge(b.dims).any() {
+                    continue;
+                }
+                let bi = b.index(q.as_uvec3());
+                for &(p, v) in &packed[ranges[2 * bi] as usize..ranges[2 * bi + 1] as usize] {
+                    for (s, &(x, y, z)) in sums.iter_mut().zip(&xs) {
+                        let (ex, ey, ez) = (x - Vec4::splat(p.x), y - Vec4::splat(p.y), z - Vec4::splat(p.z));
+                        // The twin's e.dot(e): (x² + y²) + z².
+                        let d2 = ex * ex + ey * ey + ez * ez;
+                        let a = r2v - d2;
+                        let w = a * a * a;
+                        let inside = d2.cmplt(r2v);
+                        s.w += Vec4::select(inside, w, Vec4::ZERO);
+                        s.vx += Vec4::select(inside, w * v.x, Vec4::ZERO);
+                        s.vy += Vec4::select(inside, w * v.y, Vec4::ZERO);
+                        s.vz += Vec4::select(inside, w * v.z, Vec4::ZERO);
+                    }
+                }
+            }
+        }
+    }
+    std::array::from_fn(|j| {
+        let s = &sums[j / 4];
+        let k = j % 4;
+        let u = if s.w[k] > 0.0 {
+            Vec3::new(s.vx[k], s.vy[k], s.vz[k]) / s.w[k]
+        } else {
+            Vec3::ZERO
+        };
+        u.extend(0.0)
+    })
 }
 
 /// The CPU executor's control velocity: bin, then gather.
