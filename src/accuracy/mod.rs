@@ -1,6 +1,6 @@
 //! What accuracy costs in time (`wisp accuracy`): for each knob a scene
 //! exposes, a ladder of values around the scene's own, the error each gives
-//! against an independent f64 reference ([`reference`]) and the time it
+//! against an independent f64 reference ([`mod@reference`]) and the time it
 //! costs, as rows for `accuracy.json`, tables for `accuracy.md` and one
 //! error-against-time panel per knob for `accuracy.png`.
 //!

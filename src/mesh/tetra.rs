@@ -446,7 +446,7 @@ fn build(points: &[Vec3], order: Option<&[u32]>) -> Result<Builder, String> {
 
 /// Delaunay tetrahedralization of `points` (Bowyer–Watson with exact predicates from `robust`).
 /// Returns tetrahedra as indices into `points`, every one positively oriented:
-/// (b-a)·((c-a)×(d-a)) > 0 for [a,b,c,d]. Exact duplicate points are used once (the others
+/// (b-a)·((c-a)×(d-a)) > 0 for \[a,b,c,d\]. Exact duplicate points are used once (the others
 /// appear in no tet). The union of the tets is the convex hull of the points.
 /// Errors (as a String message) when fewer than 4 distinct points or all points are coplanar,
 /// or when a coordinate is not finite.
@@ -683,7 +683,7 @@ pub fn locate_in(
     (best, best_l)
 }
 
-/// Barycentric coordinates of p in tet [a,b,c,d], in f32, exactly this formula
+/// Barycentric coordinates of p in tet \[a,b,c,d\], in f32, exactly this formula
 /// (a GPU kernel repeats it; keep the operation order):
 ///   vb = b - a; vc = c - a; vd = d - a; vp = p - a;
 ///   det = vb.dot(vc.cross(vd));

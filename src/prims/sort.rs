@@ -1,5 +1,7 @@
 //! Stable LSD radix sort of u32 keys (with or without u32 values), 8 bits a
-//! pass. Kernels: `wgsl/prims/radix_histogram.wgsl`, the scan, `wgsl/prims/radix_scatter.wgsl`.
+//! pass. Kernels: `wgsl/prims/radix_histogram.wgsl`, the scan, and one of three
+//! scatters with the same output (`radix_scatter{,_subgroup,_serial}.wgsl`:
+//! [`Ranking`]).
 //!
 //! Each pass: per-block digit histograms (digit-major), one exclusive scan of
 //! all of them (giving each block its output slot per digit), then a stable
@@ -40,8 +42,9 @@ pub enum Ranking {
     Subgroup,
     /// `radix_scatter_serial.wgsl`: 8 invocations a block, each a counting
     /// sort over its own run of 512 keys; runs anywhere, and is the fast one
-    /// where invocations are a CPU core's SIMD lanes (lavapipe: the depth
-    /// sort's scatter at 10⁶ keys 45 → 13 ms a pass).
+    /// where invocations are a CPU core's SIMD lanes (lavapipe, 10⁶ key-value
+    /// pairs: 181 ms against the subgroup kernel's 238 and the portable
+    /// one's 544; `docs/performance.md`).
     Serial,
 }
 

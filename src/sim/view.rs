@@ -40,8 +40,8 @@ pub struct ControlView<'a> {
     pub velocities: &'a wgpu::Buffer,
     /// `u32` per control particle: the index of its target particle.
     pub assignment: &'a wgpu::Buffer,
-    /// `u32` counters: [0] live control particles, [1] live vortices,
-    /// [2] vortex-splat overflows this frame, [3] vortices clamped this frame.
+    /// `u32` counters: `[0]` live control particles, `[1]` live vortices,
+    /// `[2]` vortex-splat overflows this frame, `[3]` vortices clamped this frame.
     /// The live count is known on the device only.
     pub counters: &'a wgpu::Buffer,
     pub capacity: u32,

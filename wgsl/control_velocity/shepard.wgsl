@@ -10,7 +10,7 @@
 // the eight invocations of a bin walk the same particles in step (uniform
 // loop bounds), where one cell per invocation in index order put neighbours
 // in different bins: divergent loops of scattered loads, which a CPU-hosted
-// driver pays for in full (lavapipe 344 -> 83 ms at sphere-turbulent). Each
+// driver pays for in full (lavapipe 344 -> 78 ms at sphere-turbulent). Each
 // cell's sum is still the twin's term by term, in the twin's order: a
 // particle outside r_v adds a selected +0, which leaves a sum that is never
 // -0 unchanged.

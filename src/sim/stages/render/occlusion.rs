@@ -72,7 +72,7 @@ fn occlusion_one(
 }
 
 /// [`occlusion`] on every core: markers are independent, each counted (by
-/// [`occluders_clamped`]) and smoothed as the twin does it (the same bits).
+/// `occluders_clamped`) and smoothed as the twin does it (the same bits).
 #[allow(clippy::too_many_arguments)]
 pub fn occlusion_par(
     sim: &SimParams,
