@@ -1,7 +1,7 @@
 //! Grid geometry shared by every grid in a scene; twin of `wgsl/shared/grid.wgsl`.
 
 use crate::error::{Result, WispError};
-use glam::{UVec3, Vec3};
+use glam::{IVec3, UVec3, Vec3};
 
 /// An axis-aligned grid of cubic cells with values at cell centres.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -65,6 +65,21 @@ impl Grid {
             inv_cell: self.inv_cell(),
             max: self.max_corner().to_array(),
         }
+    }
+
+    /// The flat indices of the cells of the 3 × 3 × 3 block around `c` that
+    /// lie in the grid, z slowest and x fastest: the order every binned
+    /// gather walks its neighbour bins in (kernels and twins alike).
+    pub fn around(&self, c: IVec3) -> impl Iterator<Item = usize> + '_ {
+        (-1..=1).flat_map(move |dz| {
+            (-1..=1).flat_map(move |dy| {
+                (-1..=1).filter_map(move |dx| {
+                    let q = c + IVec3::new(dx, dy, dz);
+                    let inside = q.cmpge(IVec3::ZERO).all() && q.as_uvec3().cmplt(self.dims).all();
+                    inside.then(|| self.index(q.as_uvec3()))
+                })
+            })
+        })
     }
 
     pub fn index(&self, c: UVec3) -> usize {

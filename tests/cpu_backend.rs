@@ -122,17 +122,31 @@ fn the_parallel_primitives_are_the_twins_at_sizes_that_split() {
 
 /// The bin-by-bin Shepard gather of the parallel path against the twin's
 /// cell-by-cell one, bit for bit: bins of 4–5 cells a side (the shipped
-/// scenes' shape), of 10–11 (many rounds of eight cells a bin) and narrower
-/// than a cell (a bin holds one cell or none), at 1 and 3 threads.
+/// scenes' shape), of 10–11 (many rounds of eight cells a bin), narrower
+/// than a cell (a bin holds one cell or none), and on a flat domain (64 × 32
+/// × 64 cells: bins as wide as the widest axis needs, the last ones short),
+/// at 1 and 3 threads.
 #[test]
 fn the_parallel_shepard_gather_is_the_twin() {
     use wisp::sim::stages::control_velocity as cv;
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/sphere-turbulent.toml");
-    for (count, radius) in [(20_000u32, 0.15f32), (2_000, 0.3), (20_000, 0.02)] {
+    let flat = ([-1.0, -0.45, -1.0], [1.0, 0.55, 1.0]);
+    for (count, radius, domain) in [
+        (20_000u32, 0.15f32, None),
+        (2_000, 0.3, None),
+        (20_000, 0.02, None),
+        (20_000, 0.15, Some(flat)),
+    ] {
         let mut sc = Scene::load(&path).unwrap();
         sc.control.count = count;
         sc.control.velocity_radius = radius;
+        if let Some((min, max)) = domain {
+            (sc.domain.min, sc.domain.max) = (min, max);
+        }
         let sim = wisp::sim::params::SimParams::from_scene(&sc);
+        if domain.is_some() {
+            assert_eq!(sim.grid().dims, glam::UVec3::new(64, 32, 64), "the flat domain's grid");
+        }
         let n = count as usize;
         let mut s = wisp::rng::Stream::new(count ^ radius.to_bits(), 0);
         let mut r = |lo: f32, hi: f32| Vec4::new(s.range(lo, hi), s.range(lo, hi), s.range(lo, hi), 0.0);

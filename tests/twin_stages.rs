@@ -683,22 +683,35 @@ fn attraction_case(control: &str, substeps: u32) {
 /// The Shepard gather at three bin sizes against a 64³ grid of 0.031 cells:
 /// bins of 4–5 cells a side (the shipped scenes' shape, ragged), bins of
 /// 10–11 (over a thousand cells a bin: many rounds of the kernel's eight
-/// invocations), and bins narrower than a cell (a bin holds one cell or
-/// none).
+/// invocations), bins narrower than a cell (a bin holds one cell or none),
+/// and a flat domain (64 × 32 × 64 cells: bins as wide as the widest axis
+/// needs, the last ones short).
 #[test]
 fn shepard_gather_matches_twin() {
     let Some(g) = common::gpu("shepard_gather_matches_twin") else {
         return;
     };
-    for (count, radius) in [(20_000, 0.15), (2_000, 0.3), (20_000, 0.02)] {
-        shepard_case(g, count, radius);
+    let flat = ([-1.0, -0.45, -1.0], [1.0, 0.55, 1.0]);
+    for (count, radius, domain) in [
+        (20_000, 0.15, None),
+        (2_000, 0.3, None),
+        (20_000, 0.02, None),
+        (20_000, 0.15, Some(flat)),
+    ] {
+        shepard_case(g, count, radius, domain);
     }
 }
 
-fn shepard_case(g: &common::Gpu, count: u32, radius: f32) {
+fn shepard_case(g: &common::Gpu, count: u32, radius: f32, domain: Option<([f32; 3], [f32; 3])>) {
     let ctx = &g.ctx;
-    let sc = scene(&format!("[control]\ncount = {count}\nvelocity_radius = {radius}\n"));
+    let mut sc = scene(&format!("[control]\ncount = {count}\nvelocity_radius = {radius}\n"));
+    if let Some((min, max)) = domain {
+        (sc.domain.min, sc.domain.max) = (min, max);
+    }
     let sim = SimParams::from_scene(&sc);
+    if domain.is_some() {
+        assert_eq!(sim.grid().dims, glam::UVec3::new(64, 32, 64), "the flat domain's grid");
+    }
     let n = sim.n_controls as usize;
     let mut cp = common::points(61, n, -0.6, 0.5);
     for p in cp.iter_mut().skip(n - n / 40) {

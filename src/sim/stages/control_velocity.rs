@@ -18,7 +18,7 @@ use crate::prims::{Primitives, WORKGROUP};
 use crate::sim::gpu::Core;
 use crate::sim::params::SimParams;
 use crate::sim::shared::v3;
-use glam::{IVec3, UVec3, Vec3, Vec4};
+use glam::{UVec3, Vec3, Vec4};
 
 pub const PRIM_KERNELS: &[&str] = &[
     "prims/bin_keys.wgsl",
@@ -73,25 +73,16 @@ fn gather_cell(sim: &SimParams, ranges: &[u32], i: usize, particle: impl Fn(usiz
         .as_ivec3();
     let mut sum_w = 0.0f32;
     let mut sum_v = Vec3::ZERO;
-    for dz in -1..=1 {
-        for dy in -1..=1 {
-            for dx in -1..=1 {
-                let q = bc + IVec3::new(dx, dy, dz);
-                if q.cmplt(IVec3::ZERO).any() || q.as_uvec3().cmpge(b.dims).any() {
-                    continue;
-                }
-                let bi = b.index(q.as_uvec3());
-                for s in ranges[2 * bi]..ranges[2 * bi + 1] {
-                    let (p, v) = particle(s as usize);
-                    let e = x - p;
-                    let d2 = e.dot(e);
-                    if d2 < r2 {
-                        let a = r2 - d2;
-                        let w = a * a * a;
-                        sum_w += w;
-                        sum_v += w * v;
-                    }
-                }
+    for bi in b.around(bc) {
+        for s in ranges[2 * bi]..ranges[2 * bi + 1] {
+            let (p, v) = particle(s as usize);
+            let e = x - p;
+            let d2 = e.dot(e);
+            if d2 < r2 {
+                let a = r2 - d2;
+                let w = a * a * a;
+                sum_w += w;
+                sum_v += w * v;
             }
         }
     }
@@ -197,29 +188,19 @@ fn shepard_eight(sim: &SimParams, ranges: &[u32], packed: &[(Vec3, Vec3)], bc: U
     };
     let xs = [block(0), block(1)];
     let mut sums = [Four::default(); 2];
-    let bc = bc.as_ivec3();
-    for dz in -1..=1 {
-        for dy in -1..=1 {
-            for dx in -1..=1 {
-                let q = bc + IVec3::new(dx, dy, dz);
-                if q.cmplt(IVec3::ZERO).any() || q.as_uvec3().cmpge(b.dims).any() {
-                    continue;
-                }
-                let bi = b.index(q.as_uvec3());
-                for &(p, v) in &packed[ranges[2 * bi] as usize..ranges[2 * bi + 1] as usize] {
-                    for (s, &(x, y, z)) in sums.iter_mut().zip(&xs) {
-                        let (ex, ey, ez) = (x - Vec4::splat(p.x), y - Vec4::splat(p.y), z - Vec4::splat(p.z));
-                        // The twin's e.dot(e): (x² + y²) + z².
-                        let d2 = ex * ex + ey * ey + ez * ez;
-                        let a = r2v - d2;
-                        let w = a * a * a;
-                        let inside = d2.cmplt(r2v);
-                        s.w += Vec4::select(inside, w, Vec4::ZERO);
-                        s.vx += Vec4::select(inside, w * v.x, Vec4::ZERO);
-                        s.vy += Vec4::select(inside, w * v.y, Vec4::ZERO);
-                        s.vz += Vec4::select(inside, w * v.z, Vec4::ZERO);
-                    }
-                }
+    for bi in b.around(bc.as_ivec3()) {
+        for &(p, v) in &packed[ranges[2 * bi] as usize..ranges[2 * bi + 1] as usize] {
+            for (s, &(x, y, z)) in sums.iter_mut().zip(&xs) {
+                let (ex, ey, ez) = (x - Vec4::splat(p.x), y - Vec4::splat(p.y), z - Vec4::splat(p.z));
+                // The twin's e.dot(e): (x² + y²) + z².
+                let d2 = ex * ex + ey * ey + ez * ez;
+                let a = r2v - d2;
+                let w = a * a * a;
+                let inside = d2.cmplt(r2v);
+                s.w += Vec4::select(inside, w, Vec4::ZERO);
+                s.vx += Vec4::select(inside, w * v.x, Vec4::ZERO);
+                s.vy += Vec4::select(inside, w * v.y, Vec4::ZERO);
+                s.vz += Vec4::select(inside, w * v.z, Vec4::ZERO);
             }
         }
     }

@@ -311,25 +311,16 @@ pub fn vortex_pse(
             .as_ivec3();
         let si3 = wi.w * wi.w * wi.w;
         let mut dw = Vec3::ZERO;
-        for dz in -1..=1 {
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    let q = bc + IVec3::new(dx, dy, dz);
-                    if q.cmplt(IVec3::ZERO).any() || q.as_uvec3().cmpge(b.dims).any() {
-                        continue;
-                    }
-                    let bi = b.index(q.as_uvec3());
-                    for s in ranges[2 * bi]..ranges[2 * bi + 1] {
-                        let j = order[s as usize] as usize;
-                        if j == i {
-                            continue;
-                        }
-                        let wj = vomega[j];
-                        let d = (1.0 - (vpos[j].truncate() - p).length() / vp.pse_distance).clamp(0.0, 1.0);
-                        if d > 0.0 {
-                            dw += d * (wj.w * wj.w * wj.w * wj.truncate() - si3 * wi.truncate());
-                        }
-                    }
+        for bi in b.around(bc) {
+            for s in ranges[2 * bi]..ranges[2 * bi + 1] {
+                let j = order[s as usize] as usize;
+                if j == i {
+                    continue;
+                }
+                let wj = vomega[j];
+                let d = (1.0 - (vpos[j].truncate() - p).length() / vp.pse_distance).clamp(0.0, 1.0);
+                if d > 0.0 {
+                    dw += d * (wj.w * wj.w * wj.w * wj.truncate() - si3 * wi.truncate());
                 }
             }
         }
