@@ -87,11 +87,16 @@ async fn report_async() -> String {
                     String::new()
                 }
             );
-            let _ = writeln!(
-                s,
-                "  radix sort ranking       : {}",
-                crate::prims::sort::Ranking::for_adapter(f & gpu::OPTIONAL_FEATURES, &i).describe()
-            );
+            let ranking = crate::prims::sort::Ranking::for_adapter(f & gpu::OPTIONAL_FEATURES, &i);
+            // A WISP_SORT_RANKING that did not take (misspelt, or a kernel
+            // this adapter cannot run) is said here rather than ignored.
+            let ignored = match std::env::var("WISP_SORT_RANKING") {
+                Ok(v) if v.trim() != ranking.name() => format!(
+                    " (WISP_SORT_RANKING={v:?} ignored: not one of portable, subgroup, serial, or not runnable here)"
+                ),
+                _ => String::new(),
+            };
+            let _ = writeln!(s, "  radix sort ranking       : {}{ignored}", ranking.describe());
             let _ = writeln!(
                 s,
                 "  float32 atomics          : {}",

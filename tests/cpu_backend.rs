@@ -124,8 +124,8 @@ fn the_parallel_primitives_are_the_twins_at_sizes_that_split() {
 /// cell-by-cell one, bit for bit: bins of 4–5 cells a side (the shipped
 /// scenes' shape), of 10–11 (many rounds of eight cells a bin), narrower
 /// than a cell (a bin holds one cell or none), and on a flat domain (64 × 32
-/// × 64 cells: bins as wide as the widest axis needs, the last ones short),
-/// at 1 and 3 threads.
+/// × 64 cells: bins as wide as the widest axis needs, the last ones short)
+/// and of 32 cells a side (two bins a side), at 1 and 3 threads.
 #[test]
 fn the_parallel_shepard_gather_is_the_twin() {
     use wisp::sim::stages::control_velocity as cv;
@@ -136,6 +136,7 @@ fn the_parallel_shepard_gather_is_the_twin() {
         (2_000, 0.3, None),
         (20_000, 0.02, None),
         (20_000, 0.15, Some(flat)),
+        (1_000, 0.9, None),
     ] {
         let mut sc = Scene::load(&path).unwrap();
         sc.control.count = count;

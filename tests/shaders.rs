@@ -236,6 +236,11 @@ fn shared_struct_sizes_match() {
             size_of::<sort::RadixParams>(),
         ),
         (
+            "prims/radix_scatter_serial.wgsl",
+            "RadixParams",
+            size_of::<sort::RadixParams>(),
+        ),
+        (
             "prims/float_keys.wgsl",
             "FloatKeyParams",
             size_of::<sort::FloatKeyParams>(),

@@ -684,8 +684,9 @@ fn attraction_case(control: &str, substeps: u32) {
 /// bins of 4–5 cells a side (the shipped scenes' shape, ragged), bins of
 /// 10–11 (over a thousand cells a bin: many rounds of the kernel's eight
 /// invocations), bins narrower than a cell (a bin holds one cell or none),
-/// and a flat domain (64 × 32 × 64 cells: bins as wide as the widest axis
-/// needs, the last ones short).
+/// a flat domain (64 × 32 × 64 cells: bins as wide as the widest axis
+/// needs, the last ones short), and bins of 32 cells a side (two a side: the
+/// kernel spreads each over hundreds of workgroups).
 #[test]
 fn shepard_gather_matches_twin() {
     let Some(g) = common::gpu("shepard_gather_matches_twin") else {
@@ -697,6 +698,7 @@ fn shepard_gather_matches_twin() {
         (2_000, 0.3, None),
         (20_000, 0.02, None),
         (20_000, 0.15, Some(flat)),
+        (1_000, 0.9, None),
     ] {
         shepard_case(g, count, radius, domain);
     }

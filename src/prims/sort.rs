@@ -54,8 +54,8 @@ impl Ranking {
     /// `Serial` on a CPU adapter, else `Subgroup` where the device has
     /// subgroups no smaller than 8, else `Portable`. `WISP_SORT_RANKING`
     /// (`portable`, `subgroup`, `serial`) names one instead (a driver whose
-    /// subgroups misbehave; measurements); one the device cannot run is
-    /// ignored.
+    /// subgroups misbehave; measurements); a name that is not one of them,
+    /// or one the device cannot run, is ignored (`wisp info` says so).
     pub fn for_device(ctx: &crate::gpu::GpuContext) -> Self {
         Self::for_adapter(ctx.features(), &ctx.info)
     }

@@ -3,10 +3,13 @@
 // (bins are at least r_v wide), copied into bin order by bin_gather.wgsl.
 // w = (r_v^2 - d^2)^3 inside r_v; zero velocity where no particle reaches.
 //
-// Work is split by bin, not by cell: eight invocations take one bin, the
-// cells whose centres fall in it (a box of cells: a cell's bin coordinate
-// along an axis depends on that axis alone and never decreases along it),
-// eight cells each. Each particle is then loaded once for eight cells, and
+// Work is split by bin, not by cell: eight invocations take one piece of
+// a bin, eight cells each, the cells being those whose centres fall in the
+// bin (a box of cells: a cell's bin coordinate along an axis depends on
+// that axis alone and never decreases along it), 64 a round. A bin has
+// `shepard_pieces` pieces (enough for the largest bin's rounds, so wide
+// bins still spread over many workgroups); piece p takes rounds p,
+// p + pieces, ... so every cell is written whatever the bins hold. Each particle is then loaded once for eight cells, and
 // the eight invocations of a bin walk the same particles in step (uniform
 // loop bounds), where one cell per invocation in index order put neighbours
 // in different bins: divergent loops of scattered loads, which a CPU-hosted
@@ -17,7 +20,8 @@
 // Twin: sim::stages::control_velocity::shepard.
 #include "shared/sim.wgsl"
 
-// Invocations per bin, and cells per invocation (two blocks of four).
+// Invocations per piece of a bin, and cells per invocation (two blocks of
+// four).
 const PER_BIN: u32 = 8u;
 const CELLS: u32 = 8u;
 
@@ -91,12 +95,25 @@ fn write_cell(c: vec3<u32>, sw: f32, sv: vec3<f32>) {
     velocity[grid_index(sim.grid, c)] = vec4<f32>(u, 0.0);
 }
 
+// Pieces per bin: rounds of 64 cells in a bin of at most `per` cells a side,
+// per = the most grid cells a bin spans along an axis, plus one. Integers
+// only, so the host's dispatch (control_velocity::shepard_pieces) agrees.
+fn shepard_pieces() -> u32 {
+    let g = sim.grid.dims;
+    let b = sim.bins.dims;
+    let a = (g + b - vec3<u32>(1u)) / b;
+    let per = max(a.x, max(a.y, a.z)) + 1u;
+    return (per * per * per + PER_BIN * CELLS - 1u) / (PER_BIN * CELLS);
+}
+
 @compute @workgroup_size(64)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
     let g = sim.grid;
     let b = sim.bins;
-    let bin = wisp_workgroup_index(wid, nwg) * (64u / PER_BIN) + lid / PER_BIN;
+    let pieces = shepard_pieces();
+    let group = wisp_workgroup_index(wid, nwg) * (64u / PER_BIN) + lid / PER_BIN;
+    let bin = group / pieces;
     if (bin >= b.n_cells) {
         return;
     }
@@ -107,7 +124,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let ext = hi - lo;
     let m = ext.x * ext.y * ext.z;
     let r2 = sim.velocity_radius * sim.velocity_radius;
-    for (var first = 0u; first < m; first += PER_BIN * CELLS) {
+    for (var first = (group % pieces) * PER_BIN * CELLS; first < m; first += pieces * PER_BIN * CELLS) {
         let k0 = first + t * CELLS;
         if (k0 >= m) {
             break;

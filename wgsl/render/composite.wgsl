@@ -31,9 +31,9 @@ struct Sprite {
 fn sprite(p: vec3<f32>, s: f32, v: u32) -> Sprite {
     var out: Sprite;
     let c = rp.view_proj * vec4<f32>(p, 1.0);
-    // An equilateral triangle around the unit disc, its inradius 1.005 so
-    // that no centre inside the disc falls outside it by rounding (pixels
-    // outside the disc are discarded below).
+    // An equilateral triangle around the unit disc, its inradius just over
+    // 1.004 (1.7407 / sqrt(3)), so that no centre inside the disc falls
+    // outside it by rounding (pixels outside the disc are discarded below).
     var corners = array<vec2<f32>, 3>(vec2(0.0, 2.01), vec2(-1.7407, -1.005), vec2(1.7407, -1.005));
     let k = corners[v];
     // Not emitted, behind the camera, or a non-finite projection (a camera

@@ -1,5 +1,6 @@
-// What the radix sort's kernels share (radix_histogram, radix_scatter and
-// radix_scatter_subgroup): the keys per block and the pass's parameters.
+// What the radix sort's kernels share (radix_histogram, and the scatters
+// radix_scatter, radix_scatter_subgroup and radix_scatter_serial): the keys
+// per block and the pass's parameters.
 // Twin: prims::sort (BLOCK, RadixParams).
 
 const BLOCK: u32 = 4096u;

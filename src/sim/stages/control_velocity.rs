@@ -243,8 +243,9 @@ kernel! {
 }
 
 kernel! {
-    /// `wgsl/control_velocity/shepard.wgsl`: [`SHEPARD_PER_BIN`] threads
-    /// per bin, eight of the bin's cells each; dispatch [`shepard_threads`].
+    /// `wgsl/control_velocity/shepard.wgsl`: [`SHEPARD_PER_BIN`] threads per
+    /// piece of a bin, eight of the bin's cells each; dispatch
+    /// [`shepard_threads`].
     pub struct ShepardBinds("control_velocity/shepard.wgsl", "wisp.shepard", WORKGROUP_64) {
         sim, ranges, sorted_pos, sorted_vel, velocity
     }
@@ -256,9 +257,20 @@ const WORKGROUP_64: u32 = 64;
 /// Threads of `shepard.wgsl` that share one bin (`PER_BIN` there).
 pub const SHEPARD_PER_BIN: u32 = 8;
 
-/// The threads `shepard.wgsl` is dispatched with: [`SHEPARD_PER_BIN`] a bin.
+/// Pieces of each bin in `shepard.wgsl` (its `shepard_pieces`, the same
+/// integers): rounds of 64 cells for a bin of at most `per` cells a side,
+/// `per` = the most grid cells a bin spans along an axis, plus one. Wide
+/// bins (a large r_v) so still spread over many workgroups.
+pub fn shepard_pieces(sim: &SimParams) -> u32 {
+    let (g, b) = (sim.grid().dims, sim.bins().dims);
+    let per = ((g + b - UVec3::ONE) / b).max_element() + 1;
+    (per * per * per).div_ceil(64)
+}
+
+/// The threads `shepard.wgsl` is dispatched with: [`SHEPARD_PER_BIN`] for
+/// each piece of each bin.
 pub fn shepard_threads(sim: &SimParams) -> usize {
-    sim.bins().n_cells() * SHEPARD_PER_BIN as usize
+    sim.bins().n_cells() * shepard_pieces(sim) as usize * SHEPARD_PER_BIN as usize
 }
 
 pub const KERNELS: &[Kernel] = &[GatherBinds::KERNEL, ShepardBinds::KERNEL];
