@@ -772,7 +772,7 @@ fn shepard_case(g: &common::Gpu, count: u32, radius: f32, domain: Option<([f32; 
     // a thread, particles outside r_v adding a selected +0), so only a
     // compiler that fuses a multiply and an add could change a bit; a CPU
     // adapter (lavapipe) does not.
-    if ctx.info.device_type == wgpu::DeviceType::Cpu {
+    if wisp::backend::is_software(&ctx.info) {
         let bits = |v: &[Vec4]| v.iter().map(|x| x.to_array().map(f32::to_bits)).collect::<Vec<_>>();
         let same = bits(&gvel).iter().zip(bits(&cvel)).filter(|(a, b)| **a == *b).count();
         assert_eq!(same, cvel.len(), "r_v {radius}: cells equal to the twin's bit for bit");
