@@ -35,7 +35,6 @@ sources!(
     "prims/bin_keys.wgsl",
     "prims/bin_ranges.wgsl",
     "prims/count_add.wgsl",
-    "prims/fixed_to_f32.wgsl",
     "prims/float_keys.wgsl",
     "prims/grid_sample.wgsl",
     "prims/radix_histogram.wgsl",

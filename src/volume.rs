@@ -25,7 +25,7 @@ use glam::{UVec3, Vec3, Vec4};
 use crate::error::{Result, WispError};
 use crate::gpu::{whole, GpuContext};
 use crate::grid::Grid;
-use crate::prims::blur::{tent_blur_3d, BlurPlan};
+use crate::prims::blur::{tent_blur_3d_fixed, BlurPlan};
 use crate::prims::scan::{exclusive_scan, ScanPlan};
 use crate::prims::splat::{self, SplatParams, SplatPlan, SplatScale};
 use crate::prims::Primitives;
@@ -198,7 +198,7 @@ impl ActiveBlocks {
 }
 
 /// Blurred marker counts per voxel of `grid` (the CPU twin of the GPU chain:
-/// splat, fixed → f32, tent blur of `radius` voxels). `markers` are vec4
+/// splat, then the tent blur of `radius` voxels reading the fixed-point grid). `markers` are vec4
 /// slots, xyz used; NaN slots (not emitted) are skipped.
 pub fn density_cpu(grid: &Grid, radius: u32, markers: &[Vec4]) -> Result<Vec<f32>> {
     let n = u32::try_from(markers.len())
@@ -207,14 +207,7 @@ pub fn density_cpu(grid: &Grid, radius: u32, markers: &[Vec4]) -> Result<Vec<f32
     let mut fixed = vec![0i32; grid.n_cells()];
     let mut status = [0u32; 2];
     splat::splat(&SplatParams::new(grid, n, scale), markers, &mut fixed, &mut status);
-    let mut f = vec![0f32; grid.n_cells()];
-    let fp = splat::FixedParams {
-        n: grid.n_cells() as u32,
-        inv_scale: 1.0 / scale.one(),
-        _pad: [0; 2],
-    };
-    splat::fixed_to_f32(&fp, &fixed, &mut f);
-    tent_blur_3d(grid.dims, radius, &f)
+    tent_blur_3d_fixed(grid.dims, radius, &fixed, 1.0 / scale.one())
 }
 
 crate::kernel::kernel! {
@@ -405,7 +398,14 @@ impl DensityPlan {
             // Split like the simulation's marker buffers: one splat per piece.
             let splat = SplatPlan::split(prims, grid, positions, count, count.max(1))?;
             let density = ctx.storage_buffer("wisp.volume.density", grid.n_cells() as u64 * 4)?;
-            let blur = BlurPlan::new(prims, grid.dims, radius, &splat.density, &density)?;
+            let blur = BlurPlan::from_fixed(
+                prims,
+                grid.dims,
+                radius,
+                &splat.fixed,
+                1.0 / splat.scale.one(),
+                &density,
+            )?;
             let blocks = BlocksPlan::new(ctx, prims, pipes, &density, grid)?;
             Ok(DensityPlan {
                 splat,
@@ -418,7 +418,6 @@ impl DensityPlan {
 
     pub fn record(&self, prims: &Primitives, pipes: &VolumePipelines, enc: &mut wgpu::CommandEncoder) {
         self.splat.record(prims, enc);
-        self.splat.record_to_f32(prims, enc);
         self.blur.record(prims, enc);
         self.blocks.record(prims, pipes, enc);
     }

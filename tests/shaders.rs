@@ -212,11 +212,6 @@ fn shared_struct_sizes_match() {
             size_of::<testing::SampleParams>(),
         ),
         ("prims/splat.wgsl", "SplatParams", size_of::<splat::SplatParams>()),
-        (
-            "prims/fixed_to_f32.wgsl",
-            "FixedParams",
-            size_of::<splat::FixedParams>(),
-        ),
         ("prims/tent_blur.wgsl", "BlurParams", size_of::<blur::BlurParams>()),
         ("prims/scan_reduce.wgsl", "ScanParams", size_of::<scan::ScanParams>()),
         ("prims/scan_down.wgsl", "ScanParams", size_of::<scan::ScanParams>()),

@@ -57,20 +57,29 @@ fn splat_of_a_million_particles_into_64_cubed_is_exact() {
     assert!(total > 850_000.0 && total < 950_000.0, "{total}");
     assert!(*cpu.iter().max().unwrap() as f32 / plan.scale.one() > 1000.0);
 
-    // f32 conversion of the same grid.
-    twin::poison(&g.ctx, &plan.density);
+    // The blur reading that grid as f32 (the conversion in its x pass) is the
+    // blur of the converted grid, on the CPU to the bit and on the GPU within
+    // the blur's own tolerance (on a CPU adapter, to the bit).
+    let scale = 1.0 / plan.scale.one();
+    let converted: Vec<f32> = cpu.iter().map(|&v| v as f32 * scale).collect();
+    let want = blur::tent_blur_3d(grid.dims, 3, &converted).unwrap();
+    let fused = blur::tent_blur_3d_fixed(grid.dims, 3, &cpu, scale).unwrap();
+    assert!(fused.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()));
+    let out = g.ctx.storage_buffer("out", grid.n_cells() as u64 * 4).unwrap();
+    let bp = BlurPlan::from_fixed(&g.prims, grid.dims, 3, &plan.fixed, scale, &out).unwrap();
+    twin::poison(&g.ctx, &out);
     let mut enc = g.ctx.encoder("test");
-    plan.record_to_f32(&g.prims, &mut enc);
+    bp.record(&g.prims, &mut enc);
     g.ctx.submit_and_wait(enc).unwrap();
-    let gd: Vec<f32> = twin::read(&g.ctx, &plan.density, grid.n_cells()).unwrap();
-    let mut cd = vec![0f32; grid.n_cells()];
-    let fp = splat::FixedParams {
-        n: grid.n_cells() as u32,
-        inv_scale: 1.0 / plan.scale.one(),
-        _pad: [0; 2],
-    };
-    splat::fixed_to_f32(&fp, &cpu, &mut cd);
-    assert!(gd.iter().zip(&cd).all(|(a, b)| a.to_bits() == b.to_bits()));
+    let gb: Vec<f32> = twin::read(&g.ctx, &out, grid.n_cells()).unwrap();
+    let err = twin::max_rel_error(&gb, &want, 1e-6);
+    assert!(err <= 1e-6, "blur of the fixed-point grid: relative error {err}");
+    if wisp::backend::is_software(&g.ctx.info) {
+        assert!(gb.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()));
+    }
+    // The grid the blur read is the splat's, untouched.
+    assert_eq!(twin::read::<i32>(&g.ctx, &plan.fixed, grid.n_cells()).unwrap(), cpu);
+    assert!(BlurPlan::from_fixed(&g.prims, grid.dims, 3, &plan.fixed, 0.0, &out).is_err());
 }
 
 #[test]
@@ -128,6 +137,8 @@ fn tent_blur_matches_twin_within_1e6_relative() {
         (UVec3::new(37, 64, 29), 7),
         (UVec3::new(40, 33, 50), 16),
         (UVec3::new(5, 3, 70), 16), // radius beyond the grid's extent
+        (UVec3::new(9, 15, 17), 2), // lines one cell past a run of eight, and one short of two
+        (UVec3::new(1, 7, 8), 1),   // a line of one cell, a run cut short, exactly one run
     ] {
         let n = (dims.x * dims.y * dims.z) as usize;
         // Density-like input: non-negative, mostly small, some empty cells.
@@ -138,6 +149,16 @@ fn tent_blur_matches_twin_within_1e6_relative() {
         let (gpu, cpu) = blur_both(g, dims, radius, &src);
         let err = twin::max_rel_error(&gpu, &cpu, 1e-6);
         assert!(err <= 1e-6, "dims {dims} radius {radius}: relative error {err}");
+        // Each output adds the twin's terms in the twin's order (terms outside
+        // its window add a selected +0), so only a compiler that fuses a
+        // multiply and an add could change a bit; a CPU adapter does not.
+        if wisp::backend::is_software(&g.ctx.info) {
+            let same = gpu.iter().zip(&cpu).filter(|(a, b)| a.to_bits() == b.to_bits()).count();
+            assert_eq!(
+                same, n,
+                "dims {dims} radius {radius}: cells equal to the twin's bit for bit"
+            );
+        }
     }
 }
 

@@ -2,6 +2,11 @@
 //!
 //! Radius r (1 to 16 cells): weights (r + 1 − |k|)/(r + 1)² for |k| ≤ r, which
 //! sum to one; cells outside the grid count as zero.
+//!
+//! The x pass can read a splat's fixed-point grid instead
+//! ([`BlurPlan::from_fixed`], [`tent_blur_3d_fixed`]): each i32 becomes
+//! `f32(v) · scale` as it is read, the conversion a separate pass would
+//! make, so the blur is the same to the bit without that pass and its grid.
 
 use super::{groups, Primitives, WORKGROUP as WG};
 use crate::error::{Result, WispError};
@@ -10,6 +15,16 @@ use glam::UVec3;
 
 pub const WORKGROUP: u32 = WG;
 pub const MAX_RADIUS: u32 = 16;
+/// Cells along the axis each kernel invocation blurs (`RUN` in the kernel).
+pub const BLUR_RUN: u32 = 8;
+
+/// Invocations one axis pass dispatches: every line along `axis` cut into
+/// runs of [`BLUR_RUN`] cells.
+pub fn blur_threads(dims: UVec3, axis: usize) -> usize {
+    let mut d = dims;
+    d[axis] = d[axis].div_ceil(BLUR_RUN);
+    (d.x * d.y * d.z) as usize
+}
 
 /// Mirrors WGSL `struct BlurParams` (wgsl/prims/tent_blur.wgsl).
 #[repr(C)]
@@ -20,7 +35,9 @@ pub struct BlurParams {
     pub radius: u32,
     pub n_cells: u32,
     pub norm: f32,
-    pub _pad: u32,
+    /// 0 for an f32 source. Otherwise the source holds i32 fixed-point values,
+    /// each read as `v as f32 * fixed_scale`.
+    pub fixed_scale: f32,
 }
 
 impl BlurParams {
@@ -33,8 +50,17 @@ impl BlurParams {
             radius,
             n_cells: dims.x * dims.y * dims.z,
             norm: 1.0 / (r1 * r1),
-            _pad: 0,
+            fixed_scale: 0.0,
         })
+    }
+
+    /// The same pass reading an i32 fixed-point source at `scale` per unit
+    /// (`scale` finite and non-zero).
+    pub fn reading_fixed(self, scale: f32) -> Self {
+        BlurParams {
+            fixed_scale: scale,
+            ..self
+        }
     }
 }
 
@@ -45,15 +71,16 @@ pub fn check_radius(radius: u32) -> Result<()> {
     Ok(())
 }
 
-/// Twin of `tent_blur.wgsl` (one axis); buffers in binding order.
-pub fn tent_blur(params: &BlurParams, src: &[f32], dst: &mut [f32]) {
+/// Twin of `tent_blur.wgsl` (one axis); buffers in binding order. `src` is
+/// the source's bits: f32, or i32 fixed point when `params.fixed_scale` is set.
+pub fn tent_blur(params: &BlurParams, src: &[u32], dst: &mut [f32]) {
     for i in 0..params.n_cells {
         dst[i as usize] = tent_blur_cell(params, src, i);
     }
 }
 
 /// One cell of [`tent_blur`]: the kernel's thread.
-fn tent_blur_cell(params: &BlurParams, src: &[f32], i: u32) -> f32 {
+fn tent_blur_cell(params: &BlurParams, src: &[u32], i: u32) -> f32 {
     let [dx, dy, dz] = params.dims;
     let r = params.radius as i32;
     let c = [i % dx, (i / dx) % dy, i / (dx * dy)];
@@ -66,15 +93,24 @@ fn tent_blur_cell(params: &BlurParams, src: &[f32], i: u32) -> f32 {
     for k in -r..=r {
         let j = pos + k;
         if j >= 0 && j < len {
-            acc += (r + 1 - k.abs()) as f32 * src[(i as i32 + k * stride) as usize];
+            acc += (r + 1 - k.abs()) as f32 * source(params, src[(i as i32 + k * stride) as usize]);
         }
     }
     acc * params.norm
 }
 
+/// One source cell's value, from its bits.
+fn source(params: &BlurParams, bits: u32) -> f32 {
+    if params.fixed_scale != 0.0 {
+        bits as i32 as f32 * params.fixed_scale
+    } else {
+        f32::from_bits(bits)
+    }
+}
+
 /// [`tent_blur`] on every core: cells are independent, each computed as the
 /// twin computes it, so the result is the twin's bit for bit.
-pub fn tent_blur_par(params: &BlurParams, src: &[f32], dst: &mut [f32]) {
+pub fn tent_blur_par(params: &BlurParams, src: &[u32], dst: &mut [f32]) {
     use rayon::prelude::*;
     const BLOCK: usize = 1 << 14;
     dst[..params.n_cells as usize]
@@ -89,21 +125,45 @@ pub fn tent_blur_par(params: &BlurParams, src: &[f32], dst: &mut [f32]) {
 
 /// The whole 3-D blur on the CPU: `src` → `out`, three passes like the GPU plan.
 pub fn tent_blur_3d(dims: UVec3, radius: u32, src: &[f32]) -> Result<Vec<f32>> {
-    blur_3d_with(dims, radius, src, tent_blur)
+    blur_3d_with(dims, radius, bytemuck::cast_slice(src), 0.0, tent_blur)
 }
 
 /// [`tent_blur_3d`] on every core (the same bits).
 pub fn tent_blur_3d_par(dims: UVec3, radius: u32, src: &[f32]) -> Result<Vec<f32>> {
-    blur_3d_with(dims, radius, src, tent_blur_par)
+    blur_3d_with(dims, radius, bytemuck::cast_slice(src), 0.0, tent_blur_par)
 }
 
-fn blur_3d_with(dims: UVec3, radius: u32, src: &[f32], pass: fn(&BlurParams, &[f32], &mut [f32])) -> Result<Vec<f32>> {
+/// The 3-D blur of a fixed-point grid read at `scale` per unit, as
+/// [`BlurPlan::from_fixed`] runs it: [`tent_blur_3d`] of the grid converted
+/// to f32 (`v as f32 * scale`), bit for bit.
+pub fn tent_blur_3d_fixed(dims: UVec3, radius: u32, fixed: &[i32], scale: f32) -> Result<Vec<f32>> {
+    blur_3d_with(dims, radius, bytemuck::cast_slice(fixed), scale, tent_blur)
+}
+
+/// [`tent_blur_3d_fixed`] on every core (the same bits).
+pub fn tent_blur_3d_fixed_par(dims: UVec3, radius: u32, fixed: &[i32], scale: f32) -> Result<Vec<f32>> {
+    blur_3d_with(dims, radius, bytemuck::cast_slice(fixed), scale, tent_blur_par)
+}
+
+fn blur_3d_with(
+    dims: UVec3,
+    radius: u32,
+    src: &[u32],
+    fixed_scale: f32,
+    pass: fn(&BlurParams, &[u32], &mut [f32]),
+) -> Result<Vec<f32>> {
     let n = (dims.x * dims.y * dims.z) as usize;
     let mut a = vec![0.0; n];
     let mut b = vec![0.0; n];
-    pass(&BlurParams::new(dims, 0, radius)?, src, &mut a);
-    pass(&BlurParams::new(dims, 1, radius)?, &a, &mut b);
-    pass(&BlurParams::new(dims, 2, radius)?, &b, &mut a);
+    let first = BlurParams::new(dims, 0, radius)?;
+    let first = if fixed_scale != 0.0 {
+        first.reading_fixed(fixed_scale)
+    } else {
+        first
+    };
+    pass(&first, src, &mut a);
+    pass(&BlurParams::new(dims, 1, radius)?, bytemuck::cast_slice(&a), &mut b);
+    pass(&BlurParams::new(dims, 2, radius)?, bytemuck::cast_slice(&b), &mut a);
     Ok(a)
 }
 
@@ -120,17 +180,53 @@ pub struct BlurPlan {
 impl BlurPlan {
     pub fn new(p: &Primitives, dims: UVec3, radius: u32, src: &wgpu::Buffer, out: &wgpu::Buffer) -> Result<Self> {
         let ctx = p.ctx.clone();
-        ctx.scoped("BlurPlan::new", || Self::build(p, dims, radius, src, out))
+        ctx.scoped("BlurPlan::new", || Self::build(p, dims, radius, src, 0.0, out))
     }
 
-    fn build(p: &Primitives, dims: UVec3, radius: u32, src: &wgpu::Buffer, out: &wgpu::Buffer) -> Result<Self> {
+    /// The blur of a splat's fixed-point grid (`fixed`, i32 at `scale` per
+    /// unit, e.g. `1 / SplatScale::one()`), converted as the x pass reads it.
+    pub fn from_fixed(
+        p: &Primitives,
+        dims: UVec3,
+        radius: u32,
+        fixed: &wgpu::Buffer,
+        scale: f32,
+        out: &wgpu::Buffer,
+    ) -> Result<Self> {
+        let ctx = p.ctx.clone();
+        ctx.scoped("BlurPlan::from_fixed", || {
+            if scale == 0.0 || !scale.is_finite() {
+                return Err(WispError::invalid(
+                    "fixed-point blur scale",
+                    scale,
+                    "finite and non-zero",
+                ));
+            }
+            Self::build(p, dims, radius, fixed, scale, out)
+        })
+    }
+
+    fn build(
+        p: &Primitives,
+        dims: UVec3,
+        radius: u32,
+        src: &wgpu::Buffer,
+        fixed_scale: f32,
+        out: &wgpu::Buffer,
+    ) -> Result<Self> {
         let ctx = &p.ctx;
         let n = (dims.x * dims.y * dims.z) as u64;
         let scratch = ctx.storage_buffer("wisp.blur.scratch", n * 4)?;
         let io = [(src, out), (out, &scratch), (&scratch, out)];
         let mut passes = Vec::with_capacity(3);
         for (axis, (a, b)) in io.into_iter().enumerate() {
-            let u = ctx.uniform("wisp.blur.params", &BlurParams::new(dims, axis as u32, radius)?);
+            let bp = BlurParams::new(dims, axis as u32, radius)?;
+            let bp = if axis == 0 && fixed_scale != 0.0 {
+                bp.reading_fixed(fixed_scale)
+            } else {
+                bp
+            };
+            let u = ctx.uniform("wisp.blur.params", &bp);
             passes.push(ctx.bind("wisp.tent_blur", &p.tent_blur, &[whole(&u), whole(a), whole(b)]));
         }
         Ok(BlurPlan {
@@ -142,8 +238,8 @@ impl BlurPlan {
     }
 
     pub fn record(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {
-        let n = (self.dims.x * self.dims.y * self.dims.z) as usize;
-        for bg in &self.passes {
+        for (axis, bg) in self.passes.iter().enumerate() {
+            let n = blur_threads(self.dims, axis);
             dispatch(enc, "wisp.tent_blur", &p.tent_blur, bg, groups(n, WORKGROUP), None);
         }
     }

@@ -1,5 +1,6 @@
-//! Cloud-in-cell splat into a fixed-point `atomic<i32>` grid, and its
-//! conversion to f32. Kernels: `wgsl/prims/splat.wgsl`, `wgsl/prims/fixed_to_f32.wgsl`.
+//! Cloud-in-cell splat into a fixed-point `atomic<i32>` grid. Kernel:
+//! `wgsl/prims/splat.wgsl`. The grid reaches f32 through the blur, whose x
+//! pass converts it as it reads (`prims::blur::BlurPlan::from_fixed`).
 //!
 //! **Bound.** A plan is built for at most `max_particles` particles. Each
 //! particle adds at most 2^s to any one cell, with s the largest integer (≤ 30)
@@ -145,24 +146,8 @@ pub fn splat(params: &SplatParams, points: &[Vec4], grid: &mut [i32], status: &m
     }
 }
 
-/// Mirrors WGSL `struct FixedParams` (wgsl/prims/fixed_to_f32.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct FixedParams {
-    pub n: u32,
-    pub inv_scale: f32,
-    pub _pad: [u32; 2],
-}
-
-/// Twin of `fixed_to_f32.wgsl`.
-pub fn fixed_to_f32(params: &FixedParams, fixed: &[i32], out: &mut [f32]) {
-    for i in 0..params.n as usize {
-        out[i] = fixed[i] as f32 * params.inv_scale;
-    }
-}
-
 /// A splat of up to `max_particles` points (vec4, xyz used) from the caller's
-/// buffer into a fixed-point grid this plan owns, plus its f32 version.
+/// buffer into a fixed-point grid this plan owns.
 /// Points are bound in ranges no larger than the device's storage-binding
 /// limit, so the particle count is bounded by memory, not by one binding.
 #[derive(Debug)]
@@ -171,13 +156,10 @@ pub struct SplatPlan {
     pub scale: SplatScale,
     /// `n_cells` i32, fixed point, 2^scale.bits per particle.
     pub fixed: wgpu::Buffer,
-    /// `n_cells` f32, in particles (written by [`SplatPlan::record_to_f32`]).
-    pub density: wgpu::Buffer,
     /// [overflowing adds, non-finite particles].
     pub status: wgpu::Buffer,
     n: u32,
     splat_groups: Vec<(wgpu::BindGroup, u32)>,
-    to_f32: wgpu::BindGroup,
 }
 
 impl SplatPlan {
@@ -207,7 +189,6 @@ impl SplatPlan {
         let scale = SplatScale::for_particles(max_particles.max(1) as u64)?;
         let cells = grid.n_cells() as u64;
         let fixed = ctx.storage_buffer("wisp.splat.fixed", cells * 4)?;
-        let density = ctx.storage_buffer("wisp.splat.density", cells * 4)?;
         let status = ctx.storage_buffer("wisp.splat.status", 8)?;
         let splat_groups = points
             .pieces()
@@ -223,26 +204,13 @@ impl SplatPlan {
                 (bg, len as u32)
             })
             .collect();
-        let fp = FixedParams {
-            n: cells as u32,
-            inv_scale: 1.0 / scale.one(),
-            _pad: [0; 2],
-        };
-        let u = ctx.uniform("wisp.fixed_to_f32.params", &fp);
-        let to_f32 = ctx.bind(
-            "wisp.fixed_to_f32",
-            &p.fixed_to_f32,
-            &[whole(&u), whole(&fixed), whole(&density)],
-        );
         Ok(SplatPlan {
             grid: *grid,
             scale,
             fixed,
-            density,
             status,
             n,
             splat_groups,
-            to_f32,
         })
     }
 
@@ -261,18 +229,6 @@ impl SplatPlan {
         for (bg, len) in &self.splat_groups {
             dispatch(enc, "wisp.splat", &p.splat, bg, groups(*len as usize, WORKGROUP), None);
         }
-    }
-
-    /// Convert the fixed-point grid into `density` (f32 particles per cell).
-    pub fn record_to_f32(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {
-        dispatch(
-            enc,
-            "wisp.fixed_to_f32",
-            &p.fixed_to_f32,
-            &self.to_f32,
-            groups(self.grid.n_cells(), WORKGROUP),
-            None,
-        );
     }
 }
 
@@ -318,20 +274,6 @@ pub fn splat_par(params: &SplatParams, points: &[Vec4], grid: &mut [i32]) {
             }
         }
     });
-}
-
-/// [`fixed_to_f32`] on every core (the same products, so the same bits).
-pub fn fixed_to_f32_par(params: &FixedParams, fixed: &[i32], out: &mut [f32]) {
-    use rayon::prelude::*;
-    let n = params.n as usize;
-    out[..n]
-        .par_chunks_mut(1 << 16)
-        .zip(fixed[..n].par_chunks(1 << 16))
-        .for_each(|(o, f)| {
-            for (o, f) in o.iter_mut().zip(f) {
-                *o = *f as f32 * params.inv_scale;
-            }
-        });
 }
 
 #[cfg(test)]

@@ -1,27 +1,26 @@
 //! Stages **marker density** and **control density** (paper §4.1): particles
-//! splatted into a fixed-point count grid, converted to f32 and blurred with
-//! the separable tent filter of radius r_m (markers) or r_c (control
-//! particles). The control density runs after the control particles move, so
+//! splatted into a fixed-point count grid, then blurred with the separable
+//! tent filter of radius r_m (markers) or r_c (control particles), the blur's
+//! first pass reading the fixed-point counts as f32. The control density runs after the control particles move, so
 //! redistribution uses it this frame and dart throwing the next.
 //!
-//! Kernels: the primitives `wgsl/prims/splat.wgsl`, `fixed_to_f32.wgsl` and
-//! `tent_blur.wgsl`; twins [`density`] (through `prims::splat` and
+//! Kernels: the primitives `wgsl/prims/splat.wgsl` and `tent_blur.wgsl`; twins [`density`] (through `prims::splat` and
 //! `prims::blur`); host [`DensityGpu`].
 
 use crate::error::Result;
 use crate::grid::Grid;
-use crate::prims::blur::{tent_blur_3d, BlurPlan};
+use crate::prims::blur::{tent_blur_3d_fixed, tent_blur_3d_fixed_par, BlurPlan};
 use crate::prims::splat::{self, SplatParams, SplatPlan, SplatScale};
 use crate::prims::Primitives;
 use crate::split::SplitBuffer;
 use glam::Vec4;
 
 /// The primitive kernels this stage records.
-pub const PRIM_KERNELS: &[&str] = &["prims/splat.wgsl", "prims/fixed_to_f32.wgsl", "prims/tent_blur.wgsl"];
+pub const PRIM_KERNELS: &[&str] = &["prims/splat.wgsl", "prims/tent_blur.wgsl"];
 
 // ---- CPU twin ----
 
-/// Splat, fixed → f32, blur: the blurred density of `points` on `grid`.
+/// Splat, then blur (read as f32): the blurred density of `points` on `grid`.
 pub fn density(grid: &Grid, points: &[Vec4], radius: u32) -> Result<Vec<f32>> {
     let scale = SplatScale::for_particles(points.len().max(1) as u64)?;
     let mut fixed = vec![0i32; grid.n_cells()];
@@ -32,35 +31,22 @@ pub fn density(grid: &Grid, points: &[Vec4], radius: u32) -> Result<Vec<f32>> {
         &mut fixed,
         &mut status,
     );
-    let mut f = vec![0f32; grid.n_cells()];
-    let fp = splat::FixedParams {
-        n: grid.n_cells() as u32,
-        inv_scale: 1.0 / scale.one(),
-        _pad: [0; 2],
-    };
-    splat::fixed_to_f32(&fp, &fixed, &mut f);
-    tent_blur_3d(grid.dims, radius, &f)
+    tent_blur_3d_fixed(grid.dims, radius, &fixed, 1.0 / scale.one())
 }
 
 /// [`density`] on every core (the parallel CPU backend): the same splat,
-/// conversion and blur, each bit for bit the twin's.
+/// and blur, each bit for bit the twin's.
 pub fn density_par(grid: &Grid, points: &[Vec4], radius: u32) -> Result<Vec<f32>> {
     let scale = SplatScale::for_particles(points.len().max(1) as u64)?;
     let mut fixed = vec![0i32; grid.n_cells()];
     splat::splat_par(&SplatParams::new(grid, points.len() as u32, scale), points, &mut fixed);
-    let mut f = vec![0f32; grid.n_cells()];
-    let fp = splat::FixedParams {
-        n: grid.n_cells() as u32,
-        inv_scale: 1.0 / scale.one(),
-        _pad: [0; 2],
-    };
-    splat::fixed_to_f32_par(&fp, &fixed, &mut f);
-    crate::prims::blur::tent_blur_3d_par(grid.dims, radius, &f)
+    tent_blur_3d_fixed_par(grid.dims, radius, &fixed, 1.0 / scale.one())
 }
 
 // ---- GPU host ----
 
-/// A density field on the device: splat, fixed → f32, blur into `blurred`.
+/// A density field on the device: splat, then blur (reading the fixed-point
+/// grid) into `blurred`.
 #[derive(Debug)]
 pub struct DensityGpu {
     pub splat: SplatPlan,
@@ -73,13 +59,12 @@ impl DensityGpu {
     pub fn new(p: &Primitives, label: &str, grid: &Grid, points: &SplitBuffer, n: u32, radius: u32) -> Result<Self> {
         let splat = SplatPlan::split(p, grid, points, n, n.max(1))?;
         let blurred = p.ctx.storage_buffer(label, grid.n_cells() as u64 * 4)?;
-        let blur = BlurPlan::new(p, grid.dims, radius, &splat.density, &blurred)?;
+        let blur = BlurPlan::from_fixed(p, grid.dims, radius, &splat.fixed, 1.0 / splat.scale.one(), &blurred)?;
         Ok(DensityGpu { splat, blur, blurred })
     }
 
     pub fn record(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {
         self.splat.record(p, enc);
-        self.splat.record_to_f32(p, enc);
         self.blur.record(p, enc);
     }
 }
