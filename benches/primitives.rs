@@ -92,9 +92,9 @@ fn main() {
     };
     let prims = Primitives::new(&ctx).expect("pipelines");
     // The device's own ranking first, then every other one it runs.
-    let others: Vec<Primitives> = sort::Ranking::ALL
+    let others: Vec<Primitives> = sort::Ranking::runnable(prims.ranking, ctx.features(), &ctx.info)
         .into_iter()
-        .filter(|r| *r != prims.ranking && r.supported(ctx.features(), &ctx.info))
+        .skip(1)
         .map(|r| Primitives::with_ranking(&ctx, r).expect("sort pipelines"))
         .collect();
     let sort_row = |r: sort::Ranking| match r {

@@ -157,9 +157,9 @@ fn the_sort_orders_many_pieces_as_one_stable_sequence() {
     let low = low_limits();
     // Every ranking the device runs: the windows of a piece scatter are the
     // kernel's to get right.
-    let all: Vec<Primitives> = wisp::prims::sort::Ranking::ALL
+    let own = wisp::prims::sort::Ranking::for_device(&low);
+    let all: Vec<Primitives> = wisp::prims::sort::Ranking::runnable(own, low.features(), &low.info)
         .into_iter()
-        .filter(|r| r.supported(low.features(), &low.info))
         .map(|r| Primitives::with_ranking(&low, r).unwrap())
         .collect();
     // 1.5 M keys: six 1 MiB pieces in two 4 MiB buffers.

@@ -286,3 +286,35 @@ fn binning_matches_twin_exactly() {
         assert_eq!(binned, inside);
     }
 }
+
+#[test]
+fn runnable_rankings_put_the_devices_own_first_and_leave_out_what_it_cannot_run() {
+    let Some(g) = common::gpu("runnable_rankings_put_the_devices_own_first_and_leave_out_what_it_cannot_run") else {
+        return;
+    };
+    use sort::Ranking;
+    let (f, info) = (g.ctx.features(), g.ctx.info.clone());
+    let own = g.prims.ranking;
+    let all = Ranking::runnable(own, f, &info);
+    assert_eq!(all[0], own);
+    for r in Ranking::ALL {
+        let n = all.iter().filter(|x| **x == r).count();
+        assert_eq!(n, usize::from(r.supported(f, &info)), "{r:?} listed {n} times");
+    }
+    // An adapter whose subgroups are too small runs the other two only.
+    let small = wgpu::AdapterInfo {
+        subgroup_min_size: 4,
+        ..info
+    };
+    assert_eq!(
+        Ranking::runnable(Ranking::Subgroup, f, &small),
+        vec![Ranking::Portable, Ranking::Serial]
+    );
+    // Asking the device for a ranking it cannot run names it and what it runs.
+    if !Ranking::Subgroup.supported(f, &g.ctx.info) {
+        let e = wisp::prims::Primitives::with_ranking(&g.ctx, Ranking::Subgroup)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("subgroup") && e.contains("portable"), "{e}");
+    }
+}

@@ -84,10 +84,14 @@ impl Primitives {
     /// error. (It builds every primitive pipeline, not only the scatters.)
     pub fn with_ranking(ctx: &GpuContext, ranking: sort::Ranking) -> Result<Self> {
         if !ranking.supported(ctx.features(), &ctx.info) {
+            let runs: Vec<&str> = sort::Ranking::runnable(ranking, ctx.features(), &ctx.info)
+                .into_iter()
+                .map(sort::Ranking::name)
+                .collect();
             return Err(crate::error::WispError::invalid(
                 "radix sort ranking",
-                "subgroup",
-                "an adapter with subgroups of 8 or more invocations",
+                ranking.name(),
+                &format!("one this adapter runs: {}", runs.join(", ")),
             ));
         }
         let p = |f: &str| ctx.compute_pipeline(&format!("prims/{f}"), &[]);

@@ -86,6 +86,15 @@ impl Ranking {
         self != Ranking::Subgroup || Self::subgroup_supported(features, info)
     }
 
+    /// Every ranking the device runs, `first` (when it runs) ahead of the
+    /// rest: the tests and benches hold each to the twin and time each.
+    pub fn runnable(first: Ranking, features: wgpu::Features, info: &wgpu::AdapterInfo) -> Vec<Ranking> {
+        std::iter::once(first)
+            .chain(Self::ALL.into_iter().filter(|r| *r != first))
+            .filter(|r| r.supported(features, info))
+            .collect()
+    }
+
     /// The scatter kernel's file.
     pub fn kernel(self) -> &'static str {
         match self {

@@ -43,9 +43,9 @@ impl Gpu {
     pub fn sort_prims(&self) -> Vec<&Primitives> {
         use wisp::prims::sort::Ranking;
         let others = OTHER_RANKINGS.get_or_init(|| {
-            Ranking::ALL
+            Ranking::runnable(self.prims.ranking, self.ctx.features(), &self.ctx.info)
                 .into_iter()
-                .filter(|r| *r != self.prims.ranking && r.supported(self.ctx.features(), &self.ctx.info))
+                .skip(1)
                 .map(|r| Primitives::with_ranking(&self.ctx, r).expect("the sort's pipelines"))
                 .collect()
         });
