@@ -323,13 +323,27 @@ impl GpuContext {
         pipeline: &wgpu::ComputePipeline,
         buffers: &[wgpu::BufferBinding<'_>],
     ) -> wgpu::BindGroup {
-        let layout = pipeline.get_bind_group_layout(0);
-        let entries: Vec<wgpu::BindGroupEntry> = buffers
+        let resources = buffers
             .iter()
+            .map(|b| wgpu::BindingResource::Buffer(b.clone()))
+            .collect();
+        self.bind_resources(label, pipeline, resources)
+    }
+
+    /// Bind buffers and texture views to group 0 of `pipeline` in binding order.
+    pub fn bind_resources(
+        &self,
+        label: &str,
+        pipeline: &wgpu::ComputePipeline,
+        resources: Vec<wgpu::BindingResource<'_>>,
+    ) -> wgpu::BindGroup {
+        let layout = pipeline.get_bind_group_layout(0);
+        let entries: Vec<wgpu::BindGroupEntry> = resources
+            .into_iter()
             .enumerate()
-            .map(|(i, b)| wgpu::BindGroupEntry {
+            .map(|(i, resource)| wgpu::BindGroupEntry {
                 binding: i as u32,
-                resource: wgpu::BindingResource::Buffer(b.clone()),
+                resource,
             })
             .collect();
         self.device.create_bind_group(&wgpu::BindGroupDescriptor {

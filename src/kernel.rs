@@ -61,15 +61,16 @@ impl Kernel {
 ///
 /// makes `SwapBinds<'a>` with one `wgpu::BufferBinding` field per binding, in
 /// binding order, `SwapBinds::KERNEL`, `SwapBinds::bind(ctx, pipeline)` and
-/// `SwapBinds::run(ctx, pipeline, items)`.
+/// `SwapBinds::run(ctx, pipeline, items)`. A field written `name: view` is a
+/// texture binding instead (sampled or storage), a `&wgpu::TextureView`.
 macro_rules! kernel {
     ($(#[$m:meta])* $vis:vis struct $name:ident($file:literal, $label:literal, $wg:expr) {
-        $($(#[$fm:meta])* $field:ident),+ $(,)?
+        $($(#[$fm:meta])* $field:ident $(: $kind:ident)?),+ $(,)?
     }) => {
         $(#[$m])*
         #[derive(Clone, Debug)]
         $vis struct $name<'a> {
-            $($(#[$fm])* pub $field: wgpu::BufferBinding<'a>,)+
+            $($(#[$fm])* pub $field: $crate::kernel::binding_ty!('a $($kind)?),)+
         }
         impl $name<'_> {
             pub const KERNEL: $crate::kernel::Kernel = $crate::kernel::Kernel {
@@ -80,7 +81,8 @@ macro_rules! kernel {
             };
             /// Bind group 0 of `pipeline`, the fields in binding order.
             pub fn bind(&self, ctx: &$crate::gpu::GpuContext, pipeline: &wgpu::ComputePipeline) -> wgpu::BindGroup {
-                ctx.bind($label, pipeline, &[$(self.$field.clone()),+])
+                use $crate::kernel::Resource as _;
+                ctx.bind_resources($label, pipeline, vec![$(self.$field.resource()),+])
             }
             /// Bind, dispatch over `items` threads, submit and wait, under an
             /// error scope (twin tests and tools; stages record through their hosts).
@@ -101,3 +103,31 @@ macro_rules! kernel {
     };
 }
 pub(crate) use kernel;
+
+/// A `kernel!` field's type: a buffer binding, or (`view`) a texture view.
+macro_rules! binding_ty {
+    ($l:lifetime) => {
+        wgpu::BufferBinding<$l>
+    };
+    ($l:lifetime view) => {
+        &$l wgpu::TextureView
+    };
+}
+pub(crate) use binding_ty;
+
+/// What a `kernel!` field binds.
+pub trait Resource {
+    fn resource(&self) -> wgpu::BindingResource<'_>;
+}
+
+impl Resource for wgpu::BufferBinding<'_> {
+    fn resource(&self) -> wgpu::BindingResource<'_> {
+        wgpu::BindingResource::Buffer(self.clone())
+    }
+}
+
+impl Resource for &wgpu::TextureView {
+    fn resource(&self) -> wgpu::BindingResource<'_> {
+        wgpu::BindingResource::TextureView(self)
+    }
+}

@@ -46,6 +46,7 @@ sources!(
     "prims/scan_reduce.wgsl",
     "prims/splat.wgsl",
     "prims/tent_blur.wgsl",
+    "advect/velocity_texture.wgsl",
     "emit/emit.wgsl",
     "place/place_commit.wgsl",
     "place/place_darts.wgsl",

@@ -131,3 +131,34 @@ radius = 0.5
         "{said}"
     );
 }
+
+#[test]
+fn a_grid_beyond_the_devices_3d_texture_limit_is_refused_with_the_limit() {
+    let Some(_g) = common::gpu("a_grid_beyond_the_devices_3d_texture_limit_is_refused_with_the_limit") else {
+        return;
+    };
+    // The advect kernel reads the velocity grid through a 3-D texture.
+    let low = GpuContext::headless_with_limits(|mut l| {
+        l.max_texture_dimension_3d = 32;
+        l
+    })
+    .expect("a device with a lowered 3-D texture limit");
+    let scene = |cells: u32| {
+        let text = format!(
+            "name = \"t\"\nframes = 1\n[domain]\nmin = [-1.0, -1.0, -1.0]\nmax = [1.0, 1.0, 1.0]\ncells = {cells}\n\
+             [[emitter]]\nshape = \"box\"\ncenter = [0.0, 0.0, 0.0]\nsize = [1.0, 1.0, 1.0]\nmarkers = 1000\n\
+             [control]\ncount = 100\n[[target]]\nshape = \"sphere\"\nradius = 0.5\n"
+        );
+        wisp::scene::Scene::parse(&text, std::path::Path::new("t.toml")).unwrap()
+    };
+    let Err(e) = wisp::sim::Simulation::gpu(&scene(40), &low) else {
+        panic!("a 40-cell grid on a device of 32-texel 3-D textures was accepted");
+    };
+    let e = e.to_string();
+    assert!(
+        e.contains("max_texture_dimension_3d") && e.contains("32") && e.contains("40"),
+        "{e}"
+    );
+    let mut sim = wisp::sim::Simulation::gpu(&scene(32), &low).unwrap();
+    sim.step().unwrap();
+}

@@ -814,6 +814,21 @@ fn advection_case(g: &common::Gpu, it: wisp::scene::Integrator) {
         })
         .collect();
     let vb = twin::upload(ctx, "vel", &vel).unwrap();
+    // The grid into the texture the kernel reads, by the fill kernel.
+    let tex = advect::velocity_texture_for(ctx, sim.grid.dims).unwrap();
+    let view = tex.create_view(&Default::default());
+    let fill = ctx
+        .compute_pipeline(advect::VelocityTextureBinds::KERNEL.file, &[])
+        .unwrap();
+    advect::VelocityTextureBinds {
+        sim: w(&u(ctx, &sim)),
+        velocity: w(&vb),
+        texture: &view,
+    }
+    .run(ctx, &fill, grid.n_cells())
+    .unwrap();
+    let mut texels = vec![Vec4::NAN; grid.n_cells()];
+    advect::velocity_texture(&sim, &vel, &mut texels);
     let p = advect::pipeline(ctx, it).unwrap();
     let ranges = [(0usize, 400_000usize), (400_000, 600_000)];
     let bufs: Vec<_> = ranges
@@ -838,13 +853,13 @@ fn advection_case(g: &common::Gpu, it: wisp::scene::Integrator) {
             advect::AdvectBinds {
                 sim: w(&u(ctx, &sim)),
                 rp: w(&u(ctx, &rp)),
-                velocity: w(&vb),
+                velocity: &view,
                 positions: w(pb),
                 prev_vel: w(qb),
             }
             .run(ctx, &p, l)
             .unwrap();
-            advect::advect(&sim, &rp, &vel, &mut cp[f..f + l], &mut cv[f..f + l], it);
+            advect::advect(&sim, &rp, &texels, &mut cp[f..f + l], &mut cv[f..f + l], it);
         }
     }
     let mut gp = Vec::new();
@@ -858,6 +873,16 @@ fn advection_case(g: &common::Gpu, it: wisp::scene::Integrator) {
         .map(|&i| (gp[i] - cp[i]).abs().max_element())
         .fold(0.0, f32::max);
     assert!(err < 1e-5, "{it:?}: position error {err}");
+    // The texel fetches return the grid's f32s and the weights are the
+    // twin's, so a CPU adapter (no fused multiply-adds) moves every particle
+    // to the twin's bits.
+    if wisp::backend::is_software(&ctx.info) {
+        let same = live
+            .iter()
+            .filter(|&&i| gp[i].to_array().map(f32::to_bits) == cp[i].to_array().map(f32::to_bits))
+            .count();
+        assert_eq!(same, live.len(), "{it:?}: particles at the twin's bits");
+    }
     // Moved inside the grid, still outside it far away (zero velocity there).
     let far = live
         .iter()

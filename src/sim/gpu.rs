@@ -367,7 +367,7 @@ impl GpuSim {
             (Some(v), Some(p)) => Some(vortex_removal::RemovalGpu::new(ctx, p, pr, &core, v, &markers.blurred)?),
             _ => None,
         };
-        let advect = advect::AdvectGpu::new(ctx, &cp.advect, &core, vortex.as_ref(), scene.integrator);
+        let advect = advect::AdvectGpu::new(ctx, &cp.advect, &core, vortex.as_ref(), scene.integrator)?;
         let redistribute = match Stage::Redistribute.in_scene(scene) {
             true => Some(redistribute::RedistributeGpu::new(
                 ctx,

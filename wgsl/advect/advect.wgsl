@@ -6,6 +6,10 @@
 // A particle inside the grid stays inside it. Non-finite particles (not yet
 // emitted) are left alone. Particles are bound in ranges, so the count is
 // not limited by one binding. Used for markers (and vortices).
+// The velocity grid is read through a 3-D texture (velocity_texture.wgsl
+// fills it from the grid's buffer): textureLoad returns the texel's f32s
+// exactly, and a CPU driver fetches a texel for all its lanes at once, where
+// a storage-buffer load is a loop over them.
 // Twin: sim::stages::advect::advect.
 #include "shared/sim.wgsl"
 
@@ -13,7 +17,7 @@ override INTEGRATOR: u32 = 0u;
 
 @group(0) @binding(0) var<uniform> sim: SimParams;
 @group(0) @binding(1) var<uniform> rp: RangeParams;
-@group(0) @binding(2) var<storage, read> velocity: array<vec4<f32>>;
+@group(0) @binding(2) var velocity: texture_3d<f32>;
 @group(0) @binding(3) var<storage, read_write> positions: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> prev_vel: array<vec4<f32>>;
 
@@ -24,7 +28,8 @@ fn sample_velocity(g: Grid, p: vec3<f32>) -> vec3<f32> {
         var c = 0u;
         let w = grid_corner_weight(g, t, k, &c);
         if (w != 0.0) {
-            u += w * velocity[c].xyz;
+            let o = vec3<i32>(i32(k & 1u), i32((k >> 1u) & 1u), i32((k >> 2u) & 1u));
+            u += w * textureLoad(velocity, t.base + o, 0).xyz;
         }
     }
     return u;

@@ -7,12 +7,17 @@
 //! neighbours. Each integrator is its own pipeline (a WGSL override). A particle inside the
 //! grid that a fast step would carry out of it stops at its boundary (outside, the velocity is zero and it would sit there until
 //! redistributed). Markers are bound in ranges, so their count is not limited by one
-//! storage binding.
+//! storage binding. The kernel reads the velocity grid through a 3-D texture
+//! (rgba32f, the same f32s), which `velocity_texture.wgsl` fills from the
+//! grid's buffer first: on lavapipe a texel fetch serves all SIMD lanes at
+//! once where a storage-buffer load is a loop over them, which halves the
+//! stage there.
 //!
-//! Kernel `wgsl/advect/advect.wgsl`; twin [`advect`]; host [`AdvectGpu`].
+//! Kernels `wgsl/advect/{velocity_texture,advect}.wgsl`; twins
+//! [`velocity_texture`], [`advect`]; host [`AdvectGpu`].
 
 use super::vortices::VortexGpu;
-use crate::error::Result;
+use crate::error::{Result, WispError};
 use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
@@ -24,7 +29,15 @@ use glam::{Vec3, Vec4};
 
 // ---- CPU twin ----
 
-/// Twin of `advect.wgsl` over one range; `integrator` is the kernel's `INTEGRATOR` override.
+/// Twin of `velocity_texture.wgsl`: the grid's cells into the texture's
+/// texels (x fastest, as the buffer holds them).
+pub fn velocity_texture(sim: &SimParams, velocity: &[Vec4], texture: &mut [Vec4]) {
+    let n = sim.grid.n_cells as usize;
+    texture[..n].copy_from_slice(&velocity[..n]);
+}
+
+/// Twin of `advect.wgsl` over one range; `integrator` is the kernel's
+/// `INTEGRATOR` override. `velocity` is the texture's texels in cell order.
 pub fn advect(
     sim: &SimParams,
     rp: &RangeParams,
@@ -106,13 +119,51 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
 // ---- GPU host ----
 
 kernel! {
-    /// `wgsl/advect/advect.wgsl`: one thread per particle of a range.
-    pub struct AdvectBinds("advect/advect.wgsl", "wisp.advect", WORKGROUP) {
-        sim, rp, velocity, positions, prev_vel
+    /// `wgsl/advect/velocity_texture.wgsl`: one thread per cell.
+    pub struct VelocityTextureBinds("advect/velocity_texture.wgsl", "wisp.velocity_texture", WORKGROUP) {
+        sim, velocity, texture: view
     }
 }
 
-pub const KERNELS: &[Kernel] = &[AdvectBinds::KERNEL];
+kernel! {
+    /// `wgsl/advect/advect.wgsl`: one thread per particle of a range.
+    pub struct AdvectBinds("advect/advect.wgsl", "wisp.advect", WORKGROUP) {
+        sim, rp, velocity: view, positions, prev_vel
+    }
+}
+
+pub const KERNELS: &[Kernel] = &[VelocityTextureBinds::KERNEL, AdvectBinds::KERNEL];
+
+/// The velocity texture for a grid of `dims` cells (rgba32f; written by
+/// `velocity_texture.wgsl`, read by `advect.wgsl`), or an error naming the
+/// device's 3-D texture limit when the grid exceeds it.
+pub fn velocity_texture_for(ctx: &GpuContext, dims: [u32; 3]) -> Result<wgpu::Texture> {
+    let max = ctx.limits().max_texture_dimension_3d;
+    let longest = dims.into_iter().max().unwrap_or(0);
+    if longest > max {
+        return Err(WispError::invalid(
+            "domain.cells (the advect velocity texture)",
+            longest,
+            &format!("at most {max} cells a side, this device's max_texture_dimension_3d"),
+        ));
+    }
+    ctx.scoped("advect velocity texture", || {
+        Ok(ctx.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("wisp.advect.velocity"),
+            size: wgpu::Extent3d {
+                width: dims[0],
+                height: dims[1],
+                depth_or_array_layers: dims[2],
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            format: wgpu::TextureFormat::Rgba32Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING,
+            view_formats: &[],
+        }))
+    })
+}
 
 /// The advect kernel for one integrator (the `INTEGRATOR` override).
 pub fn pipeline(ctx: &GpuContext, integrator: Integrator) -> Result<wgpu::ComputePipeline> {
@@ -124,15 +175,18 @@ pub fn pipeline(ctx: &GpuContext, integrator: Integrator) -> Result<wgpu::Comput
     }
 }
 
-/// One pipeline per integrator, in [`Integrator::code`] order.
+/// The texture fill, and one advect pipeline per integrator, in
+/// [`Integrator::code`] order.
 #[derive(Debug)]
 pub struct Pipelines {
+    pub to_texture: wgpu::ComputePipeline,
     pub advect: [wgpu::ComputePipeline; 3],
 }
 
 impl Pipelines {
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         Ok(Pipelines {
+            to_texture: VelocityTextureBinds::KERNEL.pipeline(ctx)?,
             advect: [
                 pipeline(ctx, Integrator::Ab2)?,
                 pipeline(ctx, Integrator::Euler)?,
@@ -146,9 +200,14 @@ impl Pipelines {
     }
 }
 
-/// Per marker range a bind group, and one for the vortices.
+/// The velocity texture and its fill, per marker range a bind group, and one
+/// for the vortices.
 #[derive(Debug)]
 pub struct AdvectGpu {
+    /// The advect velocity grid as a texture, refilled each frame.
+    pub texture: wgpu::Texture,
+    fill: wgpu::BindGroup,
+    cells: u32,
     markers: Vec<(u32, wgpu::BindGroup)>,
     vortices: Option<(u32, wgpu::BindGroup)>,
     integrator: Integrator,
@@ -161,8 +220,17 @@ impl AdvectGpu {
         core: &Core,
         vortex: Option<&VortexGpu>,
         integrator: Integrator,
-    ) -> Self {
+    ) -> Result<Self> {
         let pl = p.get(integrator);
+        let g = core.sim.grid;
+        let texture = velocity_texture_for(ctx, g.dims)?;
+        let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+        let fill = VelocityTextureBinds {
+            sim: whole(&core.sim_u),
+            velocity: whole(&core.advect_velocity),
+            texture: &view,
+        }
+        .bind(ctx, &p.to_texture);
         let markers = core
             .ranges
             .iter()
@@ -170,7 +238,7 @@ impl AdvectGpu {
                 let bg = AdvectBinds {
                     sim: whole(&core.sim_u),
                     rp: whole(&r.uniform),
-                    velocity: whole(&core.advect_velocity),
+                    velocity: &view,
                     positions: core.marker_pos_range(r),
                     prev_vel: core.marker_vel_range(r),
                 }
@@ -192,21 +260,25 @@ impl AdvectGpu {
             let bg = AdvectBinds {
                 sim: whole(&core.sim_u),
                 rp: whole(&ru),
-                velocity: whole(&core.advect_velocity),
+                velocity: &view,
                 positions: whole(&v.pos),
                 prev_vel: whole(&v.prev),
             }
             .bind(ctx, pl);
             (cap, bg)
         });
-        AdvectGpu {
+        Ok(AdvectGpu {
+            texture,
+            fill,
+            cells: g.n_cells,
             markers,
             vortices,
             integrator,
-        }
+        })
     }
 
     pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder) {
+        VelocityTextureBinds::KERNEL.dispatch(enc, &p.to_texture, &self.fill, self.cells as usize);
         for (len, bg) in self.vortices.iter().chain(&self.markers) {
             AdvectBinds::KERNEL.dispatch(enc, p.get(self.integrator), bg, *len as usize);
         }
