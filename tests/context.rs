@@ -133,8 +133,9 @@ radius = 0.5
 }
 
 #[test]
-fn a_grid_beyond_the_devices_3d_texture_limit_is_refused_with_the_limit() {
-    let Some(_g) = common::gpu("a_grid_beyond_the_devices_3d_texture_limit_is_refused_with_the_limit") else {
+fn grids_and_shadow_maps_beyond_the_devices_texture_limits_are_refused_with_the_limit() {
+    let Some(_g) = common::gpu("grids_and_shadow_maps_beyond_the_devices_texture_limits_are_refused_with_the_limit")
+    else {
         return;
     };
     // The advect kernel reads the velocity grid through a 3-D texture.
@@ -160,5 +161,31 @@ fn a_grid_beyond_the_devices_3d_texture_limit_is_refused_with_the_limit() {
         "{e}"
     );
     let mut sim = wisp::sim::Simulation::gpu(&scene(32), &low).unwrap();
+    sim.step().unwrap();
+
+    // Occlusion reads the shadow map through a 2-D texture.
+    let low = GpuContext::headless_with_limits(|mut l| {
+        l.max_texture_dimension_2d = 256;
+        l
+    })
+    .expect("a device with a lowered 2-D texture limit");
+    let lit = |res: u32| {
+        let text = format!(
+            "name = \"t\"\nframes = 1\n[domain]\nmin = [-1.0, -1.0, -1.0]\nmax = [1.0, 1.0, 1.0]\ncells = 16\n\
+             [[emitter]]\nshape = \"box\"\ncenter = [0.0, 0.0, 0.0]\nsize = [1.0, 1.0, 1.0]\nmarkers = 1000\n\
+             [control]\ncount = 100\n[[target]]\nshape = \"sphere\"\nradius = 0.5\n\
+             [render]\nwidth = 64\nheight = 64\nshadow_resolution = {res}\n"
+        );
+        wisp::scene::Scene::parse(&text, std::path::Path::new("t.toml")).unwrap()
+    };
+    let Err(e) = wisp::sim::Simulation::gpu(&lit(512), &low) else {
+        panic!("a 512-texel shadow map on a device of 256-texel 2-D textures was accepted");
+    };
+    let e = e.to_string();
+    assert!(
+        e.contains("shadow_resolution") && e.contains("texture limit") && e.contains("256"),
+        "{e}"
+    );
+    let mut sim = wisp::sim::Simulation::gpu(&lit(256), &low).unwrap();
     sim.step().unwrap();
 }

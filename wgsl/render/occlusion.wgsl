@@ -3,7 +3,10 @@
 // this frame, smoothed over frames per marker. Dispatched once per range of
 // markers (one piece of each marker buffer). The occluder counts themselves
 // are written only when asked (rp.occluders; twin tests): the next frame
-// needs only the shade. Twin: sim::stages::render::occlusion::occlusion.
+// needs only the shade. The shadow map is read through a 2-D texture (r32uint,
+// a copy of the map's buffer, which shadow_map.wgsl fills with atomics): a
+// CPU driver fetches a texel for all its lanes at once, where a storage-
+// buffer load is a loop over them. Twin: sim::stages::render::occlusion::occlusion.
 #include "shared/render.wgsl"
 
 @group(0) @binding(0) var<uniform> sim: SimParams;
@@ -11,7 +14,7 @@
 @group(0) @binding(2) var<uniform> rp: RenderParams;
 @group(0) @binding(3) var<uniform> range: RangeParams;
 @group(0) @binding(4) var<storage, read> positions: array<vec4<f32>>;
-@group(0) @binding(5) var<storage, read> shadow: array<u32>;
+@group(0) @binding(5) var shadow: texture_2d<u32>;
 @group(0) @binding(6) var<storage, read_write> occluders: array<u32>;
 @group(0) @binding(7) var<storage, read_write> shade: array<f32>;
 
@@ -39,7 +42,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
                 if (x < 0 || y < 0 || x >= res || y >= res) {
                     continue;
                 }
-                let s = shadow[u32(y) * rp.shadow_res + u32(x)];
+                let s = textureLoad(shadow, vec2<i32>(x, y), 0).r;
                 if (s != 0u && i32(~s) < i32(t.depth) - rp.bias) {
                     count += 1u;
                 }

@@ -165,7 +165,7 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
 kernel! {
     /// `wgsl/render/occlusion.wgsl`: one thread per marker slot of a range (unemitted slots are NaN and skip).
     pub struct OcclusionBinds("render/occlusion.wgsl", "wisp.occlusion", WORKGROUP) {
-        sim, frame, rp, range, positions, shadow, occluders, shade
+        sim, frame, rp, range, positions, shadow: view, occluders, shade
     }
 }
 
@@ -178,6 +178,11 @@ pub struct OcclusionGpu {
     pub occluders: Option<SplitBuffer>,
     /// Smoothed shadow per marker (NaN before its first rendered frame).
     pub shade: SplitBuffer,
+    /// The shadow map's buffer, and the texture the kernel reads it from
+    /// (copied each frame: the map is built with atomics, which a texture
+    /// does not take).
+    shadow: wgpu::Buffer,
+    pub shadow_texture: wgpu::Texture,
     ranges: Vec<(u32, u32, wgpu::BindGroup)>,
 }
 
@@ -200,6 +205,25 @@ impl OcclusionGpu {
         let placeholder = ctx.storage_buffer("render.no_occluders", 16)?;
         let shade = layout.buffer(ctx, "render.shade", 4)?;
         shade.fill_u32(ctx, f32::NAN.to_bits());
+        // RenderGpu::new has held the resolution to the 2-D texture limit.
+        let res = rp.shadow_res;
+        let shadow_texture = ctx.scoped("shadow map texture", || {
+            Ok(ctx.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("wisp.render.shadow"),
+                size: wgpu::Extent3d {
+                    width: res,
+                    height: res,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: wgpu::TextureFormat::R32Uint,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                view_formats: &[],
+            }))
+        })?;
+        let view = shadow_texture.create_view(&wgpu::TextureViewDescriptor::default());
         let ranges = ranges
             .iter()
             .map(|r| {
@@ -209,7 +233,7 @@ impl OcclusionGpu {
                     rp: whole(ru),
                     range: whole(&r.uniform),
                     positions: r.of(inp.positions),
-                    shadow: whole(shadow),
+                    shadow: &view,
                     occluders: match &occluders {
                         Some(o) => r.of(o),
                         None => whole(&placeholder),
@@ -223,11 +247,28 @@ impl OcclusionGpu {
         Ok(OcclusionGpu {
             occluders,
             shade,
+            shadow: shadow.clone(),
+            shadow_texture,
             ranges,
         })
     }
 
     pub fn record(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder) {
+        // Rows of a power of two ≥ 64 texels: 4-byte texels make them a
+        // multiple of the copy's 256-byte row alignment.
+        let res = self.shadow_texture.width();
+        enc.copy_buffer_to_texture(
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.shadow,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(res * 4),
+                    rows_per_image: Some(res),
+                },
+            },
+            self.shadow_texture.as_image_copy(),
+            self.shadow_texture.size(),
+        );
         for (_, len, bg) in &self.ranges {
             OcclusionBinds::KERNEL.dispatch(enc, &p.occlusion, bg, *len as usize);
         }
