@@ -81,6 +81,18 @@ pub fn tent_blur(params: &BlurParams, src: &[u32], dst: &mut [f32]) {
 
 /// One cell of [`tent_blur`]: the kernel's thread.
 fn tent_blur_cell(params: &BlurParams, src: &[u32], i: u32) -> f32 {
+    // The source's kind chosen once a cell, not once a term.
+    if params.fixed_scale != 0.0 {
+        let s = params.fixed_scale;
+        tent_blur_terms(params, i, |j| src[j] as i32 as f32 * s)
+    } else {
+        tent_blur_terms(params, i, |j| f32::from_bits(src[j]))
+    }
+}
+
+/// The tent sum of cell `i`, `value(j)` the source's cell j as f32.
+#[inline(always)]
+fn tent_blur_terms(params: &BlurParams, i: u32, value: impl Fn(usize) -> f32) -> f32 {
     let [dx, dy, dz] = params.dims;
     let r = params.radius as i32;
     let c = [i % dx, (i / dx) % dy, i / (dx * dy)];
@@ -93,19 +105,10 @@ fn tent_blur_cell(params: &BlurParams, src: &[u32], i: u32) -> f32 {
     for k in -r..=r {
         let j = pos + k;
         if j >= 0 && j < len {
-            acc += (r + 1 - k.abs()) as f32 * source(params, src[(i as i32 + k * stride) as usize]);
+            acc += (r + 1 - k.abs()) as f32 * value((i as i32 + k * stride) as usize);
         }
     }
     acc * params.norm
-}
-
-/// One source cell's value, from its bits.
-fn source(params: &BlurParams, bits: u32) -> f32 {
-    if params.fixed_scale != 0.0 {
-        bits as i32 as f32 * params.fixed_scale
-    } else {
-        f32::from_bits(bits)
-    }
 }
 
 /// [`tent_blur`] on every core: cells are independent, each computed as the
