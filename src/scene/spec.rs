@@ -681,7 +681,7 @@ pub const DOMAIN_CELLS: Key = Key {
     default: Def::Int(64),
     valid: from_to(8.0, 512.0),
     unit: "cells along the longest axis",
-    also: "; and a cell at least 1/32768 of the domain's largest coordinate (see below)",
+    also: "; and a cell at least 1/32768 of the domain's largest coordinate (see below); on the GPU, at most the adapter's 3-D texture size limit (the velocity grid is sampled from a texture)",
     doc: "Cells along the **longest** axis.",
     ..K
 };
