@@ -304,6 +304,21 @@ impl GpuContext {
         })
     }
 
+    /// A texture of one mip level, logged with the buffers (so `wisp plan`
+    /// and the memory checks count it), under an error scope.
+    pub fn texture(&self, desc: &wgpu::TextureDescriptor<'_>) -> Result<wgpu::Texture> {
+        let label = desc.label.unwrap_or("wisp.texture");
+        let s = desc.size;
+        let texel = desc.format.block_copy_size(None).unwrap_or(4) as u64;
+        if let Ok(mut log) = self.inner.allocations.lock() {
+            log.push((
+                label.to_string(),
+                s.width as u64 * s.height as u64 * s.depth_or_array_layers as u64 * texel,
+            ));
+        }
+        self.checked(label, || self.device.create_texture(desc))
+    }
+
     /// A uniform buffer holding `value`, written once.
     pub fn uniform<T: bytemuck::Pod>(&self, label: &str, value: &T) -> wgpu::Buffer {
         let buf = self.device.create_buffer(&wgpu::BufferDescriptor {

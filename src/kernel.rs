@@ -1,7 +1,7 @@
 //! A compute kernel as the Rust side knows it: its file under `wgsl/`, the
 //! workgroup size it is dispatched with, and its bindings in binding order,
 //! declared once with `kernel!`. The declaration makes a struct of named
-//! buffers whose `bind` is the only binding code for that kernel: the stage
+//! buffers (and texture views) whose `bind` is the only binding code for that kernel: the stage
 //! hosts and the twin tests both bind through it, and a test checks its field
 //! names against the kernel's `@binding` variables (so a twin's argument order,
 //! the kernel's bindings and the host's binding list cannot drift apart).

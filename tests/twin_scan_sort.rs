@@ -296,6 +296,7 @@ fn runnable_rankings_put_the_devices_own_first_and_leave_out_what_it_cannot_run(
     let (f, info) = (g.ctx.features(), g.ctx.info.clone());
     let own = g.prims.ranking;
     let all = Ranking::runnable(own, f, &info);
+    // The device's own, chosen by Primitives::new, runs.
     assert_eq!(all[0], own);
     for r in Ranking::ALL {
         let n = all.iter().filter(|x| **x == r).count();
@@ -310,11 +311,12 @@ fn runnable_rankings_put_the_devices_own_first_and_leave_out_what_it_cannot_run(
         Ranking::runnable(Ranking::Subgroup, f, &small),
         vec![Ranking::Portable, Ranking::Serial]
     );
-    // Asking the device for a ranking it cannot run names it and what it runs.
-    if !Ranking::Subgroup.supported(f, &g.ctx.info) {
-        let e = wisp::prims::Primitives::with_ranking(&g.ctx, Ranking::Subgroup)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("subgroup") && e.contains("portable"), "{e}");
+    // Asking for a ranking the adapter cannot run names it and what it runs
+    // (the check Primitives::with_ranking makes).
+    let e = Ranking::Subgroup.check(f, &small).unwrap_err().to_string();
+    assert!(e.contains("subgroup") && e.contains("portable, serial"), "{e}");
+    assert!(Ranking::Serial.check(f, &small).is_ok());
+    for r in Ranking::runnable(own, f, &g.ctx.info) {
+        assert!(wisp::prims::Primitives::with_ranking(&g.ctx, r).is_ok(), "{r:?}");
     }
 }

@@ -122,7 +122,11 @@ fn blur_both(g: &common::Gpu, dims: UVec3, radius: u32, src: &[f32]) -> (Vec<f32
     let gpu = twin::read(&g.ctx, &out, n).unwrap();
     let cpu = blur::tent_blur_3d(dims, radius, src).unwrap();
     // The input must be untouched.
-    assert_eq!(twin::read::<f32>(&g.ctx, &sbuf, n).unwrap(), src);
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert!(
+        bits(&twin::read::<f32>(&g.ctx, &sbuf, n).unwrap()) == bits(src),
+        "the source changed"
+    );
     (gpu, cpu)
 }
 
@@ -157,6 +161,40 @@ fn tent_blur_matches_twin_within_1e6_relative() {
             assert_eq!(
                 same, n,
                 "dims {dims} radius {radius}: cells equal to the twin's bit for bit"
+            );
+        }
+    }
+}
+
+/// Signed zeros, NaNs and infinities: a term outside an output's window is a
+/// selected +0 (never 0 × the value), so a NaN or an infinity reaches only
+/// the outputs whose windows hold it, as in the twin.
+#[test]
+fn tent_blur_keeps_special_values_to_their_windows() {
+    let Some(g) = common::gpu("tent_blur_keeps_special_values_to_their_windows") else {
+        return;
+    };
+    let dims = UVec3::new(19, 9, 11);
+    let n = (dims.x * dims.y * dims.z) as usize;
+    let mut src: Vec<f32> = common::u32s(5, n).iter().map(|&h| wisp::rng::u01(h) * 10.0).collect();
+    for v in src.iter_mut().step_by(13) {
+        *v = -0.0;
+    }
+    (src[100], src[700], src[1500]) = (f32::NAN, f32::INFINITY, f32::NEG_INFINITY);
+    let (gpu, cpu) = blur_both(g, dims, 2, &src);
+    let nan = cpu.iter().filter(|v| v.is_nan()).count();
+    assert!(nan > 0 && nan < n / 4, "NaN outputs: {nan} of {n}");
+    for (i, (a, b)) in gpu.iter().zip(&cpu).enumerate() {
+        assert_eq!(a.is_nan(), b.is_nan(), "cell {i}: {a} against the twin's {b}");
+        if b.is_infinite() || wisp::backend::is_software(&g.ctx.info) {
+            assert!(
+                a.is_nan() || a.to_bits() == b.to_bits(),
+                "cell {i}: {a} against the twin's {b}"
+            );
+        } else if !b.is_nan() {
+            assert!(
+                (a - b).abs() <= 1e-6 * b.abs().max(1e-6),
+                "cell {i}: {a} against the twin's {b}"
             );
         }
     }

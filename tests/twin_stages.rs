@@ -829,6 +829,34 @@ fn advection_case(g: &common::Gpu, it: wisp::scene::Integrator) {
     .unwrap();
     let mut texels = vec![Vec4::NAN; grid.n_cells()];
     advect::velocity_texture(&sim, &vel, &mut texels);
+    // The texture read back (rows padded to the copy's 256-byte alignment)
+    // holds the twin's texels exactly.
+    let [dx, dy, dz] = sim.grid.dims;
+    let row = (dx * 16).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+    let rb = ctx.storage_buffer("texels", row as u64 * (dy * dz) as u64).unwrap();
+    let mut enc = ctx.encoder("texels");
+    enc.copy_texture_to_buffer(
+        tex.as_image_copy(),
+        wgpu::TexelCopyBufferInfo {
+            buffer: &rb,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(row),
+                rows_per_image: Some(dy),
+            },
+        },
+        tex.size(),
+    );
+    ctx.submit_and_wait(enc).unwrap();
+    let padded: Vec<Vec4> = twin::read(ctx, &rb, (row / 16 * dy * dz) as usize).unwrap();
+    let got: Vec<Vec4> = padded
+        .chunks(row as usize / 16)
+        .flat_map(|r| r[..dx as usize].to_vec())
+        .collect();
+    assert!(got
+        .iter()
+        .zip(&texels)
+        .all(|(a, b)| a.to_array().map(f32::to_bits) == b.to_array().map(f32::to_bits)));
     let p = advect::pipeline(ctx, it).unwrap();
     let ranges = [(0usize, 400_000usize), (400_000, 600_000)];
     let bufs: Vec<_> = ranges

@@ -83,17 +83,7 @@ impl Primitives {
     /// says. `Subgroup` on a device without subgroups of 8 or more is an
     /// error. (It builds every primitive pipeline, not only the scatters.)
     pub fn with_ranking(ctx: &GpuContext, ranking: sort::Ranking) -> Result<Self> {
-        if !ranking.supported(ctx.features(), &ctx.info) {
-            let runs: Vec<&str> = sort::Ranking::runnable(ranking, ctx.features(), &ctx.info)
-                .into_iter()
-                .map(sort::Ranking::name)
-                .collect();
-            return Err(crate::error::WispError::invalid(
-                "radix sort ranking",
-                ranking.name(),
-                &format!("one this adapter runs: {}", runs.join(", ")),
-            ));
-        }
+        ranking.check(ctx.features(), &ctx.info)?;
         let p = |f: &str| ctx.compute_pipeline(&format!("prims/{f}"), &[]);
         let scatter = ranking.kernel();
         Ok(Primitives {

@@ -86,6 +86,23 @@ impl Ranking {
         self != Ranking::Subgroup || Self::subgroup_supported(features, info)
     }
 
+    /// An error naming this ranking and the ones the device runs, when it
+    /// cannot run this one.
+    pub fn check(self, features: wgpu::Features, info: &wgpu::AdapterInfo) -> crate::error::Result<()> {
+        if self.supported(features, info) {
+            return Ok(());
+        }
+        let runs: Vec<&str> = Self::runnable(self, features, info)
+            .into_iter()
+            .map(Self::name)
+            .collect();
+        Err(crate::error::WispError::invalid(
+            "radix sort ranking",
+            self.name(),
+            &format!("one this adapter runs: {}", runs.join(", ")),
+        ))
+    }
+
     /// Every ranking the device runs, `first` (when it runs) ahead of the
     /// rest: the tests and benches hold each to the twin and time each.
     pub fn runnable(first: Ranking, features: wgpu::Features, info: &wgpu::AdapterInfo) -> Vec<Ranking> {

@@ -147,21 +147,19 @@ pub fn velocity_texture_for(ctx: &GpuContext, dims: [u32; 3]) -> Result<wgpu::Te
             &format!("at most {max} cells a side, this device's max_texture_dimension_3d"),
         ));
     }
-    ctx.scoped("advect velocity texture", || {
-        Ok(ctx.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("wisp.advect.velocity"),
-            size: wgpu::Extent3d {
-                width: dims[0],
-                height: dims[1],
-                depth_or_array_layers: dims[2],
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D3,
-            format: wgpu::TextureFormat::Rgba32Float,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING,
-            view_formats: &[],
-        }))
+    ctx.texture(&wgpu::TextureDescriptor {
+        label: Some("wisp.advect.velocity"),
+        size: wgpu::Extent3d {
+            width: dims[0],
+            height: dims[1],
+            depth_or_array_layers: dims[2],
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D3,
+        format: wgpu::TextureFormat::Rgba32Float,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING,
+        view_formats: &[],
     })
 }
 

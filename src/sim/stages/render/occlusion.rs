@@ -5,7 +5,7 @@
 //! Kernel `wgsl/render/occlusion.wgsl`; twin [`occlusion`]; host [`OcclusionGpu`].
 
 use super::{light_texel, render_q, Pipelines, RenderCpu, RenderInputs, RenderParams};
-use crate::error::Result;
+use crate::error::{Result, WispError};
 use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
@@ -205,23 +205,29 @@ impl OcclusionGpu {
         let placeholder = ctx.storage_buffer("render.no_occluders", 16)?;
         let shade = layout.buffer(ctx, "render.shade", 4)?;
         shade.fill_u32(ctx, f32::NAN.to_bits());
-        // RenderGpu::new has held the resolution to the 2-D texture limit.
+        // RenderGpu::new has held the resolution to the 2-D texture limit;
+        // the copy into the texture needs rows of a multiple of 256 bytes.
         let res = rp.shadow_res;
-        let shadow_texture = ctx.scoped("shadow map texture", || {
-            Ok(ctx.device.create_texture(&wgpu::TextureDescriptor {
-                label: Some("wisp.render.shadow"),
-                size: wgpu::Extent3d {
-                    width: res,
-                    height: res,
-                    depth_or_array_layers: 1,
-                },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format: wgpu::TextureFormat::R32Uint,
-                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-                view_formats: &[],
-            }))
+        if res == 0 || (res * 4) % wgpu::COPY_BYTES_PER_ROW_ALIGNMENT != 0 {
+            return Err(WispError::invalid(
+                "render.shadow_resolution",
+                res,
+                "a multiple of 64 texels (the scene format asks a power of two, 64 to 4096)",
+            ));
+        }
+        let shadow_texture = ctx.texture(&wgpu::TextureDescriptor {
+            label: Some("wisp.render.shadow"),
+            size: wgpu::Extent3d {
+                width: res,
+                height: res,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::R32Uint,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
         })?;
         let view = shadow_texture.create_view(&wgpu::TextureViewDescriptor::default());
         let ranges = ranges
