@@ -144,14 +144,16 @@ fn grids_and_shadow_maps_beyond_the_devices_texture_limits_are_refused_with_the_
         l
     })
     .expect("a device with a lowered 3-D texture limit");
-    let scene = |cells: u32| {
+    // A small scene of `cells` cells, with `more` appended (a [render] table).
+    let scene_with = |cells: u32, more: &str| {
         let text = format!(
             "name = \"t\"\nframes = 1\n[domain]\nmin = [-1.0, -1.0, -1.0]\nmax = [1.0, 1.0, 1.0]\ncells = {cells}\n\
              [[emitter]]\nshape = \"box\"\ncenter = [0.0, 0.0, 0.0]\nsize = [1.0, 1.0, 1.0]\nmarkers = 1000\n\
-             [control]\ncount = 100\n[[target]]\nshape = \"sphere\"\nradius = 0.5\n"
+             [control]\ncount = 100\n[[target]]\nshape = \"sphere\"\nradius = 0.5\n{more}"
         );
         wisp::scene::Scene::parse(&text, std::path::Path::new("t.toml")).unwrap()
     };
+    let scene = |cells: u32| scene_with(cells, "");
     let Err(e) = wisp::sim::Simulation::gpu(&scene(40), &low) else {
         panic!("a 40-cell grid on a device of 32-texel 3-D textures was accepted");
     };
@@ -170,13 +172,10 @@ fn grids_and_shadow_maps_beyond_the_devices_texture_limits_are_refused_with_the_
     })
     .expect("a device with a lowered 2-D texture limit");
     let lit = |res: u32| {
-        let text = format!(
-            "name = \"t\"\nframes = 1\n[domain]\nmin = [-1.0, -1.0, -1.0]\nmax = [1.0, 1.0, 1.0]\ncells = 16\n\
-             [[emitter]]\nshape = \"box\"\ncenter = [0.0, 0.0, 0.0]\nsize = [1.0, 1.0, 1.0]\nmarkers = 1000\n\
-             [control]\ncount = 100\n[[target]]\nshape = \"sphere\"\nradius = 0.5\n\
-             [render]\nwidth = 64\nheight = 64\nshadow_resolution = {res}\n"
-        );
-        wisp::scene::Scene::parse(&text, std::path::Path::new("t.toml")).unwrap()
+        scene_with(
+            16,
+            &format!("[render]\nwidth = 64\nheight = 64\nshadow_resolution = {res}\n"),
+        )
     };
     let Err(e) = wisp::sim::Simulation::gpu(&lit(512), &low) else {
         panic!("a 512-texel shadow map on a device of 256-texel 2-D textures was accepted");

@@ -817,9 +817,7 @@ fn advection_case(g: &common::Gpu, it: wisp::scene::Integrator) {
     // The grid into the texture the kernel reads, by the fill kernel.
     let tex = advect::velocity_texture_for(ctx, sim.grid.dims).unwrap();
     let view = tex.create_view(&Default::default());
-    let fill = ctx
-        .compute_pipeline(advect::VelocityTextureBinds::KERNEL.file, &[])
-        .unwrap();
+    let fill = advect::VelocityTextureBinds::KERNEL.pipeline(ctx).unwrap();
     advect::VelocityTextureBinds {
         sim: w(&u(ctx, &sim)),
         velocity: w(&vb),

@@ -55,7 +55,7 @@ impl BlurParams {
     }
 
     /// The same pass reading an i32 fixed-point source at `scale` per unit
-    /// (`scale` finite and non-zero).
+    /// (finite and non-zero; 0 is the plain f32 source).
     pub fn reading_fixed(self, scale: f32) -> Self {
         BlurParams {
             fixed_scale: scale,
@@ -158,13 +158,11 @@ fn blur_3d_with(
     let n = (dims.x * dims.y * dims.z) as usize;
     let mut a = vec![0.0; n];
     let mut b = vec![0.0; n];
-    let first = BlurParams::new(dims, 0, radius)?;
-    let first = if fixed_scale != 0.0 {
-        first.reading_fixed(fixed_scale)
-    } else {
-        first
-    };
-    pass(&first, src, &mut a);
+    pass(
+        &BlurParams::new(dims, 0, radius)?.reading_fixed(fixed_scale),
+        src,
+        &mut a,
+    );
     pass(&BlurParams::new(dims, 1, radius)?, bytemuck::cast_slice(&a), &mut b);
     pass(&BlurParams::new(dims, 2, radius)?, bytemuck::cast_slice(&b), &mut a);
     Ok(a)
@@ -224,11 +222,7 @@ impl BlurPlan {
         let mut passes = Vec::with_capacity(3);
         for (axis, (a, b)) in io.into_iter().enumerate() {
             let bp = BlurParams::new(dims, axis as u32, radius)?;
-            let bp = if axis == 0 && fixed_scale != 0.0 {
-                bp.reading_fixed(fixed_scale)
-            } else {
-                bp
-            };
+            let bp = if axis == 0 { bp.reading_fixed(fixed_scale) } else { bp };
             let u = ctx.uniform("wisp.blur.params", &bp);
             passes.push(ctx.bind("wisp.tent_blur", &p.tent_blur, &[whole(&u), whole(a), whole(b)]));
         }
