@@ -260,6 +260,105 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<Meta> {
     Ok(meta)
 }
 
+/// Read all of `path` and check its layout and checksum without keeping the
+/// state (sections are streamed through the checksum). `Ok` is the header of
+/// a whole file; `Err((e, damaged))` says why not, `damaged` when the file is
+/// cut short or its bytes do not match (what a kill or a crash during a write
+/// leaves), rather than a file of another format version or not a checkpoint.
+pub fn verify(path: &Path) -> std::result::Result<Meta, (WispError, bool)> {
+    let (mut r, meta, len) = match open(path) {
+        Ok(v) => v,
+        // A header cut short or unreadable is damage; a wrong version or
+        // magic is a file of another kind.
+        Err(e) => {
+            let m = e.to_string();
+            let damaged = m.contains("truncated") || m.contains("header");
+            return Err((e, damaged));
+        }
+    };
+    let damaged = |e| (e, true);
+    let n = r.u32(path, "the section count").map_err(damaged)?;
+    let mut buf = vec![0u8; 1 << 20];
+    for _ in 0..n {
+        let nl = r.u32(path, "a section name").map_err(damaged)? as usize;
+        if nl > 256 {
+            return Err(damaged(corrupt(path, "a section name is too long")));
+        }
+        r.exact(nl, path, "a section name").map_err(damaged)?;
+        let mut left = r.u64(path, "a section length").map_err(damaged)?;
+        if left > len {
+            return Err(damaged(corrupt(path, "truncated: a section longer than the file")));
+        }
+        while left > 0 {
+            let k = left.min(buf.len() as u64) as usize;
+            r.r.read_exact(&mut buf[..k])
+                .map_err(|_| damaged(corrupt(path, "truncated in a state section")))?;
+            r.h.update(&buf[..k]);
+            left -= k as u64;
+        }
+    }
+    let sum = r.h.value();
+    let mut tail = [0u8; 8];
+    r.r.read_exact(&mut tail)
+        .map_err(|_| damaged(corrupt(path, "truncated before its checksum")))?;
+    if u64::from_le_bytes(tail) != sum {
+        return Err(damaged(corrupt(
+            path,
+            "its checksum does not match (the file is damaged)",
+        )));
+    }
+    Ok(meta)
+}
+
+/// The latest whole checkpoint in `dir` at or before `frame` (any when
+/// None). One cut short or damaged (a run killed while writing it, a crash)
+/// is passed over for the one before it, and `say` is told so; a checkpoint
+/// of another format version is an error, as is finding none.
+pub fn latest_usable(dir: &Path, at_or_before: Option<u32>, say: &mut dyn FnMut(&str)) -> Result<(PathBuf, Meta)> {
+    let mut last_damage = None;
+    for (_, path) in list(dir)
+        .into_iter()
+        .rev()
+        .filter(|(f, _)| at_or_before.is_none_or(|a| *f <= a))
+    {
+        match verify(&path) {
+            Ok(meta) => return Ok((path, meta)),
+            Err((e, true)) => {
+                say(&format!("wisp: passing over {e}; trying the checkpoint before it"));
+                last_damage = Some(e);
+            }
+            Err((e, false)) => return Err(e),
+        }
+    }
+    Err(last_damage.unwrap_or_else(|| WispError::Io {
+        path: dir.join("checkpoint"),
+        source: std::io::Error::new(
+            std::io::ErrorKind::NotFound,
+            match at_or_before {
+                Some(f) => format!("no checkpoint at or before frame {f} to resume from"),
+                None => "no checkpoint to resume from".to_string(),
+            },
+        ),
+    }))
+}
+
+/// Delete all but the newest `keep` checkpoints of `dir` (0 keeps all).
+/// Called after a checkpoint is written whole, so the newest is never lost.
+pub fn prune(dir: &Path, keep: u32) -> Result<()> {
+    if keep == 0 {
+        return Ok(());
+    }
+    let all = list(dir);
+    let drop = all.len().saturating_sub(keep as usize);
+    for (_, p) in &all[..drop] {
+        std::fs::remove_file(p).map_err(|e| WispError::Io {
+            path: p.clone(),
+            source: e,
+        })?;
+    }
+    Ok(())
+}
+
 /// `DIR/checkpoint/NNNNN.ckpt` for a run's output directory.
 pub fn path_for(dir: &Path, frame: u32) -> PathBuf {
     dir.join("checkpoint").join(format!("{frame:05}.ckpt"))

@@ -74,6 +74,10 @@ pub enum WispError {
     #[error("window: {message}")]
     Window { message: String },
 
+    /// Another live run holds the output folder (its lock file names it).
+    #[error("{} is in use by another wisp run ({holder}); wait for it to end, stop it, or give this run another --out", path.display())]
+    Busy { path: PathBuf, holder: String },
+
     /// A file could not be read or written.
     #[error("{}: {source}", path.display())]
     Io {

@@ -49,6 +49,9 @@ pub fn write_atomic_with(path: &Path, fill: impl FnOnce(&mut dyn Write) -> Resul
         let file = File::create(&tmp).map_err(io_err)?;
         let mut w = io::BufWriter::with_capacity(1 << 20, file);
         fill(&mut w)?;
+        // What the buffer holds is not in the file yet: a kill here leaves a
+        // temporary file cut short, and nothing under `path`.
+        crate::failpoint::mid_write(path);
         let file = w.into_inner().map_err(|e| io_err(e.into_error()))?;
         file.sync_all().map_err(io_err)?;
         drop(file);
@@ -79,7 +82,11 @@ fn temp_path(path: &Path) -> io::Result<PathBuf> {
 
 fn write_and_rename(tmp: &Path, path: &Path, bytes: &[u8]) -> io::Result<()> {
     let mut file = File::create(tmp)?;
-    file.write_all(bytes)?;
+    let half = bytes.len() / 2;
+    file.write_all(&bytes[..half])?;
+    file.flush()?;
+    crate::failpoint::mid_write(path);
+    file.write_all(&bytes[half..])?;
     file.flush()?;
     file.sync_all()?;
     drop(file);
@@ -460,16 +467,44 @@ mod tests {
         assert_eq!(read_ply_vertices(&bytes).unwrap().len(), 5);
     }
 
+    /// The bytes, written out by hand from the PLY format: the header, then
+    /// little-endian records.
     #[test]
-    fn output_is_deterministic() {
-        let pts = sample_points(100);
-        assert_eq!(markers_ply(&pts), markers_ply(&pts.clone()));
-        let targets = sample_points(50);
-        let assignment: Vec<u32> = (0..100).map(|i| (i * 7 % 60) as u32).collect();
-        assert_eq!(
-            controls_ply(&pts, &targets, &assignment),
-            controls_ply(&pts.clone(), &targets.clone(), &assignment.clone())
-        );
+    fn output_is_the_ply_format_byte_for_byte() {
+        let pts = [Vec4::new(1.0, -2.0, 0.5, 9.0), Vec4::new(0.25, 3.0, -1.5, 0.0)];
+        let mut want = b"ply\nformat binary_little_endian 1.0\ncomment wisp markers\n\
+element vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+            .to_vec();
+        for words in [
+            [0x3f80_0000u32, 0xc000_0000, 0x3f00_0000],
+            [0x3e80_0000, 0x4040_0000, 0xbfc0_0000],
+        ] {
+            for w in words {
+                want.extend_from_slice(&w.to_le_bytes());
+            }
+        }
+        assert_eq!(markers_ply(&pts), want);
+        // One control, two targets, the control assigned target 1 (vertex 2);
+        // an out-of-range assignment past the controls is ignored.
+        let c = [Vec4::new(1.0, 0.0, 0.0, 0.0)];
+        let t = [Vec4::new(0.0, 1.0, 0.0, 0.0), Vec4::new(0.0, 0.0, 1.0, 0.0)];
+        let mut want = b"ply\nformat binary_little_endian 1.0\ncomment wisp controls and targets\n\
+comment kind 0 = control, 1 = target; edge = control -> assigned target\n\
+element vertex 3\nproperty float x\nproperty float y\nproperty float z\nproperty uchar kind\n\
+element edge 1\nproperty int vertex1\nproperty int vertex2\nend_header\n"
+            .to_vec();
+        for (xyz, kind) in [
+            ([0x3f80_0000u32, 0, 0], 0u8),
+            ([0, 0x3f80_0000, 0], 1),
+            ([0, 0, 0x3f80_0000], 1),
+        ] {
+            for w in xyz {
+                want.extend_from_slice(&w.to_le_bytes());
+            }
+            want.push(kind);
+        }
+        want.extend_from_slice(&[0, 0, 0, 0, 2, 0, 0, 0]);
+        assert_eq!(controls_ply(&c, &t, &[1, 7]), want);
     }
 
     #[test]
@@ -571,31 +606,71 @@ mod tests {
         fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// A directory nothing can be written into: mode 0555 for a user, and for
+    /// root (whom mode bits do not stop, as in CI) a read-only tmpfs mounted
+    /// over it. Undone on drop.
+    #[cfg(unix)]
+    struct ReadOnlyDir {
+        dir: PathBuf,
+        mounted: bool,
+    }
+
+    #[cfg(unix)]
+    impl ReadOnlyDir {
+        fn new(name: &str) -> Self {
+            use std::os::unix::fs::PermissionsExt;
+            let dir = scratch_dir(name);
+            // SAFETY: geteuid has no preconditions.
+            let root = unsafe { libc::geteuid() } == 0;
+            if root {
+                let ok = std::process::Command::new("mount")
+                    .args(["-t", "tmpfs", "-o", "ro,size=64k", "tmpfs"])
+                    .arg(&dir)
+                    .status()
+                    .is_ok_and(|s| s.success());
+                assert!(
+                    ok,
+                    "as root this test needs `mount` (a read-only tmpfs); run it as a user instead"
+                );
+            } else {
+                fs::set_permissions(&dir, fs::Permissions::from_mode(0o555)).unwrap();
+            }
+            let probe = dir.join("probe");
+            assert!(File::create(&probe).is_err(), "{} is writable after all", dir.display());
+            ReadOnlyDir { dir, mounted: root }
+        }
+    }
+
+    #[cfg(unix)]
+    impl Drop for ReadOnlyDir {
+        fn drop(&mut self) {
+            use std::os::unix::fs::PermissionsExt;
+            if self.mounted {
+                let _ = std::process::Command::new("umount").arg(&self.dir).status();
+            } else {
+                let _ = fs::set_permissions(&self.dir, fs::Permissions::from_mode(0o755));
+            }
+            let _ = fs::remove_dir_all(&self.dir);
+        }
+    }
+
     #[cfg(unix)]
     #[test]
     fn write_atomic_read_only_dir_is_io_error() {
-        use std::os::unix::fs::PermissionsExt;
-        let dir = scratch_dir("readonly");
-        fs::set_permissions(&dir, fs::Permissions::from_mode(0o555)).unwrap();
-        // As root, permissions are not enforced: then there is nothing to test.
-        let probe = dir.join("probe");
-        let enforced = File::create(&probe).is_err();
-        let _ = fs::remove_file(&probe);
-        if enforced {
-            let path = dir.join("out.ply");
-            let res = write_atomic(&path, b"data");
-            let listing = entries(&dir);
-            fs::set_permissions(&dir, fs::Permissions::from_mode(0o755)).unwrap();
-            match res {
-                Err(WispError::Io { path: p, .. }) => assert_eq!(p, path),
-                other => panic!("expected Io error, got {other:?}"),
-            }
-            assert!(listing.is_empty(), "left behind: {listing:?}");
-        } else {
-            eprintln!("permissions not enforced (root?): skipping read-only assertion");
-            fs::set_permissions(&dir, fs::Permissions::from_mode(0o755)).unwrap();
+        let ro = ReadOnlyDir::new("readonly");
+        let path = ro.dir.join("out.ply");
+        let res = write_atomic(&path, b"data");
+        match res {
+            Err(WispError::Io { path: p, .. }) => assert_eq!(p, path),
+            other => panic!("expected Io error, got {other:?}"),
         }
-        fs::remove_dir_all(&dir).unwrap();
+        let listing = entries(&ro.dir);
+        assert!(listing.is_empty(), "left behind: {listing:?}");
+        // The streamed writer too.
+        assert!(matches!(
+            write_markers_ply(&path, 0, |_| Ok(())),
+            Err(WispError::Io { .. })
+        ));
     }
 
     #[test]

@@ -40,6 +40,9 @@ struct Caps {
     /// The first error wgpu reported outside any error scope, or the device
     /// being lost, on a device wisp made (taken by [`GpuContext::take_error`]).
     fault: Arc<Mutex<Option<String>>>,
+    /// Set by the device-lost callback: a loss is the error to report even
+    /// when a validation error (a buffer of the lost device) came first.
+    lost: Arc<Mutex<Option<String>>>,
 }
 
 impl GpuContext {
@@ -53,6 +56,7 @@ impl GpuContext {
             pipelines_built: AtomicU64::new(0),
             cache: Default::default(),
             fault: Default::default(),
+            lost: Default::default(),
         };
         GpuContext {
             device,
@@ -114,7 +118,7 @@ impl GpuContext {
                 slot.get_or_insert_with(|| e.to_string());
             }
         }));
-        let f = self.inner.fault.clone();
+        let f = self.inner.lost.clone();
         self.device.set_device_lost_callback(move |reason, message| {
             if let Ok(mut slot) = f.lock() {
                 slot.get_or_insert_with(|| format!("the device was lost ({reason:?}): {message}"));
@@ -124,13 +128,23 @@ impl GpuContext {
 
     /// The first uncaptured error or device loss since the last call, as an error.
     pub fn take_error(&self, context: &str) -> Result<()> {
-        match self.inner.fault.lock().ok().and_then(|mut s| s.take()) {
-            Some(message) => Err(WispError::Device {
-                context: context.to_string(),
-                message,
-            }),
-            None => Ok(()),
+        let first = self.inner.fault.lock().ok().and_then(|mut s| s.take());
+        if first.is_some() {
+            // An error on a device that is going away: let its loss be
+            // noticed, so the message says so rather than naming a buffer.
+            let _ = self.device.poll(wgpu::PollType::Poll);
         }
+        let lost = self.inner.lost.lock().ok().and_then(|s| s.clone());
+        let message = match (lost, first) {
+            (Some(l), Some(f)) => format!("{l} (first error: {})", f.trim()),
+            (Some(l), None) => l,
+            (None, Some(f)) => f,
+            (None, None) => return Ok(()),
+        };
+        Err(WispError::Device {
+            context: context.to_string(),
+            message,
+        })
     }
 
     pub fn limits(&self) -> &wgpu::Limits {
@@ -460,9 +474,41 @@ pub fn backends() -> wgpu::Backends {
 
 /// The instance wisp uses headless.
 pub fn new_instance() -> wgpu::Instance {
+    private_runtime_dir();
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
     desc.backends = backends();
     wgpu::Instance::new(desc)
+}
+
+/// Mesa's Vulkan drivers (lavapipe among them) print "XDG_RUNTIME_DIR is
+/// invalid or not set" on every instance made without one, as on a farm
+/// node, in a container or over SSH; wisp needs no display for headless
+/// work, so where the variable is unset or names no directory it gets a
+/// private one (`$TMPDIR/wisp-runtime-UID`, mode 0700) before the first
+/// instance. Once per process; the CLI calls it first thing, while it has
+/// one thread.
+pub fn private_runtime_dir() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let ok = std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| std::path::Path::new(&d).is_dir());
+        if ok {
+            return;
+        }
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+            // SAFETY: getuid has no preconditions.
+            let uid = unsafe { libc::getuid() };
+            let dir = std::env::temp_dir().join(format!("wisp-runtime-{uid}"));
+            let _ = std::fs::DirBuilder::new().mode(0o700).create(&dir);
+            // Only a directory of our own, not one someone else made there.
+            let ours = std::fs::symlink_metadata(&dir)
+                .is_ok_and(|m| m.is_dir() && m.uid() == uid && m.permissions().mode() & 0o077 == 0);
+            if ours {
+                std::env::set_var("XDG_RUNTIME_DIR", &dir);
+            }
+        }
+    });
 }
 
 /// Every adapter the instance sees.

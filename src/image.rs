@@ -62,8 +62,12 @@ impl Image {
         }
     }
 
-    /// Mean absolute difference per channel (RGB), in 0..255 units.
+    /// Mean absolute difference per channel (RGB), in 0..255 units; infinite
+    /// for pictures of different sizes (they are not the same picture).
     pub fn mean_abs_diff(&self, other: &Image) -> f64 {
+        if (self.width, self.height) != (other.width, other.height) || self.rgba.len() != other.rgba.len() {
+            return f64::INFINITY;
+        }
         let mut sum = 0u64;
         let mut n = 0u64;
         for (a, b) in self.rgba.chunks(4).zip(other.rgba.chunks(4)) {

@@ -11,6 +11,7 @@ pub mod bench;
 pub mod checkpoint;
 pub mod error;
 pub mod export;
+mod failpoint;
 pub mod gpu;
 pub mod grid;
 pub mod host;

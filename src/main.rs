@@ -78,11 +78,14 @@ enum Command {
         /// Frames: N (the first N, default the scene's `frames`), or a range
         /// A..B (frames A to B-1) or A..=B (A to B) of the run, written alone
         /// (started from the latest checkpoint at or before A with --resume,
-        /// else simulated from frame 0).
+        /// else simulated from frame 0); with --resume, ..B (or ..=B) goes on
+        /// from the latest checkpoint to B.
         #[arg(long)]
         frames: Option<String>,
-        #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
-        backend: BackendArg,
+        /// Where to run (default auto; with --resume, the backend that wrote
+        /// the checkpoint, the only one that continues its bytes).
+        #[arg(long, value_enum)]
+        backend: Option<BackendArg>,
         /// Override the scene's seed.
         #[arg(long)]
         seed: Option<u32>,
@@ -99,6 +102,10 @@ enum Command {
         /// Write DIR/checkpoint/NNNNN.ckpt (the whole simulation state) every K frames.
         #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
         checkpoint_every: Option<u32>,
+        /// Keep the newest N checkpoints (0: all), deleting older ones once a
+        /// newer one is written whole. Default 2 (with --resume, the run's own).
+        #[arg(long)]
+        keep_checkpoints: Option<u32>,
         /// Continue the run in DIR from its latest checkpoint (the scene and
         /// options are the checkpoint's); the files from there on are those an
         /// uninterrupted run writes.
@@ -241,6 +248,7 @@ impl From<WispError> for Failure {
             | WispError::Io { .. }
             | WispError::NoAdapter { .. }
             | WispError::NoWindowSystem { .. }
+            | WispError::Busy { .. }
             // Asking for more than the machine holds: fewer markers fix it.
             | WispError::TooLarge { .. }
             | WispError::HostMemory { .. }
@@ -255,6 +263,8 @@ impl From<WispError> for Failure {
 }
 
 fn main() -> ExitCode {
+    // Before any thread or instance exists (it may set an environment variable).
+    wisp::gpu::private_runtime_dir();
     let cli = Cli::parse();
     let r = match cli.command {
         Command::Info => (|| {
@@ -270,6 +280,7 @@ fn main() -> ExitCode {
             export,
             every,
             checkpoint_every,
+            keep_checkpoints,
             resume,
             no_timing,
             contact_sheet,
@@ -284,6 +295,7 @@ fn main() -> ExitCode {
             export,
             every,
             checkpoint_every,
+            keep_checkpoints,
             resume,
             timed: !no_timing,
             images: Images {
@@ -358,6 +370,18 @@ fn make_sim(scene: &wisp::scene::Scene, backend: BackendArg) -> Result<Simulatio
     Ok(sim)
 }
 
+/// `p` as one shell word: as it is when that is safe, else in single quotes.
+fn shell_word(p: &Path) -> String {
+    let s = p.to_string_lossy();
+    let plain = !s.is_empty()
+        && s.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"/._-+=:,@%".contains(&b));
+    match plain {
+        true => s.into_owned(),
+        false => format!("'{}'", s.replace('\'', "'\\''")),
+    }
+}
+
 fn backend_words(k: BackendKind) -> &'static str {
     match k {
         BackendKind::Gpu => "the GPU",
@@ -370,12 +394,13 @@ fn backend_words(k: BackendKind) -> &'static str {
 struct RunArgs {
     scene: Option<PathBuf>,
     frames: Option<String>,
-    backend: BackendArg,
+    backend: Option<BackendArg>,
     seed: Option<u32>,
     out: Option<PathBuf>,
     export: Vec<ExportArg>,
     every: u32,
     checkpoint_every: Option<u32>,
+    keep_checkpoints: Option<u32>,
     resume: Option<PathBuf>,
     timed: bool,
     images: Images,
@@ -397,18 +422,50 @@ fn install_stop() -> std::sync::Arc<std::sync::atomic::AtomicUsize> {
 
 fn run(a: RunArgs) -> Result<(), Failure> {
     use wisp::runner::{self, FrameRange, RunOptions};
-    let range_arg = a.frames.as_deref().map(FrameRange::parse).transpose()?;
+    // `..B` (or `..=B`): run (with --resume, go on) to frame B, then stop
+    // with a checkpoint as a signal would, so that a later --resume goes on.
+    let open_start = a.frames.as_deref().is_some_and(|f| f.trim_start().starts_with(".."));
+    let stop_at = match a.frames.as_deref() {
+        Some(f) if open_start => Some(FrameRange::parse(&format!("0{}", f.trim_start()))?.end),
+        _ => None,
+    };
+    let range_arg = match open_start {
+        true => None,
+        false => a.frames.as_deref().map(FrameRange::parse).transpose()?,
+    };
+    let mut resume_file = None;
+    let mut resume_backend: Option<String> = None;
+    let mut backend = a.backend;
     // The options: the checkpoint's when resuming, else the command line's.
     let (mut options, out_default) = match &a.resume {
         Some(dir) => {
             let first = range_arg.map(|r| r.first);
-            let (opts, path, meta) = runner::resume_options(dir, first)?;
+            let mut tell = |m: &str| say!("{m}");
+            let (opts, path, meta) = runner::resume_options(dir, first, &mut tell)?;
             say!(
                 "wisp: {} holds frame {} of {}",
                 path.display(),
                 meta.frame,
                 opts.scene.display()
             );
+            if let Some(b) = stop_at.filter(|&b| b <= meta.frame) {
+                return Err(WispError::invalid(
+                    "--frames",
+                    format!("..{b}"),
+                    &format!("an end after frame {}, where the checkpoint is", meta.frame),
+                )
+                .into());
+            }
+            // The backend that wrote it, unless told: only it continues the same bytes.
+            if backend.is_none() {
+                backend = Some(match meta.backend.as_str() {
+                    "gpu" => BackendArg::Gpu,
+                    "twin" => BackendArg::Twin,
+                    _ => BackendArg::Cpu,
+                });
+                resume_backend = Some(meta.backend.clone());
+            }
+            resume_file = Some(path);
             (opts, dir.clone())
         }
         None => {
@@ -429,6 +486,8 @@ fn run(a: RunArgs) -> Result<(), Failure> {
                 every: a.every,
                 checkpoint_every: 0,
                 total_frames: 0,
+                keep_checkpoints: runner::DEFAULT_KEEP_CHECKPOINTS,
+                no_timing: !a.timed,
             };
             let out = PathBuf::from("out").join(path.file_stem().unwrap_or_default());
             (opts, out)
@@ -436,6 +495,12 @@ fn run(a: RunArgs) -> Result<(), Failure> {
     };
     if let Some(k) = a.checkpoint_every {
         options.checkpoint_every = k;
+    }
+    if let Some(k) = a.keep_checkpoints {
+        options.keep_checkpoints = k;
+    }
+    if !a.timed {
+        options.no_timing = true;
     }
     // Messages name the scene as the user spelled it; checkpoints record it absolute.
     let shown = a.scene.clone().unwrap_or_else(|| options.scene.clone());
@@ -477,7 +542,19 @@ fn run(a: RunArgs) -> Result<(), Failure> {
         })?;
     }
     let dir = a.out.clone().unwrap_or(out_default);
-    let mut sim = make_sim(&scene, a.backend)?;
+    let mut sim = match (make_sim(&scene, backend.unwrap_or(BackendArg::Auto)), &resume_backend) {
+        (Err(f), Some(b)) => {
+            return Err(Failure {
+                code: f.code,
+                message: format!(
+                    "{}: the checkpoint was written by the {b} backend, and only it continues the run's bytes ({}); to start over elsewhere, run the scene again with --backend cpu",
+                    resume_file.as_deref().unwrap_or(Path::new("?")).display(),
+                    f.message
+                ),
+            })
+        }
+        (r, _) => r?,
+    };
     let caught = install_stop();
     let stop = std::sync::atomic::AtomicBool::new(false);
     let planned = range.map_or(options.total_frames, |r| r.end - r.first);
@@ -498,19 +575,21 @@ fn run(a: RunArgs) -> Result<(), Failure> {
         }
     };
     let mut tell = |m: &str| say!("{m}");
+    let timed = !options.no_timing;
     let result = runner::run(
         &mut sim,
         runner::Run {
             options,
             range,
             out: dir.clone(),
-            resume: a.resume.clone(),
-            timed: a.timed,
+            resume: resume_file.clone(),
+            timed,
             images: runner::Images {
                 contact_sheet: a.images.contact_sheet,
                 preview: a.images.preview.clone(),
             },
             stop: &stop,
+            stop_at,
             on_frame: &mut on_frame,
             say: &mut tell,
         },
@@ -526,6 +605,15 @@ fn run(a: RunArgs) -> Result<(), Failure> {
             );
             Ok(())
         }
+        runner::Outcome::Stopped { frame, checkpoint } if caught.load(std::sync::atomic::Ordering::Relaxed) == 0 => {
+            say!(
+                "wisp: stopped after frame {} as asked (--frames ..{frame}); {} holds the state: go on with `wisp run --resume {}`",
+                frame.saturating_sub(1),
+                checkpoint.display(),
+                shell_word(&dir)
+            );
+            Ok(())
+        }
         runner::Outcome::Stopped { frame, checkpoint } => {
             let sig = caught.load(std::sync::atomic::Ordering::Relaxed);
             Err(Failure {
@@ -534,7 +622,7 @@ fn run(a: RunArgs) -> Result<(), Failure> {
                     "stopped by signal {sig} after frame {}; the files of frames so far are whole, and {} holds the state: continue with `wisp run --resume {}`",
                     frame.saturating_sub(1),
                     checkpoint.display(),
-                    dir.display()
+                    shell_word(&dir)
                 ),
             })
         }
@@ -556,6 +644,7 @@ fn view(
         scene_path: path,
         // The CPU backend and the twin compute the same bits; the window shows either.
         cpu: matches!(backend, BackendArg::Cpu | BackendArg::Twin),
+        auto: backend == BackendArg::Auto,
         seed,
         frames,
         screenshot,
@@ -586,14 +675,38 @@ fn plan(path: &Path) -> Result<(), Failure> {
         out!("  {:<17}   kernels: {}", "", s.kernels.join(", "));
         out!("  {:<17}   when: {}", "", s.when);
     }
+    let m = scene.total_markers();
+    // The CPU paths: what each holds per marker, checked before it allocates.
+    let budget = wisp::host::budget();
+    for (name, parallel) in [("cpu (parallel)", true), ("twin", false)] {
+        let list = memory::host(&scene, parallel);
+        let per = memory::per_marker(&list);
+        let fits = match &budget {
+            Some(b) => format!(
+                "; host memory: {}; largest marker count: {}",
+                b.source,
+                memory::largest(b.bytes, 0, per).min(wisp::scene::MAX_MARKERS)
+            ),
+            None => String::new(),
+        };
+        out!(
+            "host memory on --backend {name}: {} ({m} markers x {per:.2} bytes){fits}",
+            human(memory::bytes_for(&list, m))
+        );
+    }
+    let state: u64 = sim::state::sections(&scene).iter().map(|s| s.bytes).sum();
+    out!(
+        "a checkpoint: {} of state, plus the stats lines so far (about 1 KiB a frame); --keep-checkpoints (default {}) bounds how many stay on disk",
+        human(state),
+        wisp::runner::DEFAULT_KEEP_CHECKPOINTS
+    );
     let ctx = match GpuContext::headless() {
         Ok(c) => c,
         Err(e) => {
-            out!("no GPU adapter ({e}): the CPU twin would run it");
+            out!("no GPU adapter ({e}): --backend auto runs the parallel CPU path");
             return Ok(());
         }
     };
-    let m = scene.total_markers();
     let list = memory::device(&scene);
     let per_marker = memory::per_marker(&list);
     let (budget, source, _) = memory::device_budget(&ctx);

@@ -29,7 +29,9 @@ pub enum Export {
 /// `--resume` continues the same run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunOptions {
-    /// The scene file (absolute when recorded in a checkpoint).
+    /// The scene file (absolute when recorded in a checkpoint), as the OS
+    /// gives it: a path that is not UTF-8 (legal on Unix) is kept as bytes.
+    #[serde(with = "os_path")]
     pub scene: PathBuf,
     pub seed: Option<u32>,
     pub no_render: bool,
@@ -40,6 +42,68 @@ pub struct RunOptions {
     pub checkpoint_every: u32,
     /// Frames of the whole run (the scene's `frames` unless overridden).
     pub total_frames: u32,
+    /// Checkpoints kept in DIR/checkpoint: the newest N (0: all). Older ones
+    /// are deleted only after a newer one is written whole.
+    #[serde(default = "default_keep")]
+    pub keep_checkpoints: u32,
+    /// Leave per-stage times out of stats.jsonl (`--no-timing`): kept, so a
+    /// resumed run writes its stats as the run it continues did.
+    #[serde(default)]
+    pub no_timing: bool,
+}
+
+/// How many checkpoints a run keeps unless told (`--keep-checkpoints`).
+pub const DEFAULT_KEEP_CHECKPOINTS: u32 = 2;
+
+fn default_keep() -> u32 {
+    DEFAULT_KEEP_CHECKPOINTS
+}
+
+/// A path in JSON as the OS gives it: a string when it is UTF-8, else
+/// `{"unix_bytes": [...]}` (Unix paths are any bytes but NUL).
+mod os_path {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+    use std::path::PathBuf;
+
+    #[derive(Serialize, Deserialize)]
+    #[serde(untagged)]
+    enum Repr {
+        Text(String),
+        Bytes { unix_bytes: Vec<u8> },
+    }
+
+    pub fn serialize<S: Serializer>(p: &std::path::Path, s: S) -> Result<S::Ok, S::Error> {
+        match p.to_str() {
+            Some(t) => Repr::Text(t.to_string()),
+            None => {
+                #[cfg(unix)]
+                {
+                    use std::os::unix::ffi::OsStrExt;
+                    Repr::Bytes {
+                        unix_bytes: p.as_os_str().as_bytes().to_vec(),
+                    }
+                }
+                #[cfg(not(unix))]
+                Repr::Text(p.to_string_lossy().into_owned())
+            }
+        }
+        .serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<PathBuf, D::Error> {
+        Ok(match Repr::deserialize(d)? {
+            Repr::Text(t) => PathBuf::from(t),
+            Repr::Bytes { unix_bytes } => {
+                #[cfg(unix)]
+                {
+                    use std::os::unix::ffi::OsStrExt;
+                    PathBuf::from(std::ffi::OsStr::from_bytes(&unix_bytes))
+                }
+                #[cfg(not(unix))]
+                PathBuf::from(String::from_utf8_lossy(&unix_bytes).into_owned())
+            }
+        })
+    }
 }
 
 /// Which frames this invocation writes: `first .. end` of the run.
@@ -103,13 +167,17 @@ pub struct Run<'a> {
     /// The frames to write (None: the whole run).
     pub range: Option<FrameRange>,
     pub out: PathBuf,
-    /// Continue from the latest checkpoint in this directory (at or before the
-    /// range's first frame).
+    /// Continue from this checkpoint file, or, given a directory, from its
+    /// latest whole checkpoint at or before the range's first frame (see
+    /// [`checkpoint::latest_usable`]).
     pub resume: Option<PathBuf>,
     pub timed: bool,
     pub images: Images,
     /// Set to stop cleanly after the current frame.
     pub stop: &'a AtomicBool,
+    /// Stop after this many frames of the run (a checkpoint written there, as
+    /// for `stop`), when fewer than the run's; None: run to the end.
+    pub stop_at: Option<u32>,
     /// Called after every frame with its stats.
     pub on_frame: &'a mut dyn FnMut(&FrameStats),
     /// Messages for the user (stderr in the CLI).
@@ -129,20 +197,14 @@ pub fn load(options: &RunOptions) -> Result<Scene> {
     Ok(scene)
 }
 
-/// The options recorded in the latest checkpoint of `dir` at or before
-/// `frame`, and that checkpoint.
-pub fn resume_options(dir: &Path, frame: Option<u32>) -> Result<(RunOptions, PathBuf, Meta)> {
-    let (_, path) = checkpoint::latest(dir, frame).ok_or_else(|| WispError::Io {
-        path: dir.join("checkpoint"),
-        source: std::io::Error::new(
-            std::io::ErrorKind::NotFound,
-            match frame {
-                Some(f) => format!("no checkpoint at or before frame {f} to resume from"),
-                None => "no checkpoint to resume from".to_string(),
-            },
-        ),
-    })?;
-    let meta = checkpoint::read_meta(&path)?;
+/// The options recorded in the latest whole checkpoint of `dir` at or before
+/// `frame`, and that checkpoint (a damaged one is passed over, and `say` told).
+pub fn resume_options(
+    dir: &Path,
+    frame: Option<u32>,
+    say: &mut dyn FnMut(&str),
+) -> Result<(RunOptions, PathBuf, Meta)> {
+    let (path, meta) = checkpoint::latest_usable(dir, frame, say)?;
     let opts: RunOptions = serde_json::from_value(meta.run.clone()).map_err(|e| WispError::Io {
         path: path.clone(),
         source: std::io::Error::new(std::io::ErrorKind::InvalidData, format!("its run options: {e}")),
@@ -179,6 +241,9 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
     }
     let dir = &run.out;
     prepare_out(dir, opts, sim.scene().render.is_some())?;
+    // One run per folder: held until this function returns.
+    let _lock = OutputLock::take(dir, run.say)?;
+    remove_temporaries(dir);
     // Stats lines of frames before this invocation's first (kept when
     // continuing the same run in the same directory).
     let mut lines: Vec<String> = Vec::new();
@@ -186,16 +251,10 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
         // A range starts from the latest checkpoint at or before its first
         // frame; a plain resume from the latest of all.
         let before = run.range.map(|r| r.first);
-        let (_, path) = checkpoint::latest(from, before).ok_or_else(|| WispError::Io {
-            path: from.join("checkpoint"),
-            source: std::io::Error::new(
-                std::io::ErrorKind::NotFound,
-                match before {
-                    Some(f) => format!("no checkpoint at or before frame {f}"),
-                    None => "no checkpoint to resume from".to_string(),
-                },
-            ),
-        })?;
+        let path = match from.is_file() {
+            true => from.clone(),
+            false => checkpoint::latest_usable(from, before, run.say)?.0,
+        };
         let meta = checkpoint::restore(&path, sim)?;
         if meta.backend != sim.backend().name() && !(same_results(&meta.backend) && same_results(sim.backend().name()))
         {
@@ -253,6 +312,8 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
             stats: lines.to_vec(),
         };
         checkpoint::write(&path, sim, &meta)?;
+        // Only now that the new one is whole may older ones go.
+        checkpoint::prune(dir, opts.keep_checkpoints)?;
         Ok(path)
     };
     let volumes = match opts.export.contains(&Export::Vdb) {
@@ -296,6 +357,7 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
                     }
                 }
             }
+            crate::failpoint::frame_done(f);
             (run.on_frame)(&s);
             let done = f + 1;
             if opts.checkpoint_every > 0 && done % opts.checkpoint_every == 0 && done < total {
@@ -304,7 +366,8 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
                     write_stats(&lines)?;
                 }
             }
-            if run.stop.load(Ordering::Relaxed) && done < range.end {
+            let asked = run.stop_at == Some(done);
+            if (asked || run.stop.load(Ordering::Relaxed)) && done < range.end {
                 let path = checkpoint_at(sim, &lines)?;
                 return Ok(Outcome::Stopped {
                     frame: done,
@@ -316,9 +379,15 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
             frames: range.end - range.first,
         })
     })();
-    // Whatever happened, the stats of the frames that ran stay on disk, whole.
-    if !lines.is_empty() || result.is_ok() {
-        write_stats(&lines)?;
+    // Whatever happened, the stats of the frames that ran stay on disk, whole
+    // (after a failure, best effort: the failure is the message, e.g. a
+    // checkpoint that did not fit on a full disk).
+    match &result {
+        Ok(_) => write_stats(&lines)?,
+        Err(_) if !lines.is_empty() => {
+            let _ = write_stats(&lines);
+        }
+        Err(_) => {}
     }
     let outcome = result?;
     if let Outcome::Done { .. } = outcome {
@@ -335,6 +404,123 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
 /// The CPU backend and the twin compute the same bits.
 fn same_results(backend: &str) -> bool {
     backend == BackendKind::Cpu.name() || backend == BackendKind::Twin.name()
+}
+
+/// A run's hold on its output folder: `DIR/.wisp.lock`, locked with flock(2)
+/// for as long as the run lives, so a second run into the same folder is
+/// refused while the first is alive. The kernel drops the lock of a killed
+/// process, so a lock file left behind is taken over (and said); a run that
+/// ends removes it.
+pub struct OutputLock {
+    path: PathBuf,
+    #[allow(dead_code)] // held for its lock
+    file: std::fs::File,
+}
+
+impl OutputLock {
+    pub fn take(dir: &Path, say: &mut dyn FnMut(&str)) -> Result<Self> {
+        use std::io::{Read, Seek, Write};
+        let path = dir.join(".wisp.lock");
+        loop {
+            let mut file = std::fs::OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .open(&path)
+                .map_err(io(&path))?;
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::MetadataExt;
+                use std::os::unix::io::AsRawFd;
+                // SAFETY: flock on a descriptor this function owns.
+                if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+                    let e = std::io::Error::last_os_error();
+                    if e.kind() == std::io::ErrorKind::WouldBlock {
+                        let mut holder = String::new();
+                        let _ = file.read_to_string(&mut holder);
+                        return Err(WispError::Busy {
+                            path: dir.to_path_buf(),
+                            holder: describe_holder(&holder),
+                        });
+                    }
+                    return Err(io(&path)(e));
+                }
+                // A run that ended may have removed the file between our open
+                // and our lock (and another run made a new one): the lock
+                // counts only on the file the path names.
+                match (file.metadata(), std::fs::metadata(&path)) {
+                    (Ok(a), Ok(b)) if a.ino() == b.ino() && a.dev() == b.dev() => {}
+                    _ => continue,
+                }
+            }
+            let mut old = String::new();
+            let _ = file.read_to_string(&mut old);
+            if !old.trim().is_empty() {
+                say(&format!(
+                    "wisp: {}: taking over the lock left by {} (no longer running: killed or crashed)",
+                    path.display(),
+                    describe_holder(&old)
+                ));
+            }
+            let me = format!(
+                "pid {}\nhost {}\nstarted {}\n",
+                std::process::id(),
+                hostname(),
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_secs())
+            );
+            file.set_len(0).map_err(io(&path))?;
+            file.rewind().map_err(io(&path))?;
+            file.write_all(me.as_bytes()).map_err(io(&path))?;
+            return Ok(OutputLock { path, file });
+        }
+    }
+}
+
+impl Drop for OutputLock {
+    fn drop(&mut self) {
+        // Removed while still locked; the lock goes with the descriptor.
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+/// "process 1234 on host, started 2026-...": from a lock file's lines.
+fn describe_holder(text: &str) -> String {
+    let field = |k: &str| {
+        text.lines()
+            .find_map(|l| l.strip_prefix(k).map(|v| v.trim().to_string()))
+            .unwrap_or_else(|| "?".into())
+    };
+    format!("process {} on {}", field("pid "), field("host "))
+}
+
+fn hostname() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .or_else(|_| std::fs::read_to_string("/etc/hostname"))
+        .map(|h| h.trim().to_string())
+        .unwrap_or_else(|_| "this machine".into())
+}
+
+/// Temporary files (`.NAME.tmp-PID`) a killed run left in `dir` and its
+/// output folders: never under a final name, and ours to remove while we
+/// hold the folder's lock.
+fn remove_temporaries(dir: &Path) {
+    for sub in ["", "markers", "controls", "frames", "volumes", "checkpoint"] {
+        let d = dir.join(sub);
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            let tmp = name.starts_with('.')
+                && name
+                    .rsplit_once(".tmp-")
+                    .is_some_and(|(_, pid)| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()));
+            if tmp {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
 }
 
 /// Create `dir` and prove it writable, before any work is done into it.

@@ -844,10 +844,25 @@ mod tests {
     /// tests/vdb_openvdb.rs).
     #[test]
     fn header_descriptor_offsets_and_determinism() {
-        let g = grid_of(&[([0, 0, 0], 1.0), ([200, -5000, 3], 2.5)]);
+        let pts = [
+            ([0, 0, 0], 1.0),
+            ([200, -5000, 3], 2.5),
+            ([7, 7, 7], 0.5),
+            ([-900, 40, 12], 3.0),
+        ];
+        let g = grid_of(&pts);
+        // The same voxels set in the opposite order: the tree, not the
+        // order of the calls, decides the bytes.
+        let mut rev = pts;
+        rev.reverse();
+        let h = grid_of(&rev);
         for c in [Compression::None, Compression::Zlib] {
             let bytes = encode(&[g.clone().into()], c).unwrap();
-            assert_eq!(bytes, encode(&[g.clone().into()], c).unwrap(), "deterministic");
+            assert_eq!(
+                bytes,
+                encode(&[h.clone().into()], c).unwrap(),
+                "independent of insertion order"
+            );
             assert_eq!(&bytes[0..8], &MAGIC.to_le_bytes());
             assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 224);
             assert_eq!(bytes[20], 1, "has grid offsets");

@@ -147,19 +147,25 @@ fn a_redraw_shows_the_new_camera_without_simulating() {
 
 #[test]
 fn cpu_redraw_shows_the_new_camera() {
+    // record_redraw takes an encoder, so even the CPU path needs a device to
+    // be called at all: the usual loud skip without one.
+    let Some(g) = common::gpu("cpu_redraw_shows_the_new_camera") else {
+        return;
+    };
     let (a_scene, b_scene) = (base(), other());
     let mut a = Simulation::cpu(&a_scene).unwrap();
     let mut b = Simulation::cpu(&b_scene).unwrap();
     steps(&mut a, 3);
     steps(&mut b, 3);
+    let before = a.image().unwrap();
     a.set_camera(camera_of(&b_scene)).unwrap();
-    let Some(g) = common::gpu("cpu_redraw_shows_the_new_camera") else {
-        return;
-    };
-    // The CPU twin draws at once; the encoder is untouched.
+    assert_eq!(a.image().unwrap(), before, "a new camera alone redraws nothing");
+    assert_ne!(before, b.image().unwrap(), "the two cameras see different pictures");
+    // The CPU twin draws at once (the encoder is only passed through).
     let mut enc = g.ctx.encoder("test.redraw_cpu");
     a.record_redraw(&mut enc).unwrap();
     assert_eq!(a.image().unwrap(), b.image().unwrap());
+    assert_eq!(a.frame(), 3, "a redraw is not a step");
 }
 
 #[test]

@@ -8,7 +8,7 @@
 mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const SCENE: &str = r#"
 seed = 17
@@ -113,8 +113,10 @@ fn run_args<'a>(scene: &'a str, backend: &'a str, out: &'a str) -> Vec<&'a str> 
     ]
 }
 
-/// Start a run with checkpoints, stop it with SIGTERM once a checkpoint
-/// exists, resume it, and compare everything with a run never stopped.
+/// Start a run with checkpoints, stop it with SIGTERM after frame 9 (the
+/// run halts itself there through `WISP_TEST_HALT`, so the moment is the
+/// same on any machine), resume it, and compare everything with a run never
+/// stopped.
 fn stopped_and_resumed_equals_uninterrupted(backend: &str) {
     let d = tmp(backend);
     let scene = d.join("scene.toml");
@@ -123,48 +125,54 @@ fn stopped_and_resumed_equals_uninterrupted(backend: &str) {
     let whole = d.join("whole");
     ok(wisp().args(run_args(&scene, backend, whole.to_str().unwrap())));
     let cut = d.join("cut");
-    let child = wisp()
+    // Every checkpoint kept: the frame range below starts from the one at 18.
+    let mut child = wisp()
         .args(run_args(&scene, backend, cut.to_str().unwrap()))
-        .args(["--checkpoint-every", "6"])
+        .args(["--checkpoint-every", "6", "--keep-checkpoints", "0"])
+        .env("WISP_TEST_HALT", "frame:9")
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let first = cut.join("checkpoint").join("00006.ckpt");
-    let t0 = Instant::now();
-    while !first.exists() && t0.elapsed() < Duration::from_secs(300) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    assert!(first.exists(), "no checkpoint after 6 frames");
-    let status = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(status.success());
+    assert!(
+        common::wait_stopped(&mut child, Duration::from_secs(600)),
+        "the run did not halt after frame 9"
+    );
+    assert!(
+        cut.join("checkpoint").join("00006.ckpt").exists(),
+        "no checkpoint after 6 frames"
+    );
+    // Pending while the process is stopped; delivered when it continues.
+    common::signal(child.id(), "TERM");
+    common::signal(child.id(), "CONT");
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr).to_string();
-    if out.status.success() {
-        // The run outran the signal: nothing to resume, and it is the same run.
-        assert_same(&whole, &cut, backend);
-        eprintln!("{backend}: the run finished before SIGTERM arrived; resume not exercised");
-        return;
-    }
     assert_eq!(out.status.code(), Some(128 + 15), "{err}");
     assert!(err.contains("--resume") && !err.contains("panicked"), "{err}");
+    assert!(err.contains("after frame 9"), "{err}");
     let stats = std::fs::read_to_string(cut.join("stats.jsonl")).unwrap();
     let done = stats.lines().count();
+    assert_eq!(done, 10, "stopped after frame 9, its frames on disk whole");
     assert!(
-        (6..=48).contains(&done),
-        "stopped mid-way, its frames on disk whole: {done}"
+        cut.join("checkpoint").join("00010.ckpt").exists(),
+        "the stop's checkpoint"
     );
-    let said = ok(wisp().args([
-        "run",
-        "--resume",
-        cut.to_str().unwrap(),
-        "--backend",
-        backend,
-        "--no-timing",
-    ]));
+    // The command it printed, run exactly as printed (the checkpoint brings
+    // the backend, the scene and every option).
+    let printed = err
+        .split('`')
+        .nth(1)
+        .unwrap_or_else(|| panic!("no command in backticks: {err}"));
+    let words: Vec<&str> = printed.split_whitespace().collect();
+    assert_eq!(&words[..3], ["wisp", "run", "--resume"], "{printed}");
+    let said = ok(wisp().args(&words[1..]));
     assert!(said.contains("resumed from"), "{said}");
+    assert!(
+        said.contains(&format!(
+            "running on {}",
+            if backend == "gpu" { "the GPU" } else { "the CPU" }
+        )),
+        "{said}"
+    );
     assert_same(
         &whole,
         &cut,

@@ -44,7 +44,43 @@ fn unknown_adapter_name_is_a_clear_error() {
         .output()
         .unwrap();
     let s = String::from_utf8_lossy(&out.stdout);
-    assert!(s.contains("no-such-gpu-xyz"), "{s}");
+    // info reports, it does not fail; but past the echoed variable it must
+    // say that the name matched nothing (listing what there is), and that
+    // auto falls back to the CPU path.
+    assert!(out.status.success(), "{s}");
+    let after_echo = s.split_once('\n').map_or("", |(_, rest)| rest);
+    assert!(
+        after_echo.contains("WGPU_ADAPTER_NAME=no-such-gpu-xyz matches none of")
+            || after_echo.contains("no adapter on backends"),
+        "{s}"
+    );
+    assert!(s.contains("--backend auto chooses cpu"), "{s}");
+    // A command that needs the GPU fails with exit 2 and the same words.
+    let dir = std::env::temp_dir().join(format!("wisp-cli-adapter-{}", std::process::id()));
+    let out = wisp()
+        .args([
+            "run",
+            "scenes/sphere.toml",
+            "--backend",
+            "gpu",
+            "--frames",
+            "1",
+            "--no-render",
+            "--out",
+        ])
+        .arg(&dir)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("WGPU_ADAPTER_NAME", "no-such-gpu-xyz")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("WGPU_ADAPTER_NAME=no-such-gpu-xyz matches none of") || err.contains("no adapter on backends"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Output to a closed pipe or a full disk, and arguments out of their range:
@@ -101,5 +137,22 @@ fn closed_stdout_full_disk_and_bad_counts_are_handled() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(needle) && !err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
+/// Mesa's drivers complain on stderr when XDG_RUNTIME_DIR is unset (a farm
+/// node, a container, SSH); wisp needs no display and keeps them quiet.
+#[test]
+fn no_xdg_runtime_dir_gives_no_driver_noise() {
+    for args in [&["info"][..], &["plan", "scenes/sphere.toml"][..]] {
+        let out = wisp()
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .env_remove("XDG_RUNTIME_DIR")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{args:?}: {err}");
+        assert!(!err.contains("XDG_RUNTIME_DIR"), "{args:?}: {err}");
     }
 }

@@ -38,15 +38,18 @@ fn a_broken_shader_is_an_error_not_a_panic() {
     match g.ctx.compute_pipeline_from_wgsl("bad.wgsl", bad, &[]) {
         Err(WispError::Shader { file, message }) => {
             assert_eq!(file, "bad.wgsl");
-            assert!(!message.is_empty());
+            // The compiler's own words: the offending type or value.
+            assert!(message.contains("u32") || message.contains("1.5"), "{message}");
         }
         other => panic!("expected a shader error, got {other:?}"),
     }
-    // An override that does not exist is a validation error too.
+    // An override that does not exist, on a kernel that does, is an error
+    // naming the constant (not a missing file).
     let e = g
         .ctx
-        .compute_pipeline("radix_scatter.wgsl", &[("NO_SUCH_CONSTANT", 1.0)]);
-    assert!(e.is_err());
+        .compute_pipeline("prims/radix_scatter.wgsl", &[("NO_SUCH_CONSTANT", 1.0)])
+        .expect_err("an unknown override constant");
+    assert!(e.to_string().contains("NO_SUCH_CONSTANT"), "{e}");
 }
 
 #[test]
@@ -122,14 +125,24 @@ radius = 0.5
     let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         let a = sim.step();
         let b = sim.stats();
-        (a.is_err() || b.is_err(), format!("{:?} / {:?}", a.err(), b.err()))
+        a.err().or(b.err())
     }));
-    let (failed, said) = r.expect("a lost device must not panic");
-    assert!(failed, "a lost device went unnoticed");
-    assert!(
-        said.contains("lost") || said.contains("device") || said.contains("Device"),
-        "{said}"
-    );
+    let e = r
+        .expect("a lost device must not panic")
+        .expect("a lost device went unnoticed");
+    // The error says where (the frame's submit, or the stats readback) and
+    // that the device was lost, in the words the CLI prints.
+    match &e {
+        wisp::WispError::Device { context, message } => {
+            assert!(
+                ["frame parameters", "frame", "stats"].contains(&context.as_str()),
+                "{e:?}"
+            );
+            assert!(message.contains("lost"), "{e:?}");
+            assert_eq!(e.to_string(), format!("GPU device error in {context}: {message}"));
+        }
+        other => panic!("not a device error: {other:?}"),
+    }
 }
 
 #[test]

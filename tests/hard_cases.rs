@@ -241,7 +241,13 @@ shape = "sphere"
 radius = 0.09"#,
         ..case("smallest_target")
     });
-    assert!(s.last().unwrap().energy.is_finite());
+    // (Finite stats are checked every frame by `both`.) The tiny target is
+    // sampled and pulls: some smoke ends inside it.
+    let last = s.last().unwrap();
+    assert!(
+        last.inside_fraction > 0.0,
+        "nothing reached the one-cell sphere: {last:?}"
+    );
     both(&Case {
         targets: r#"[[target]]
 shape = "box"
@@ -437,6 +443,6 @@ rate = 1100"#,
     );
     if images.len() == 2 {
         let d = images[0].mean_abs_diff(&images[1]);
-        assert!(d <= 1.0, "GPU and twin frames differ by {d}/255");
+        assert!(d < 1.0, "GPU and twin frames differ by {d}/255");
     }
 }

@@ -492,25 +492,177 @@ fn scaled_mesh_case(name: &str, path: &Path, text: &str, f: f64, dir: &Path) -> 
 }
 
 /// The accepted scene made cheap: few markers, control particles and vortices, small images.
+/// (The sweep below runs every case shrunk; `top_of_range_values_really_run`
+/// runs the keys this clamps at their real top values.)
 fn shrink(s: &mut Scene) {
+    shrink_except(s, "")
+}
+
+/// [`shrink`], leaving the key `keep` (dotted, as in the key table) as it is.
+fn shrink_except(s: &mut Scene, keep: &str) {
+    let k = |name: &str| name != keep;
     for e in &mut s.emitters {
-        e.markers = e.markers.min(256);
-        e.rate = e.rate.min(e.markers);
+        if k("emitter[].markers") {
+            e.markers = e.markers.min(256);
+        }
+        if k("emitter[].rate") {
+            e.rate = e.rate.min(e.markers);
+        }
     }
     let total = s.total_markers();
-    s.control.count = s.control.count.min(32).min(total as u32);
-    s.control.darts = s.control.darts.min(2048);
-    s.control.swaps = s.control.swaps.min(256);
-    s.redistribute.count = s.redistribute.count.min(256);
+    if k("control.count") {
+        s.control.count = s.control.count.min(32).min(total as u32);
+    }
+    if k("control.darts") {
+        s.control.darts = s.control.darts.min(2048);
+    }
+    if k("control.swaps") {
+        s.control.swaps = s.control.swaps.min(256);
+    }
+    if k("redistribute.count") {
+        s.redistribute.count = s.redistribute.count.min(256);
+    }
     if let Some(t) = &mut s.turbulence {
-        t.capacity = t.capacity.min(64);
-        t.spawn_darts = t.spawn_darts.min(64);
+        if k("turbulence.capacity") {
+            t.capacity = t.capacity.min(64);
+        }
+        if k("turbulence.spawn_darts") {
+            t.spawn_darts = t.spawn_darts.min(64);
+        }
     }
     if let Some(r) = &mut s.render {
-        r.width = r.width.min(32);
-        r.height = r.height.min(32);
-        r.shadow_resolution = r.shadow_resolution.min(64);
+        if k("render.width") {
+            r.width = r.width.min(32);
+        }
+        if k("render.height") {
+            r.height = r.height.min(32);
+        }
+        if k("render.shadow_resolution") {
+            r.shadow_resolution = r.shadow_resolution.min(64);
+        }
     }
+}
+
+/// The keys [`shrink`] clamps.
+const CLAMPED: [&str; 11] = [
+    "emitter[].markers",
+    "emitter[].rate",
+    "control.count",
+    "control.darts",
+    "control.swaps",
+    "redistribute.count",
+    "turbulence.capacity",
+    "turbulence.spawn_darts",
+    "render.width",
+    "render.height",
+    "render.shadow_resolution",
+];
+
+/// Each key the sweep clamps, set to the top of its range in the first
+/// shipped scene that has it, and run for one frame with that key as set
+/// (the rest shrunk): it must run with finite stats, or be refused before
+/// allocating by the memory check (a message naming what did not fit),
+/// never panic or abort.
+#[test]
+fn top_of_range_values_really_run() {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(SCENES)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    paths.sort();
+    let mut ran = Vec::new();
+    for key in CLAMPED {
+        let k = spec::key(key).unwrap_or_else(|| panic!("{key} is not in the key table"));
+        let found = paths.iter().find_map(|p| {
+            let text = base(p);
+            let parsed = Scene::parse(&text, p).unwrap();
+            let cx = spec::Ctx {
+                scene: &parsed,
+                grid: Some(parsed.grid()),
+            };
+            // A key with no upper bound ("any") gets the largest TOML integer.
+            let top = match k.valid {
+                spec::Valid::Range { hi: Some(_), .. } => range_ends(k, &cx).pop()?,
+                _ => "9223372036854775807".to_string(),
+            };
+            let mut table = String::new();
+            for (li, l) in text.lines().enumerate() {
+                if l.trim_start().starts_with('[') {
+                    table = table_of(l);
+                }
+                let Some((name, _)) = l.split_once('=') else { continue };
+                if format!("{table}.{}", name.trim()) == key {
+                    let new = format!("{} = {top}", name.trim());
+                    return Some((p.clone(), with_line(&text, li, Some(&new)), top));
+                }
+            }
+            None
+        });
+        let (path, text, top) = found.unwrap_or_else(|| panic!("no shipped scene sets {key}"));
+        let what = format!("{}: {key} = {top}", path.display());
+        if key == "emitter[].markers" {
+            // The memory check decides this one: run as `wisp run` under an
+            // address-space limit, so an estimate too low ends in the child
+            // (a refused allocation), not in this test process.
+            let d = std::env::temp_dir().join(format!("wisp-top-{}", std::process::id()));
+            std::fs::create_dir_all(&d).unwrap();
+            let file = d.join("top.toml");
+            // Mesh paths in the scene are relative to the shipped scene's folder.
+            std::fs::write(&file, text.replace("\"meshes/", &format!("\"{SCENES}/meshes/"))).unwrap();
+            let o = std::process::Command::new("sh")
+                .arg("-c")
+                .arg("ulimit -v 8000000; exec \"$0\" run \"$1\" --backend cpu --frames 1 --no-render --out \"$2\"")
+                .arg(env!("CARGO_BIN_EXE_wisp"))
+                .arg(&file)
+                .arg(d.join("out"))
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&o.stderr).to_string();
+            assert_eq!(o.status.code(), Some(2), "{what}: {err}");
+            assert!(err.contains("memory") && !err.contains("panicked"), "{what}: {err}");
+            ran.push(format!("{what}: refused before allocating ({})", err.trim()));
+            let _ = std::fs::remove_dir_all(&d);
+            continue;
+        }
+        let mut scene = match Scene::parse(&text, &path) {
+            Ok(s) => s,
+            // The top of a range can still fail a cross-key check (a rate
+            // above the markers): then the refusal must name the key.
+            Err(e) => {
+                let m = e.to_string();
+                assert!(
+                    m.contains(key.split('.').next_back().unwrap()),
+                    "{what}: refused without the key: {m}"
+                );
+                ran.push(format!("{what}: refused ({m})"));
+                continue;
+            }
+        };
+        shrink_except(&mut scene, key);
+        let t0 = Instant::now();
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            Simulation::cpu(&scene).and_then(|mut sim| {
+                sim.step()?;
+                sim.stats()
+            })
+        }));
+        match r {
+            Err(_) => panic!("{what}: panicked"),
+            Ok(Ok(st)) => {
+                assert!(
+                    st.energy.is_finite() && st.inside_fraction.is_finite() && st.nan_count == 0,
+                    "{what}: {st:?}"
+                );
+                ran.push(format!("{what}: ran in {:.1} s", t0.elapsed().as_secs_f64()));
+            }
+            Ok(Err(e @ (WispError::HostMemory { .. } | WispError::TooLarge { .. }))) => {
+                ran.push(format!("{what}: refused before allocating ({e})"));
+            }
+            Ok(Err(e)) => panic!("{what}: accepted, then failed: {e}"),
+        }
+    }
+    eprintln!("{}", ran.join("\n"));
 }
 
 enum Outcome {
@@ -742,4 +894,118 @@ fn hostile_scenes_and_meshes_never_panic() {
         "{ran} ran, {refused} refused: the mutations should do both"
     );
     assert!(bad.is_empty(), "{} bad cases:\n{}", bad.len(), bad.join("\n"));
+}
+
+/// A scene read in a thread, with a limit: a parse that runs past it is a hang.
+fn parse_within(text: String, limit: Duration) -> Result<Scene, WispError> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(Scene::parse(&text, Path::new("hostile.toml")));
+    });
+    rx.recv_timeout(limit)
+        .unwrap_or_else(|_| panic!("parsing took more than {limit:?}"))
+}
+
+/// The last classes of the hostile round: loading is bounded on any input
+/// (keys of half a million dotted parts, brackets nested as deep), paths are
+/// taken as the OS gives them, and a message about one key made invalid by
+/// another names both.
+#[test]
+fn deep_keys_deep_nesting_raw_paths_and_cross_key_messages() {
+    let sphere = std::fs::read_to_string(Path::new(SCENES).join("sphere.toml")).unwrap();
+    // Keys: a header, a dotted key, one in an inline table.
+    let deep = vec!["a"; 500_000].join(".");
+    for (what, text) in [
+        ("a table header", format!("{sphere}\n[{deep}]\nx = 1\n")),
+        ("an array-of-tables header", format!("{sphere}\n[[{deep}]]\nx = 1\n")),
+        ("a dotted key", format!("{deep} = 1\n{sphere}")),
+        ("a key in an inline table", format!("x = {{ {deep} = 1 }}\n{sphere}")),
+        (
+            "arrays nested 100000 deep",
+            format!("x = {}1{}\n{sphere}", "[".repeat(100_000), "]".repeat(100_000)),
+        ),
+        (
+            "inline tables nested 100000 deep",
+            format!("x = {}{}\n{sphere}", "{ a = ".repeat(100_000), "}".repeat(100_000)),
+        ),
+    ] {
+        let t0 = Instant::now();
+        let e = parse_within(text, CASE_LIMIT).expect_err(what);
+        let m = e.to_string();
+        assert!(matches!(e, WispError::Scene { line: Some(_), .. }), "{what}: {m}");
+        assert!(m.len() < 400, "{what}: a message of {} bytes", m.len());
+        assert!(m.contains("dotted parts") || m.contains("nested"), "{what}: {m}");
+        eprintln!("{what}: refused in {:?}: {m}", t0.elapsed());
+    }
+    // Long but legal: a thousand keyframes parse.
+    let mut t = sphere.clone();
+    for i in 1..=1000 {
+        t.push_str(&format!(
+            "\n[[target.keyframe]]\nframe = {}\nposition = [0.0, 0.1, 0.0]\n",
+            i * 10
+        ));
+    }
+    let t = t.replace("frames = 90", "frames = 20000");
+    parse_within(t, CASE_LIMIT).expect("a thousand keyframes");
+
+    // A cross-key refusal names the key the user changed and the one it broke.
+    let moved = sphere.replace("min = [-1.0, -1.0, -1.0]", "min = [0.0, -1.0, -1.0]");
+    let m = Scene::parse(&moved, Path::new("sphere.toml")).unwrap_err().to_string();
+    assert!(m.contains("emitter[0].center") && m.contains("domain.min"), "{m}");
+    let late = sphere.replace("markers = 200000", "markers = 200000\nstart_frame = 95");
+    let m = Scene::parse(&late, Path::new("sphere.toml")).unwrap_err().to_string();
+    assert!(m.contains("emitter[0].start_frame") && m.contains("frames = 90"), "{m}");
+}
+
+/// A scene path that is not UTF-8 (legal on Unix) runs, checkpoints and
+/// resumes, named as the OS gave it.
+#[cfg(unix)]
+#[test]
+fn a_scene_path_that_is_not_utf8_runs_and_resumes() {
+    use std::os::unix::ffi::OsStrExt;
+    let dir = std::env::temp_dir().join(format!("wisp-raw-path-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let name = std::ffi::OsStr::from_bytes(b"sc\xffene.toml");
+    let scene = dir.join(name);
+    let text = std::fs::read_to_string(Path::new(SCENES).join("sphere.toml"))
+        .unwrap()
+        .replace("markers = 200000", "markers = 5000")
+        .replace("count = 8000", "count = 300");
+    std::fs::write(&scene, text).unwrap();
+    let out = dir.join("out");
+    let wisp = || std::process::Command::new(env!("CARGO_BIN_EXE_wisp"));
+    let o = wisp()
+        .arg("run")
+        .arg(&scene)
+        .args([
+            "--backend",
+            "cpu",
+            "--no-render",
+            "--frames",
+            "..3",
+            "--no-timing",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let o = wisp()
+        .args(["run", "--resume"])
+        .arg(&out)
+        .args(["--frames", "..6"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("resumed from"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("stats.jsonl"))
+            .unwrap()
+            .lines()
+            .count(),
+        6
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -51,7 +51,11 @@ fn error(d: &Path, target: &str) -> String {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("target[0]"));
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        said.contains("target[0]") && said.contains(&e),
+        "the library says {e:?}, the CLI {said:?}"
+    );
     e
 }
 

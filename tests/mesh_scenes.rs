@@ -42,12 +42,7 @@ fn the_creature_runs_alike_on_both_backends() {
             );
             let (_, ta, _) = a.controls().unwrap();
             let (_, tb, _) = b.controls().unwrap();
-            let d = ta
-                .iter()
-                .zip(&tb)
-                .map(|(p, q)| (*p - *q).abs().max_element())
-                .fold(0.0f32, f32::max);
-            assert!(d < 1e-4, "frame {f}: target particles differ by {d}");
+            wisp::twin::assert_close_abs(&format!("frame {f}: target particles"), &ta, &tb, 1e-4);
         }
     }
 }
@@ -191,7 +186,7 @@ fn psi_turns_into_omega() {
         .iter()
         .zip(&c1)
         .map(|(a, b)| (a.xyz() - b.xyz()).length())
-        .fold(0.0f32, f32::max);
+        .fold(0.0f32, |m, d| if d.is_nan() { f32::INFINITY } else { m.max(d) });
     assert!(jump < 0.05, "a control particle jumped {jump} at the switch");
     // Not reset to the run's initial random permutation: the swaps of the
     // switch frame start from a0 and improve it against the new samples.

@@ -66,6 +66,47 @@ fn check(sim: &mut Simulation, sc: &Scene, frames: u32, what: &str) -> Vec<Vec<&
     plans
 }
 
+/// The stages frame `f` of `sc` must run, in order, written from the scene
+/// alone (what the README and docs/scene-format.md say each effect needs),
+/// not from `FramePlan`: emission on frames whose emitters add markers,
+/// placement by its policy, sampling on frame 0 and each target change,
+/// swaps when the scene asks for some, vortices with turbulence, the
+/// render stages with [render].
+fn expected(sc: &Scene, f: u32) -> Vec<&'static str> {
+    let before = if f == 0 { 0 } else { sc.emitted_through(f - 1) };
+    let emits = sc.emitted_through(f) > before;
+    let starts = f > 0 && sc.targets.iter().any(|t| t.from_frame == f);
+    let every_frame = matches!(sc.control.placement, wisp::scene::Placement::EveryFrame);
+    let mut v = Vec::new();
+    let mut push = |on: bool, name| {
+        if on {
+            v.push(name)
+        }
+    };
+    push(emits, "emit");
+    push(true, "marker density");
+    push(emits || every_frame, "place");
+    push(f == 0 || starts, "target sampling");
+    push(true, "target pose");
+    push(starts, "target switch");
+    push(sc.control.swaps > 0 && sc.control.count > 1, "correspondence");
+    push(true, "attraction");
+    push(true, "control density");
+    push(true, "control velocity");
+    push(sc.turbulence.is_some(), "vortices");
+    push(true, "advect");
+    push(sc.turbulence.is_some(), "vortex removal");
+    let live = sc.emitted_through(f);
+    push(
+        sc.redistribute.enabled && sc.redistribute.count > 0 && live > 0,
+        "redistribute",
+    );
+    for r in ["shadow map", "occlusion", "depth sort", "composite"] {
+        push(sc.render.is_some(), r);
+    }
+    v
+}
+
 #[test]
 fn timed_stages_are_the_frame_plan_in_order_for_every_scene() {
     let gpu = common::gpu("timed_stages_are_the_frame_plan_in_order_for_every_scene");
@@ -92,6 +133,11 @@ fn timed_stages_are_the_frame_plan_in_order_for_every_scene() {
         // exactly where a later target starts.
         for (f, names) in cpu.iter().enumerate() {
             let f = f as u32;
+            assert_eq!(
+                names,
+                &expected(&sc, f),
+                "{name} frame {f}: the stages the scene implies"
+            );
             let starts = sc.targets.iter().skip(1).any(|t| t.from_frame == f);
             assert_eq!(names.contains(&"target sampling"), f == 0 || starts, "{name} frame {f}");
             assert_eq!(names.contains(&"target switch"), starts, "{name} frame {f}");

@@ -433,7 +433,9 @@ fn plan_of_a_turbulent_scene_lists_the_vortex_layer() {
         );
     }
     let out = wisp().args(["plan", "scenes/sphere.toml"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let s = String::from_utf8_lossy(&out.stdout);
+    assert!(s.contains("  advect "), "{s}");
     assert!(
         !s.contains("vortex") && !s.contains("grid.combined"),
         "no vortex stage or buffer without turbulence: {s}"
@@ -505,7 +507,7 @@ fn rendered_frames_contact_sheet_and_preview() {
     if last.len() == 2 {
         let diff = last[0].mean_abs_diff(&last[1]);
         assert!(
-            diff <= 1.0,
+            diff < 1.0,
             "GPU and CPU frames differ by {diff}/255 mean absolute per channel"
         );
     }

@@ -107,6 +107,13 @@ fn small_limits_split_every_marker_buffer_and_change_nothing() {
             markers_ply(&ma) == markers_ply(&mb),
             "frame {f}: PLY differs between the limits"
         );
+        // Every slot bit for bit, dead ones (NaN) included, not only the
+        // live markers the PLY holds.
+        let bits = |m: &[Vec4]| m.iter().map(|p| p.to_array().map(f32::to_bits)).collect::<Vec<_>>();
+        assert!(
+            bits(&ma) == bits(&mb),
+            "frame {f}: marker slots differ between the limits"
+        );
         let (ia, ib, ic) = (
             a.image().unwrap().unwrap(),
             b.image().unwrap().unwrap(),
@@ -116,7 +123,7 @@ fn small_limits_split_every_marker_buffer_and_change_nothing() {
         assert!(ia == ib, "frame {f}: frames differ between the limits");
         for (what, i) in [("small limits", &ia), ("adapter limits", &ib)] {
             let d = i.mean_abs_diff(&ic);
-            assert!(d <= 1.0, "frame {f}, {what}: GPU and CPU frames differ by {d}/255");
+            assert!(d < 1.0, "frame {f}, {what}: GPU and CPU frames differ by {d}/255");
         }
         let lit = ia.rgba.chunks(4).filter(|p| p[0] > 60).count();
         assert!(
@@ -124,13 +131,7 @@ fn small_limits_split_every_marker_buffer_and_change_nothing() {
             "frame {f}: the frame shows the smoke ({lit} bright pixels)"
         );
         let mc = c.markers().unwrap();
-        let err = ma
-            .iter()
-            .zip(&mc)
-            .filter(|(p, _)| p.is_finite())
-            .map(|(p, q)| (*p - *q).abs().max_element())
-            .fold(0.0f32, f32::max);
-        assert!(err < 1e-4, "frame {f}: GPU and twin markers differ by {err}");
+        wisp::twin::assert_close_abs(&format!("frame {f}: GPU and twin markers"), &ma, &mc, 1e-4);
         // The depth sort over pieces: the twin's keys and sort of the GPU's
         // own positions give the GPU's back-to-front order exactly.
         let n = sc.total_markers();
@@ -306,22 +307,15 @@ fn ten_million_rendered_markers_run_on_lavapipe_and_the_twin() {
         t1.elapsed().as_secs_f64()
     );
     assert_eq!(ma.len(), n as usize);
-    let nan = |v: &[Vec4]| v.iter().map(|p| p.is_finite()).collect::<Vec<_>>();
-    assert!(nan(&ma) == nan(&mc), "the same markers are live");
-    let err = ma
-        .iter()
-        .zip(&mc)
-        .filter(|(p, _)| p.is_finite())
-        .map(|(p, q)| (*p - *q).abs().max_element())
-        .fold(0.0f32, f32::max);
-    assert!(err < 1e-4, "GPU and twin markers differ by {err}");
+    // Dead slots (NaN) must be dead on both, live ones close.
+    wisp::twin::assert_close_abs("GPU and twin markers", &ma, &mc, 1e-4);
     assert_eq!(sa.markers, sc_.markers);
     assert_eq!(sa.nan_count, sc_.nan_count);
     let rel = (sa.energy - sc_.energy).abs() / sc_.energy.max(1e-12);
     assert!(rel < 1e-3, "energy GPU {} CPU {}", sa.energy, sc_.energy);
     assert!((sa.inside_fraction - sc_.inside_fraction).abs() < 2e-3);
     let d = ia.mean_abs_diff(&ic);
-    assert!(d <= 1.0, "GPU and CPU frames differ by {d}/255");
+    assert!(d < 1.0, "GPU and CPU frames differ by {d}/255");
     let lit = ia.rgba.chunks(4).filter(|p| p[0] > 60).count();
     assert!(lit > 2_000, "the frame shows the smoke ({lit} bright pixels)");
 }

@@ -17,13 +17,6 @@ fn scene(name: &str) -> Scene {
     Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name)).unwrap()
 }
 
-fn max_rel(a: &[Vec4], b: &[Vec4], floor: f32) -> f32 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (*x - *y).abs().max_element() / y.abs().max_element().max(floor))
-        .fold(0.0, f32::max)
-}
-
 /// Pose, refit and SDF kernels against their twins, each fed the twin's
 /// input so a difference is that kernel's own.
 fn sdf_twin(scene_name: &str, frame: u32) {
@@ -63,8 +56,7 @@ fn sdf_twin(scene_name: &str, frame: u32) {
     let mut cp = vec![Vec4::ZERO; nv];
     mt::mesh_pose(&mp, &fp, &keys, &mut cp);
     let gp: Vec<Vec4> = twin::read(ctx, &posed, nv).unwrap();
-    let e = max_rel(&gp, &cp, 1.0);
-    assert!(e < 1e-6, "{scene_name}: posed vertices differ by {e}");
+    twin::assert_close_elements(&format!("{scene_name}: posed vertices"), &gp, &cp, 1.0, 1e-6);
 
     // mesh_refit, level by level from the twin's posed vertices.
     twin::write(ctx, &posed, &cp);
@@ -94,8 +86,13 @@ fn sdf_twin(scene_name: &str, frame: u32) {
             .flat_map(|n| [n.lo, n.hi, n.dipole, n.centre].map(Vec4::from_array))
             .collect()
     };
-    let e = max_rel(&flat(&gn), &flat(&cn), 1e-3);
-    assert!(e < 1e-4, "{scene_name}: refitted nodes differ by {e}");
+    twin::assert_close_elements(
+        &format!("{scene_name}: refitted nodes"),
+        &flat(&gn),
+        &flat(&cn),
+        1e-3,
+        1e-4,
+    );
 
     // mesh_sdf from the twin's nodes.
     twin::write(ctx, &nodes, &cn);
@@ -296,6 +293,5 @@ fn embedding_and_deformed_pose_match_twins() {
     let mut cw = vec![Vec4::ZERO; n];
     mt::target_pose_mesh(&sim, &t.tets, &ct, &cb, &posed, &mut cw);
     let gw: Vec<Vec4> = twin::read(ctx, &world, n).unwrap();
-    let e = max_rel(&gw, &cw, 1.0);
-    assert!(e < 1e-5, "deformed targets differ by {e}");
+    twin::assert_close_elements("deformed targets", &gw, &cw, 1.0, 1e-5);
 }

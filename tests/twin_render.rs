@@ -119,21 +119,17 @@ fn render_stages_match_twins() {
     }
     let live = fp.n_emitted as usize;
     let g_occ: Vec<u32> = occluders.read(ctx, 0, n as u64).unwrap();
-    let bad = (0..live).filter(|&i| pos[i].is_finite() && g_occ[i] != occ[i]).count();
-    let first = (0..live).find(|&i| pos[i].is_finite() && g_occ[i] != occ[i]);
+    // A dead marker (NaN) is skipped by both: the GPU leaves its poison there.
+    let want = |i: usize| if pos[i].is_finite() { occ[i] } else { twin::POISON };
+    let bad = (0..live).filter(|&i| g_occ[i] != want(i)).count();
+    let first = (0..live).find(|&i| g_occ[i] != want(i));
     assert_eq!(bad, 0, "occluder counts differ; first at {first:?}");
     assert!(
         occ.contains(&0) && occ.contains(&25),
         "some markers lit, some fully shadowed"
     );
     let g_shade: Vec<f32> = r.occlusion.shade.read(ctx, 0, n as u64).unwrap();
-    let err = g_shade[..live]
-        .iter()
-        .zip(&c_shade[..live])
-        .filter(|(a, _)| a.is_finite())
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
-    assert!(err < 1e-6, "shade error {err}");
+    twin::assert_close_abs("shade", &g_shade[..live], &c_shade[..live], 1e-6);
     assert!(
         g_shade[live..].iter().all(|s| s.is_nan()),
         "markers not yet emitted keep no shade"
@@ -176,7 +172,7 @@ fn render_stages_match_twins() {
         rgba: composite::composite(&rp, &order, &pos, &g_shade, live),
     };
     let diff = gi.mean_abs_diff(&ci);
-    assert!(diff <= 1.0, "mean absolute difference {diff}/255 per channel");
+    assert!(diff < 1.0, "mean absolute difference {diff}/255 per channel");
     let lit = ci.rgba.chunks(4).filter(|p| p[0] > 60).count();
     assert!(lit > 5_000, "the test image is not empty: {lit} bright pixels");
     // A caller's own Rgba8Unorm view gets the same picture.
@@ -342,6 +338,11 @@ fn depth_sort_on_fewer_bits_matches_twin() {
         wisp::prims::sort::radix_sort(&mut keys, Some(&mut order), bits);
         wisp::prims::sort::sort_indexed_par(&mut pk, &mut po);
         assert_eq!(po, order, "{bits} bits: parallel CPU order");
+        assert_eq!(
+            r.depth_sort.keys.read::<u32>(ctx, 0, n as u64).unwrap(),
+            keys,
+            "{bits} bits: the GPU's cut keys, sorted"
+        );
         let g_order: Vec<u32> = r.depth_sort.order.read(ctx, 0, n as u64).unwrap();
         assert_eq!(g_order, order, "{bits} bits: back-to-front order");
         // Back to front, to within one key step (R 2^(4 - bits)) and the rounding.

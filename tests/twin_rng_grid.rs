@@ -45,8 +45,7 @@ fn grid_sampling_and_cell_lookup_agree() {
     assert_eq!(gc, cc, "cell lookup must be exact");
     // Sampling is a weighted sum of values of either sign; error relative to
     // the largest value the weights mix.
-    let err = gs.iter().zip(&cs).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
-    assert!(err < 1e-5, "max abs error {err}");
+    wisp::twin::assert_close_abs("grid samples", &gs, &cs, 1e-5);
     assert!(gs.iter().all(|v| v.is_finite()));
     assert!(
         cc.iter().filter(|&&c| c == grid.n_cells() as u32).count() > 1000,

@@ -72,8 +72,7 @@ fn splat_of_a_million_particles_into_64_cubed_is_exact() {
     bp.record(&g.prims, &mut enc);
     g.ctx.submit_and_wait(enc).unwrap();
     let gb: Vec<f32> = twin::read(&g.ctx, &out, grid.n_cells()).unwrap();
-    let err = twin::max_rel_error(&gb, &want, 1e-6);
-    assert!(err <= 1e-6, "blur of the fixed-point grid: relative error {err}");
+    twin::assert_close("blur of the fixed-point grid", &gb, &want, 1e-6, 1e-6);
     if wisp::backend::is_software(&g.ctx.info) {
         assert!(gb.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()));
     }
@@ -151,8 +150,7 @@ fn tent_blur_matches_twin_within_1e6_relative() {
             .map(|&h| if h % 7 == 0 { 0.0 } else { wisp::rng::u01(h) * 50.0 })
             .collect();
         let (gpu, cpu) = blur_both(g, dims, radius, &src);
-        let err = twin::max_rel_error(&gpu, &cpu, 1e-6);
-        assert!(err <= 1e-6, "dims {dims} radius {radius}: relative error {err}");
+        twin::assert_close(&format!("dims {dims} radius {radius}"), &gpu, &cpu, 1e-6, 1e-6);
         // Each output adds the twin's terms in the twin's order (terms outside
         // its window add a selected +0), so only a compiler that fuses a
         // multiply and an add could change a bit; a CPU adapter does not.
@@ -211,6 +209,5 @@ fn blur_of_a_splatted_density_matches() {
     assert_eq!(gpu, cpu);
     let dens: Vec<f32> = cpu.iter().map(|&v| v as f32 / plan.scale.one()).collect();
     let (gb, cb) = blur_both(g, grid.dims, 2, &dens);
-    let err = twin::max_rel_error(&gb, &cb, 1e-6);
-    assert!(err <= 1e-6, "relative error {err}");
+    twin::assert_close("blur of the splat", &gb, &cb, 1e-6, 1e-6);
 }

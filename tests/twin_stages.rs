@@ -63,13 +63,6 @@ rotation = [30.0, 10.0, 0.0]
     Scene::parse(&text, Path::new("test.toml")).unwrap()
 }
 
-fn max_abs(a: &[Vec4], b: &[Vec4]) -> f32 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (*x - *y).abs().max_element())
-        .fold(0.0, f32::max)
-}
-
 fn same_nan_pattern(a: &[Vec4], b: &[Vec4]) -> bool {
     a.iter().zip(b).all(|(x, y)| x.x.is_nan() == y.x.is_nan())
 }
@@ -131,11 +124,7 @@ fn emit_matches_twin() {
     let emitted = cp.iter().filter(|p| p.x.is_finite()).count();
     assert_eq!(emitted as u64, sc.emitted_through(3));
     let live: Vec<usize> = (0..m).filter(|&i| cp[i].x.is_finite()).collect();
-    let err = live
-        .iter()
-        .map(|&i| (gp[i] - cp[i]).abs().max_element())
-        .fold(0.0, f32::max);
-    assert!(err < 1e-6, "position error {err}");
+    twin::assert_close_abs("emitted positions", &gp, &cp, 1e-6);
     assert!(live.iter().all(|&i| gv[i] == Vec4::ZERO && cv[i] == Vec4::ZERO));
     // Sphere markers are inside their sphere.
     let c = Vec3::new(0.3, 0.3, 0.2);
@@ -171,7 +160,9 @@ fn dart_throwing_places_the_same_control_particles() {
         return;
     };
     let ctx = &g.ctx;
-    let sc = scene("[control]\ncount = 6000\ncontrol_radius = 0.1\ndarts = 150000\n");
+    // Few enough control particles, and a ratio loose enough, that the darts
+    // reach the cap part-way.
+    let sc = scene("[control]\ncount = 2000\ncontrol_radius = 0.1\ndarts = 150000\ndensity_ratio = 4.0\n");
     let sim = SimParams::from_scene(&sc);
     let grid = sim.grid();
     let fp = FrameParams::from_scene(&sc, 2);
@@ -278,8 +269,9 @@ fn dart_throwing_places_the_same_control_particles() {
             &mut c_vel,
             &mut c_pot,
         );
+        let before = c_counters[0];
         count_add(&cparams, &[total], &mut c_counters);
-        counts.push(c_counters[0]);
+        counts.push((before, total, c_counters[0]));
         assert_eq!(
             twin::read::<u32>(ctx, &counters, 1).unwrap()[0],
             c_counters[0],
@@ -294,9 +286,16 @@ fn dart_throwing_places_the_same_control_particles() {
     );
     let gp: Vec<Vec4> = twin::read(ctx, &cpos, n).unwrap();
     assert!(same_nan_pattern(&gp, &c_pos));
-    assert!(max_abs(&gp[..c_counters[0] as usize], &c_pos[..c_counters[0] as usize]) < 1e-6);
-    // The test covers both acceptance and the cap.
-    assert!(counts[0] > 0, "first batch accepts darts: {counts:?}");
+    twin::assert_close_abs("placed control particles", &gp, &c_pos, 1e-6);
+    // The test covers both acceptance and the cap: the first batch accepts
+    // darts, the count ends at N, and some batch accepted more than the room
+    // left (so the cap, not the darts, stopped it).
+    assert!(counts[0].2 > 0, "first batch accepts darts: {counts:?}");
+    assert_eq!(c_counters[0] as usize, n, "the cap is reached: {counts:?}");
+    assert!(
+        counts.iter().any(|&(before, total, _)| before + total > n as u32),
+        "no batch overran the cap: {counts:?}"
+    );
     // Placed particles are where markers are.
     for p in &c_pos[..c_counters[0] as usize] {
         assert!(mdens[grid.cell_of(p.truncate()) as usize] > 0.0);
@@ -325,8 +324,11 @@ fn target_sampling_matches_twin_and_gives_exactly_n() {
         let keys = ctx.storage_buffer("keys", cells as u64 * 4).unwrap();
         let tcells = ctx.storage_buffer("cells", cells as u64 * 4).unwrap();
         let inside = twin::upload(ctx, "inside", &[0u32; 4]).unwrap();
-        let local = ctx.storage_buffer("local", n as u64 * 16).unwrap();
-        let world = ctx.storage_buffer("world", n as u64 * 16).unwrap();
+        // Room past N, poisoned: a kernel that wrote more (or fewer) than N
+        // samples leaves the poison in the wrong place.
+        const SPARE: usize = 64;
+        let local = ctx.storage_buffer("local", (n + SPARE) as u64 * 16).unwrap();
+        let world = ctx.storage_buffer("world", (n + SPARE) as u64 * 16).unwrap();
         for b in [&sdf, &keys, &tcells, &local, &world] {
             twin::poison(ctx, b);
         }
@@ -343,8 +345,7 @@ fn target_sampling_matches_twin_and_gives_exactly_n() {
         let (mut cs, mut ck, mut cc, mut ci) = (vec![0f32; cells], vec![0u32; cells], vec![0u32; cells], [0u32]);
         target_sdf(&sim, &fp, &mut cs, &mut ck, &mut cc, &mut ci);
         let gs: Vec<f32> = twin::read(ctx, &sdf, cells).unwrap();
-        let err = gs.iter().zip(&cs).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-        assert!(err < 1e-5, "sdf error {err}");
+        twin::assert_close_abs("target sdf", &gs, &cs, 1e-5);
         assert_eq!(twin::read::<u32>(ctx, &inside, 1).unwrap()[0], ci[0], "inside cells");
         assert_eq!(twin::read::<u32>(ctx, &keys, cells).unwrap(), ck, "sort keys");
         assert_eq!(ci[0] < n as u32, expect_fewer, "inside {} vs N {n}", ci[0]);
@@ -379,19 +380,47 @@ fn target_sampling_matches_twin_and_gives_exactly_n() {
         let mut cw = vec![Vec4::ZERO; n];
         target_pick(&sim, &fp, &cc, &ci, &mut cl);
         target_pose(&sim, &fp, &cl, &mut cw);
-        let gw: Vec<Vec4> = twin::read(ctx, &world, n).unwrap();
-        assert!(max_abs(&twin::read::<Vec4>(ctx, &local, n).unwrap(), &cl) < 1e-5);
-        assert!(max_abs(&gw, &cw) < 1e-5);
-        // Exactly N samples, all inside the shape (within a jittered half cell).
-        assert_eq!(gw.len(), n);
-        let worst = cw.iter().map(|p| fp.target.sdf(p.truncate())).fold(f32::MIN, f32::max);
-        assert!(worst < grid.cell, "a sample is {worst} outside");
-        // Stratified: with more inside cells than N, no two samples share a cell.
-        if !expect_fewer {
-            let mut used: Vec<u32> = cw.iter().map(|p| grid.cell_of(p.truncate())).collect();
+        let gw_all: Vec<Vec4> = twin::read(ctx, &world, n + SPARE).unwrap();
+        let gl_all: Vec<Vec4> = twin::read(ctx, &local, n + SPARE).unwrap();
+        let gw = &gw_all[..n];
+        twin::assert_close_abs("target local positions", &gl_all[..n], &cl, 1e-5);
+        twin::assert_close_abs("target world positions", gw, &cw, 1e-5);
+        // Exactly N samples: every one of the first N slots written with a
+        // finite point, none past them.
+        let poison = f32::from_bits(twin::POISON);
+        for buf in [&gw_all, &gl_all] {
+            assert!(
+                buf[..n].iter().all(|p| p.is_finite()),
+                "a sample slot below N left unwritten"
+            );
+            assert!(
+                buf[n..]
+                    .iter()
+                    .all(|p| p.to_array().map(f32::to_bits) == [poison.to_bits(); 4]),
+                "a sample written past N"
+            );
+        }
+        // Both the GPU's samples and the twin's (the comparison above is
+        // within 1e-5, not the shape).
+        for (who, s) in [("gpu", gw), ("twin", &cw[..])] {
+            let worst = s.iter().map(|p| fp.target.sdf(p.truncate())).fold(f32::MIN, |m, d| {
+                if d.is_nan() {
+                    f32::INFINITY
+                } else {
+                    m.max(d)
+                }
+            });
+            assert!(worst < grid.cell, "{who}: a sample is {worst} outside");
+            // Stratified: with more inside cells than N, no two samples share
+            // a cell; with fewer, every inside cell has one.
+            let mut used: Vec<u32> = s.iter().map(|p| grid.cell_of(p.truncate())).collect();
             used.sort();
             used.dedup();
-            assert_eq!(used.len(), n);
+            if expect_fewer {
+                assert_eq!(used.len(), ci[0] as usize, "{who}: every inside cell sampled");
+            } else {
+                assert_eq!(used.len(), n, "{who}");
+            }
         }
     }
 }
@@ -675,7 +704,8 @@ fn attraction_case(control: &str, substeps: u32) {
     let (mut c_p, mut c_v) = (cp.clone(), cv.clone());
     attraction::attract(&sim, &[live as u32], &tp, &assign, &mut c_p, &mut c_v);
     let (gp, gv): (Vec<Vec4>, Vec<Vec4>) = (twin::read(ctx, &pb, n).unwrap(), twin::read(ctx, &vb, n).unwrap());
-    assert!(max_abs(&gp, &c_p) < 1e-5 && max_abs(&gv, &c_v) < 1e-4);
+    twin::assert_close_abs("attracted positions", &gp, &c_p, 1e-5);
+    twin::assert_close_abs("attracted velocities", &gv, &c_v, 1e-4);
     assert!(gp[live..] == cp[live..], "dead particles untouched");
     assert!(gv.iter().all(|v| v.is_finite()), "d = 0 gives no force, not NaN");
 }
@@ -766,8 +796,7 @@ fn shepard_case(g: &common::Gpu, count: u32, radius: f32, domain: Option<([f32; 
     let mut cvel = vec![Vec4::ZERO; sim.grid().n_cells()];
     control_velocity::shepard(&sim, &cb.ranges, &sp, &sv, &mut cvel);
     let gvel: Vec<Vec4> = twin::read(ctx, &vel, cvel.len()).unwrap();
-    let err = max_abs(&gvel, &cvel);
-    assert!(err < 1e-4, "r_v {radius}: velocity error {err} (velocities up to 2)");
+    twin::assert_close_abs(&format!("r_v {radius}: velocity (up to 2)"), &gvel, &cvel, 1e-4);
     // The kernel does the twin's operations in the twin's order (eight cells
     // a thread, particles outside r_v adding a selected +0), so only a
     // compiler that fuses a multiply and an add could change a bit; a CPU
@@ -894,11 +923,7 @@ fn advection_case(g: &common::Gpu, it: wisp::scene::Integrator) {
     }
     assert!(same_nan_pattern(&gp, &cp));
     let live: Vec<usize> = (0..m).filter(|&i| cp[i].x.is_finite()).collect();
-    let err = live
-        .iter()
-        .map(|&i| (gp[i] - cp[i]).abs().max_element())
-        .fold(0.0, f32::max);
-    assert!(err < 1e-5, "{it:?}: position error {err}");
+    twin::assert_close_abs(&format!("{it:?}: advected positions"), &gp, &cp, 1e-5);
     // The texel fetches return the grid's f32s and the weights are the
     // twin's, so a CPU adapter (no fused multiply-adds) moves every particle
     // to the twin's bits.
@@ -1019,7 +1044,7 @@ fn redistribution_moves_the_same_markers() {
         moved_c.len(),
         c_miss[0]
     );
-    assert!(max_abs(&gp, &c_pos) < 1e-6);
+    twin::assert_close_abs("redistributed markers", &gp, &c_pos, 1e-6);
     for &i in &moved_c {
         assert!(cdens[grid.cell_of(c_pos[i].truncate()) as usize] >= sim.epsilon);
     }
@@ -1071,10 +1096,9 @@ scale = 1.2
             let local: Vec<Vec4> = targets.iter().map(|p| t.to_local(p.truncate()).extend(0.0)).collect();
             match &local0 {
                 None => local0 = Some(local),
-                Some(l0) => assert!(
-                    max_abs(&local, l0) < 1e-4,
-                    "frame {f}: targets slid in the target's frame"
-                ),
+                Some(l0) => {
+                    twin::assert_close_abs(&format!("frame {f}: targets in the target's frame"), &local, l0, 1e-4);
+                }
             }
             let centroid = targets.iter().map(|p| p.truncate()).sum::<Vec3>() / targets.len() as f32;
             let pose = sc.targets[0].pose(f).position;

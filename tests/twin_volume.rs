@@ -162,8 +162,7 @@ fn export_density_of_a_million_markers_matches_twin() {
             "{}: the same active voxels",
             grid.dims
         );
-        let err = twin::max_rel_error(&got.values, &want.values, 1e-6);
-        assert!(err <= 1e-6, "{}: relative error {err}", grid.dims);
+        twin::assert_close(&format!("{}", grid.dims), &got.values, &want.values, 1e-6, 1e-6);
         assert!(want.ids.len() > 50, "{} blocks", want.ids.len());
     }
 }
@@ -191,7 +190,6 @@ fn a_density_plan_reused_for_new_positions_matches_twin() {
         let got = plan.run(&g.ctx, &g.prims, pipes(g)).unwrap();
         let want = ActiveBlocks::from_dense(&grid, &volume::density_cpu(&grid, 4, pts).unwrap()).unwrap();
         assert_eq!(got.ids, want.ids, "{tag}");
-        let err = twin::max_rel_error(&got.values, &want.values, 1e-6);
-        assert!(err <= 1e-6, "{tag}: relative error {err}");
+        twin::assert_close(tag, &got.values, &want.values, 1e-6, 1e-6);
     }
 }

@@ -187,15 +187,8 @@ fn combine_matches_twin() {
     let gc: Vec<Vec4> = twin::read(ctx, &comb, cells).unwrap();
     let ge: Vec<f32> = twin::read(ctx, &energy, cells).unwrap();
     let gp: Vec<f32> = twin::read(ctx, &partials, groups).unwrap();
-    let rel = |a: f32, b: f32| (a - b).abs() / b.abs().max(1e-6);
-    let worst_c = gc
-        .iter()
-        .zip(&cc)
-        .map(|(a, b)| (*a - *b).abs().max_element() / b.abs().max_element().max(1e-3))
-        .fold(0.0f32, f32::max);
-    assert!(worst_c < 1e-6, "combined: relative error {worst_c}");
-    let worst_e = ge.iter().zip(&ce).map(|(&a, &b)| rel(a, b)).fold(0.0f32, f32::max);
-    assert!(worst_e < 1e-6, "energy: relative error {worst_e}");
+    twin::assert_close_elements("combined velocity", &gc, &cc, 1e-3, 1e-6);
+    twin::assert_close("turbulent energy", &ge, &ce, 1e-6, 1e-6);
     // Where the energies agree to the bit, so do the sums of a workgroup.
     for k in 0..groups {
         let cells_k = k * 256..((k + 1) * 256).min(cells);
@@ -208,7 +201,13 @@ fn combine_matches_twin() {
                 cp[k]
             );
         } else {
-            assert!(rel(gp[k], cp[k]) < 1e-6, "workgroup {k}: {} against {}", gp[k], cp[k]);
+            twin::assert_close(
+                &format!("workgroup {k}'s energy"),
+                &gp[k..k + 1],
+                &cp[k..k + 1],
+                1e-6,
+                1e-6,
+            );
         }
     }
     assert!(
@@ -314,20 +313,10 @@ fn spawn_matches_twin() {
     assert!(accepted > 1000 && (accepted as usize) < d, "{accepted}");
     let gp: Vec<Vec4> = twin::read(ctx, &dp, d).unwrap();
     let gw: Vec<Vec4> = twin::read(ctx, &dw, d).unwrap();
-    let err = |a: &[Vec4], b: &[Vec4]| {
-        a.iter()
-            .zip(b)
-            .map(|(x, y)| (*x - *y).abs().max_element())
-            .fold(0.0f32, f32::max)
-    };
-    assert!(
-        err(&gp, &cp) < 1e-6 && err(&gw, &cw) < 1e-4,
-        "{} {}",
-        err(&gp, &cp),
-        err(&gw, &cw)
-    );
-    // Magnitudes and radii around the means.
-    for w in &cw {
+    twin::assert_close_abs("spawned positions", &gp, &cp, 1e-6);
+    twin::assert_close_abs("spawned vorticities", &gw, &cw, 1e-4);
+    // Magnitudes and radii around the means, of the GPU's darts as of the twin's.
+    for w in cw.iter().chain(&gw) {
         let m = w.truncate().length();
         assert!(
             m >= vp.magnitude * (1.0 - vp.magnitude_spread) - 1e-4
@@ -382,12 +371,7 @@ fn pse_spin_and_removal_match_twins() {
     let mut cw = omega.clone();
     vx::vortex_pse(&vp, &counters, &cbins.ranges, &cbins.order, &pos, &omega, &mut cw);
     let gw: Vec<Vec4> = twin::read(ctx, &wo, n).unwrap();
-    let rel = gw
-        .iter()
-        .zip(&cw)
-        .map(|(a, b)| (*a - *b).abs().max_element() / b.truncate().length().max(1.0))
-        .fold(0.0f32, f32::max);
-    assert!(rel < 1e-5, "PSE relative error {rel}");
+    twin::assert_close_elements("PSE vorticities", &gw, &cw, 1.0, 1e-5);
     assert!(
         cw.iter().zip(&omega).filter(|(a, b)| a != b).count() > 1000,
         "the exchange changed vorticities"
@@ -425,18 +409,22 @@ fn pse_spin_and_removal_match_twins() {
         gcount[3],
         cc[3]
     );
-    let err = gs
-        .iter()
-        .zip(&cw)
-        .map(|(a, b)| (*a - *b).abs().max_element())
-        .fold(0.0f32, f32::max);
-    assert!(err < 1e-4, "spin error {err}");
-    for i in 0..live as usize {
-        let (m0, m1) = (before[i].truncate().length(), cw[i].truncate().length());
-        if m0 <= vp.max_magnitude {
-            assert!((m1 - m0).abs() <= 1e-5 * m0.max(1e-6), "vortex {i}: |w| {m0} -> {m1}");
-        } else {
-            assert!((m1 - vp.max_magnitude).abs() <= 1e-4 * vp.max_magnitude);
+    twin::assert_close_abs("spun vorticities", &gs, &cw, 1e-4);
+    // Spinning keeps |ω| (clamped at the cap), on the GPU as in the twin.
+    for (who, spun) in [("twin", &cw), ("gpu", &gs)] {
+        for i in 0..live as usize {
+            let (m0, m1) = (before[i].truncate().length(), spun[i].truncate().length());
+            if m0 <= vp.max_magnitude {
+                assert!(
+                    (m1 - m0).abs() <= 1e-5 * m0.max(1e-6),
+                    "{who}: vortex {i}: |w| {m0} -> {m1}"
+                );
+            } else {
+                assert!(
+                    (m1 - vp.max_magnitude).abs() <= 1e-4 * vp.max_magnitude,
+                    "{who}: vortex {i}"
+                );
+            }
         }
     }
     assert!(

@@ -219,14 +219,33 @@ fn the_screenshot_is_the_frame_wisp_run_renders() {
     let d = dir("shot");
     let scene = d.join("scene.toml");
     std::fs::write(&scene, SCENE).unwrap();
-    let v = View::start(&xvfb, &["scene.toml", "--frames", "6", "--screenshot", "shot.png"], &d);
+    // Both on the GPU executor: the README promises the screenshot is
+    // byte for byte `wisp run`'s PNG.
+    let v = View::start(
+        &xvfb,
+        &[
+            "scene.toml",
+            "--backend",
+            "gpu",
+            "--frames",
+            "6",
+            "--screenshot",
+            "shot.png",
+        ],
+        &d,
+    );
     let (st, err) = v.finish();
     assert!(st.success(), "{st}:\n{err}");
     assert!(err.contains("screenshot of frame 5 (160x120"), "{err}");
     let shot = png(&d.join("shot.png"));
     let want = run_frame(&scene, 6, &d.join("run"));
-    let diff = mean_abs_diff(&shot, &want);
-    assert!(diff <= 1.0, "mean |view - run| = {diff:.3}/255 per channel:\n{err}");
+    assert_eq!((shot.width, shot.height), (want.width, want.height), "picture sizes");
+    let differ = shot.rgba.iter().zip(&want.rgba).filter(|(a, b)| a != b).count();
+    assert!(
+        differ == 0,
+        "{differ} channel values differ (mean {:.3}/255) between view and run:\n{err}",
+        mean_abs_diff(&shot, &want)
+    );
     // Not a blank picture matching a blank picture.
     let lit = shot.rgba.chunks(4).filter(|p| p[0] > 60).count();
     assert!(lit > 200, "{lit} lit pixels");
@@ -244,7 +263,19 @@ fn edits_while_it_runs_restart_it_and_a_broken_edit_does_not_stop_it() {
     std::fs::write(&scene, SCENE).unwrap();
     let frames = 30; // at 10 frames a second at most: 3 s for each edit to land
     let n = frames.to_string();
-    let mut v = View::start(&xvfb, &["scene.toml", "--frames", &n, "--screenshot", "shot.png"], &d);
+    let mut v = View::start(
+        &xvfb,
+        &[
+            "scene.toml",
+            "--backend",
+            "gpu",
+            "--frames",
+            &n,
+            "--screenshot",
+            "shot.png",
+        ],
+        &d,
+    );
     v.wait_for("watching");
     let edited = SCENE.replace("attraction = 30.0", "attraction = 4.0");
     std::fs::write(&scene, &edited).unwrap();
@@ -271,8 +302,11 @@ fn edits_while_it_runs_restart_it_and_a_broken_edit_does_not_stop_it() {
     let shot = png(&d.join("shot.png"));
     std::fs::write(&scene, &edited).unwrap();
     let want = run_frame(&scene, frames, &d.join("run-edited"));
-    let diff = mean_abs_diff(&shot, &want);
-    assert!(diff <= 1.0, "mean |view - run of the edit| = {diff:.3}/255:\n{err}");
+    assert!(
+        shot.rgba == want.rgba,
+        "view and run of the edit differ ({:.3}/255):\n{err}",
+        mean_abs_diff(&shot, &want)
+    );
     std::fs::write(&scene, SCENE).unwrap();
     let before = run_frame(&scene, frames, &d.join("run-original"));
     let moved = mean_abs_diff(&shot, &before);

@@ -155,13 +155,19 @@ impl Scene {
             if !inside((c - half, c + half), room) {
                 return Err(self.err(
                     key(&spec::EMITTER_CENTER),
-                    format!("the emitter reaches outside the domain {} .. {}", room.0, room.1),
+                    format!(
+                        "the emitter reaches outside the domain (domain.min .. domain.max: {} .. {})",
+                        room.0, room.1
+                    ),
                 ));
             }
             if e.start_frame >= self.frames {
                 return Err(self.err(
                     key(&spec::EMITTER_START_FRAME),
-                    format!("{} is not before the last frame ({})", e.start_frame, self.frames),
+                    format!(
+                        "{} is not before the last frame (frames = {})",
+                        e.start_frame, self.frames
+                    ),
                 ));
             }
         }
@@ -184,7 +190,10 @@ impl Scene {
         if c.count as u64 > total {
             return Err(self.err(
                 CONTROL_COUNT.key,
-                format!("{} is more than the {total} markers emitted", c.count),
+                format!(
+                    "{} is more than the {total} markers emitted (the emitters' markers)",
+                    c.count
+                ),
             ));
         }
         self.float(&CONTROL_MARKER_RADIUS, &[], c.marker_radius, g)?;
@@ -198,7 +207,7 @@ impl Scene {
             return Err(self.err(
                 CONTROL_ATTRACTION_RAMP.key,
                 format!(
-                    "{} with attraction {} and dt {}: dt · √(attraction · attraction_ramp) = {w_dt:.0}, at most {MAX_ATTRACT_SUBSTEPS} (the attraction is integrated in that many substeps a frame; lower attraction_ramp, attraction or dt)",
+                    "{} with control.attraction {} and dt {}: dt · √(attraction · attraction_ramp) = {w_dt:.0}, at most {MAX_ATTRACT_SUBSTEPS} (the attraction is integrated in that many substeps a frame; lower attraction_ramp, attraction or dt)",
                     c.attraction_ramp, c.attraction, self.dt
                 ),
             ));
@@ -406,7 +415,7 @@ impl Scene {
                 return Err(self.err(
                     kk(&KEYFRAME_POSITION),
                     format!(
-                        "the target reaches outside the domain {} .. {} (its box is {wlo} .. {whi})",
+                        "the target reaches outside the domain (domain.min .. domain.max: {} .. {}; its box is {wlo} .. {whi})",
                         room.0, room.1
                     ),
                 ));
@@ -446,7 +455,7 @@ impl Scene {
                 return Err(self.err(
                     TARGET_KEYFRAME.at(&[i]),
                     format!(
-                        "at frame {f}, between keyframes, the target reaches outside the domain {} .. {} (its box is {wlo} .. {whi}); leave room or add a keyframe",
+                        "at frame {f}, between keyframes, the target reaches outside the domain (domain.min .. domain.max: {} .. {}; its box is {wlo} .. {whi}); leave room or add a keyframe",
                         room.0, room.1
                     ),
                 ));

@@ -11,6 +11,7 @@ use std::path::Path;
 
 /// Parse scene text (not yet checked).
 pub(super) fn read(text: &str, path: &Path) -> Result<Scene, WispError> {
+    bounded(text, path)?;
     toml::from_str(text).map_err(|e| {
         let at = e.span().map(|s| s.start);
         let (line, col) = at.map(|o| line_col(text, o)).unwrap_or((0, 0));
@@ -21,6 +22,113 @@ pub(super) fn read(text: &str, path: &Path) -> Result<Scene, WispError> {
             message: e.message().trim().to_string(),
         }
     })
+}
+
+/// Dotted parts one key may have: scene keys have at most four
+/// (`target.keyframe.position`); far past that is not a scene.
+const MAX_KEY_PARTS: usize = 32;
+/// Brackets and braces open at once (arrays of arrays, inline tables).
+const MAX_NESTING: usize = 64;
+
+/// One linear pass over the text before the TOML parser sees it: a key of
+/// hundreds of thousands of dotted parts (or brackets nested as deep) costs
+/// the parser time quadratic in its length, so it is refused here, by line
+/// and column, in time linear in the file. Strings and comments are skipped
+/// as TOML reads them.
+fn bounded(text: &str, path: &Path) -> Result<(), WispError> {
+    let b = text.as_bytes();
+    let (mut line, mut line_start) = (1usize, 0usize);
+    let mut stack: Vec<u8> = Vec::new();
+    // In a key (a line's start, a header, an inline table's entry), not a value.
+    let (mut key, mut parts) = (true, 1usize);
+    let err = |at: usize, line: usize, line_start: usize, message: String| WispError::Scene {
+        file: path.to_path_buf(),
+        key: String::new(),
+        line: Some((line, text.get(line_start..at).map_or(0, |t| t.chars().count()) + 1)),
+        message,
+    };
+    let mut i = 0;
+    while i < b.len() {
+        match b[i] {
+            b'\n' => {
+                line += 1;
+                line_start = i + 1;
+                // A new line starts a key unless it is inside an array.
+                if !stack.contains(&b'[') {
+                    key = true;
+                    parts = 1;
+                }
+            }
+            b'#' => {
+                while i + 1 < b.len() && b[i + 1] != b'\n' {
+                    i += 1;
+                }
+            }
+            q @ (b'"' | b'\'') => {
+                let triple = b[i..].starts_with(&[q, q, q]);
+                i += if triple { 3 } else { 1 };
+                while i < b.len() {
+                    if q == b'"' && b[i] == b'\\' {
+                        i += 2;
+                        continue;
+                    }
+                    if b[i] == b'\n' {
+                        if !triple {
+                            i -= 1; // the newline ends the (broken) string; count it above
+                            break;
+                        }
+                        line += 1;
+                        line_start = i + 1;
+                    }
+                    if b[i] == q && (!triple || b[i..].starts_with(&[q, q, q])) {
+                        i += if triple { 2 } else { 0 };
+                        break;
+                    }
+                    i += 1;
+                }
+            }
+            b'=' if key => key = false,
+            b'.' if key => {
+                parts += 1;
+                if parts > MAX_KEY_PARTS {
+                    return Err(err(
+                        i,
+                        line,
+                        line_start,
+                        format!("a key of more than {MAX_KEY_PARTS} dotted parts (scene keys have at most 4)"),
+                    ));
+                }
+            }
+            c @ (b'[' | b'{') => {
+                stack.push(c);
+                if stack.len() > MAX_NESTING {
+                    return Err(err(
+                        i,
+                        line,
+                        line_start,
+                        format!("brackets nested more than {MAX_NESTING} deep"),
+                    ));
+                }
+                if c == b'{' {
+                    key = true;
+                    parts = 1;
+                }
+            }
+            b',' if stack.last() == Some(&b'{') => {
+                key = true;
+                parts = 1;
+            }
+            c @ (b']' | b'}') => {
+                stack.pop();
+                if c == b'}' {
+                    key = false;
+                }
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    Ok(())
 }
 
 // ---- tables must be tables ----

@@ -546,14 +546,12 @@ fn emission_rate_that_does_not_divide_markers() {
 #[test]
 fn emission_with_a_huge_rate_does_not_overflow() {
     let e = "[[emitter]]\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 0.3\nmarkers = 20000\nrate = 9223372036854775807\n";
-    match parse(&build("", DOMAIN, e, TARGET, "")) {
-        // Either the scene is refused for its rate, or emission copes with it.
-        Err(e) => assert!(e.to_string().contains("rate"), "{e}"),
-        Ok(s) => {
-            assert_eq!(s.emission(0, 0), (0, 20000));
-            assert_eq!(s.emission(0, 2), (20000, 0));
-        }
-    }
+    // The key table allows any rate (docs/scene-format.md): accepted, and
+    // emission copes with it: everything on the first frame, then nothing.
+    let s = parse(&build("", DOMAIN, e, TARGET, "")).unwrap();
+    assert_eq!(s.emission(0, 0), (0, 20000));
+    assert_eq!(s.emission(0, 2), (20000, 0));
+    assert_eq!(s.emission(0, u32::MAX), (20000, 0));
 }
 
 // ---- the documentation ----

@@ -62,7 +62,7 @@ impl CpuSim {
     /// bits as its twin); otherwise every stage is its single-threaded twin.
     pub fn new(scene: &Scene, parallel: bool) -> Result<Self> {
         // Before any allocation: marker arrays the host cannot hold are an error.
-        super::memory::check_host(scene)?;
+        super::memory::check_host(scene, parallel)?;
         let sim = SimParams::from_scene(scene);
         let grid = sim.grid();
         let m = sim.n_markers as usize;

@@ -60,8 +60,14 @@ pub fn device(scene: &Scene) -> Vec<PerMarker> {
     v
 }
 
-/// The host arrays of a CPU-twin simulation of `scene` that grow with its markers.
-pub fn host(scene: &Scene) -> Vec<PerMarker> {
+/// The host arrays of a CPU simulation of `scene` that grow with its
+/// markers: the twin's (`parallel` false), or the parallel CPU path's, which
+/// also holds, while it composites, each chunk's band lists of sprite copies
+/// (a 32-byte sprite per band a marker touches, with the lists' growth).
+/// Measured peak resident memory (`/usr/bin/time`, sphere at 1 and 4·10⁶
+/// markers, docs/performance.md): 117.6 bytes a marker on the parallel path,
+/// 56.2 on the twin.
+pub fn host(scene: &Scene, parallel: bool) -> Vec<PerMarker> {
     let mut v = vec![
         pm("markers.pos", 16.0, "position"),
         pm("markers.prev_vel", 16.0, "velocity of the previous step"),
@@ -77,6 +83,13 @@ pub fn host(scene: &Scene) -> Vec<PerMarker> {
             pm("render.order.tmp", 4.0, "radix sort ping-pong"),
             pm("render.depth_keys.hist", 0.25, "radix sort digit counts"),
         ]);
+        if parallel {
+            v.push(pm(
+                "render.band_sprites",
+                62.0,
+                "the parallel compositor's band lists of sprite copies (while compositing; the parallel depth sort's packed keys, 8 bytes, come and go before it)",
+            ));
+        }
     }
     v
 }
@@ -168,13 +181,18 @@ pub fn check_device(ctx: &GpuContext, scene: &Scene) -> Result<()> {
     }
 }
 
-/// Before any host allocation of the CPU twin: refuse a scene whose marker
-/// arrays the host cannot hold.
-pub fn check_host(scene: &Scene) -> Result<()> {
+/// Before any host allocation of a CPU simulation (the parallel path, or
+/// the twin): refuse a scene whose marker arrays the host cannot hold.
+pub fn check_host(scene: &Scene, parallel: bool) -> Result<()> {
     let m = scene.total_markers();
-    let list = host(scene);
+    let list = host(scene, parallel);
+    let who = if parallel {
+        "the parallel CPU path's"
+    } else {
+        "the CPU twin's"
+    };
     host::check(
-        &format!("the CPU twin's arrays for {m} markers ({})", itemised(&list, m)),
+        &format!("{who} arrays for {m} markers ({})", itemised(&list, m)),
         bytes_for(&list, m),
     )
 }

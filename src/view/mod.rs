@@ -53,6 +53,10 @@ pub struct ViewOptions {
     pub scene_path: PathBuf,
     /// Run the CPU twin (its frames are uploaded to the window's device).
     pub cpu: bool,
+    /// Choose as `wisp run --backend auto` does: the window's device when it
+    /// is a hardware GPU, else the parallel CPU path (faster than a software
+    /// adapter on the same cores), said on stderr.
+    pub auto: bool,
     pub seed: Option<u32>,
     /// Run this many frames (the scene's `frames` becomes N), then quit.
     pub frames: Option<u32>,
@@ -273,6 +277,17 @@ impl Viewer {
         })?;
         let adapter = pollster::block_on(surface_adapter(&instance, &surface))?;
         let info = adapter.get_info();
+        let mut opts = opts.clone();
+        let why = if opts.auto && crate::backend::is_software(&info) {
+            opts.cpu = true;
+            format!(
+                " (auto: the only adapter, {}, is a software one on these same cores, so the parallel CPU path is faster; --backend gpu runs the kernels on it)",
+                info.name
+            )
+        } else {
+            String::new()
+        };
+        let opts = &opts;
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("wisp view"),
             required_features: adapter.features() & crate::gpu::OPTIONAL_FEATURES,
@@ -290,12 +305,12 @@ impl Viewer {
         let size = window.inner_size();
         let presenter = blit::Presenter::new(&ctx, &surface, &adapter, size.width, size.height)?;
         let backend = if opts.cpu {
-            "the CPU twin"
+            "the CPU (parallel, the twins' bits)"
         } else {
             "the window's GPU device"
         };
         eprintln!(
-            "wisp: view: {} on {backend}: adapter {} ({:?}, {:?}); surface {:?} written as {:?}",
+            "wisp: view: {} on {backend}{why}: adapter {} ({:?}, {:?}); surface {:?} written as {:?}",
             opts.scene_path.display(),
             info.name,
             info.backend,

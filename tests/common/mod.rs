@@ -74,3 +74,34 @@ pub fn u<T: bytemuck::Pod>(ctx: &wisp::GpuContext, v: &T) -> wgpu::Buffer {
 
 #[allow(unused_imports)]
 pub use wisp::gpu::whole as w;
+
+/// Wait (up to `limit`) until process `pid` is stopped (state T in
+/// /proc/PID/stat), as `WISP_TEST_HALT` leaves it; false if it exited or the
+/// time ran out first.
+pub fn wait_stopped(child: &mut std::process::Child, limit: std::time::Duration) -> bool {
+    let t0 = std::time::Instant::now();
+    let stat = format!("/proc/{}/stat", child.id());
+    while t0.elapsed() < limit {
+        if let Ok(Some(_)) = child.try_wait() {
+            return false;
+        }
+        if let Ok(s) = std::fs::read_to_string(&stat) {
+            // The state follows the command's closing parenthesis.
+            if s.rsplit_once(") ").is_some_and(|(_, rest)| rest.starts_with('T')) {
+                return true;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    false
+}
+
+/// Send `sig` (a `kill` signal name: TERM, KILL, CONT) to `pid`.
+pub fn signal(pid: u32, sig: &str) {
+    let ok = std::process::Command::new("kill")
+        .args([&format!("-{sig}"), &pid.to_string()])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    assert!(ok, "kill -{sig} {pid}");
+}
