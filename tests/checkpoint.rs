@@ -228,6 +228,39 @@ fn a_stopped_gpu_run_resumes_to_the_same_bytes() {
     stopped_and_resumed_equals_uninterrupted("gpu");
 }
 
+/// A GPU run's checkpoint on a machine with no adapter: `--resume` refuses,
+/// saying which backend wrote it and why only that one continues it.
+#[test]
+fn a_gpu_checkpoint_without_an_adapter_is_refused_with_the_reason() {
+    if common::gpu("a_gpu_checkpoint_without_an_adapter_is_refused_with_the_reason").is_none() {
+        return;
+    }
+    let d = tmp("noadapter");
+    let scene = d.join("scene.toml");
+    std::fs::write(&scene, SCENE).unwrap();
+    let out = d.join("run");
+    ok(wisp()
+        .args(run_args(scene.to_str().unwrap(), "gpu", out.to_str().unwrap()))
+        .args(["--frames", "..4"]));
+    let o = wisp()
+        .args(["run", "--resume", out.to_str().unwrap()])
+        .env("WGPU_BACKEND", "vulkan")
+        .env("VK_ICD_FILENAMES", "/nonexistent")
+        .env("VK_DRIVER_FILES", "/nonexistent")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("00004.ckpt") && err.contains("written by the gpu backend") && err.contains("no GPU adapter"),
+        "{err}"
+    );
+    // With an adapter it goes on, on the GPU.
+    let said = ok(wisp().args(["run", "--resume", out.to_str().unwrap()]));
+    assert!(said.contains("running on the GPU"), "{said}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
 #[test]
 fn a_stopped_cpu_run_resumes_to_the_same_bytes() {
     stopped_and_resumed_equals_uninterrupted("cpu");

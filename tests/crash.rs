@@ -384,7 +384,7 @@ fn a_full_disk_during_a_checkpoint_ends_the_run_and_resume_works_from_what_is_th
     let o = wisp().args(args(&out)).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr).to_string();
     let ok = o.status.code() == Some(2)
-        && err.contains(".ckpt")
+        && err.contains("00012.ckpt")
         && (err.contains("No space left") || err.contains("space"))
         && !err.contains("panicked");
     let kept = wisp::checkpoint::list(&out);
@@ -407,9 +407,10 @@ fn a_full_disk_during_a_checkpoint_ends_the_run_and_resume_works_from_what_is_th
     let resumed_err = String::from_utf8_lossy(&resumed.stderr).to_string();
     umount();
     assert!(ok, "the full disk: {:?}: {err}", o.status);
+    let frames: Vec<u32> = kept.iter().map(|(f, _)| *f).collect();
     assert!(
-        !kept.is_empty() && all_whole,
-        "the earlier checkpoints stay whole: {kept:?}"
+        frames == [4, 8] && all_whole,
+        "the two checkpoints before stay whole: {kept:?}"
     );
     assert!(grown, "remount");
     assert!(same, "resumed to the uninterrupted bytes: {resumed_err}");

@@ -597,7 +597,17 @@ fn top_of_range_values_really_run() {
                     return Some((p.clone(), with_line(&text, li, Some(&new)), top));
                 }
             }
-            None
+            // Not set in this scene: add it under its table's first header.
+            let (tab, leaf) = key.rsplit_once('.').unwrap();
+            let at = text
+                .lines()
+                .position(|l| l.trim_start().starts_with('[') && table_of(l) == tab)?;
+            let line = text.lines().nth(at).unwrap();
+            Some((
+                p.clone(),
+                with_line(&text, at, Some(&format!("{line}\n{leaf} = {top}"))),
+                top,
+            ))
         });
         let (path, text, top) = found.unwrap_or_else(|| panic!("no shipped scene sets {key}"));
         let what = format!("{}: {key} = {top}", path.display());

@@ -350,6 +350,48 @@ fn a_scene_larger_than_memory_ends_with_a_message_not_a_kill() {
             assert!(err.contains(needle), "{b}: the message lacks {needle:?}: {err}");
         }
     }
+    // 8·10⁷ markers: within what the twin's arrays need (56 bytes a marker,
+    // 4.5 GB), past what the parallel path holds while it composites (118):
+    // refused by the check of the backend that runs, not killed. `bench`
+    // checks before it allocates too.
+    std::fs::write(&path, scene_text().replace("markers = 200000", "markers = 80000000")).unwrap();
+    let cmds: [&str; 2] = [
+        "run \"$1\" --backend cpu --frames 1 --out \"$2\"",
+        "bench \"$1\" --markers 8e7 --backend cpu --warmup 0 --frames 1",
+    ];
+    for cmd in cmds {
+        let out = std::process::Command::new("bash")
+            .arg("-c")
+            .arg(format!("ulimit -v 5859375 && exec \"$0\" {cmd}"))
+            .arg(env!("CARGO_BIN_EXE_wisp"))
+            .arg(&path)
+            .arg(dir.join("out-8e7"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{cmd}: exit status {:?}: {err}", out.status);
+        assert!(
+            err.contains("parallel CPU path")
+                && err.contains("bytes of host memory")
+                && err.contains("render.band_sprites"),
+            "{cmd}: {err}"
+        );
+    }
+    // wisp plan says it for each backend, and what a checkpoint weighs.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wisp"))
+        .arg("plan")
+        .arg(&path)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for needle in [
+        "host memory on --backend cpu (parallel)",
+        "host memory on --backend twin",
+        "a checkpoint: ",
+    ] {
+        assert!(text.contains(needle), "plan lacks {needle:?}: {text}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -7,6 +7,7 @@
 //! `CI=true`, where that is a failure.
 #![cfg(feature = "view")]
 
+mod common;
 use std::io::{BufRead, BufReader, Write as _};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -123,8 +124,12 @@ fn mean_abs_diff(a: &Png, b: &Png) -> f64 {
 
 /// Frame `f` as `wisp run --frames N` renders it (its last frame is N-1).
 fn run_frame(scene: &Path, frames: u32, out: &Path) -> Png {
+    run_frame_on(scene, frames, out, "gpu")
+}
+
+fn run_frame_on(scene: &Path, frames: u32, out: &Path, backend: &str) -> Png {
     let o = wisp()
-        .args(["run", "--no-timing", "--backend", "gpu", "--frames"])
+        .args(["run", "--no-timing", "--backend", backend, "--frames"])
         .arg(frames.to_string())
         .arg("--out")
         .arg(out)
@@ -311,6 +316,38 @@ fn edits_while_it_runs_restart_it_and_a_broken_edit_does_not_stop_it() {
     let before = run_frame(&scene, frames, &d.join("run-original"));
     let moved = mean_abs_diff(&shot, &before);
     assert!(moved > 1.0, "the edit changed nothing on screen ({moved:.3}/255)");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// `--backend auto` picks as `wisp run` does: beside a software adapter
+/// only (lavapipe), the parallel CPU path, said on stderr; the picture is
+/// then `wisp run --backend cpu`'s, byte for byte.
+#[test]
+fn auto_picks_the_faster_path_as_run_does_and_says_so() {
+    let Some(xvfb) = xvfb_run("auto_picks_the_faster_path_as_run_does_and_says_so") else {
+        return;
+    };
+    let _x = X.lock().unwrap_or_else(|e| e.into_inner());
+    let d = dir("auto");
+    let scene = d.join("scene.toml");
+    std::fs::write(&scene, SCENE).unwrap();
+    let v = View::start(&xvfb, &["scene.toml", "--frames", "4", "--screenshot", "shot.png"], &d);
+    let (st, err) = v.finish();
+    assert!(st.success(), "{st}:\n{err}");
+    let software = err.contains("auto: the only adapter");
+    let hardware = err.contains("on the window's GPU device");
+    assert!(software != hardware, "says which path auto took:\n{err}");
+    let gpu = common::gpu("auto_picks_the_faster_path_as_run_does_and_says_so");
+    if let Some(g) = gpu {
+        assert_eq!(software, wisp::backend::is_software(&g.ctx.info), "{err}");
+    }
+    let shot = png(&d.join("shot.png"));
+    let want = run_frame_on(&scene, 4, &d.join("run"), if software { "cpu" } else { "gpu" });
+    assert!(
+        shot.rgba == want.rgba,
+        "view (auto) and run differ ({:.3}/255):\n{err}",
+        mean_abs_diff(&shot, &want)
+    );
     let _ = std::fs::remove_dir_all(&d);
 }
 

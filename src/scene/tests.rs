@@ -849,7 +849,7 @@ fn refused() -> Vec<No> {
         no(with_emitter("radius = 0.3\n", ""), "emitter[0].radius", &["needs radius"]),
         no(with_emitter("markers", "size = [1.0, 1.0, 1.0]\nmarkers"), "emitter[0].size", &["takes radius, not size"]),
         no(with_emitter("radius = 0.3", "radius = -0.3"), "emitter[0].radius", &["must be positive"]),
-        no(with_emitter("start_frame", "start_frame = 150"), "emitter[0].start_frame", &["not before the last frame (150)"]),
+        no(with_emitter("start_frame", "start_frame = 150"), "emitter[0].start_frame", &["not before the last frame (frames = 150)"]),
         // [[target]] and its keyframes.
         no(with_keyframes("[[target.keyframe]]\nframe = 0\nposition = [0.7, 0.0, 0.0]\n"), "target[0].keyframe[0].position", &["outside the domain", "its box is"]),
         // The second keyframe moves it out.

@@ -96,12 +96,16 @@ pub fn wait_stopped(child: &mut std::process::Child, limit: std::time::Duration)
     false
 }
 
-/// Send `sig` (a `kill` signal name: TERM, KILL, CONT) to `pid`.
+/// Send `sig` (TERM, KILL, CONT or STOP) to `pid`.
 pub fn signal(pid: u32, sig: &str) {
-    let ok = std::process::Command::new("kill")
-        .args([&format!("-{sig}"), &pid.to_string()])
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false);
-    assert!(ok, "kill -{sig} {pid}");
+    let n = match sig {
+        "TERM" => libc::SIGTERM,
+        "KILL" => libc::SIGKILL,
+        "CONT" => libc::SIGCONT,
+        "STOP" => libc::SIGSTOP,
+        other => panic!("no signal {other}"),
+    };
+    // SAFETY: kill takes no pointers.
+    let r = unsafe { libc::kill(pid as libc::pid_t, n) };
+    assert_eq!(r, 0, "kill -{sig} {pid}: {}", std::io::Error::last_os_error());
 }
