@@ -1321,7 +1321,7 @@ mod tests {
             let q = v[0] * l[0] + v[1] * l[1] + v[2] * l[2] + v[3] * l[3];
             assert!(q.distance(p) <= 1e-5, "{p} reconstructed as {q}");
             // Brute force over every tet.
-            let (bt, bm) = (0..tets.len() as u32)
+            let (_, bm) = (0..tets.len() as u32)
                 .map(|k| (k, min4(bary_of(k, p))))
                 .fold((u32::MAX, f32::NEG_INFINITY), |b, x| if x.1 > b.1 { x } else { b });
             // The best tet of all holds p, as the located one does (above).
