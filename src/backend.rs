@@ -23,11 +23,8 @@ pub struct Choice {
     pub reason: String,
 }
 
-/// Whether an adapter is a software rasteriser on the CPU (lavapipe,
-/// SwiftShader, WARP): wgpu reports their device type as `Cpu`.
-pub fn is_software(info: &wgpu::AdapterInfo) -> bool {
-    info.device_type == wgpu::DeviceType::Cpu
-}
+/// (Defined beside the context, below the primitives that also ask it.)
+pub use crate::gpu::is_software;
 
 /// Choose. `auto` takes a hardware GPU adapter when wgpu finds one; where the
 /// only adapter is a software one, it takes the parallel CPU path, which the

@@ -147,6 +147,34 @@ impl GpuContext {
         })
     }
 
+    /// Write `data` into `buf` at byte `offset`, in pieces, so a large write
+    /// needs no staging copy of its own size. (Here, below `split` and
+    /// `twin`, which both use it.)
+    pub fn write_at<T: bytemuck::Pod>(&self, buf: &wgpu::Buffer, offset: u64, data: &[T]) {
+        let bytes: &[u8] = bytemuck::cast_slice(data);
+        const CHUNK: usize = 1 << 24;
+        let mut at = 0usize;
+        while at < bytes.len() {
+            let n = CHUNK.min(bytes.len() - at);
+            self.queue.write_buffer(buf, offset + at as u64, &bytes[at..at + n]);
+            at += n;
+        }
+    }
+
+    /// Fill the whole of `buf` with the 32-bit `word`, in pieces.
+    pub fn fill_words(&self, buf: &wgpu::Buffer, word: u32) {
+        let words = (buf.size() / 4) as usize;
+        const CHUNK: usize = 1 << 20;
+        let chunk = vec![word; CHUNK.min(words)];
+        let mut at = 0usize;
+        while at < words {
+            let n = CHUNK.min(words - at);
+            self.queue
+                .write_buffer(buf, (at * 4) as u64, bytemuck::cast_slice(&chunk[..n]));
+            at += n;
+        }
+    }
+
     pub fn limits(&self) -> &wgpu::Limits {
         &self.inner.limits
     }
@@ -509,6 +537,17 @@ pub fn private_runtime_dir() {
             }
         }
     });
+}
+
+/// Whether an adapter is a software rasteriser on the CPU (lavapipe,
+/// SwiftShader, WARP): wgpu reports their device type as `Cpu`.
+pub fn is_software(info: &wgpu::AdapterInfo) -> bool {
+    info.device_type == wgpu::DeviceType::Cpu
+}
+
+/// Workgroups for `n` items at `per_group` items each.
+pub fn groups(n: usize, per_group: u32) -> u32 {
+    n.div_ceil(per_group as usize) as u32
 }
 
 /// Every adapter the instance sees.

@@ -42,7 +42,7 @@ impl Kernel {
             self.label,
             pipeline,
             bind_group,
-            crate::prims::groups(items, self.workgroup),
+            crate::gpu::groups(items, self.workgroup),
             None,
         );
     }

@@ -259,7 +259,7 @@ impl SplitBuffer {
     /// Fill every element's every 32-bit word with `word` (through the queue).
     pub fn fill_u32(&self, ctx: &GpuContext, word: u32) {
         for b in &self.buffers {
-            crate::twin::fill_words(ctx, b, word);
+            ctx.fill_words(b, word);
         }
     }
 
@@ -273,7 +273,7 @@ impl SplitBuffer {
             let room = per - at % per;
             let (now, later) = rest.split_at(room.min(rest.len()));
             let (buf, off) = self.locate(at as u64);
-            crate::twin::write_at(ctx, buf, off, now);
+            ctx.write_at(buf, off, now);
             at += now.len();
             rest = later;
         }

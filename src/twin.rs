@@ -44,31 +44,14 @@ pub fn read<T: bytemuck::Pod>(ctx: &GpuContext, buf: &wgpu::Buffer, len: usize) 
     Ok(out)
 }
 
-/// Write `data` into `buf` at byte `offset`, in pieces, so a large write
-/// needs no staging copy of its own size.
+/// Write `data` into `buf` at byte `offset`, in pieces ([`GpuContext::write_at`]).
 pub fn write_at<T: bytemuck::Pod>(ctx: &GpuContext, buf: &wgpu::Buffer, offset: u64, data: &[T]) {
-    let bytes: &[u8] = bytemuck::cast_slice(data);
-    const CHUNK: usize = 1 << 24;
-    let mut at = 0usize;
-    while at < bytes.len() {
-        let n = CHUNK.min(bytes.len() - at);
-        ctx.queue.write_buffer(buf, offset + at as u64, &bytes[at..at + n]);
-        at += n;
-    }
+    ctx.write_at(buf, offset, data)
 }
 
-/// Fill the whole of `buf` with the 32-bit `word`, in pieces.
+/// Fill the whole of `buf` with the 32-bit `word` ([`GpuContext::fill_words`]).
 pub fn fill_words(ctx: &GpuContext, buf: &wgpu::Buffer, word: u32) {
-    let words = (buf.size() / 4) as usize;
-    const CHUNK: usize = 1 << 20;
-    let chunk = vec![word; CHUNK.min(words)];
-    let mut at = 0usize;
-    while at < words {
-        let n = CHUNK.min(words - at);
-        ctx.queue
-            .write_buffer(buf, (at * 4) as u64, bytemuck::cast_slice(&chunk[..n]));
-        at += n;
-    }
+    ctx.fill_words(buf, word)
 }
 
 /// The worst element [`compare`] found: its relative (or, from

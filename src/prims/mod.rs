@@ -39,10 +39,7 @@ pub const KERNELS: &[(&str, u32)] = &[
     ("prims/count_add.wgsl", 1),
 ];
 
-/// Workgroups for `n` items at `per_group` items each.
-pub fn groups(n: usize, per_group: u32) -> u32 {
-    n.div_ceil(per_group as usize) as u32
-}
+pub use crate::gpu::groups;
 
 /// Every primitive pipeline, built once per device.
 #[derive(Debug)]

@@ -66,7 +66,7 @@ impl Ranking {
             .ok()
             .and_then(|v| Self::ALL.into_iter().find(|r| r.name() == v.trim()))
             .filter(|r| r.supported(features, info));
-        forced.unwrap_or(if crate::backend::is_software(info) {
+        forced.unwrap_or(if crate::gpu::is_software(info) {
             Ranking::Serial
         } else if Self::subgroup_supported(features, info) {
             Ranking::Subgroup

@@ -1,6 +1,7 @@
 //! The simulation: a scene run on the GPU (the caller's device) or on the CPU
 //! twin, behind one interface. Both executors walk the same [`FramePlan`].
 
+pub mod core;
 pub mod cpu;
 pub mod gpu;
 pub mod memory;

@@ -10,6 +10,19 @@
 @group(0) @binding(4) var<storage, read_write> ctrl_pos: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read_write> ctrl_vel: array<vec4<f32>>;
 
+// F = (t - c)/d * saturate((d - A_phi) * A_rho) * S_a, zero at d = 0: the one
+// place the force is written (twin: attraction::force).
+fn attraction_force(t: vec3<f32>, c: vec3<f32>) -> vec3<f32> {
+    let delta = t - c;
+    let d = length(delta);
+    var f = vec3<f32>(0.0);
+    if (d > 0.0) {
+        let w = saturate((d - sim.attraction_offset) * sim.attraction_ramp);
+        f = delta / d * (w * sim.attraction);
+    }
+    return f;
+}
+
 @compute @workgroup_size(256)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
@@ -20,14 +33,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let t = targets[assign[i]].xyz;
     if (sim.attract_substeps <= 1u) {
         let c = ctrl_pos[i].xyz;
-        let delta = t - c;
-        let d = length(delta);
-        var f = vec3<f32>(0.0);
-        if (d > 0.0) {
-            let w = saturate((d - sim.attraction_offset) * sim.attraction_ramp);
-            f = delta / d * (w * sim.attraction);
-        }
-        let v = (ctrl_vel[i].xyz + f * sim.dt) * (1.0 - sim.damping);
+        let v = (ctrl_vel[i].xyz + attraction_force(t, c) * sim.dt) * (1.0 - sim.damping);
         ctrl_vel[i] = vec4<f32>(v, 0.0);
         ctrl_pos[i] = vec4<f32>(c + v * sim.dt, 0.0);
         return;
@@ -37,14 +43,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     var c = ctrl_pos[i].xyz;
     var v = ctrl_vel[i].xyz;
     for (var k = 0u; k < sim.attract_substeps; k++) {
-        let delta = t - c;
-        let d = length(delta);
-        var f = vec3<f32>(0.0);
-        if (d > 0.0) {
-            let w = saturate((d - sim.attraction_offset) * sim.attraction_ramp);
-            f = delta / d * (w * sim.attraction);
-        }
-        v = (v + f * h) * sim.attract_keep;
+        v = (v + attraction_force(t, c) * h) * sim.attract_keep;
         c = c + v * h;
     }
     ctrl_vel[i] = vec4<f32>(v, 0.0);

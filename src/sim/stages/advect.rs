@@ -22,7 +22,7 @@ use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
 use crate::scene::Integrator;
-use crate::sim::gpu::Core;
+use crate::sim::core::Core;
 use crate::sim::params::{RangeParams, SimParams};
 use crate::sim::shared::{sample_vec, v3};
 use glam::{Vec3, Vec4};

@@ -13,12 +13,25 @@ use crate::error::Result;
 use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
-use crate::sim::gpu::Core;
+use crate::sim::core::Core;
 use crate::sim::params::SimParams;
 use crate::sim::shared::v3;
 use glam::{Vec3, Vec4};
 
 // ---- CPU twin ----
+
+/// F = (t − c)/d · saturate((d − A_φ)·A_ρ) · S_a, zero at d = 0: the one
+/// place the force is written (`attraction_force` in the kernel).
+fn force(sim: &SimParams, t: Vec3, c: Vec3) -> Vec3 {
+    let delta = t - c;
+    let d = delta.length();
+    if d > 0.0 {
+        let w = ((d - sim.attraction_offset) * sim.attraction_ramp).clamp(0.0, 1.0);
+        delta / d * (w * sim.attraction)
+    } else {
+        Vec3::ZERO
+    }
+}
 
 /// Twin of `attract.wgsl`.
 pub fn attract(
@@ -33,14 +46,7 @@ pub fn attract(
         let t = v3(targets[assign[i] as usize]);
         if sim.attract_substeps <= 1 {
             let c = v3(ctrl_pos[i]);
-            let delta = t - c;
-            let d = delta.length();
-            let mut f = Vec3::ZERO;
-            if d > 0.0 {
-                let w = ((d - sim.attraction_offset) * sim.attraction_ramp).clamp(0.0, 1.0);
-                f = delta / d * (w * sim.attraction);
-            }
-            let v = (v3(ctrl_vel[i]) + f * sim.dt) * (1.0 - sim.damping);
+            let v = (v3(ctrl_vel[i]) + force(sim, t, c) * sim.dt) * (1.0 - sim.damping);
             ctrl_vel[i] = v.extend(0.0);
             ctrl_pos[i] = (c + v * sim.dt).extend(0.0);
             continue;
@@ -48,14 +54,7 @@ pub fn attract(
         let h = sim.dt / sim.attract_substeps as f32;
         let (mut c, mut v) = (v3(ctrl_pos[i]), v3(ctrl_vel[i]));
         for _ in 0..sim.attract_substeps {
-            let delta = t - c;
-            let d = delta.length();
-            let mut f = Vec3::ZERO;
-            if d > 0.0 {
-                let w = ((d - sim.attraction_offset) * sim.attraction_ramp).clamp(0.0, 1.0);
-                f = delta / d * (w * sim.attraction);
-            }
-            v = (v + f * h) * sim.attract_keep;
+            v = (v + force(sim, t, c) * h) * sim.attract_keep;
             c += v * h;
         }
         ctrl_vel[i] = v.extend(0.0);

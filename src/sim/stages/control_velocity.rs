@@ -15,7 +15,7 @@ use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::binning::{self, BinPlan};
 use crate::prims::{Primitives, WORKGROUP};
-use crate::sim::gpu::Core;
+use crate::sim::core::Core;
 use crate::sim::params::SimParams;
 use crate::sim::shared::v3;
 use glam::{UVec3, Vec3, Vec4};

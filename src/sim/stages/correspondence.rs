@@ -22,7 +22,7 @@ use crate::prims::sort::{radix_sort, SortPlan};
 use crate::prims::{Primitives, WORKGROUP};
 use crate::rng::{hash, next};
 use crate::scene::SwapPairs;
-use crate::sim::gpu::Core;
+use crate::sim::core::Core;
 use crate::sim::params::{FrameParams, SimParams};
 use crate::sim::shared::{below, dist2_q, permute, quantize, v3};
 use glam::Vec4;

@@ -10,7 +10,7 @@ use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
 use crate::rng::{hash, next, u01};
 use crate::scene::{EmitterShape, Scene};
-use crate::sim::gpu::Core;
+use crate::sim::core::Core;
 use crate::sim::params::{FrameParams, RangeParams, SimParams};
 use glam::{Vec3, Vec4};
 

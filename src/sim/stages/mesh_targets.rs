@@ -20,7 +20,7 @@ use crate::mesh::bvh::{nearest2, signed, winding, Bvh, BvhNode, MeshParams, BAND
 use crate::mesh::target::{TargetMesh, Tets};
 use crate::mesh::LocatorGpu;
 use crate::prims::WORKGROUP;
-use crate::sim::gpu::Core;
+use crate::sim::core::Core;
 use crate::sim::params::{FrameParams, SimParams};
 use crate::sim::shared::v3;
 use crate::twin;

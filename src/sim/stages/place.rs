@@ -19,7 +19,7 @@ use crate::prims::scan::{exclusive_scan, ScanPlan};
 use crate::prims::{Primitives, WORKGROUP};
 use crate::rng::{hash, next, u01};
 use crate::scene::{Placement, Scene};
-use crate::sim::gpu::Core;
+use crate::sim::core::Core;
 use crate::sim::params::{FrameParams, SimParams};
 use crate::sim::shared::below;
 use glam::{IVec3, UVec3, Vec3, Vec4};

@@ -14,7 +14,7 @@ use crate::kernel::{kernel, Kernel};
 use crate::prims::sort::{float_to_key, key_to_float};
 use crate::prims::WORKGROUP;
 use crate::rng::{hash, next, u01};
-use crate::sim::gpu::Core;
+use crate::sim::core::Core;
 use crate::sim::params::{FrameParams, RangeParams, SimParams};
 use crate::sim::shared::{below, emitted_slot, permute};
 use glam::{UVec3, Vec3, Vec4};

@@ -12,7 +12,7 @@ use crate::gpu::{whole, GpuContext};
 use crate::grid::Grid;
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
-use crate::sim::gpu::Core;
+use crate::sim::core::Core;
 use crate::sim::params::{FrameParams, RangeParams, SimParams, TARGET_MESH};
 use crate::sim::shared::v3;
 use crate::sim::FrameStats;

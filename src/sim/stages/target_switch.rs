@@ -15,7 +15,7 @@ use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::sort::{radix_sort, SortPlan};
 use crate::prims::{Primitives, WORKGROUP};
-use crate::sim::gpu::Core;
+use crate::sim::core::Core;
 use crate::sim::params::{SimParams, QUANT_BITS};
 use crate::sim::shared::{quantize, v3};
 use glam::{UVec3, Vec3, Vec4};

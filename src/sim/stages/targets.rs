@@ -17,7 +17,7 @@ use crate::kernel::{kernel, Kernel};
 use crate::prims::sort::{radix_sort, SortPlan};
 use crate::prims::{Primitives, WORKGROUP};
 use crate::rng::{hash, next, u01};
-use crate::sim::gpu::Core;
+use crate::sim::core::Core;
 use crate::sim::params::{FrameParams, SimParams, TARGET_MESH};
 use crate::sim::shared::below;
 use glam::{Vec3, Vec4};

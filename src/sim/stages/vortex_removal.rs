@@ -15,7 +15,7 @@ use crate::kernel::{kernel, Kernel};
 use crate::prims::count::{self, count_add};
 use crate::prims::scan::{exclusive_scan, ScanPlan};
 use crate::prims::{Primitives, WORKGROUP};
-use crate::sim::gpu::Core;
+use crate::sim::core::Core;
 use crate::sim::params::SimParams;
 use glam::Vec4;
 

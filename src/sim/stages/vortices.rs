@@ -24,7 +24,7 @@ use crate::prims::scan::{exclusive_scan, ScanPlan};
 use crate::prims::{Primitives, WORKGROUP};
 use crate::rng::{hash, next, u01};
 use crate::scene::{Scene, Turbulence};
-use crate::sim::gpu::Core;
+use crate::sim::core::Core;
 use crate::sim::params::{grid_from, FrameParams, SimParams};
 use crate::sim::shared::{below, sample_vec};
 use crate::twin;

@@ -12,7 +12,7 @@ use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::sort::{radix_sort_with, SortPieces, SortPlan};
 use crate::prims::{Primitives, WORKGROUP};
-use crate::sim::gpu::MarkerRange;
+use crate::sim::core::MarkerRange;
 use crate::split::{Layout, SplitBuffer};
 use glam::Vec4;
 

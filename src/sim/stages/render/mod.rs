@@ -23,7 +23,7 @@ use crate::prims::sort::{SortPieces, SortScratch};
 use crate::prims::Primitives;
 use crate::rng::next;
 use crate::scene::{Render, Scene};
-use crate::sim::gpu::Core;
+use crate::sim::core::Core;
 use crate::split::{Layout, Limits, SplitBuffer};
 use glam::{IVec3, IVec4, Mat4, Vec3, Vec4};
 
@@ -380,7 +380,7 @@ impl RenderGpu {
             base: inp.positions.piece_len(),
             limits: Limits::of(ctx),
         };
-        let ranges = crate::sim::gpu::marker_ranges(ctx, &layout);
+        let ranges = crate::sim::core::marker_ranges(ctx, &layout);
         let ru = ctx.uniform("wisp.render", &rp);
         let shadow_map = shadow_map::ShadowMapGpu::new(ctx, p, inp, &ranges, &rp, &ru)?;
         let occlusion = occlusion::OcclusionGpu::new(ctx, p, inp, &layout, &ranges, &rp, &ru, &shadow_map.shadow)?;

@@ -10,7 +10,7 @@ use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
 use crate::rng::hash;
-use crate::sim::gpu::MarkerRange;
+use crate::sim::core::MarkerRange;
 use crate::sim::params::{FrameParams, SimParams};
 use crate::split::{Layout, SplitBuffer};
 use glam::Vec4;
