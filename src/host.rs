@@ -138,10 +138,17 @@ mod tests {
 
     #[test]
     fn the_budget_refuses_more_than_it_holds() {
-        if let Some(b) = budget() {
-            assert!(b.bytes > 0);
-            assert!(check("test.all", b.bytes.saturating_add(1 << 40)).is_err());
-            assert!(check("test.none", 1).is_ok());
-        }
+        // Linux always has /proc/meminfo: no budget there is a bug, not a skip.
+        let b = match budget() {
+            Some(b) => b,
+            None if cfg!(target_os = "linux") => panic!("no host memory budget on Linux"),
+            None => {
+                eprintln!("the_budget_refuses_more_than_it_holds: SKIPPED (no budget off Linux)");
+                return;
+            }
+        };
+        assert!(b.bytes > 0);
+        assert!(check("test.all", b.bytes.saturating_add(1 << 40)).is_err());
+        assert!(check("test.none", 1).is_ok());
     }
 }

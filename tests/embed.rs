@@ -179,9 +179,10 @@ fn timing_never_submits_the_callers_encoder() {
         after.iter().all(|p| p.is_finite()),
         "the caller's submit ran the frames"
     );
-    // Timed steps still report their stages.
+    // Timed steps still report their stages: the frame plan's, in order.
+    let plan = sim.plan();
     sim.step().unwrap();
-    assert!(!sim.stats().unwrap().stage_ms.is_empty());
+    assert_eq!(sim.stats().unwrap().stage_ms.keys(), plan.names());
 }
 
 #[test]

@@ -250,7 +250,14 @@ fn every_buffer_that_grows_with_the_markers_is_counted() {
     let (n1, n2) = (200_000u64, 600_000u64);
     let (a, b) = (build(n1), build(n2));
     let list = memory::device(&small(n1));
-    for (label, &bytes) in &b {
+    // Every label: allocated at either size, or declared (a declared buffer
+    // never allocated, or one only at the smaller size, is caught too).
+    let mut labels: Vec<String> = a.keys().chain(b.keys()).cloned().collect();
+    labels.extend(list.iter().map(|p| p.label.to_string()));
+    labels.sort();
+    labels.dedup();
+    for label in &labels {
+        let bytes = *b.get(label).unwrap_or(&0);
         let slope = (bytes as f64 - *a.get(label).unwrap_or(&0) as f64) / (n2 - n1) as f64;
         let declared = list.iter().find(|p| p.label == label).map_or(0.0, |p| p.bytes);
         assert!(
