@@ -126,6 +126,17 @@ fn all_whole(cut: &Path, whole: &Path, what: &str) {
     }
 }
 
+/// `wisp run --resume DIR`, which must succeed: its stderr.
+fn resume_ok(dir: &Path) -> String {
+    let o = wisp()
+        .args(["run", "--resume", dir.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{err}");
+    err
+}
+
 fn assert_same(a: &Path, b: &Path, what: &str) {
     let strip = |v: Vec<(String, PathBuf)>| -> Vec<(String, Vec<u8>)> {
         v.into_iter()
@@ -218,12 +229,7 @@ fn killed_at_every_moment_and_resumed(backend: &str) {
     // A checkpoint killed mid-write never reached its final name, so none
     // was ever passed over; the last resume runs to the end.
     assert_eq!(passed_over, 0);
-    let o = wisp()
-        .args(["run", "--resume", cut.to_str().unwrap()])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{err}");
+    let err = resume_ok(&cut);
     assert!(
         err.contains("taking over the lock"),
         "the killed run's lock is taken over: {err}"
@@ -270,12 +276,7 @@ fn a_damaged_newest_checkpoint_is_passed_over_for_the_one_before() {
     let newest = &ck[1].1;
     let bytes = std::fs::read(newest).unwrap();
     std::fs::write(newest, &bytes[..bytes.len() * 2 / 3]).unwrap();
-    let o = wisp()
-        .args(["run", "--resume", cut.to_str().unwrap()])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{err}");
+    let err = resume_ok(&cut);
     assert!(
         err.contains("passing over") && err.contains("00013.ckpt") && err.contains("truncated"),
         "{err}"

@@ -543,6 +543,17 @@ fn shrink_except(s: &mut Scene, keep: &str) {
     }
 }
 
+/// The shipped scene files, sorted.
+fn shipped_scenes() -> Vec<PathBuf> {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(SCENES)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    paths.sort();
+    paths
+}
+
 /// The keys [`shrink`] clamps.
 const CLAMPED: [&str; 11] = [
     "emitter[].markers",
@@ -565,12 +576,7 @@ const CLAMPED: [&str; 11] = [
 /// never panic or abort.
 #[test]
 fn top_of_range_values_really_run() {
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(SCENES)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    paths.sort();
+    let paths = shipped_scenes();
     let mut ran = Vec::new();
     for key in CLAMPED {
         let k = spec::key(key).unwrap_or_else(|| panic!("{key} is not in the key table"));
@@ -727,12 +733,7 @@ fn refusal(case: &Case, e: WispError) -> Outcome {
 fn hostile_scenes_and_meshes_never_panic() {
     let dir = std::env::temp_dir().join(format!("wisp-hostile-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(SCENES)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    paths.sort();
+    let paths = shipped_scenes();
     assert!(paths.len() >= 9, "the shipped scenes");
     let mut rng = Stream::new(0x5eed_0016, 16);
     let mut cases = Vec::new();
