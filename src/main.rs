@@ -78,8 +78,9 @@ enum Command {
         /// Frames: N (the first N, default the scene's `frames`), or a range
         /// A..B (frames A to B-1) or A..=B (A to B) of the run, written alone
         /// (started from the latest checkpoint at or before A with --resume,
-        /// else simulated from frame 0); with --resume, ..B (or ..=B) goes on
-        /// from the latest checkpoint to B.
+        /// else simulated from frame 0); ..B (or ..=B) runs (with --resume,
+        /// goes on from the latest checkpoint) to frame B and stops there with
+        /// a checkpoint, as a signal would, so a later --resume goes on.
         #[arg(long)]
         frames: Option<String>,
         /// Where to run (default auto; with --resume, the backend that wrote
