@@ -169,33 +169,46 @@ impl<R: Read> Checked<R> {
     }
 }
 
-fn open(path: &Path) -> Result<(Checked<std::io::BufReader<std::fs::File>>, Meta, u64)> {
-    let f = std::fs::File::open(path).map_err(|e| WispError::Io {
-        path: path.to_path_buf(),
-        source: e,
-    })?;
+type Opened = (Checked<std::io::BufReader<std::fs::File>>, Meta, u64);
+
+fn open(path: &Path) -> Result<Opened> {
+    open_classified(path).map_err(|(e, _)| e)
+}
+
+/// [`open`], its error marked `true` when the file is damage (cut short, a
+/// header that does not parse) rather than unreadable, not a checkpoint, or
+/// of another format version.
+fn open_classified(path: &Path) -> std::result::Result<Opened, (WispError, bool)> {
+    let other = |e| (e, false);
+    let damaged = |e| (e, true);
+    let f = std::fs::File::open(path)
+        .map_err(|e| WispError::Io {
+            path: path.to_path_buf(),
+            source: e,
+        })
+        .map_err(other)?;
     let len = f.metadata().map(|m| m.len()).unwrap_or(0);
     let mut r = Checked {
         r: std::io::BufReader::new(f),
         h: Fnv::default(),
     };
-    let magic = r.exact(8, path, "the file's magic")?;
+    let magic = r.exact(8, path, "the file's magic").map_err(damaged)?;
     if magic != MAGIC {
-        return Err(corrupt(path, "it does not start with WISPCKPT"));
+        return Err(other(corrupt(path, "it does not start with WISPCKPT")));
     }
-    let version = r.u32(path, "the version")?;
+    let version = r.u32(path, "the version").map_err(damaged)?;
     if version != VERSION {
-        return Err(corrupt(
+        return Err(other(corrupt(
             path,
             format!("it has format version {version}; this wisp reads version {VERSION} (start the run again)"),
-        ));
+        )));
     }
-    let hl = r.u64(path, "the header length")?;
+    let hl = r.u64(path, "the header length").map_err(damaged)?;
     if hl > len {
-        return Err(corrupt(path, "header length past the end of the file"));
+        return Err(damaged(corrupt(path, "header length past the end of the file")));
     }
-    let header = r.exact(hl as usize, path, "the header")?;
-    let meta: Meta = serde_json::from_slice(&header).map_err(|e| corrupt(path, format!("header: {e}")))?;
+    let header = r.exact(hl as usize, path, "the header").map_err(damaged)?;
+    let meta: Meta = serde_json::from_slice(&header).map_err(|e| damaged(corrupt(path, format!("header: {e}"))))?;
     Ok((r, meta, len))
 }
 
@@ -266,16 +279,7 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<Meta> {
 /// cut short or its bytes do not match (what a kill or a crash during a write
 /// leaves), rather than a file of another format version or not a checkpoint.
 pub fn verify(path: &Path) -> std::result::Result<Meta, (WispError, bool)> {
-    let (mut r, meta, len) = match open(path) {
-        Ok(v) => v,
-        // A header cut short or unreadable is damage; a wrong version or
-        // magic is a file of another kind.
-        Err(e) => {
-            let m = e.to_string();
-            let damaged = m.contains("truncated") || m.contains("header");
-            return Err((e, damaged));
-        }
-    };
+    let (mut r, meta, len) = open_classified(path)?;
     let damaged = |e| (e, true);
     let n = r.u32(path, "the section count").map_err(damaged)?;
     let mut buf = vec![0u8; 1 << 20];
