@@ -11,7 +11,9 @@ pub mod count;
 pub mod scan;
 pub mod sort;
 pub mod splat;
-pub mod testing;
+crate::internal! {
+    mod testing;
+}
 
 use crate::error::Result;
 use crate::gpu::GpuContext;

@@ -1,16 +1,18 @@
 //! The simulation: a scene run on the GPU (the caller's device) or on the CPU
 //! twin, behind one interface. Both executors walk the same [`FramePlan`].
 
-pub mod core;
-pub mod cpu;
-pub mod gpu;
-pub mod memory;
-pub mod params;
 pub mod plan;
-pub mod shared;
-pub mod stages;
-pub mod state;
 pub mod view;
+crate::internal! {
+    mod core;
+    mod cpu;
+    mod gpu;
+    mod memory;
+    mod params;
+    mod shared;
+    mod stages;
+    mod state;
+}
 
 use crate::error::Result;
 use crate::gpu::GpuContext;
