@@ -8,7 +8,7 @@
 //! - [`scene::Scene`]: load a scene file (or build one in code) and check it;
 //! - [`Simulation`]: run it on the caller's device ([`Simulation::gpu`]) or
 //!   on the CPU ([`Simulation::cpu`]), one frame per [`Simulation::record_step`];
-//! - `SmokeRenderer`: draw its markers into the caller's render pass, lit,
+//! - [`SmokeRenderer`]: draw its markers into the caller's render pass, lit,
 //!   sorted and depth-tested against the caller's geometry;
 //! - [`sim::GpuView`]: the simulation's buffers, to bind in the caller's own
 //!   pipelines; [`readback`]: reading results without stalling;
@@ -39,6 +39,7 @@ pub mod grid;
 pub mod image;
 pub mod prims;
 pub mod readback;
+pub mod renderer;
 pub mod scene;
 pub mod sim;
 pub mod split;
@@ -69,5 +70,6 @@ pub use error::{Result, WispError};
 pub use gpu::GpuContext;
 pub use grid::Grid;
 pub use prims::Primitives;
+pub use renderer::{SmokeCamera, SmokeRenderer, SmokeTarget};
 pub use sim::Simulation;
 pub use split::{Layout, SplitBuffer};

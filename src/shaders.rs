@@ -80,6 +80,7 @@ sources!(
     "stats/control_stats.wgsl",
     "stats/marker_stats.wgsl",
     "render/composite.wgsl",
+    "render/smoke_draw.wgsl",
     "render/composite_gather.wgsl",
     "render/depth_keys.wgsl",
     "render/occlusion.wgsl",
@@ -90,7 +91,7 @@ sources!(
 );
 
 /// Files with vertex and fragment entry points (render pipelines), not compute kernels.
-pub const RENDER_SHADERS: &[&str] = &["render/composite.wgsl", "view/blit.wgsl"];
+pub const RENDER_SHADERS: &[&str] = &["render/composite.wgsl", "render/smoke_draw.wgsl", "view/blit.wgsl"];
 
 /// The raw text of one embedded file.
 pub fn source(name: &str) -> Option<&'static str> {

@@ -484,6 +484,15 @@ pub struct SortPlan {
 }
 
 impl SortPlan {
+    /// Device bytes the plan allocated itself (ping-pong copies and digit
+    /// counts; not the caller's keys and values).
+    pub fn scratch_bytes(&self) -> u64 {
+        self.tmp_keys.bytes()
+            + self.tmp_values.as_ref().map_or(0, |v| v.bytes())
+            + self.hist.bytes()
+            + self.totals.size()
+    }
+
     /// Sort a caller's single buffers (cut into binding-sized pieces within them).
     pub fn new(
         p: &Primitives,

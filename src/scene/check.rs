@@ -22,6 +22,12 @@ impl Scene {
         self.check_export(&grid)
     }
 
+    /// The `[render]` table alone (a renderer's look for this scene's domain).
+    pub(crate) fn check_render_table(&mut self) -> Result<()> {
+        let grid = self.check_domain()?;
+        self.check_render(&grid)
+    }
+
     fn ctx(&self, grid: Option<&Grid>) -> Ctx<'_> {
         Ctx {
             scene: self,

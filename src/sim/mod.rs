@@ -130,6 +130,8 @@ enum Imp {
 /// it): to change a scene, build a new simulation. On one device that is
 /// cheap, as every simulation shares the device's pipelines.
 pub struct Simulation {
+    /// Unique in the process: what a renderer keeps its per-simulation buffers by.
+    id: u64,
     scene: Scene,
     frame: u32,
     imp: Imp,
@@ -152,6 +154,7 @@ impl Simulation {
     /// On the caller's device (pipelines are built once per device and shared).
     pub fn gpu(scene: &Scene, ctx: &GpuContext) -> Result<Self> {
         Ok(Simulation {
+            id: next_id(),
             scene: scene.clone(),
             frame: 0,
             imp: Imp::Gpu(Box::new(gpu::GpuSim::new(ctx, scene)?)),
@@ -174,6 +177,7 @@ impl Simulation {
 
     fn host(scene: &Scene, parallel: bool) -> Result<Self> {
         Ok(Simulation {
+            id: next_id(),
             scene: scene.clone(),
             frame: 0,
             imp: Imp::Cpu(Box::new(cpu::CpuSim::new(scene, parallel)?)),
@@ -510,6 +514,19 @@ impl Simulation {
         }
     }
 
+    /// Unique among the simulations of this process.
+    pub fn id(&self) -> u64 {
+        self.id
+    }
+
+    /// The device state (GPU backend).
+    pub(crate) fn gpu_sim(&self) -> Option<&gpu::GpuSim> {
+        match &self.imp {
+            Imp::Gpu(g) => Some(g),
+            Imp::Cpu(_) => None,
+        }
+    }
+
     /// The CPU state (CPU backend; for tests and tools that compare backends).
     pub fn cpu_state(&self) -> Option<&cpu::CpuSim> {
         match &self.imp {
@@ -517,6 +534,11 @@ impl Simulation {
             Imp::Gpu(_) => None,
         }
     }
+}
+
+fn next_id() -> u64 {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 /// Poll a GPU stats readback: None while pending.

@@ -150,6 +150,11 @@ impl DepthSortGpu {
         })
     }
 
+    /// Device bytes of the sort's own scratch.
+    pub fn scratch_bytes(&self) -> u64 {
+        self.sort.scratch_bytes()
+    }
+
     pub fn record(&self, p: &Pipelines, pr: &Primitives, enc: &mut wgpu::CommandEncoder) {
         for (len, bg) in &self.ranges {
             DepthKeysBinds::KERNEL.dispatch(enc, &p.depth_keys, bg, *len as usize);

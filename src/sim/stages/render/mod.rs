@@ -63,7 +63,7 @@ pub struct RenderParams {
 
 const RQ_LIMIT: i32 = 8192;
 
-fn axis_q(a: Vec3) -> [i32; 4] {
+pub(crate) fn axis_q(a: Vec3) -> [i32; 4] {
     let q = (a * 16384.0).round().as_ivec3();
     [q.x, q.y, q.z, 0]
 }
