@@ -2,11 +2,11 @@
 //! it uses (the runner, bench, accuracy and view), so they stay crate-private;
 //! the binary is one call to [`main`].
 
+use crate::sim::{self, BackendKind, Simulation};
+use crate::{export, GpuContext, WispError};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use crate::sim::{self, BackendKind, Simulation};
-use crate::{export, GpuContext, WispError};
 
 #[derive(Parser)]
 #[command(

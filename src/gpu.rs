@@ -19,8 +19,11 @@ pub const OPTIONAL_FEATURES: wgpu::Features = wgpu::Features::TIMESTAMP_QUERY
 /// A device and queue wisp records into. Cheap to clone.
 #[derive(Clone, Debug)]
 pub struct GpuContext {
+    /// The device everything is created on.
     pub device: wgpu::Device,
+    /// The queue work and buffer writes are submitted to.
     pub queue: wgpu::Queue,
+    /// The adapter the device is on (name, backend, driver).
     pub info: wgpu::AdapterInfo,
     inner: Arc<Caps>,
 }
@@ -73,6 +76,8 @@ impl GpuContext {
         pollster::block_on(Self::headless_async())
     }
 
+    /// [`GpuContext::headless`] without blocking: for callers that drive
+    /// their own executor.
     pub async fn headless_async() -> Result<Self> {
         Self::headless_with_limits_async(env_limits).await
     }
@@ -85,6 +90,7 @@ impl GpuContext {
         pollster::block_on(Self::headless_with_limits_async(limits))
     }
 
+    /// [`GpuContext::headless_with_limits`] without blocking.
     pub async fn headless_with_limits_async(limits: impl FnOnce(wgpu::Limits) -> wgpu::Limits) -> Result<Self> {
         let instance = new_instance();
         let adapter = choose_adapter(&instance).await?;
@@ -175,10 +181,12 @@ impl GpuContext {
         }
     }
 
+    /// The device's limits, as read when the context was made.
     pub fn limits(&self) -> &wgpu::Limits {
         &self.inner.limits
     }
 
+    /// The device's features, as read when the context was made.
     pub fn features(&self) -> wgpu::Features {
         self.inner.features
     }
@@ -223,6 +231,7 @@ impl GpuContext {
         Ok(v)
     }
 
+    /// Whether the device has `TIMESTAMP_QUERY` (stage timings on the GPU).
     pub fn has_timestamps(&self) -> bool {
         self.features().contains(wgpu::Features::TIMESTAMP_QUERY)
     }
@@ -425,6 +434,7 @@ impl GpuContext {
         Ok(())
     }
 
+    /// A new command encoder labelled `label`.
     pub fn encoder(&self, label: &str) -> wgpu::CommandEncoder {
         self.device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) })

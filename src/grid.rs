@@ -6,8 +6,11 @@ use glam::{IVec3, UVec3, Vec3};
 /// An axis-aligned grid of cubic cells with values at cell centres.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Grid {
+    /// The lowest corner (of cell (0, 0, 0)), in domain units.
     pub origin: Vec3,
+    /// Edge length of a cell, in domain units.
     pub cell: f32,
+    /// Cells along x, y and z, 1 to [`MAX_DIM`] each.
     pub dims: UVec3,
 }
 
@@ -15,10 +18,15 @@ pub struct Grid {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct GridGpu {
+    /// [`Grid::origin`].
     pub origin: [f32; 3],
+    /// [`Grid::cell`].
     pub cell: f32,
+    /// [`Grid::dims`].
     pub dims: [u32; 3],
+    /// [`Grid::n_cells`].
     pub n_cells: u32,
+    /// [`Grid::inv_cell`].
     pub inv_cell: f32,
     /// The far corner ([`Grid::max_corner`]), so kernels clamp to the same bits.
     pub max: [f32; 3],
@@ -48,14 +56,17 @@ impl Grid {
         Grid::new(Vec3::splat(lo), size / n as f32, UVec3::splat(n))
     }
 
+    /// Cells in all: the product of the dims.
     pub fn n_cells(&self) -> usize {
         (self.dims.x * self.dims.y * self.dims.z) as usize
     }
 
+    /// Cells per domain unit, 1 / `cell`.
     pub fn inv_cell(&self) -> f32 {
         1.0 / self.cell
     }
 
+    /// The grid as the kernels' uniform ([`GridGpu`]).
     pub fn gpu(&self) -> GridGpu {
         GridGpu {
             origin: self.origin.to_array(),
@@ -82,10 +93,12 @@ impl Grid {
         })
     }
 
+    /// The flat index of cell `c`: x fastest, z slowest.
     pub fn index(&self, c: UVec3) -> usize {
         (c.x + self.dims.x * (c.y + self.dims.y * c.z)) as usize
     }
 
+    /// The cell at flat `index` (the inverse of [`Grid::index`]).
     pub fn coord(&self, index: usize) -> UVec3 {
         let i = index as u32;
         let x = i % self.dims.x;
@@ -93,10 +106,12 @@ impl Grid {
         UVec3::new(x, yz % self.dims.y, yz / self.dims.y)
     }
 
+    /// The centre of cell `c`, in domain units.
     pub fn cell_centre(&self, c: UVec3) -> Vec3 {
         self.origin + (c.as_vec3() + Vec3::splat(0.5)) * self.cell
     }
 
+    /// The highest corner: `origin + dims · cell`.
     pub fn max_corner(&self) -> Vec3 {
         self.origin + self.dims.as_vec3() * self.cell
     }

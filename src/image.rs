@@ -7,8 +7,12 @@ use crate::error::{Result, WispError};
 /// An RGBA8 image, rows top to bottom.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Image {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
+    /// `width × height × 4` bytes: red, green, blue, alpha per pixel, rows
+    /// top to bottom with no padding.
     pub rgba: Vec<u8>,
 }
 

@@ -70,9 +70,14 @@ macro_rules! kernel {
         $(#[$m])*
         #[derive(Clone, Debug)]
         $vis struct $name<'a> {
-            $($(#[$fm])* pub $field: $crate::kernel::binding_ty!('a $($kind)?),)+
+            $(
+                $(#[$fm])*
+                #[doc = concat!("The kernel's `", stringify!($field), "` binding (bound in field order).")]
+                pub $field: $crate::kernel::binding_ty!('a $($kind)?),
+            )+
         }
         impl $name<'_> {
+            /// The kernel: its file, pass label, workgroup size and binding names.
             pub const KERNEL: $crate::kernel::Kernel = $crate::kernel::Kernel {
                 file: $file,
                 label: $label,

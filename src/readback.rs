@@ -156,6 +156,7 @@ impl Readback {
 pub enum ReadbackData {
     /// One byte vector per buffer, in the order given.
     Buffers(Vec<Vec<u8>>),
+    /// A texture's pixels as RGBA8 (from [`Readback::texture`]).
     Image(Image),
 }
 

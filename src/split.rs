@@ -34,6 +34,7 @@ pub struct Limits {
 }
 
 impl Limits {
+    /// The limits of `ctx`'s device.
     pub fn of(ctx: &GpuContext) -> Self {
         let l = ctx.limits();
         Limits {
@@ -48,9 +49,13 @@ impl Limits {
 /// elements (the last may be shorter), `per_buffer` pieces to a buffer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Geometry {
+    /// Bytes per element.
     pub elem: u64,
+    /// Elements in all.
     pub len: u64,
+    /// Elements per piece (all but the last).
     pub piece: u64,
+    /// Pieces per buffer (all but the last buffer).
     pub per_buffer: u64,
 }
 
@@ -88,6 +93,7 @@ impl Geometry {
         self.len.div_ceil(self.piece).max(1)
     }
 
+    /// Buffers the pieces are packed into.
     pub fn n_buffers(&self) -> u64 {
         self.n_pieces().div_ceil(self.per_buffer)
     }
@@ -118,9 +124,11 @@ impl Geometry {
 /// One piece of a [`SplitBuffer`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Piece {
+    /// Which piece, from 0.
     pub index: usize,
     /// First element (index into the whole array).
     pub first: u64,
+    /// Elements in the piece.
     pub len: u64,
 }
 
@@ -186,12 +194,15 @@ impl SplitBuffer {
         Ok(b)
     }
 
+    /// The label its buffers were made with.
     pub fn label(&self) -> &str {
         &self.label
     }
+    /// Elements in all.
     pub fn len(&self) -> u64 {
         self.geom.len
     }
+    /// Whether it holds no element.
     pub fn is_empty(&self) -> bool {
         self.geom.len == 0
     }
@@ -203,16 +214,20 @@ impl SplitBuffer {
     pub fn piece_len(&self) -> u64 {
         self.geom.piece
     }
+    /// How it is cut.
     pub fn geometry(&self) -> Geometry {
         self.geom
     }
+    /// Pieces (at least one, possibly empty).
     pub fn n_pieces(&self) -> usize {
         self.geom.n_pieces() as usize
     }
+    /// Piece `k`: its first element and length.
     pub fn piece(&self, k: usize) -> Piece {
         let (first, len) = self.geom.piece_range(k as u64);
         Piece { index: k, first, len }
     }
+    /// Every piece, in order.
     pub fn pieces(&self) -> impl Iterator<Item = Piece> + '_ {
         (0..self.n_pieces()).map(|k| self.piece(k))
     }
@@ -246,6 +261,7 @@ impl SplitBuffer {
         range(buf, off, size.max(4))
     }
 
+    /// Piece `k` as one binding (see [`SplitBuffer::binding`]).
     pub fn piece_binding(&self, k: usize) -> wgpu::BufferBinding<'_> {
         let p = self.piece(k);
         self.binding(p.first, p.len)
@@ -389,8 +405,11 @@ fn gcd(a: u64, b: u64) -> u64 {
 /// all of them split at the same marker indices.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Layout {
+    /// Markers (elements of every array cut by it).
     pub len: u64,
+    /// Markers per base piece: a multiple of [`Layout::UNIT`].
     pub base: u64,
+    /// The device limits it was computed from.
     pub limits: Limits,
 }
 
@@ -401,10 +420,13 @@ impl Layout {
     /// The widest marker element (`vec4<f32>`).
     pub const WIDEST: u64 = 16;
 
+    /// The layout of `len` markers on `ctx`'s device.
     pub fn new(ctx: &GpuContext, len: u64) -> Result<Self> {
         Self::with_limits(Limits::of(ctx), len)
     }
 
+    /// The layout of `len` markers under `limits`; too small a binding
+    /// limit for one unit of `vec4` is an error.
     pub fn with_limits(limits: Limits, len: u64) -> Result<Self> {
         let base = limits.binding / Self::WIDEST / Self::UNIT * Self::UNIT;
         if base == 0 {

@@ -13,8 +13,11 @@ use glam::Vec4;
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct BinParams {
+    /// The grid binned on.
     pub grid: GridGpu,
+    /// Particles to bin.
     pub n: u32,
+    /// Padding to the WGSL layout.
     pub _pad: [u32; 3],
 }
 
@@ -22,8 +25,11 @@ pub struct BinParams {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct RangeParams {
+    /// Sorted keys.
     pub n: u32,
+    /// Cells of the grid (keys at or above it are outside and skipped).
     pub n_cells: u32,
+    /// Padding to the WGSL layout.
     pub _pad: [u32; 2],
 }
 
@@ -97,7 +103,9 @@ pub fn bin(grid: &Grid, points: &[Vec4]) -> Bins {
 /// Binning of the first `n` points (vec4, xyz) of a caller's buffer on `grid`.
 #[derive(Debug)]
 pub struct BinPlan {
+    /// The grid binned on.
     pub grid: Grid,
+    /// Points binned (the first `n` of the buffer).
     pub n: u32,
     /// Sorted cell keys (u32 each).
     pub keys: wgpu::Buffer,
@@ -111,6 +119,8 @@ pub struct BinPlan {
 }
 
 impl BinPlan {
+    /// Allocate the keys, order, ranges and sort for binning the first `n`
+    /// points of `points` on `grid`.
     pub fn new(p: &Primitives, grid: &Grid, points: &wgpu::Buffer, n: u32) -> Result<Self> {
         let ctx = p.ctx.clone();
         ctx.scoped("BinPlan::new", || Self::build(p, grid, points, n))
@@ -163,6 +173,7 @@ impl BinPlan {
         })
     }
 
+    /// Record the binning: keys, the sort, then the ranges (cleared first).
     pub fn record(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {
         let g = groups(self.n as usize, WORKGROUP);
         dispatch(enc, "wisp.bin_keys", &p.bin_keys, &self.keys_bg, g, None);

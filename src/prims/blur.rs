@@ -13,7 +13,9 @@ use crate::error::{Result, WispError};
 use crate::gpu::{dispatch, whole};
 use glam::UVec3;
 
+/// Threads per workgroup of `tent_blur.wgsl`.
 pub const WORKGROUP: u32 = WG;
+/// Largest blur radius, in cells.
 pub const MAX_RADIUS: u32 = 16;
 /// Cells along the axis each kernel invocation blurs (`RUN` in the kernel).
 pub const BLUR_RUN: u32 = 8;
@@ -30,10 +32,15 @@ pub fn blur_threads(dims: UVec3, axis: usize) -> usize {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct BlurParams {
+    /// Cells along x, y and z.
     pub dims: [u32; 3],
+    /// The axis this pass blurs along: 0 x, 1 y, 2 z.
     pub axis: u32,
+    /// Radius r in cells, 1 to [`MAX_RADIUS`].
     pub radius: u32,
+    /// Cells in all.
     pub n_cells: u32,
+    /// 1 / (r + 1)², the weights' normalisation.
     pub norm: f32,
     /// 0 for an f32 source. Otherwise the source holds i32 fixed-point values,
     /// each read as `v as f32 * fixed_scale`.
@@ -41,6 +48,8 @@ pub struct BlurParams {
 }
 
 impl BlurParams {
+    /// The pass along `axis` of an f32 grid of `dims` at `radius`; a radius
+    /// outside 1 to [`MAX_RADIUS`] is an error.
     pub fn new(dims: UVec3, axis: u32, radius: u32) -> Result<Self> {
         check_radius(radius)?;
         let r1 = (radius + 1) as f32;
@@ -64,6 +73,7 @@ impl BlurParams {
     }
 }
 
+/// Refuse a blur radius outside 1 to [`MAX_RADIUS`] cells.
 pub fn check_radius(radius: u32) -> Result<()> {
     if radius == 0 || radius > MAX_RADIUS {
         return Err(WispError::invalid("blur radius", radius, "1 to 16 cells"));
@@ -172,13 +182,17 @@ fn blur_3d_with(
 /// this plan owns (x: src → out, y: out → scratch, z: scratch → out).
 #[derive(Debug)]
 pub struct BlurPlan {
+    /// Cells along x, y and z.
     pub dims: UVec3,
+    /// Radius in cells.
     pub radius: u32,
+    /// The intermediate grid (f32 per cell) between the y and z passes.
     pub scratch: wgpu::Buffer,
     passes: [wgpu::BindGroup; 3],
 }
 
 impl BlurPlan {
+    /// The blur of the f32 grid `src` of `dims` at `radius` into `out`.
     pub fn new(p: &Primitives, dims: UVec3, radius: u32, src: &wgpu::Buffer, out: &wgpu::Buffer) -> Result<Self> {
         let ctx = p.ctx.clone();
         ctx.scoped("BlurPlan::new", || Self::build(p, dims, radius, src, 0.0, out))
@@ -234,6 +248,7 @@ impl BlurPlan {
         })
     }
 
+    /// Record the three passes.
     pub fn record(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {
         for (axis, bg) in self.passes.iter().enumerate() {
             let n = blur_threads(self.dims, axis);

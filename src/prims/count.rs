@@ -10,9 +10,13 @@ use crate::kernel::kernel;
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct CountParams {
+    /// The counter updated (index into `counters`).
     pub slot: u32,
+    /// The most it may hold.
     pub cap: u32,
+    /// Non-zero: add the total to the counter; zero: set it to the total.
     pub add: u32,
+    /// Padding to the WGSL layout.
     pub _pad: u32,
 }
 

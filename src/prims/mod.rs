@@ -46,21 +46,37 @@ pub use crate::gpu::groups;
 /// Every primitive pipeline, built once per device.
 #[derive(Debug)]
 pub struct Primitives {
+    /// The device they were built on.
     pub ctx: GpuContext,
+    /// `prims/rng_fill.wgsl`: the shared hash over a range of counters (a
+    /// test kernel).
     pub rng_fill: wgpu::ComputePipeline,
+    /// `prims/grid_sample.wgsl`: trilinear sampling and cell lookup of the
+    /// shared grid code (a test kernel).
     pub grid_sample: wgpu::ComputePipeline,
+    /// `prims/splat.wgsl`: particles into a fixed-point count grid.
     pub splat: wgpu::ComputePipeline,
+    /// `prims/tent_blur.wgsl`: one axis of the separable tent blur.
     pub tent_blur: wgpu::ComputePipeline,
+    /// `prims/scan_reduce.wgsl`: the reduce phase of the prefix sum.
     pub scan_reduce: wgpu::ComputePipeline,
+    /// `prims/scan_down.wgsl`: the scan phase of the prefix sum.
     pub scan_down: wgpu::ComputePipeline,
+    /// `prims/radix_histogram.wgsl`: per-block digit counts of a radix pass.
     pub radix_histogram: wgpu::ComputePipeline,
     /// How the radix scatter ranks keys on this device (both give the same order).
     pub ranking: sort::Ranking,
+    /// The radix pass's stable scatter of keys and values, in `ranking`'s kernel.
     pub radix_scatter: wgpu::ComputePipeline,
+    /// The same scatter of keys alone (`WITH_VALUES` off).
     pub radix_scatter_keys: wgpu::ComputePipeline,
+    /// `prims/float_keys.wgsl`: f32 values to order-preserving u32 sort keys.
     pub float_keys: wgpu::ComputePipeline,
+    /// `prims/bin_keys.wgsl`: each particle's cell key for binning.
     pub bin_keys: wgpu::ComputePipeline,
+    /// `prims/bin_ranges.wgsl`: each cell's range of the sorted particles.
     pub bin_ranges: wgpu::ComputePipeline,
+    /// `prims/count_add.wgsl`: a particle count grown by a scan's total, capped.
     pub count_add: wgpu::ComputePipeline,
 }
 

@@ -13,7 +13,9 @@ use crate::error::{Result, WispError};
 use crate::gpu::{dispatch, range, whole, GpuContext};
 use crate::split::SplitBuffer;
 
+/// Threads per workgroup of both scan kernels.
 pub const WORKGROUP: u32 = WG;
+/// Elements each thread handles.
 pub const ITEMS: u32 = 8;
 /// Elements per workgroup.
 pub const BLOCK: u32 = WORKGROUP * ITEMS;
@@ -22,8 +24,11 @@ pub const BLOCK: u32 = WORKGROUP * ITEMS;
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct ScanParams {
+    /// Elements in this range of the data.
     pub n: u32,
+    /// Index of the range's first block among all the level's partials.
     pub block_base: u32,
+    /// Padding to the WGSL layout.
     pub _pad: [u32; 2],
 }
 
@@ -85,6 +90,7 @@ struct Level {
 /// An in-place exclusive scan of the first `n` u32 of a caller's buffer.
 #[derive(Debug)]
 pub struct ScanPlan {
+    /// Elements scanned.
     pub n: u64,
     /// The sum of all `n` elements (wrapping), one u32.
     pub total: wgpu::Buffer,
@@ -92,6 +98,8 @@ pub struct ScanPlan {
 }
 
 impl ScanPlan {
+    /// The scan of the first `n` u32 of `data` (at most 2³² − 1, and within
+    /// the buffer).
     pub fn new(p: &Primitives, data: &wgpu::Buffer, n: u64) -> Result<Self> {
         let ctx = p.ctx.clone();
         ctx.scoped("ScanPlan::new", || {
@@ -177,6 +185,8 @@ impl ScanPlan {
         Ok(Level { partials, ranges })
     }
 
+    /// Record the scan: every level's reduce, the total, then the
+    /// down-sweeps from the top level back.
     pub fn record(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {
         let Some(top) = self.levels.last() else {
             enc.clear_buffer(&self.total, 0, None);

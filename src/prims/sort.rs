@@ -18,6 +18,7 @@ use crate::error::{Result, WispError};
 use crate::gpu::{dispatch, whole};
 use crate::split::SplitBuffer;
 
+/// Threads per workgroup of the histogram and the portable scatter.
 pub const WORKGROUP: u32 = WG;
 /// Threads per workgroup of the subgroup-ranked scatter (one block each).
 pub const SUBGROUP_WORKGROUP: u32 = 64;
@@ -25,7 +26,9 @@ pub const SUBGROUP_WORKGROUP: u32 = 64;
 pub const SERIAL_WORKGROUP: u32 = 8;
 /// Keys per workgroup (WGSL `BLOCK`).
 pub const BLOCK: u32 = 4096;
+/// Key bits sorted per pass.
 pub const RADIX_BITS: u32 = 8;
+/// Digits per pass (2^[`RADIX_BITS`]).
 pub const BUCKETS: u32 = 1 << RADIX_BITS;
 
 /// How the scatter ranks each key among the equal digits before it in its
@@ -49,6 +52,7 @@ pub enum Ranking {
 }
 
 impl Ranking {
+    /// Every ranking.
     pub const ALL: [Ranking; 3] = [Ranking::Portable, Ranking::Subgroup, Ranking::Serial];
 
     /// `Serial` on a CPU adapter, else `Subgroup` where the device has
@@ -121,6 +125,7 @@ impl Ranking {
         }
     }
 
+    /// The name `WISP_SORT_RANKING` takes.
     pub fn name(self) -> &'static str {
         match self {
             Ranking::Portable => "portable",
@@ -163,8 +168,11 @@ pub fn key_to_float(k: u32) -> f32 {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct FloatKeyParams {
+    /// Values to turn into keys.
     pub n: u32,
+    /// Non-zero: keys inverted, so the largest value sorts first.
     pub descending: u32,
+    /// Padding to the WGSL layout.
     pub _pad: [u32; 2],
 }
 
@@ -182,14 +190,19 @@ pub fn float_keys(params: &FloatKeyParams, values: &[f32], keys: &mut [u32]) {
 pub struct RadixParams {
     /// Keys in this piece.
     pub n: u32,
+    /// The pass's digit is `(key >> shift) & mask`.
     pub shift: u32,
     /// Blocks in this piece.
     pub n_blocks: u32,
+    /// See `shift`: `2^bits − 1` for the pass's bits.
     pub mask: u32,
+    /// Which piece of the keys this is.
     pub piece: u32,
+    /// Pieces in the sort.
     pub n_pieces: u32,
     /// The scatter's output window: first key (of the whole sort) and length.
     pub out_first: u32,
+    /// See `out_first`.
     pub out_len: u32,
 }
 
@@ -210,11 +223,14 @@ pub fn radix_digits(key_bits: u32) -> Vec<(u32, u32)> {
 /// whole scan blocks, so the segments of all pieces scan as one buffer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct SortPieces {
+    /// Keys sorted.
     pub n: u32,
+    /// Keys per piece (all but the last).
     pub piece: u32,
 }
 
 impl SortPieces {
+    /// `n` keys in pieces of `piece` (clamped to 1 ..= n).
     pub fn new(n: u32, piece: u32) -> Self {
         SortPieces {
             n,
@@ -227,6 +243,7 @@ impl SortPieces {
         Self::new(n, n)
     }
 
+    /// Pieces (at least one).
     pub fn n_pieces(&self) -> u32 {
         self.n.div_ceil(self.piece).max(1)
     }
@@ -237,6 +254,7 @@ impl SortPieces {
         (first, self.piece.min(self.n.saturating_sub(first)))
     }
 
+    /// Blocks of [`BLOCK`] keys in piece `p`.
     pub fn blocks(&self, p: u32) -> u32 {
         self.range(p).1.div_ceil(BLOCK)
     }
@@ -247,6 +265,7 @@ impl SortPieces {
         (BUCKETS * self.piece.div_ceil(BLOCK)).next_multiple_of(super::scan::BLOCK)
     }
 
+    /// Histogram entries of all the pieces together (their segments).
     pub fn hist_len(&self) -> u64 {
         let np = self.n_pieces();
         let last = (BUCKETS * self.blocks(np - 1)).next_multiple_of(super::scan::BLOCK);
@@ -339,13 +358,19 @@ pub fn radix_scatter(
 /// the totals (allocated fallibly: a marker-sized host array).
 #[derive(Debug, Default)]
 pub struct SortScratch {
+    /// The other side of the keys' ping-pong (`n` keys).
     pub keys: Vec<u32>,
+    /// The other side of the values' (`n`, or empty for keys alone).
     pub vals: Vec<u32>,
+    /// Every piece's histogram segment ([`SortPieces::hist_len`]).
     pub hist: Vec<u32>,
+    /// Digit totals per (digit, piece), then the key count.
     pub totals: Vec<u32>,
 }
 
 impl SortScratch {
+    /// Scratch for a sort cut as `pieces`; `what` names the arrays in a
+    /// host-memory error.
     pub fn new(what: &str, pieces: SortPieces, with_values: bool) -> Result<Self> {
         let n = pieces.n as usize;
         Ok(SortScratch {
@@ -462,12 +487,16 @@ struct Pass {
 /// destination window), exactly as the twin [`radix_sort_with`] does.
 #[derive(Debug)]
 pub struct SortPlan {
+    /// Keys sorted.
     pub n: u32,
+    /// Low key bits sorted on, 1 to 32 (one pass per 8).
     pub key_bits: u32,
     /// The ranking of the [`Primitives`] that built it: its bind groups fit
     /// only their pipelines, so it records with those.
     pub ranking: Ranking,
+    /// Whether values move with the keys.
     pub with_values: bool,
+    /// How the keys are cut.
     pub pieces: SortPieces,
     keys: SplitBuffer,
     values: Option<SplitBuffer>,
@@ -716,6 +745,8 @@ pub struct FloatKeyPlan {
 }
 
 impl FloatKeyPlan {
+    /// Keys for the first `n` f32 of `values` into `keys`; `descending`
+    /// inverts them (largest first).
     pub fn new(p: &Primitives, values: &wgpu::Buffer, keys: &wgpu::Buffer, n: u32, descending: bool) -> Result<Self> {
         let ctx = p.ctx.clone();
         ctx.scoped("FloatKeyPlan::new", || Self::build(p, values, keys, n, descending))
@@ -738,6 +769,7 @@ impl FloatKeyPlan {
         Ok(FloatKeyPlan { n, bind })
     }
 
+    /// Record the one pass.
     pub fn record(&self, p: &Primitives, enc: &mut wgpu::CommandEncoder) {
         dispatch(
             enc,

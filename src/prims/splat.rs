@@ -16,6 +16,7 @@ use crate::grid::{Grid, GridGpu};
 use crate::split::SplitBuffer;
 use glam::{IVec3, Vec3, Vec4};
 
+/// Threads per workgroup of `splat.wgsl`.
 pub const WORKGROUP: u32 = WG;
 /// Fractional bits of the fixed-point grid coordinate (WGSL `FRAC_BITS`).
 pub const FRAC_BITS: u32 = 10;
@@ -24,6 +25,7 @@ const ONE: i32 = 1 << FRAC_BITS;
 /// The fixed-point scale of a splat grid: one particle's total weight is 2^bits.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct SplatScale {
+    /// log2 of one particle's total weight, 0 to 30.
     pub bits: u32,
 }
 
@@ -42,6 +44,8 @@ impl SplatScale {
         Ok(SplatScale { bits })
     }
 
+    /// Right shift of a corner's 30-bit trilinear weight (three 10-bit
+    /// fractions) to this scale: 30 − `bits`.
     pub fn shift(&self) -> u32 {
         30 - self.bits
     }
@@ -56,16 +60,24 @@ impl SplatScale {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct SplatParams {
+    /// The grid splatted into.
     pub grid: GridGpu,
+    /// Points in this dispatch.
     pub n: u32,
+    /// [`SplatScale::shift`].
     pub shift: u32,
+    /// Half of 2^`shift` (0 when `shift` is 0): weights round to nearest.
     pub half: u32,
+    /// Padding to the WGSL layout.
     pub _pad0: u32,
+    /// Fixed-point coordinate units per domain unit: 2^[`FRAC_BITS`] / cell.
     pub qscale: f32,
+    /// Padding to the WGSL layout.
     pub _pad1: [u32; 3],
 }
 
 impl SplatParams {
+    /// The parameters of splatting `n` points into `grid` at `scale`.
     pub fn new(grid: &Grid, n: u32, scale: SplatScale) -> Self {
         let shift = scale.shift();
         SplatParams {
@@ -152,7 +164,9 @@ pub fn splat(params: &SplatParams, points: &[Vec4], grid: &mut [i32], status: &m
 /// limit, so the particle count is bounded by memory, not by one binding.
 #[derive(Debug)]
 pub struct SplatPlan {
+    /// The grid splatted into.
     pub grid: Grid,
+    /// The fixed-point scale, from `max_particles`.
     pub scale: SplatScale,
     /// `n_cells` i32, fixed point, 2^scale.bits per particle.
     pub fixed: wgpu::Buffer,
@@ -163,6 +177,8 @@ pub struct SplatPlan {
 }
 
 impl SplatPlan {
+    /// A splat of the first `n` points of a caller's buffer, for at most
+    /// `max_particles` (more than that is an error).
     pub fn new(p: &Primitives, grid: &Grid, points: &wgpu::Buffer, n: u32, max_particles: u32) -> Result<Self> {
         let ctx = p.ctx.clone();
         ctx.scoped("SplatPlan::new", || {
@@ -214,10 +230,12 @@ impl SplatPlan {
         })
     }
 
+    /// Points splatted.
     pub fn len(&self) -> u32 {
         self.n
     }
 
+    /// Whether it splats no point.
     pub fn is_empty(&self) -> bool {
         self.n == 0
     }

@@ -25,26 +25,38 @@ pub use spec::{
     MAX_ATTRACT_SUBSTEPS, MAX_CONTROLS, MAX_EMITTERS, MAX_MARKERS, MAX_TARGETS, MAX_VORTEX_RADIUS_CELLS, MAX_VORTICES,
 };
 
+/// A scene: the domain, the emitters, the targets the smoke is steered into,
+/// and the knobs of each stage. [`Scene::load`] reads and checks a file;
+/// a scene changed in code is checked again with [`Scene::recheck`].
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
+    /// `name`: a label for the scene (output names, messages).
     #[serde(default)]
     pub name: String,
+    /// `seed`: seed of the run's random numbers (darts, target sampling,
+    /// swap batches, redistribution).
     #[serde(default = "d_seed")]
     pub seed: u32,
+    /// `frames`: frames to simulate, 1 to 10⁶, numbered from 0.
     #[serde(default = "d_frames")]
     pub frames: u32,
+    /// `dt`: seconds per frame, greater than 0 and at most 1.
     #[serde(default = "d_dt")]
     pub dt: f32,
     /// How markers and vortices are advected (the paper's AB2 by default).
     #[serde(default)]
     pub integrator: Integrator,
+    /// `[domain]`: the box simulated and its grid.
     #[serde(deserialize_with = "de::table")]
     pub domain: Domain,
+    /// `[[emitter]]`: where markers appear, 1 to [`MAX_EMITTERS`].
     #[serde(rename = "emitter", deserialize_with = "de::tables")]
     pub emitters: Vec<Emitter>,
+    /// `[control]`: control particles and their attraction to the target.
     #[serde(default, deserialize_with = "de::table")]
     pub control: Control,
+    /// `[redistribute]`: moving markers the control particles have left.
     #[serde(default, deserialize_with = "de::table")]
     pub redistribute: Redistribute,
     /// Vortex turbulence; absent: no vortex stage runs and no vortex buffer exists.
@@ -56,6 +68,8 @@ pub struct Scene {
     /// What `--export vdb` writes.
     #[serde(default, deserialize_with = "de::table")]
     pub export: Export,
+    /// `[[target]]`: the shapes the smoke is steered into, in order of
+    /// `from_frame`, 1 to [`MAX_TARGETS`].
     #[serde(rename = "target", deserialize_with = "de::tables")]
     pub targets: Vec<Target>,
     /// The file it was read from (for messages), not a key.
@@ -63,41 +77,55 @@ pub struct Scene {
     pub path: PathBuf,
 }
 
+/// The `[domain]` table: the simulated box, gridded into cubic cells.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Domain {
+    /// Lowest corner; every component −10⁵ to 10⁵.
     #[serde(deserialize_with = "de::vec3")]
     pub min: [f32; 3],
+    /// Highest corner; every component −10⁵ to 10⁵ and greater than `min`'s,
+    /// the longest extent at least 0.001.
     #[serde(deserialize_with = "de::vec3")]
     pub max: [f32; 3],
-    /// Cells along the longest axis; cells are cubes.
+    /// Cells along the longest axis, 8 to 512; cells are cubes.
     #[serde(default = "d_cells")]
     pub cells: u32,
 }
 
+/// The volume an emitter places its markers in (`emitter[].shape`).
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum EmitterShape {
+    /// `"box"`: an axis-aligned box of full extents `size`.
     Box,
+    /// `"sphere"`: a ball of `radius`.
     Sphere,
 }
 
+/// One `[[emitter]]` table: markers placed at random in a box or a ball.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Emitter {
+    /// The volume markers are placed in.
     pub shape: EmitterShape,
+    /// Centre of the volume (finite).
     #[serde(deserialize_with = "de::vec3")]
     pub center: [f32; 3],
-    /// Box: full extents.
+    /// Box: full extents (not half extents), each positive.
     #[serde(default, deserialize_with = "de::opt_vec3")]
     pub size: Option<[f32; 3]>,
-    /// Sphere: radius.
+    /// Sphere: radius, positive.
     #[serde(default)]
     pub radius: Option<f32>,
+    /// Markers this emitter emits in all: 1 to 2²⁸ ([`MAX_MARKERS`]), and
+    /// so must be the sum over all emitters.
     pub markers: u64,
+    /// The first frame on which it emits (less than `frames`).
     #[serde(default)]
     pub start_frame: u32,
-    /// Markers per frame; 0 emits all at once on `start_frame`.
+    /// Markers per frame from `start_frame` on, the last frame the remainder;
+    /// 0 emits all at once on `start_frame`.
     #[serde(default)]
     pub rate: u64,
 }
@@ -108,13 +136,18 @@ pub struct Emitter {
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Integrator {
+    /// `"ab2"`: x ← x + dt·(3/2·u(x) − 1/2·u_prev), Euler on a particle's
+    /// first step (the paper's).
     #[default]
     Ab2,
+    /// `"euler"`: x ← x + dt·u(x).
     Euler,
+    /// `"rk2"`: the midpoint rule, x ← x + dt·u(x + dt/2·u(x)).
     Rk2,
 }
 
 impl Integrator {
+    /// Every integrator: Euler, AB2, RK2.
     pub const ALL: [Integrator; 3] = [Integrator::Euler, Integrator::Ab2, Integrator::Rk2];
 
     /// The value as a scene file writes it.
@@ -149,6 +182,7 @@ pub enum SwapPairs {
 }
 
 impl SwapPairs {
+    /// The value as a scene file writes it.
     pub fn name(self) -> &'static str {
         match self {
             SwapPairs::Uniform => "uniform",
@@ -157,6 +191,7 @@ impl SwapPairs {
     }
 }
 
+/// When control particles are placed by dart throwing (`control.placement`).
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Placement {
@@ -177,9 +212,12 @@ pub struct Control {
     pub marker_radius: f32,
     /// r_c, domain units (blur radius of the control density).
     pub control_radius: f32,
+    /// When control particles are placed.
     pub placement: Placement,
     /// C_init: darts thrown per placement.
     pub darts: u32,
+    /// A dart is accepted where control density < `density_ratio` · (N / M)
+    /// · marker density; 0.001 to 1000.
     pub density_ratio: f32,
     /// C_opt: swap proposals per frame.
     pub swaps: u32,
@@ -191,6 +229,7 @@ pub struct Control {
     pub attraction_offset: f32,
     /// A_ρ (per domain unit).
     pub attraction_ramp: f32,
+    /// Velocity damping per step, 0 (keep all momentum) to 1 (keep none).
     pub damping: f32,
     /// r_v of the Shepard interpolation (domain units).
     pub velocity_radius: f32,
@@ -230,6 +269,7 @@ pub struct Export {
     /// Multiplies the exported density (1: density 1 = all markers spread
     /// through one eighth of the domain).
     pub vdb_density_scale: f32,
+    /// How leaf values are stored: `"zlib"` (the default) or `"none"` (raw).
     pub vdb_compression: crate::vdb::Compression,
     /// Store values as 16-bit half floats (half the size, 3 significant digits).
     pub vdb_half: bool,
@@ -252,6 +292,7 @@ impl Default for Export {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Redistribute {
+    /// Run the stage (default true).
     pub enabled: bool,
     /// C_redist: markers examined per frame (distinct; at most the markers emitted).
     pub count: u32,
@@ -279,12 +320,15 @@ impl Default for Redistribute {
 pub struct Turbulence {
     /// Most vortex particles alive at once.
     pub capacity: u32,
-    /// Mean vortex radius σ (domain units) and its relative spread (σ is drawn
-    /// uniformly in mean · (1 ± spread)).
+    /// Mean vortex radius σ (domain units).
     pub radius: f32,
+    /// Relative spread of σ, 0 to 0.9: σ is drawn uniformly in
+    /// `radius` · (1 ± `radius_spread`).
     pub radius_spread: f32,
-    /// Mean vorticity magnitude |ω| and its relative spread.
+    /// Mean vorticity magnitude |ω| of a new vortex (per second).
     pub magnitude: f32,
+    /// Relative spread of |ω|, 0 to 1: drawn uniformly in
+    /// `magnitude` · (1 ± `magnitude_spread`).
     pub magnitude_spread: f32,
     /// |ω| above this is clamped to it (and counted in stats).
     pub max_magnitude: f32,
@@ -298,8 +342,9 @@ pub struct Turbulence {
     pub remove_density: f32,
     /// ...or when |ω| fades below this.
     pub remove_magnitude: f32,
-    /// Particle strength exchange: υ and d_max (domain units).
+    /// υ: strength of the particle strength exchange, 0 (off) to 10.
     pub pse_strength: f32,
+    /// d_max: how far the exchange reaches (domain units).
     pub pse_distance: f32,
     /// Spinning (vortex stretching by the velocity Jacobian).
     pub spinning: bool,
@@ -335,10 +380,14 @@ impl Default for Turbulence {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Render {
+    /// Image width in pixels, 16 to 8192.
     pub width: u32,
+    /// Image height in pixels, 16 to 8192.
     pub height: u32,
+    /// Where the camera is (domain units).
     #[serde(deserialize_with = "de::vec3")]
     pub camera_position: [f32; 3],
+    /// The point the camera looks at (not the camera's position).
     #[serde(deserialize_with = "de::vec3")]
     pub camera_look_at: [f32; 3],
     /// Vertical field of view, degrees.
@@ -360,8 +409,10 @@ pub struct Render {
     pub particle_size: f32,
     /// Each particle's peak opacity.
     pub opacity: f32,
+    /// RGB of a fully lit particle, each channel 0 to 1.
     #[serde(deserialize_with = "de::vec3")]
     pub color: [f32; 3],
+    /// RGB the image is cleared to, each channel 0 to 1.
     #[serde(deserialize_with = "de::vec3")]
     pub background: [f32; 3],
 }
@@ -389,13 +440,22 @@ impl Default for Render {
     }
 }
 
+/// The solid a target is (`target[].shape`); its keys are on [`Target`].
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum TargetShape {
+    /// `"sphere"`: the ball of `radius`.
     Sphere,
+    /// `"box"`: the box of full extents `size`.
     Box,
+    /// `"torus"`: a ring in the local x–z plane of radius `major_radius`,
+    /// its tube of radius `minor_radius`.
     Torus,
+    /// `"capsule"`: the points within `radius` of the segment along local y
+    /// from −`half_length` to `half_length`.
     Capsule,
+    /// `"mesh"`: the inside of the triangle mesh `mesh`, by its generalized
+    /// winding number.
     Mesh,
 }
 
@@ -404,13 +464,20 @@ pub enum TargetShape {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct MeshKeyframe {
+    /// The frame these positions are reached (strictly increasing within a
+    /// target).
     pub frame: u32,
+    /// The OBJ file, relative to the scene file: as many vertices as the
+    /// rest mesh, same faces.
     pub file: PathBuf,
 }
 
+/// One `[[target]]` table: a solid, its pose over time, and the frame it
+/// takes over from the target before.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Target {
+    /// The solid; it decides which of the size keys below are required.
     pub shape: TargetShape,
     /// First frame this target is active (the next target's takes over).
     #[serde(default)]
@@ -421,9 +488,10 @@ pub struct Target {
     /// Box full extents.
     #[serde(default, deserialize_with = "de::opt_vec3")]
     pub size: Option<[f32; 3]>,
-    /// Torus: ring radius and tube radius (ring in the local x-z plane).
+    /// Torus: ring radius, to the centre of the tube (ring in the local x-z plane).
     #[serde(default)]
     pub major_radius: Option<f32>,
+    /// Torus: tube radius, less than `major_radius`.
     #[serde(default)]
     pub minor_radius: Option<f32>,
     /// Capsule: half length of the segment along local y.
@@ -435,6 +503,8 @@ pub struct Target {
     /// Mesh targets: keyframed vertex positions (deforming targets).
     #[serde(default, rename = "mesh_keyframe", deserialize_with = "de::tables")]
     pub mesh_keyframes: Vec<MeshKeyframe>,
+    /// The target's pose over time, in increasing frame order; a target
+    /// read without any gets [`Keyframe::rest`] from the check.
     #[serde(default, rename = "keyframe", deserialize_with = "de::tables")]
     pub keyframes: Vec<Keyframe>,
     /// The loaded mesh (mesh targets), filled in by the scene check.
@@ -442,15 +512,20 @@ pub struct Target {
     pub loaded: Option<std::sync::Arc<crate::mesh::target::TargetMesh>>,
 }
 
+/// One `[[target.keyframe]]` table: a target's pose at a frame; poses
+/// between keyframes are interpolated ([`Target::pose`]).
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Keyframe {
+    /// The frame this pose is reached (strictly increasing within a target).
     pub frame: u32,
+    /// Where the shape's local origin goes (finite).
     #[serde(default = "d_position", deserialize_with = "de::vec3")]
     pub position: [f32; 3],
     /// Euler angles in degrees, applied x, then y, then z.
     #[serde(default = "d_rotation", deserialize_with = "de::vec3")]
     pub rotation: [f32; 3],
+    /// Uniform scale of the shape, greater than 0 and at most 100.
     #[serde(default = "d_scale")]
     pub scale: f32,
 }

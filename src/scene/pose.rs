@@ -6,15 +6,20 @@ use glam::{Mat3, Quat, Vec3};
 /// A rigid pose with uniform scale.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pose {
+    /// Where the local origin is, in domain units.
     pub position: Vec3,
+    /// Rotation from local to world axes.
     pub rotation: Quat,
+    /// Uniform scale, local to world (positive).
     pub scale: f32,
 }
 
 impl Pose {
+    /// A local point in world coordinates: scaled, then rotated, then moved.
     pub fn to_world(&self, local: Vec3) -> Vec3 {
         self.position + self.rotation * (local * self.scale)
     }
+    /// A world point in local coordinates (the inverse of [`Pose::to_world`]).
     pub fn to_local(&self, world: Vec3) -> Vec3 {
         (self.rotation.inverse() * (world - self.position)) / self.scale
     }
@@ -23,10 +28,31 @@ impl Pose {
 /// The analytic shapes, in local coordinates (unit pose).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Shape {
-    Sphere { radius: f32 },
-    Box { half: Vec3 },
-    Torus { major: f32, minor: f32 },
-    Capsule { half_length: f32, radius: f32 },
+    /// A ball about the origin.
+    Sphere {
+        /// Radius of the ball (local units).
+        radius: f32,
+    },
+    /// A box about the origin.
+    Box {
+        /// Half its extents along local x, y and z.
+        half: Vec3,
+    },
+    /// A ring in the local x–z plane around the y axis.
+    Torus {
+        /// Radius of the ring (to the centre of the tube).
+        major: f32,
+        /// Radius of the tube.
+        minor: f32,
+    },
+    /// The points within `radius` of the segment from (0, −half_length, 0)
+    /// to (0, half_length, 0).
+    Capsule {
+        /// Half the segment's length.
+        half_length: f32,
+        /// Distance from the segment.
+        radius: f32,
+    },
 }
 
 impl Shape {
@@ -71,6 +97,8 @@ impl Shape {
 }
 
 impl Target {
+    /// The analytic shape in local coordinates; for a mesh target, its
+    /// local bounding box (a mesh's distance is a grid, not a formula).
     pub fn shape(&self) -> Shape {
         match self.shape {
             TargetShape::Sphere => Shape::Sphere {
@@ -164,6 +192,8 @@ pub(super) fn inside((lo, hi): (Vec3, Vec3), (in_lo, in_hi): (Vec3, Vec3)) -> bo
     lo.cmpge(in_lo).all() && hi.cmple(in_hi).all()
 }
 
+/// The rotation of Euler angles `r` in degrees, about x first, then y, then
+/// z (the quaternion Rz·Ry·Rx), as a keyframe's `rotation` is read.
 pub fn euler_deg(r: [f32; 3]) -> Quat {
     let [x, y, z] = r.map(f32::to_radians);
     Quat::from_rotation_z(z) * Quat::from_rotation_y(y) * Quat::from_rotation_x(x)

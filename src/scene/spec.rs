@@ -32,22 +32,29 @@ pub struct Derived {
     pub text: &'static str,
     /// The keys it comes from, in their table; an empty range is reported on the first.
     pub from: &'static [&'static str],
+    /// Its value in a scene.
     pub eval: fn(&Ctx) -> f32,
 }
 
 /// The lower end of a range.
 #[derive(Clone, Copy, Debug)]
 pub enum Lo {
+    /// No lower end.
     Free,
+    /// At least the bound (inclusive).
     AtLeast(Bound),
+    /// Greater than the bound (exclusive).
     Above(Bound),
 }
 
 /// Integer forms a range may also require.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Form {
+    /// Any value in the range.
     Any,
+    /// A power of two.
     PowerOfTwo,
+    /// An odd number.
     Odd,
 }
 
@@ -58,7 +65,14 @@ pub enum Valid {
     /// checked by their own code with the text saying what they are).
     Text(&'static str),
     /// A finite number in a range; for a vector, every component.
-    Range { lo: Lo, hi: Option<Bound>, form: Form },
+    Range {
+        /// The lower end.
+        lo: Lo,
+        /// The upper end (inclusive); `None`: none.
+        hi: Option<Bound>,
+        /// The integer form also required.
+        form: Form,
+    },
     /// A point: finite, within k × the longest extent of the domain's centre.
     Near(f32),
     /// A direction: finite, of length at least 10⁻⁶ and finite.
@@ -68,12 +82,17 @@ pub enum Valid {
 /// A key's default.
 #[derive(Clone, Copy, Debug)]
 pub enum Def {
+    /// None: the key must be given.
     Required,
+    /// An integer.
     Int(u64),
+    /// A float.
     Float(f32),
     /// A float the docs write another way (`1/30`).
     FloatShown(f32, &'static str),
+    /// A vector.
     Vec3([f32; 3]),
+    /// A boolean.
     Bool(bool),
     /// A string or a choice's name.
     Word(&'static str),
@@ -88,9 +107,11 @@ pub struct Key {
     pub key: &'static str,
     /// The docs' type column.
     pub ty: &'static str,
+    /// Its default, or [`Def::Required`].
     pub default: Def,
     /// When the key applies ("box: *required*; sphere: not allowed").
     pub when: &'static str,
+    /// What its value may be (checked by [`Key::refuse`]).
     pub valid: Valid,
     /// Conditions beyond the range, each checked by its own code (docs text,
     /// with its leading separator).
@@ -141,29 +162,35 @@ const FINITE: Valid = Valid::Range {
 const UNIT: Valid = from_to(0.0, 1.0);
 
 impl Key {
+    /// The default as an integer (panics, at compile time where used in a
+    /// const, when it is not one).
     pub const fn int(&self) -> u64 {
         match self.default {
             Def::Int(v) => v,
             _ => panic!("not an integer default"),
         }
     }
+    /// The integer default as a u32 (panics when it does not fit).
     pub const fn u32(&self) -> u32 {
         let v = self.int();
         assert!(v <= u32::MAX as u64);
         v as u32
     }
+    /// The default as a float (panics when it is not one).
     pub const fn float(&self) -> f32 {
         match self.default {
             Def::Float(v) | Def::FloatShown(v, _) => v,
             _ => panic!("not a float default"),
         }
     }
+    /// The default as a vector (panics when it is not one).
     pub const fn vec3(&self) -> [f32; 3] {
         match self.default {
             Def::Vec3(v) => v,
             _ => panic!("not a vector default"),
         }
     }
+    /// The default as a boolean (panics when it is not one).
     pub const fn bool(&self) -> bool {
         match self.default {
             Def::Bool(v) => v,
@@ -202,11 +229,14 @@ fn fill(key: &str, idx: &[usize]) -> String {
 /// What bounds are measured against: the scene (for derived bounds) and its
 /// grid (cells, extents; absent while the domain itself is being checked).
 pub struct Ctx<'a> {
+    /// The scene being checked.
     pub scene: &'a Scene,
+    /// Its domain's grid, once the domain has passed its checks.
     pub grid: Option<Grid>,
 }
 
 impl Ctx<'_> {
+    /// The grid's cell size (NaN without a grid).
     pub fn cell(&self) -> f32 {
         self.grid.map_or(f32::NAN, |g| g.cell)
     }
@@ -215,6 +245,7 @@ impl Ctx<'_> {
         self.grid
             .map_or(f32::NAN, |g| (g.max_corner() - g.origin).max_element())
     }
+    /// The domain grid's centre (NaN without a grid).
     pub fn centre(&self) -> Vec3 {
         self.grid.map_or(Vec3::NAN, |g| (g.origin + g.max_corner()) * 0.5)
     }
@@ -311,8 +342,11 @@ fn range_words(lo: &Lo, hi: Option<&Bound>, form: Form, w: &dyn Fn(&Bound) -> St
 /// exactly as the f32 they are.
 #[derive(Clone, Copy, Debug)]
 pub enum Value {
+    /// An integer key's value.
     Int(u64),
+    /// A float key's value.
     Float(f32),
+    /// A vector key's value.
     Vec3([f32; 3]),
 }
 
@@ -320,9 +354,11 @@ pub enum Value {
 pub struct Empty {
     /// The key that made it so (the first the bound is derived from).
     pub culprit: &'static str,
+    /// What the range would have to be, naming the key it leaves empty.
     pub message: String,
 }
 
+/// Why [`Key::refuse`] refused a value.
 pub enum Refusal {
     /// The value is out of its range: the message.
     Value(String),
@@ -528,15 +564,18 @@ impl Key {
 
 /// Most emitters a scene may have (they share one per-frame parameter block).
 pub const MAX_EMITTERS: usize = 8;
+/// Most targets a scene may have.
 pub const MAX_TARGETS: usize = 16;
 /// Markers per scene: bounded by device memory in practice; this keeps every
 /// marker index and count inside 32 bits with room to spare.
 pub const MAX_MARKERS: u64 = 1 << MARKER_BITS;
 const MARKER_BITS: u32 = 28;
+/// Most control particles (`control.count`), 2²⁰.
 pub const MAX_CONTROLS: u32 = 1 << CONTROL_BITS;
 /// Most attraction substeps a frame (see `Scene::attract_substeps`).
 pub const MAX_ATTRACT_SUBSTEPS: u32 = 1024;
 const CONTROL_BITS: u32 = 20;
+/// Most vortex particles (`turbulence.capacity`), 2²⁰.
 pub const MAX_VORTICES: u32 = 1 << CONTROL_BITS;
 /// Largest vortex radius in cells: bounds the splat footprint and the
 /// fixed-point range (see sim::stages::vortices).
@@ -561,6 +600,7 @@ pub const CAMERA_REACH: f32 = 1000.0;
 
 // ---- top level ----
 
+/// `name`: a label for the scene (output names, messages); default empty.
 pub const NAME: Key = Key {
     key: "name",
     ty: "string",
@@ -569,6 +609,7 @@ pub const NAME: Key = Key {
     doc: "A label for the scene (output names, messages).",
     ..K
 };
+/// `seed`: seed of the run's random numbers, 0 to 2³² − 1; default 1.
 pub const SEED: Key = Key {
     key: "seed",
     ty: "integer (u32)",
@@ -577,6 +618,7 @@ pub const SEED: Key = Key {
     doc: "Seed of the run's random numbers (darts, target sampling, swap batches, redistribution).",
     ..K
 };
+/// `frames`: frames to simulate, 1 to 10⁶; default 150.
 pub const FRAMES: Key = Key {
     key: "frames",
     ty: "integer (u32)",
@@ -585,6 +627,7 @@ pub const FRAMES: Key = Key {
     doc: "Frames to simulate, numbered 0 to `frames − 1`.",
     ..K
 };
+/// `dt`: seconds per frame, greater than 0 and at most 1; default 1/30.
 pub const DT: Key = Key {
     key: "dt",
     ty: "float",
@@ -594,6 +637,8 @@ pub const DT: Key = Key {
     doc: "Seconds per frame (the step used by attraction and advection).",
     ..K
 };
+/// `integrator`: how markers and vortices are advected, `"ab2"` (default),
+/// `"euler"` or `"rk2"`.
 pub const INTEGRATOR: Key = Key {
     key: "integrator",
     ty: "`\"ab2\"`, `\"euler\"` or `\"rk2\"`",
@@ -601,12 +646,14 @@ pub const INTEGRATOR: Key = Key {
     doc: "How markers and vortices move through the velocity grid each frame: `ab2` the paper's second-order Adams–Bashforth, x ← x + dt·(3/2·u(x) − 1/2·u_prev) (Euler on a particle's first step); `euler` forward Euler, x ← x + dt·u(x); `rk2` the midpoint rule, x ← x + dt·u(x + dt/2·u(x)) (two samples of the grid). See `docs/accuracy.md` for what each costs and buys.",
     ..K
 };
+/// `[domain]`: the simulated box and its grid; required.
 pub const DOMAIN: Key = Key {
     key: "domain",
     ty: "table",
     doc: "See [`[domain]`](#domain).",
     ..K
 };
+/// `[[emitter]]`: the emitters, 1 to [`MAX_EMITTERS`]; required.
 pub const EMITTER: Key = Key {
     key: "emitter",
     ty: "array of tables",
@@ -614,6 +661,7 @@ pub const EMITTER: Key = Key {
     doc: "See [`[[emitter]]`](#emitter).",
     ..K
 };
+/// `[control]`: control particles and attraction; all defaults when absent.
 pub const CONTROL: Key = Key {
     key: "control",
     ty: "table",
@@ -621,6 +669,7 @@ pub const CONTROL: Key = Key {
     doc: "See [`[control]`](#control).",
     ..K
 };
+/// `[redistribute]`: marker redistribution; all defaults when absent.
 pub const REDISTRIBUTE: Key = Key {
     key: "redistribute",
     ty: "table",
@@ -628,6 +677,7 @@ pub const REDISTRIBUTE: Key = Key {
     doc: "See [`[redistribute]`](#redistribute).",
     ..K
 };
+/// `[turbulence]`: the vortex layer, which runs only when the table is present.
 pub const TURBULENCE: Key = Key {
     key: "turbulence",
     ty: "table",
@@ -635,6 +685,7 @@ pub const TURBULENCE: Key = Key {
     doc: "See [`[turbulence]`](#turbulence). Present (even empty), the vortex layer runs with the table's defaults for the keys left out.",
     ..K
 };
+/// `[[target]]`: the targets, 1 to [`MAX_TARGETS`]; required.
 pub const TARGET: Key = Key {
     key: "target",
     ty: "array of tables",
@@ -642,6 +693,7 @@ pub const TARGET: Key = Key {
     doc: "See [`[[target]]`](#target).",
     ..K
 };
+/// `[render]`: rendering every frame to a PNG, only when the table is present.
 pub const RENDER: Key = Key {
     key: "render",
     ty: "table",
@@ -649,6 +701,7 @@ pub const RENDER: Key = Key {
     doc: "See [`[render]`](#render). Present (even empty), every frame is rendered to a PNG with the table's defaults for the keys left out.",
     ..K
 };
+/// `[export]`: what `wisp run --export vdb` writes; all defaults when absent.
 pub const EXPORT: Key = Key {
     key: "export",
     ty: "table",
@@ -660,6 +713,7 @@ pub const EXPORT: Key = Key {
 // ---- [domain] ----
 
 const COORD: Valid = from_to(-MAX_COORD, MAX_COORD);
+/// `domain.min`: the lowest corner, every component −10⁵ to 10⁵; required.
 pub const DOMAIN_MIN: Key = Key {
     key: "domain.min",
     ty: "`[f, f, f]`",
@@ -667,6 +721,8 @@ pub const DOMAIN_MIN: Key = Key {
     doc: "Lowest corner.",
     ..K
 };
+/// `domain.max`: the highest corner, every component −10⁵ to 10⁵ and above
+/// `min`'s, the longest extent at least 0.001; required.
 pub const DOMAIN_MAX: Key = Key {
     key: "domain.max",
     ty: "`[f, f, f]`",
@@ -675,6 +731,9 @@ pub const DOMAIN_MAX: Key = Key {
     doc: "Highest corner. An empty (`max == min`) or inverted (`max < min`) axis is an error naming the axis.",
     ..K
 };
+/// `domain.cells`: cells along the longest axis, 8 to 512, a cell at least
+/// 1/32768 of the largest coordinate (on the GPU, within the 3-D texture
+/// limit); default 64.
 pub const DOMAIN_CELLS: Key = Key {
     key: "domain.cells",
     ty: "integer (u32)",
@@ -688,12 +747,15 @@ pub const DOMAIN_CELLS: Key = Key {
 
 // ---- [[emitter]] ----
 
+/// `emitter[].shape`: the volume markers are placed in, `"box"` or `"sphere"`;
+/// required.
 pub const EMITTER_SHAPE: Key = Key {
     key: "emitter[].shape",
     ty: "`\"box\"` or `\"sphere\"`",
     doc: "The volume markers are placed in.",
     ..K
 };
+/// `emitter[].center`: centre of the volume, finite; required.
 pub const EMITTER_CENTER: Key = Key {
     key: "emitter[].center",
     ty: "`[f, f, f]`",
@@ -701,6 +763,8 @@ pub const EMITTER_CENTER: Key = Key {
     doc: "Centre of the volume.",
     ..K
 };
+/// `emitter[].size`: a box's full extents, each positive; required for a box,
+/// not allowed for a sphere.
 pub const EMITTER_SIZE: Key = Key {
     key: "emitter[].size",
     ty: "`[f, f, f]`",
@@ -711,6 +775,8 @@ pub const EMITTER_SIZE: Key = Key {
     doc: "**Full** extents of the box (not half extents).",
     ..K
 };
+/// `emitter[].radius`: a sphere's radius, positive; required for a sphere, not
+/// allowed for a box.
 pub const EMITTER_RADIUS: Key = Key {
     key: "emitter[].radius",
     ty: "float",
@@ -720,6 +786,8 @@ pub const EMITTER_RADIUS: Key = Key {
     doc: "Radius of the sphere.",
     ..K
 };
+/// `emitter[].markers`: markers this emitter emits in all, 1 to 2²⁸ (the sum
+/// over all emitters too); required.
 pub const EMITTER_MARKERS: Key = Key {
     key: "emitter[].markers",
     ty: "integer (u64)",
@@ -728,6 +796,8 @@ pub const EMITTER_MARKERS: Key = Key {
     doc: "Markers this emitter emits in all.",
     ..K
 };
+/// `emitter[].start_frame`: the first frame on which it emits, less than
+/// `frames`; default 0.
 pub const EMITTER_START_FRAME: Key = Key {
     key: "emitter[].start_frame",
     ty: "integer (u32)",
@@ -736,6 +806,8 @@ pub const EMITTER_START_FRAME: Key = Key {
     doc: "The first frame on which it emits.",
     ..K
 };
+/// `emitter[].rate`: markers per frame from `start_frame` on, 0 (the default)
+/// emitting all at once.
 pub const EMITTER_RATE: Key = Key {
     key: "emitter[].rate",
     ty: "integer (u64)",
@@ -750,6 +822,8 @@ pub const EMITTER_RATE: Key = Key {
 const RADIUS_CELLS: Valid = range(Lo::Above(Bound::Num(0.0)), Bound::WholeCells(16));
 const HALF_CELL_TO_HALF_EXTENT: Valid = range(Lo::AtLeast(Bound::Cells(0.5)), Bound::Extent(0.5));
 
+/// `control.count`: N, control particles and target samples per target, 1 to
+/// 2²⁰ and at most the total markers; default 10 000.
 pub const CONTROL_COUNT: Key = Key {
     key: "control.count",
     ty: "integer (u32)",
@@ -759,6 +833,8 @@ pub const CONTROL_COUNT: Key = Key {
     doc: "**N**: the number of control particles, and of target particles sampled in each target.",
     ..K
 };
+/// `control.marker_radius`: r_m, radius of the marker density's tent blur,
+/// greater than 0 and at most 16 cells after rounding; default 0.1.
 pub const CONTROL_MARKER_RADIUS: Key = Key {
     key: "control.marker_radius",
     ty: "float",
@@ -767,6 +843,8 @@ pub const CONTROL_MARKER_RADIUS: Key = Key {
     doc: "**r_m**: radius of the tent filter that blurs the marker density.",
     ..K
 };
+/// `control.control_radius`: r_c, radius of the control density's tent blur,
+/// greater than 0 and at most 16 cells after rounding; default 0.1.
 pub const CONTROL_CONTROL_RADIUS: Key = Key {
     key: "control.control_radius",
     ty: "float",
@@ -775,6 +853,8 @@ pub const CONTROL_CONTROL_RADIUS: Key = Key {
     doc: "**r_c**: radius of the tent filter that blurs the control density.",
     ..K
 };
+/// `control.placement`: when control particles are placed, `"once"` (default)
+/// or `"every_frame"`.
 pub const CONTROL_PLACEMENT: Key = Key {
     key: "control.placement",
     ty: "`\"once\"` or `\"every_frame\"`",
@@ -782,6 +862,8 @@ pub const CONTROL_PLACEMENT: Key = Key {
     doc: "When control particles are placed by dart throwing: `once` places them on the frames where smoke is emitted; `every_frame` throws darts every frame until there are `count`.",
     ..K
 };
+/// `control.darts`: C_init, darts thrown per placement, 0 to 10⁸; default 200
+/// 000.
 pub const CONTROL_DARTS: Key = Key {
     key: "control.darts",
     ty: "integer (u32)",
@@ -790,6 +872,8 @@ pub const CONTROL_DARTS: Key = Key {
     doc: "**C_init**: darts thrown per placement. A dart lands at a random point of the smoke and becomes a control particle when it passes the density ratio test.",
     ..K
 };
+/// `control.density_ratio`: the dart acceptance ratio, 0.001 to 1000; default
+/// 1.
 pub const CONTROL_DENSITY_RATIO: Key = Key {
     key: "control.density_ratio",
     ty: "float",
@@ -798,6 +882,8 @@ pub const CONTROL_DENSITY_RATIO: Key = Key {
     doc: "The density ratio test: a dart is accepted where marker density is positive and control density < `density_ratio` · (N / M) · marker density, so control particles spread in proportion to the smoke.",
     ..K
 };
+/// `control.swaps`: C_opt, correspondence swap proposals per frame, 0 to 10⁸;
+/// default 50 000.
 pub const CONTROL_SWAPS: Key = Key {
     key: "control.swaps",
     ty: "integer (u32)",
@@ -806,6 +892,8 @@ pub const CONTROL_SWAPS: Key = Key {
     doc: "**C_opt**: swap proposals per frame in the correspondence step. A pair of control particles swaps targets when that lowers their summed squared distance.",
     ..K
 };
+/// `control.swap_pairs`: where swap proposals are drawn, `"uniform"` (default)
+/// or `"near"`.
 pub const CONTROL_SWAP_PAIRS: Key = Key {
     key: "control.swap_pairs",
     ty: "`\"uniform\"` or `\"near\"`",
@@ -813,6 +901,7 @@ pub const CONTROL_SWAP_PAIRS: Key = Key {
     doc: "Where swap proposals are drawn. `uniform` (the paper's): each batch pairs control particles through a random bijection of all of them. `near`: three batches in four pair particles that are close along a Morton curve of their positions (ranks k and k + d in curve order, d from 1 to 63, drawn per batch), the rest stay uniform so assignments still mix across the shape. Both are exact between backends; `docs/accuracy.md` compares them with the optimal assignment.",
     ..K
 };
+/// `control.attraction`: S_a, the attraction strength, 0 to 10⁴; default 30.
 pub const CONTROL_ATTRACTION: Key = Key {
     key: "control.attraction",
     ty: "float",
@@ -821,6 +910,8 @@ pub const CONTROL_ATTRACTION: Key = Key {
     doc: "**S_a**: global attraction strength. The force towards the target is F = (t − c)/d · w · S_a with d = \\|t − c\\|.",
     ..K
 };
+/// `control.attraction_offset`: A_φ, the distance under which there is no pull
+/// (domain units), 0 to the longest extent; default 0.
 pub const CONTROL_ATTRACTION_OFFSET: Key = Key {
     key: "control.attraction_offset",
     ty: "float",
@@ -829,6 +920,8 @@ pub const CONTROL_ATTRACTION_OFFSET: Key = Key {
     doc: "**A_φ** (domain units): distance under which there is no pull; w = saturate((d − A_φ) · A_ρ).",
     ..K
 };
+/// `control.attraction_ramp`: A_ρ, how fast the pull ramps up (per domain
+/// unit), 0.001 to 10⁶ with dt · √(S_a · A_ρ) at most 1024; default 10.
 pub const CONTROL_ATTRACTION_RAMP: Key = Key {
     key: "control.attraction_ramp",
     ty: "float",
@@ -838,6 +931,7 @@ pub const CONTROL_ATTRACTION_RAMP: Key = Key {
     doc: "**A_ρ** (per domain unit): how fast w ramps from 0 to 1 beyond A_φ. With the defaults, the pull is full from 0.1 units away.",
     ..K
 };
+/// `control.damping`: velocity damping per step, 0 to 1; default 0.3.
 pub const CONTROL_DAMPING: Key = Key {
     key: "control.damping",
     ty: "float",
@@ -846,6 +940,8 @@ pub const CONTROL_DAMPING: Key = Key {
     doc: "Velocity damping per step: v ← (v + F·dt) · (1 − damping). 0 keeps all momentum, 1 keeps none.",
     ..K
 };
+/// `control.velocity_radius`: r_v, radius of the Shepard interpolation of
+/// control velocities, half a cell to half the longest extent; default 0.12.
 pub const CONTROL_VELOCITY_RADIUS: Key = Key {
     key: "control.velocity_radius",
     ty: "float",
@@ -857,6 +953,7 @@ pub const CONTROL_VELOCITY_RADIUS: Key = Key {
 
 // ---- [redistribute] ----
 
+/// `redistribute.enabled`: whether the stage runs; default true.
 pub const REDISTRIBUTE_ENABLED: Key = Key {
     key: "redistribute.enabled",
     ty: "bool",
@@ -864,6 +961,8 @@ pub const REDISTRIBUTE_ENABLED: Key = Key {
     doc: "Run the stage.",
     ..K
 };
+/// `redistribute.count`: C_redist, markers examined per frame (at most those
+/// emitted are); default 400 000.
 pub const REDISTRIBUTE_COUNT: Key = Key {
     key: "redistribute.count",
     ty: "integer (u32)",
@@ -872,6 +971,8 @@ pub const REDISTRIBUTE_COUNT: Key = Key {
     doc: "**C_redist**: markers examined per frame, chosen at random and distinct within a frame (so at most the markers emitted so far).",
     ..K
 };
+/// `redistribute.epsilon`: ε, the control density below which an examined
+/// marker is moved, 0 to 1000; default 0.01.
 pub const REDISTRIBUTE_EPSILON: Key = Key {
     key: "redistribute.epsilon",
     ty: "float",
@@ -880,6 +981,8 @@ pub const REDISTRIBUTE_EPSILON: Key = Key {
     doc: "**ε**: control density (control particles per cell) below which an examined marker is moved, to a random point of the control particles' bounding box where control density is at least ε.",
     ..K
 };
+/// `redistribute.tries`: random points tried per moved marker, 1 to 256;
+/// default 16.
 pub const REDISTRIBUTE_TRIES: Key = Key {
     key: "redistribute.tries",
     ty: "integer (u32)",
@@ -895,11 +998,14 @@ fn turb(cx: &Ctx) -> super::Turbulence {
     cx.scene.turbulence.clone().unwrap_or_default()
 }
 
+/// Upper bound of `turbulence.radius`: 8 cells / (1 + `radius_spread`).
 pub static VORTEX_RADIUS_MAX: Derived = Derived {
     text: "8 cells / (1 + `radius_spread`)",
     from: &["turbulence.radius_spread"],
     eval: |cx| cx.cell() * MAX_VORTEX_RADIUS_CELLS / (1.0 + turb(cx).radius_spread.max(0.0)),
 };
+/// Lower bound of `turbulence.max_magnitude`: the largest |ω| spawned,
+/// `magnitude` · (1 + `magnitude_spread`).
 pub static SPAWN_MAGNITUDE_MAX: Derived = Derived {
     text: "`magnitude` · (1 + `magnitude_spread`)",
     from: &["turbulence.magnitude", "turbulence.magnitude_spread"],
@@ -908,12 +1014,15 @@ pub static SPAWN_MAGNITUDE_MAX: Derived = Derived {
         t.magnitude * (1.0 + t.magnitude_spread)
     },
 };
+/// Upper bound of `turbulence.remove_magnitude`: `max_magnitude`.
 pub static MAX_MAGNITUDE: Derived = Derived {
     text: "`max_magnitude`",
     from: &["turbulence.max_magnitude"],
     eval: |cx| turb(cx).max_magnitude,
 };
 
+/// `turbulence.capacity`: most vortex particles alive at once, 1 to 2²⁰;
+/// default 2000.
 pub const TURBULENCE_CAPACITY: Key = Key {
     key: "turbulence.capacity",
     ty: "integer (u32)",
@@ -922,6 +1031,8 @@ pub const TURBULENCE_CAPACITY: Key = Key {
     doc: "Most vortex particles alive at once; sizes the vortex buffers and sets the splat's fixed-point scale (see [Splat](#turbulence-splat)). No vortex spawns while there are `capacity`.",
     ..K
 };
+/// `turbulence.radius_spread`: relative spread of the vortex radius, 0 to 0.9;
+/// default 0.3.
 pub const TURBULENCE_RADIUS_SPREAD: Key = Key {
     key: "turbulence.radius_spread",
     ty: "float",
@@ -930,6 +1041,8 @@ pub const TURBULENCE_RADIUS_SPREAD: Key = Key {
     doc: "Relative spread of σ: each vortex draws σ uniformly in `radius` · (1 ± `radius_spread`).",
     ..K
 };
+/// `turbulence.radius`: mean vortex radius σ (domain units), half a cell to 8
+/// cells / (1 + `radius_spread`); default 0.1.
 pub const TURBULENCE_RADIUS: Key = Key {
     key: "turbulence.radius",
     ty: "float",
@@ -941,6 +1054,8 @@ pub const TURBULENCE_RADIUS: Key = Key {
     doc: "Mean vortex radius σ (domain units). The upper bound keeps the largest radius drawn, `radius` · (1 + `radius_spread`), within 8 cells.",
     ..K
 };
+/// `turbulence.magnitude`: mean |ω| of a new vortex (per second), 0 to 1000;
+/// default 4.
 pub const TURBULENCE_MAGNITUDE: Key = Key {
     key: "turbulence.magnitude",
     ty: "float",
@@ -949,6 +1064,7 @@ pub const TURBULENCE_MAGNITUDE: Key = Key {
     doc: "Mean vorticity magnitude \\|ω\\| of a new vortex (per second).",
     ..K
 };
+/// `turbulence.magnitude_spread`: relative spread of |ω|, 0 to 1; default 0.3.
 pub const TURBULENCE_MAGNITUDE_SPREAD: Key = Key {
     key: "turbulence.magnitude_spread",
     ty: "float",
@@ -957,6 +1073,8 @@ pub const TURBULENCE_MAGNITUDE_SPREAD: Key = Key {
     doc: "Relative spread of \\|ω\\|: drawn uniformly in `magnitude` · (1 ± `magnitude_spread`).",
     ..K
 };
+/// `turbulence.max_magnitude`: |ω| is clamped to this, `magnitude` · (1 +
+/// `magnitude_spread`) to 256; default 16.
 pub const TURBULENCE_MAX_MAGNITUDE: Key = Key {
     key: "turbulence.max_magnitude",
     ty: "float",
@@ -968,6 +1086,8 @@ pub const TURBULENCE_MAX_MAGNITUDE: Key = Key {
     doc: "\\|ω\\| above this is clamped to it, counted in `vortex_clamped`. Also bounds the splat (see [Splat](#turbulence-splat)). The lower bound means no vortex is spawned above it.",
     ..K
 };
+/// `turbulence.spawn_darts`: darts thrown per frame to spawn vortices, 0 to
+/// 10⁷; default 500.
 pub const TURBULENCE_SPAWN_DARTS: Key = Key {
     key: "turbulence.spawn_darts",
     ty: "integer (u32)",
@@ -976,6 +1096,8 @@ pub const TURBULENCE_SPAWN_DARTS: Key = Key {
     doc: "Darts thrown per frame to spawn vortices (0: none ever spawn).",
     ..K
 };
+/// `turbulence.spawn_density`: a vortex spawns only where marker density is
+/// above this, 0 to 10⁶; default 0.5.
 pub const TURBULENCE_SPAWN_DENSITY: Key = Key {
     key: "turbulence.spawn_density",
     ty: "float",
@@ -984,6 +1106,8 @@ pub const TURBULENCE_SPAWN_DENSITY: Key = Key {
     doc: "A dart becomes a vortex only where the marker density (markers per cell, the blurred grid of the control layer) is **above** this...",
     ..K
 };
+/// `turbulence.spawn_energy`: a vortex spawns only where the turbulent energy
+/// ½|u_v|² is below this, 0 to 10⁶; default 0.02.
 pub const TURBULENCE_SPAWN_ENERGY: Key = Key {
     key: "turbulence.spawn_energy",
     ty: "float",
@@ -992,6 +1116,8 @@ pub const TURBULENCE_SPAWN_ENERGY: Key = Key {
     doc: "...and the turbulent energy ½\\|u_v\\|² of the vortex velocity in that cell ((domain units per second)²) is **below** this.",
     ..K
 };
+/// `turbulence.remove_density`: a vortex is removed where marker density falls
+/// below this, 0 to 10⁶; default 0.05.
 pub const TURBULENCE_REMOVE_DENSITY: Key = Key {
     key: "turbulence.remove_density",
     ty: "float",
@@ -1000,6 +1126,8 @@ pub const TURBULENCE_REMOVE_DENSITY: Key = Key {
     doc: "A vortex is removed where the marker density at its cell falls **below** this (it has left the smoke)...",
     ..K
 };
+/// `turbulence.remove_magnitude`: a vortex is also removed when its |ω| falls
+/// below this, 0 to `max_magnitude`; default 0.05.
 pub const TURBULENCE_REMOVE_MAGNITUDE: Key = Key {
     key: "turbulence.remove_magnitude",
     ty: "float",
@@ -1008,6 +1136,8 @@ pub const TURBULENCE_REMOVE_MAGNITUDE: Key = Key {
     doc: "...or when its \\|ω\\| fades **below** this.",
     ..K
 };
+/// `turbulence.pse_strength`: υ, strength of the particle strength exchange, 0
+/// (off) to 10; default 0.1.
 pub const TURBULENCE_PSE_STRENGTH: Key = Key {
     key: "turbulence.pse_strength",
     ty: "float",
@@ -1016,6 +1146,8 @@ pub const TURBULENCE_PSE_STRENGTH: Key = Key {
     doc: "**υ**: strength of the particle strength exchange (0 turns it off).",
     ..K
 };
+/// `turbulence.pse_distance`: d_max, how far the exchange reaches (domain
+/// units), half a cell to half the longest extent; default 0.2.
 pub const TURBULENCE_PSE_DISTANCE: Key = Key {
     key: "turbulence.pse_distance",
     ty: "float",
@@ -1024,6 +1156,8 @@ pub const TURBULENCE_PSE_DISTANCE: Key = Key {
     doc: "**d_max** (domain units): how far the exchange reaches.",
     ..K
 };
+/// `turbulence.velocity_bits`: fixed-point bits of the splat's velocity grid, 0
+/// to 35 and at most the largest safe value, which is the default.
 pub const TURBULENCE_VELOCITY_BITS: Key = Key {
     key: "turbulence.velocity_bits",
     ty: "integer (u32)",
@@ -1033,6 +1167,8 @@ pub const TURBULENCE_VELOCITY_BITS: Key = Key {
     doc: "Fixed-point bits of the splat's velocity grid: steps of 2^−bits cell per second. Left out, the largest value at which no cell can overflow (see [Splat](#turbulence-splat)); fewer bits make the velocity coarser at no saving in time (for the accuracy report).",
     ..K
 };
+/// `turbulence.spinning`: whether vortices turn with the flow (vortex
+/// stretching); default true.
 pub const TURBULENCE_SPINNING: Key = Key {
     key: "turbulence.spinning",
     ty: "bool",
@@ -1043,12 +1179,16 @@ pub const TURBULENCE_SPINNING: Key = Key {
 
 // ---- [[target]] ----
 
+/// `target[].shape`: the solid, `"sphere"`, `"box"`, `"torus"`, `"capsule"` or
+/// `"mesh"`; required.
 pub const TARGET_SHAPE: Key = Key {
     key: "target[].shape",
     ty: "`\"sphere\"`, `\"box\"`, `\"torus\"`, `\"capsule\"` or `\"mesh\"`",
     doc: "The solid.",
     ..K
 };
+/// `target[].from_frame`: first frame the target is active, 0 for the first and
+/// increasing after; default 0.
 pub const TARGET_FROM_FRAME: Key = Key {
     key: "target[].from_frame",
     ty: "integer (u32)",
@@ -1057,6 +1197,8 @@ pub const TARGET_FROM_FRAME: Key = Key {
     doc: "First frame this target is active.",
     ..K
 };
+/// `target[].radius`: sphere or capsule radius, positive; required for those
+/// shapes.
 pub const TARGET_RADIUS: Key = Key {
     key: "target[].radius",
     ty: "float",
@@ -1066,6 +1208,7 @@ pub const TARGET_RADIUS: Key = Key {
     doc: "Sphere radius; capsule radius.",
     ..K
 };
+/// `target[].size`: a box's full extents, each positive; required for a box.
 pub const TARGET_SIZE: Key = Key {
     key: "target[].size",
     ty: "`[f, f, f]`",
@@ -1076,6 +1219,7 @@ pub const TARGET_SIZE: Key = Key {
     doc: "Box **full** extents (local x, y, z).",
     ..K
 };
+/// `target[].major_radius`: torus ring radius, positive; required for a torus.
 pub const TARGET_MAJOR_RADIUS: Key = Key {
     key: "target[].major_radius",
     ty: "float",
@@ -1085,6 +1229,8 @@ pub const TARGET_MAJOR_RADIUS: Key = Key {
     doc: "Torus ring radius (centre of the tube).",
     ..K
 };
+/// `target[].minor_radius`: torus tube radius, positive and less than
+/// `major_radius`; required for a torus.
 pub const TARGET_MINOR_RADIUS: Key = Key {
     key: "target[].minor_radius",
     ty: "float",
@@ -1095,6 +1241,8 @@ pub const TARGET_MINOR_RADIUS: Key = Key {
     doc: "Torus tube radius.",
     ..K
 };
+/// `target[].half_length`: half the length of a capsule's segment, positive;
+/// required for a capsule.
 pub const TARGET_HALF_LENGTH: Key = Key {
     key: "target[].half_length",
     ty: "float",
@@ -1104,6 +1252,8 @@ pub const TARGET_HALF_LENGTH: Key = Key {
     doc: "Half the length of the capsule's segment.",
     ..K
 };
+/// `target[].mesh`: the OBJ file of a mesh target's rest pose; required for a
+/// mesh.
 pub const TARGET_MESH: Key = Key {
     key: "target[].mesh",
     ty: "string (path)",
@@ -1113,6 +1263,8 @@ pub const TARGET_MESH: Key = Key {
     doc: "The rest pose of a mesh target, relative to the scene file's directory (or absolute). Its coordinates are the target's local coordinates.",
     ..K
 };
+/// `[[target.mesh_keyframe]]`: a mesh target's vertex positions over time (mesh
+/// targets only).
 pub const TARGET_MESH_KEYFRAME: Key = Key {
     key: "target[].mesh_keyframe",
     ty: "array of tables",
@@ -1122,6 +1274,8 @@ pub const TARGET_MESH_KEYFRAME: Key = Key {
     doc: "Vertex positions over time: a deforming mesh.",
     ..K
 };
+/// `[[target.keyframe]]`: the target's pose over time; default one rest
+/// keyframe at frame 0.
 pub const TARGET_KEYFRAME: Key = Key {
     key: "target[].keyframe",
     ty: "array of tables",
@@ -1133,6 +1287,8 @@ pub const TARGET_KEYFRAME: Key = Key {
 
 // ---- [[target.mesh_keyframe]] ----
 
+/// `target[].mesh_keyframe[].frame`: the frame these positions are reached,
+/// strictly increasing; required.
 pub const MESH_KEYFRAME_FRAME: Key = Key {
     key: "target[].mesh_keyframe[].frame",
     ty: "integer (u32)",
@@ -1140,6 +1296,8 @@ pub const MESH_KEYFRAME_FRAME: Key = Key {
     doc: "The frame these positions are reached.",
     ..K
 };
+/// `target[].mesh_keyframe[].file`: the OBJ of the vertex positions at that
+/// frame, the rest mesh's topology; required.
 pub const MESH_KEYFRAME_FILE: Key = Key {
     key: "target[].mesh_keyframe[].file",
     ty: "string (path)",
@@ -1151,6 +1309,8 @@ pub const MESH_KEYFRAME_FILE: Key = Key {
 
 // ---- [[target.keyframe]] ----
 
+/// `target[].keyframe[].frame`: the frame this pose is reached, strictly
+/// increasing; required.
 pub const KEYFRAME_FRAME: Key = Key {
     key: "target[].keyframe[].frame",
     ty: "integer (u32)",
@@ -1158,6 +1318,8 @@ pub const KEYFRAME_FRAME: Key = Key {
     doc: "The frame this pose is reached.",
     ..K
 };
+/// `target[].keyframe[].position`: where the shape's local origin goes, finite;
+/// default the origin.
 pub const KEYFRAME_POSITION: Key = Key {
     key: "target[].keyframe[].position",
     ty: "`[f, f, f]`",
@@ -1166,6 +1328,8 @@ pub const KEYFRAME_POSITION: Key = Key {
     doc: "Where the shape's local origin goes.",
     ..K
 };
+/// `target[].keyframe[].rotation`: Euler angles in degrees, about x, then y,
+/// then z, finite; default unrotated.
 pub const KEYFRAME_ROTATION: Key = Key {
     key: "target[].keyframe[].rotation",
     ty: "`[f, f, f]`",
@@ -1174,6 +1338,8 @@ pub const KEYFRAME_ROTATION: Key = Key {
     doc: "Euler angles in **degrees**, applied about the x axis first, then y, then z (the quaternion Rz·Ry·Rx).",
     ..K
 };
+/// `target[].keyframe[].scale`: uniform scale of the shape, greater than 0 and
+/// at most 100; default 1.
 pub const KEYFRAME_SCALE: Key = Key {
     key: "target[].keyframe[].scale",
     ty: "float",
@@ -1187,6 +1353,8 @@ pub const KEYFRAME_SCALE: Key = Key {
 
 const TEXTURE_LIMIT: &str = ", and at most the adapter's texture size limit";
 
+/// `render.width`: image width in pixels, 16 to 8192 (and the adapter's texture
+/// limit); default 640.
 pub const RENDER_WIDTH: Key = Key {
     key: "render.width",
     ty: "integer (u32)",
@@ -1197,6 +1365,8 @@ pub const RENDER_WIDTH: Key = Key {
     doc: "Image width in pixels.",
     ..K
 };
+/// `render.height`: image height in pixels, 16 to 8192 (and the adapter's
+/// texture limit); default 480.
 pub const RENDER_HEIGHT: Key = Key {
     key: "render.height",
     ty: "integer (u32)",
@@ -1207,6 +1377,8 @@ pub const RENDER_HEIGHT: Key = Key {
     doc: "Image height in pixels.",
     ..K
 };
+/// `render.camera_position`: where the camera is, within 1000 longest extents
+/// of the domain's centre; default (0, 0.4, 3.4).
 pub const RENDER_CAMERA_POSITION: Key = Key {
     key: "render.camera_position",
     ty: "`[f, f, f]`",
@@ -1215,6 +1387,8 @@ pub const RENDER_CAMERA_POSITION: Key = Key {
     doc: "Where the camera is (domain units).",
     ..K
 };
+/// `render.camera_look_at`: the point the camera looks at, within 1000 longest
+/// extents of the centre and not the camera's position; default the origin.
 pub const RENDER_CAMERA_LOOK_AT: Key = Key {
     key: "render.camera_look_at",
     ty: "`[f, f, f]`",
@@ -1224,6 +1398,7 @@ pub const RENDER_CAMERA_LOOK_AT: Key = Key {
     doc: "The point the camera looks at. Equal to `camera_position` (closer than 10⁻⁶), the camera \"looks nowhere\" and the scene is rejected.",
     ..K
 };
+/// `render.camera_fov`: vertical field of view, 1 to 170 degrees; default 40.
 pub const RENDER_CAMERA_FOV: Key = Key {
     key: "render.camera_fov",
     ty: "float",
@@ -1233,6 +1408,8 @@ pub const RENDER_CAMERA_FOV: Key = Key {
     doc: "**Vertical** field of view, degrees (the horizontal one follows from `width` / `height`).",
     ..K
 };
+/// `render.light_direction`: the direction light travels, finite and non-zero;
+/// default (−0.5, −1, −0.4).
 pub const RENDER_LIGHT_DIRECTION: Key = Key {
     key: "render.light_direction",
     ty: "`[f, f, f]`",
@@ -1241,6 +1418,8 @@ pub const RENDER_LIGHT_DIRECTION: Key = Key {
     doc: "The direction light **travels** (from the light into the scene, so the default comes from above); only its direction matters. The light is directional (parallel rays).",
     ..K
 };
+/// `render.shadow_resolution`: shadow-map texels per side, a power of two from
+/// 64 to 4096; default 1024.
 pub const RENDER_SHADOW_RESOLUTION: Key = Key {
     key: "render.shadow_resolution",
     ty: "integer (u32)",
@@ -1254,6 +1433,8 @@ pub const RENDER_SHADOW_RESOLUTION: Key = Key {
     doc: "Shadow-map texels per side.",
     ..K
 };
+/// `render.shadow_kernel`: K of the K × K occlusion neighbourhood, odd, 1 to
+/// 15; default 7.
 pub const RENDER_SHADOW_KERNEL: Key = Key {
     key: "render.shadow_kernel",
     ty: "integer (u32)",
@@ -1266,6 +1447,8 @@ pub const RENDER_SHADOW_KERNEL: Key = Key {
     doc: "**K**: each marker counts occluders in the K × K texels around its own.",
     ..K
 };
+/// `render.depth_bits`: bits of the depth keys the back-to-front sort compares,
+/// 8 to 32; default 32.
 pub const RENDER_DEPTH_BITS: Key = Key {
     key: "render.depth_bits",
     ty: "integer (u32)",
@@ -1274,6 +1457,8 @@ pub const RENDER_DEPTH_BITS: Key = Key {
     doc: "Bits of the camera depth keys the back-to-front sort compares (one radix pass per 8 bits, so 8 bits sort in one pass, 32 in four). Below 32 the key is the depth in steps of R · 2^(4 − bits) (R the grid's half-diagonal): markers closer in depth than that keep their index order.",
     ..K
 };
+/// `render.shadow_smoothing`: temporal smoothing of each marker's shadow, 0 to
+/// 0.99; default 0.6.
 pub const RENDER_SHADOW_SMOOTHING: Key = Key {
     key: "render.shadow_smoothing",
     ty: "float",
@@ -1282,6 +1467,8 @@ pub const RENDER_SHADOW_SMOOTHING: Key = Key {
     doc: "**a**: temporal smoothing of each marker's shadow, s ← a · s + (1 − a) · new. 0 keeps no history (the shadow flickers with the jitter); near 1 it averages over many frames and lags behind motion.",
     ..K
 };
+/// `render.shadow_strength`: how dark a fully shadowed marker is, 0 (no
+/// shadows) to 1 (black); default 0.85.
 pub const RENDER_SHADOW_STRENGTH: Key = Key {
     key: "render.shadow_strength",
     ty: "float",
@@ -1290,6 +1477,8 @@ pub const RENDER_SHADOW_STRENGTH: Key = Key {
     doc: "How dark a fully shadowed marker is: 0 no shadows, 1 black.",
     ..K
 };
+/// `render.particle_size`: particle radius in domain units, 0.00001 to 0.1 ×
+/// the longest extent; default 0.008.
 pub const RENDER_PARTICLE_SIZE: Key = Key {
     key: "render.particle_size",
     ty: "float",
@@ -1298,6 +1487,7 @@ pub const RENDER_PARTICLE_SIZE: Key = Key {
     doc: "Particle radius in domain units; its size on screen follows perspective. Also sets the shadow bias (two radii).",
     ..K
 };
+/// `render.opacity`: each sprite's peak opacity, 0.001 to 1; default 0.25.
 pub const RENDER_OPACITY: Key = Key {
     key: "render.opacity",
     ty: "float",
@@ -1306,6 +1496,8 @@ pub const RENDER_OPACITY: Key = Key {
     doc: "Each sprite's peak opacity (at its centre).",
     ..K
 };
+/// `render.color`: RGB of a fully lit particle, each channel 0 to 1; default
+/// (0.92, 0.92, 0.95).
 pub const RENDER_COLOR: Key = Key {
     key: "render.color",
     ty: "`[f, f, f]`",
@@ -1315,6 +1507,8 @@ pub const RENDER_COLOR: Key = Key {
     doc: "RGB of a fully lit particle.",
     ..K
 };
+/// `render.background`: RGB the image is cleared to, each channel 0 to 1;
+/// default (0.04, 0.05, 0.07).
 pub const RENDER_BACKGROUND: Key = Key {
     key: "render.background",
     ty: "`[f, f, f]`",
@@ -1327,6 +1521,8 @@ pub const RENDER_BACKGROUND: Key = Key {
 
 // ---- [export] ----
 
+/// `export.vdb_cells`: voxels of the exported density along the longest axis, 8
+/// to 1024 (at most 2²⁵ voxels); default the domain's `cells`.
 pub const EXPORT_VDB_CELLS: Key = Key {
     key: "export.vdb_cells",
     ty: "integer (u32)",
@@ -1337,6 +1533,8 @@ pub const EXPORT_VDB_CELLS: Key = Key {
     doc: "Resolution of the exported `density` grid: voxels along the domain's longest axis (cubic voxels). Finer than the simulation grid works; the markers are splatted again at this resolution.",
     ..K
 };
+/// `export.vdb_velocity`: also export the markers' velocity as a vec3 grid
+/// `vel`; default false.
 pub const EXPORT_VDB_VELOCITY: Key = Key {
     key: "export.vdb_velocity",
     ty: "bool",
@@ -1344,6 +1542,8 @@ pub const EXPORT_VDB_VELOCITY: Key = Key {
     doc: "Also write the velocity the markers move with as a vec3 grid `vel` (at the simulation grid's resolution).",
     ..K
 };
+/// `export.vdb_density_scale`: multiplies the exported density, greater than 0
+/// and at most 10⁶; default 1.
 pub const EXPORT_VDB_DENSITY_SCALE: Key = Key {
     key: "export.vdb_density_scale",
     ty: "float",
@@ -1356,6 +1556,8 @@ pub const EXPORT_VDB_DENSITY_SCALE: Key = Key {
     doc: "Multiplies the exported density. At 1, density 1 is all the scene's markers spread evenly through one eighth of the domain (see `docs/volumes.md`).",
     ..K
 };
+/// `export.vdb_compression`: how leaf values are stored, `"zlib"` (default) or
+/// `"none"`.
 pub const EXPORT_VDB_COMPRESSION: Key = Key {
     key: "export.vdb_compression",
     ty: "string",
@@ -1364,6 +1566,7 @@ pub const EXPORT_VDB_COMPRESSION: Key = Key {
     doc: "How leaf values are stored: zlib-compressed (OpenVDB's reader accepts it) or raw.",
     ..K
 };
+/// `export.vdb_half`: store values as 16-bit half floats; default false.
 pub const EXPORT_VDB_HALF: Key = Key {
     key: "export.vdb_half",
     ty: "bool",

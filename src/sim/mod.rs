@@ -32,9 +32,11 @@ pub type StageTimes = Vec<(String, f64)>;
 pub struct StageMs(pub Vec<(String, f64)>);
 
 impl StageMs {
+    /// Whether no stage was measured.
     pub fn is_empty(&self) -> bool {
         self.0.is_empty()
     }
+    /// The milliseconds of the stage named `stage`, if it was measured.
     pub fn get(&self, stage: &str) -> Option<f64> {
         self.0.iter().find(|(k, _)| k == stage).map(|(_, v)| *v)
     }
@@ -42,6 +44,7 @@ impl StageMs {
     pub fn keys(&self) -> Vec<&str> {
         self.0.iter().map(|(k, _)| k.as_str()).collect()
     }
+    /// (stage name, milliseconds), in order.
     pub fn iter(&self) -> impl Iterator<Item = (&str, f64)> {
         self.0.iter().map(|(k, v)| (k.as_str(), *v))
     }
@@ -61,31 +64,44 @@ impl Serialize for StageMs {
 /// One line of stats.jsonl.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct FrameStats {
+    /// The frame, from 0.
     pub frame: u32,
     /// Which backend ran it: "gpu", "cpu" (the parallel CPU path) or "twin".
     pub backend: &'static str,
+    /// Markers emitted so far (this frame's included).
     pub markers: u32,
+    /// Control particles placed so far (at most `control.count`).
     pub controls: u32,
     /// Σ |c − t_π(c)|² over live control particles.
     pub energy: f64,
     /// Markers whose target SDF is below one cell size, over markers emitted.
     pub inside_fraction: f64,
+    /// Mean |target SDF| over markers with finite positions (domain units).
     pub mean_abs_sdf: f64,
+    /// Markers whose position is not finite (0 in a healthy run).
     pub nan_count: u64,
+    /// Markers redistribution meant to move but for which none of the
+    /// `tries` points had control density at least ε.
     pub redistribute_misses: u32,
+    /// Mean speed of the markers with finite positions this frame (domain
+    /// units per second).
     pub mean_marker_speed: f64,
-    /// The vortex layer (scenes with `[turbulence]` only): live vortices, their
-    /// mean |ω|, the kinetic energy of the vortex velocity grid (Σ ½|u_v|² · cell³),
-    /// fixed-point splat adds that would have overflowed, and vortices whose |ω|
-    /// was clamped to `max_magnitude` this frame.
+    /// Vortex particles alive at the end of the frame (after removal), at
+    /// most `capacity`. This and the four vortex fields below are `Some` only
+    /// in scenes with `[turbulence]`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vortices: Option<u32>,
+    /// Their mean |ω| (0 when there are none).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mean_vorticity: Option<f64>,
+    /// Kinetic energy of the frame's vortex velocity grid, Σ ½|u_v|² · cell³.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vortex_energy: Option<f64>,
+    /// Fixed-point splat adds this frame that would have overflowed; 0 in a
+    /// valid scene.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub splat_overflows: Option<u32>,
+    /// Vortices whose |ω| was clamped to `max_magnitude` this frame.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vortex_clamped: Option<u32>,
     /// Milliseconds per stage of the frame plan, in its order: GPU timestamps
@@ -189,6 +205,7 @@ impl Simulation {
         &self.scene
     }
 
+    /// Which backend runs it: the GPU, the parallel CPU path, or the twins.
     pub fn backend(&self) -> BackendKind {
         match &self.imp {
             Imp::Gpu(_) => BackendKind::Gpu,
@@ -473,7 +490,8 @@ impl Simulation {
         }
     }
 
-    /// The sections of this simulation's state (see [`state`]).
+    /// The sections of this simulation's state: every buffer that carries
+    /// information from one frame to the next, by name (for checkpoints).
     pub fn state_sections(&self) -> Vec<state::Section> {
         state::sections(&self.scene)
     }

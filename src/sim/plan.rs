@@ -17,23 +17,44 @@ use crate::scene::{Placement, Scene};
 /// One stage of the frame, in frame order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Stage {
+    /// New markers from the emitters.
     Emit,
+    /// Markers splatted into a grid and blurred (tent filter of radius r_m).
     MarkerDensity,
+    /// Control particles placed by dart throwing.
     Place,
+    /// N target particles sampled inside the target (frame 0 and each
+    /// target change).
     TargetSampling,
+    /// The target samples moved to the frame's pose.
     TargetPose,
+    /// The correspondence restarted from the control particles' positions
+    /// when a later target takes over.
     TargetSwitch,
+    /// Swap proposals that improve which target each control particle goes to.
     Correspondence,
+    /// Control particles pulled to their targets, and moved.
     Attraction,
+    /// Control particles splatted into a grid and blurred (radius r_c).
     ControlDensity,
+    /// Control velocities spread to the grid by Shepard interpolation.
     ControlVelocity,
+    /// Vortex particles spawned, exchanged and splatted onto the velocity
+    /// grid (`[turbulence]` only).
     Vortices,
+    /// Markers (and vortices) moved through the velocity grid.
     Advect,
+    /// Vortices that left the smoke or faded, dropped (`[turbulence]` only).
     VortexRemoval,
+    /// Markers where the control density is below ε moved to where it is not.
     Redistribute,
+    /// The markers' stochastic shadow map from the light (`[render]` only).
     ShadowMap,
+    /// Each marker's shadow from the shadow map, smoothed over time.
     Occlusion,
+    /// Markers sorted back to front by camera depth.
     DepthSort,
+    /// The sorted markers drawn as sprites into the frame's image.
     Composite,
 }
 
@@ -249,18 +270,23 @@ impl std::fmt::Display for Stage {
 /// A stage the frame runs, and why.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Planned {
+    /// The stage.
     pub stage: Stage,
+    /// Why it runs on this frame ("emits 4000 markers", "every frame").
     pub why: String,
 }
 
 /// One frame's plan: its parameters and the stages it runs, in order.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FramePlan {
+    /// The frame's parameters, as the kernels and twins read them.
     pub params: FrameParams,
+    /// The stages that run, in frame order.
     pub stages: Vec<Planned>,
 }
 
 impl FramePlan {
+    /// The plan of `scene`'s frame `frame`.
     pub fn new(scene: &Scene, frame: u32) -> Self {
         let params = FrameParams::from_scene(scene, frame);
         let stages = Stage::ALL
@@ -270,10 +296,12 @@ impl FramePlan {
         FramePlan { params, stages }
     }
 
+    /// The frame planned.
     pub fn frame(&self) -> u32 {
         self.params.frame
     }
 
+    /// Whether stage `s` runs on this frame.
     pub fn runs(&self, s: Stage) -> bool {
         self.stages.iter().any(|p| p.stage == s)
     }
@@ -287,10 +315,15 @@ impl FramePlan {
 /// A stage a scene uses, with its module, kernels and when it runs (`wisp plan`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct StageInfo {
+    /// The stage.
     pub stage: Stage,
+    /// Its name ([`Stage::name`]).
     pub name: &'static str,
+    /// Its source file ([`Stage::module`]).
     pub module: &'static str,
+    /// Its kernels, then the primitives' ([`Stage::kernels`]).
     pub kernels: Vec<&'static str>,
+    /// When it runs in this scene, in words ([`Stage::when`]).
     pub when: String,
 }
 

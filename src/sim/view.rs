@@ -37,6 +37,7 @@ pub struct ParticleView<'a> {
 pub struct ControlView<'a> {
     /// xyz position (NaN past the live count); w unused.
     pub positions: &'a wgpu::Buffer,
+    /// xyz velocity (`vec4<f32>`, w unused).
     pub velocities: &'a wgpu::Buffer,
     /// `u32` per control particle: the index of its target particle.
     pub assignment: &'a wgpu::Buffer,
@@ -44,13 +45,16 @@ pub struct ControlView<'a> {
     /// `[2]` vortex-splat overflows this frame, `[3]` vortices clamped this frame.
     /// The live count is known on the device only.
     pub counters: &'a wgpu::Buffer,
+    /// Slots allocated (`control.count`).
     pub capacity: u32,
+    /// Bytes per element of `positions` and `velocities` (16: `vec4<f32>`).
     pub stride: u64,
 }
 
 /// A scalar or vector field on the simulation grid, `x` fastest.
 #[derive(Clone, Copy, Debug)]
 pub struct GridView<'a> {
+    /// One element per cell of [`GpuView::grid`], at its flat index.
     pub buffer: &'a wgpu::Buffer,
     /// Bytes per cell (4: `f32`; 16: `vec4<f32>` with xyz the vector).
     pub stride: u64,
@@ -63,6 +67,7 @@ pub struct VortexView<'a> {
     pub positions: &'a wgpu::Buffer,
     /// xyz vorticity ω, w radius σ.
     pub omega: &'a wgpu::Buffer,
+    /// Slots allocated (`turbulence.capacity`).
     pub capacity: u32,
 }
 
@@ -72,8 +77,11 @@ pub struct VortexView<'a> {
 pub struct RenderView<'a> {
     /// `Rgba8Unorm`, usable as a copy source and a sampled texture.
     pub texture: &'a wgpu::Texture,
+    /// The view the frame is drawn through (the caller's, when set).
     pub view: &'a wgpu::TextureView,
+    /// Width in pixels (`render.width`).
     pub width: u32,
+    /// Height in pixels (`render.height`).
     pub height: u32,
     /// `u32` marker indices, back to front, after this frame's depth sort
     /// (in pieces, like the markers).
@@ -85,7 +93,9 @@ pub struct RenderView<'a> {
 pub struct GpuView<'a> {
     /// Frames recorded so far.
     pub frames: u32,
+    /// The smoke's marker particles.
     pub markers: ParticleView<'a>,
+    /// The control particles.
     pub controls: ControlView<'a>,
     /// Target particles (world space, `vec4<f32>`, xyz), one per control slot.
     pub targets: &'a wgpu::Buffer,
@@ -101,7 +111,9 @@ pub struct GpuView<'a> {
     pub control_density: GridView<'a>,
     /// The current target's signed distance, `f32` (negative inside).
     pub sdf: GridView<'a>,
+    /// The vortex particles; `None` without `[turbulence]`.
     pub vortices: Option<VortexView<'a>>,
+    /// The rendered frame; `None` without `[render]`.
     pub render: Option<RenderView<'a>>,
 }
 

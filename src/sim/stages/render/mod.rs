@@ -69,15 +69,20 @@ fn axis_q(a: Vec3) -> [i32; 4] {
 }
 
 /// The camera part of `[render]`, and the picture's size in pixels. Only the
-/// depth sort and the compositing read it (through [`RenderParams`]); the shadow
-/// map and occlusion are the light's, so a simulation's state never depends on it.
+/// depth sort and the compositing read it (through the render parameters); the
+/// shadow map and occlusion are the light's, so a simulation's state never
+/// depends on it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Camera {
+    /// Where the camera is (domain units; `render.camera_position`).
     pub position: Vec3,
+    /// The point it looks at, not the position (`render.camera_look_at`).
     pub look_at: Vec3,
     /// Vertical field of view, degrees.
     pub fov: f32,
+    /// Picture width in pixels, 16 to 8192 (`render.width`).
     pub width: u32,
+    /// Picture height in pixels, 16 to 8192 (`render.height`).
     pub height: u32,
 }
 
