@@ -16,6 +16,32 @@ pub const OPTIONAL_FEATURES: wgpu::Features = wgpu::Features::TIMESTAMP_QUERY
     .union(wgpu::Features::SUBGROUP)
     .union(wgpu::Features::SHADER_FLOAT32_ATOMIC);
 
+/// A parameter struct shared with WGSL: it derives [`encase::ShaderType`], so
+/// encase lays it out as WGSL does (vec3 alignment, struct rounding, trailing
+/// padding) and no Rust struct carries hand-written `_pad` fields. Written
+/// only through [`uniform_bytes`] or [`storage_bytes`].
+pub trait ShaderParams: encase::ShaderType + encase::ShaderSize + encase::internal::WriteInto {}
+impl<T: encase::ShaderType + encase::ShaderSize + encase::internal::WriteInto> ShaderParams for T {}
+
+/// The bytes of `value` as a WGSL `var<uniform>` of its type holds them
+/// (encase's `UniformBuffer`, which also checks the uniform address space's
+/// layout rules); padding bytes are zero. Every uniform wisp writes is made here.
+pub fn uniform_bytes<T: ShaderParams>(value: &T) -> Vec<u8> {
+    let mut b = encase::UniformBuffer::new(Vec::with_capacity(T::SHADER_SIZE.get() as usize));
+    // Writing into a Vec fails only if it cannot grow (a few hundred bytes).
+    b.write(value).expect("encase: uniform parameters into a Vec");
+    b.into_inner()
+}
+
+/// The bytes of `value` (one struct, or a slice of them: a runtime-sized
+/// array) as a WGSL `var<storage>` holds them (encase's `StorageBuffer`);
+/// padding bytes are zero.
+pub fn storage_bytes<T: ?Sized + encase::ShaderType + encase::internal::WriteInto>(value: &T) -> Vec<u8> {
+    let mut b = encase::StorageBuffer::new(Vec::with_capacity(value.size().get() as usize));
+    b.write(value).expect("encase: storage parameters into a Vec");
+    b.into_inner()
+}
+
 /// A device and queue wisp records into. Cheap to clone.
 #[derive(Clone, Debug)]
 pub struct GpuContext {
@@ -361,15 +387,16 @@ impl GpuContext {
         self.checked(label, || self.device.create_texture(desc))
     }
 
-    /// A uniform buffer holding `value`, written once.
-    pub fn uniform<T: bytemuck::Pod>(&self, label: &str, value: &T) -> wgpu::Buffer {
+    /// A uniform buffer holding `value` ([`uniform_bytes`]), written once.
+    pub fn uniform<T: ShaderParams>(&self, label: &str, value: &T) -> wgpu::Buffer {
+        let bytes = uniform_bytes(value);
         let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(label),
-            size: std::mem::size_of::<T>() as u64,
+            size: bytes.len() as u64,
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        self.queue.write_buffer(&buf, 0, bytemuck::bytes_of(value));
+        self.queue.write_buffer(&buf, 0, &bytes);
         buf
     }
 
@@ -602,4 +629,60 @@ pub async fn choose_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter> 
         };
         WispError::NoAdapter { detail }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::params::{RangeParams, TargetFrame};
+    use glam::Vec4;
+
+    fn words(b: &[u8]) -> Vec<u32> {
+        b.chunks(4).map(|c| u32::from_le_bytes(c.try_into().unwrap())).collect()
+    }
+
+    /// encase writes the WGSL layout: a vec3's fourth lane taken by the next
+    /// scalar, a struct of scalars rounded up to 16 bytes, and zero padding.
+    #[test]
+    fn uniform_bytes_are_the_wgsl_layout() {
+        let g = crate::grid::Grid::new(glam::Vec3::new(1.0, 2.0, 3.0), 0.5, glam::UVec3::new(4, 5, 6))
+            .unwrap()
+            .gpu();
+        let f = |x: f32| x.to_bits();
+        assert_eq!(
+            words(&uniform_bytes(&g)),
+            [
+                f(1.0),
+                f(2.0),
+                f(3.0),
+                f(0.5),
+                4,
+                5,
+                6,
+                120,
+                f(2.0),
+                f(3.0),
+                f(4.5),
+                f(6.0)
+            ]
+        );
+        let r = RangeParams {
+            first: 7,
+            len: 8,
+            group_base: 9,
+        };
+        assert_eq!(words(&uniform_bytes(&r)), [7, 8, 9, 0]);
+        let t = TargetFrame {
+            rot_x: Vec4::splat(1.0),
+            rot_y: Vec4::splat(2.0),
+            rot_z: Vec4::splat(3.0),
+            pos_scale: Vec4::splat(4.0),
+            shape: Vec4::splat(5.0),
+            kind: 6,
+            target_id: 7,
+        };
+        let w = words(&uniform_bytes(&t));
+        assert_eq!(w.len(), 24);
+        assert_eq!(&w[16..], [f(5.0), f(5.0), f(5.0), f(5.0), 6, 7, 0, 0]);
+    }
 }

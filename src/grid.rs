@@ -11,17 +11,27 @@ pub struct Grid {
     pub dims: UVec3,
 }
 
-/// Mirrors WGSL `struct Grid` (wgsl/shared/grid.wgsl), 48 bytes.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+/// Mirrors WGSL `struct Grid` (wgsl/shared/grid.wgsl), 48 bytes (encase lays
+/// it out: `cell` and `n_cells` fill the vec3s' fourth lanes).
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType, bytemuck::Zeroable)]
 pub struct GridGpu {
-    pub origin: [f32; 3],
+    pub origin: Vec3,
     pub cell: f32,
-    pub dims: [u32; 3],
+    pub dims: UVec3,
     pub n_cells: u32,
     pub inv_cell: f32,
-    /// The far corner ([`Grid::max_corner`]), so kernels clamp to the same bits.
-    pub max: [f32; 3],
+    /// The far corner ([`Grid::max_corner`]), so kernels clamp to the same
+    /// bits; three scalars as in WGSL (a vec3 here would start a new 16 bytes).
+    pub max_x: f32,
+    pub max_y: f32,
+    pub max_z: f32,
+}
+
+impl GridGpu {
+    /// The far corner, `(max_x, max_y, max_z)`.
+    pub fn max(&self) -> Vec3 {
+        Vec3::new(self.max_x, self.max_y, self.max_z)
+    }
 }
 
 /// Largest grid wisp accepts per axis; keeps cell indices and fixed-point
@@ -57,13 +67,16 @@ impl Grid {
     }
 
     pub fn gpu(&self) -> GridGpu {
+        let max = self.max_corner();
         GridGpu {
-            origin: self.origin.to_array(),
+            origin: self.origin,
             cell: self.cell,
-            dims: self.dims.to_array(),
+            dims: self.dims,
             n_cells: self.n_cells() as u32,
             inv_cell: self.inv_cell(),
-            max: self.max_corner().to_array(),
+            max_x: max.x,
+            max_y: max.y,
+            max_z: max.z,
         }
     }
 

@@ -18,6 +18,15 @@ pub fn upload<T: bytemuck::Pod>(ctx: &GpuContext, label: &str, data: &[T]) -> Re
     Ok(buf)
 }
 
+/// A storage buffer initialised with `value`, a parameter struct shared with
+/// WGSL or a slice of them, laid out by encase ([`crate::gpu::storage_bytes`]).
+pub fn upload_shader<T>(ctx: &GpuContext, label: &str, value: &T) -> Result<wgpu::Buffer>
+where
+    T: ?Sized + encase::ShaderType + encase::internal::WriteInto,
+{
+    upload(ctx, label, &crate::gpu::storage_bytes(value))
+}
+
 /// Overwrite the start of `buf` with `data`.
 pub fn write<T: bytemuck::Pod>(ctx: &GpuContext, buf: &wgpu::Buffer, data: &[T]) {
     let bytes: &[u8] = bytemuck::cast_slice(data);

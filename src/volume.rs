@@ -45,23 +45,20 @@ pub const BLOCK: u32 = 8;
 pub const MAX_EXPORT_VOXELS: u64 = 1 << 25;
 
 /// Mirrors WGSL `struct VolumeParams` (wgsl/volume_blocks.wgsl, wgsl/volume_gather.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, encase::ShaderType)]
 pub struct VolumeParams {
-    pub dims: [u32; 3],
+    pub dims: UVec3,
     pub n_blocks: u32,
-    pub blocks: [u32; 3],
-    pub _pad: u32,
+    pub blocks: UVec3,
 }
 
 impl VolumeParams {
     pub fn new(grid: &Grid) -> Self {
         let blocks = blocks_of(grid);
         VolumeParams {
-            dims: grid.dims.to_array(),
+            dims: grid.dims,
             n_blocks: blocks.x * blocks.y * blocks.z,
-            blocks: blocks.to_array(),
-            _pad: 0,
+            blocks,
         }
     }
 }
@@ -89,7 +86,7 @@ fn block_corner(params: &VolumeParams, b: u32) -> UVec3 {
 
 /// Twin of `volume_blocks.wgsl`; buffers in binding order.
 pub fn volume_blocks(params: &VolumeParams, density: &[f32], flags: &mut [u32], offsets: &mut [u32]) {
-    let d = UVec3::from_array(params.dims);
+    let d = params.dims;
     for b in 0..params.n_blocks {
         let lo = block_corner(params, b);
         let hi = (lo + UVec3::splat(BLOCK)).min(d);
@@ -117,7 +114,7 @@ pub fn volume_gather(
     packed: &mut [f32],
     block_ids: &mut [u32],
 ) {
-    let d = UVec3::from_array(params.dims);
+    let d = params.dims;
     for t in 0..params.n_blocks * LEAF_VOXELS as u32 {
         let b = t >> 9;
         if flags[b as usize] == 0 {

@@ -214,16 +214,7 @@ fn dispatches_past_65535_workgroups_cover_every_item() {
     let n = 65_535 * 256 + 70_001u32; // 65 809 workgroups of 256
     let (h, x, f) = rng_fill_gpu(&g.prims, 4, n).unwrap();
     let (mut ch, mut cx, mut cf) = (vec![0u32; n as usize], vec![0u32; n as usize], vec![0f32; n as usize]);
-    rng_fill(
-        &RngParams {
-            seed: 4,
-            n,
-            _pad: [0; 2],
-        },
-        &mut ch,
-        &mut cx,
-        &mut cf,
-    );
+    rng_fill(&RngParams { seed: 4, n }, &mut ch, &mut cx, &mut cf);
     assert!(h == ch && x == cx, "hashes differ past 65 535 workgroups");
     assert!(f.iter().zip(&cf).all(|(a, b)| a.to_bits() == b.to_bits()));
 }

@@ -2,7 +2,7 @@
 //! kernel's workgroup size matches the Rust constant that dispatches it, every
 //! stage kernel's binding struct names its bindings in the kernel's order, the
 //! folders of `wgsl/` mirror the stage modules, and every shared struct's Rust
-//! size equals its WGSL size. No GPU needed.
+//! size (encase's, for the parameter structs) equals its WGSL size. No GPU needed.
 
 use naga::valid::{Capabilities, ValidationFlags, Validator};
 use std::collections::BTreeSet;
@@ -197,126 +197,156 @@ fn wgsl_struct_size(file: &str, name: &str) -> u32 {
     layouter[h].size
 }
 
+/// encase's size of `T` as a uniform: the uniform address space's layout
+/// rules hold (encase panics otherwise), and the size is the one
+/// `gpu::uniform_bytes` writes.
+fn uniform_size<T: encase::ShaderType + encase::ShaderSize>() -> usize {
+    T::assert_uniform_compat();
+    T::SHADER_SIZE.get() as usize
+}
+
+/// encase's size of `T` as a storage array element (its stride: every
+/// element size is a multiple of its alignment).
+fn storage_size<T: encase::ShaderType + encase::ShaderSize>() -> usize {
+    T::SHADER_SIZE.get() as usize
+}
+
 #[test]
 fn shared_struct_sizes_match() {
-    use std::mem::size_of;
+    // The parameter structs are laid out by encase (gpu::uniform_bytes and
+    // storage_bytes write them), so it is encase's size that must be WGSL's;
+    // BvhNode, bulk storage data, is bytemuck Pod and its Rust size counts.
     use wisp::prims::*;
     use wisp::sim::params as P;
     use wisp::sim::stages as S;
     let cases: &[(&str, &str, usize)] = &[
-        ("prims/grid_sample.wgsl", "Grid", size_of::<wisp::grid::GridGpu>()),
-        ("prims/rng_fill.wgsl", "RngParams", size_of::<testing::RngParams>()),
+        ("prims/grid_sample.wgsl", "Grid", uniform_size::<wisp::grid::GridGpu>()),
+        ("prims/rng_fill.wgsl", "RngParams", uniform_size::<testing::RngParams>()),
         (
             "prims/grid_sample.wgsl",
             "SampleParams",
-            size_of::<testing::SampleParams>(),
+            uniform_size::<testing::SampleParams>(),
         ),
-        ("prims/splat.wgsl", "SplatParams", size_of::<splat::SplatParams>()),
-        ("prims/tent_blur.wgsl", "BlurParams", size_of::<blur::BlurParams>()),
-        ("prims/scan_reduce.wgsl", "ScanParams", size_of::<scan::ScanParams>()),
-        ("prims/scan_down.wgsl", "ScanParams", size_of::<scan::ScanParams>()),
+        ("prims/splat.wgsl", "SplatParams", uniform_size::<splat::SplatParams>()),
+        ("prims/tent_blur.wgsl", "BlurParams", uniform_size::<blur::BlurParams>()),
+        (
+            "prims/scan_reduce.wgsl",
+            "ScanParams",
+            uniform_size::<scan::ScanParams>(),
+        ),
+        ("prims/scan_down.wgsl", "ScanParams", uniform_size::<scan::ScanParams>()),
         (
             "prims/radix_histogram.wgsl",
             "RadixParams",
-            size_of::<sort::RadixParams>(),
+            uniform_size::<sort::RadixParams>(),
         ),
         (
             "prims/radix_scatter.wgsl",
             "RadixParams",
-            size_of::<sort::RadixParams>(),
+            uniform_size::<sort::RadixParams>(),
         ),
         (
             "prims/radix_scatter_subgroup.wgsl",
             "RadixParams",
-            size_of::<sort::RadixParams>(),
+            uniform_size::<sort::RadixParams>(),
         ),
         (
             "prims/radix_scatter_serial.wgsl",
             "RadixParams",
-            size_of::<sort::RadixParams>(),
+            uniform_size::<sort::RadixParams>(),
         ),
         (
             "prims/float_keys.wgsl",
             "FloatKeyParams",
-            size_of::<sort::FloatKeyParams>(),
+            uniform_size::<sort::FloatKeyParams>(),
         ),
-        ("prims/bin_keys.wgsl", "BinParams", size_of::<binning::BinParams>()),
+        ("prims/bin_keys.wgsl", "BinParams", uniform_size::<binning::BinParams>()),
         (
             "prims/bin_ranges.wgsl",
             "RangeParams",
-            size_of::<binning::RangeParams>(),
+            uniform_size::<binning::RangeParams>(),
         ),
-        ("emit/emit.wgsl", "SimParams", size_of::<P::SimParams>()),
-        ("emit/emit.wgsl", "FrameParams", size_of::<P::FrameParams>()),
-        ("emit/emit.wgsl", "TargetFrame", size_of::<P::TargetFrame>()),
-        ("emit/emit.wgsl", "EmitterGpu", size_of::<S::emit::EmitterGpu>()),
+        (
+            "prims/count_add.wgsl",
+            "CountParams",
+            uniform_size::<count::CountParams>(),
+        ),
+        ("emit/emit.wgsl", "SimParams", uniform_size::<P::SimParams>()),
+        ("emit/emit.wgsl", "FrameParams", uniform_size::<P::FrameParams>()),
+        ("emit/emit.wgsl", "TargetFrame", uniform_size::<P::TargetFrame>()),
+        ("emit/emit.wgsl", "EmitterGpu", storage_size::<S::emit::EmitterGpu>()),
+        ("emit/emit.wgsl", "RangeParams", uniform_size::<P::RangeParams>()),
+        ("advect/advect.wgsl", "RangeParams", uniform_size::<P::RangeParams>()),
+        (
+            "redistribute/redistribute.wgsl",
+            "RangeParams",
+            uniform_size::<P::RangeParams>(),
+        ),
+        (
+            "stats/marker_stats.wgsl",
+            "RangeParams",
+            uniform_size::<P::RangeParams>(),
+        ),
         (
             "mesh_targets/mesh_sdf.wgsl",
             "MeshParams",
-            size_of::<wisp::mesh::bvh::MeshParams>(),
+            uniform_size::<wisp::mesh::bvh::MeshParams>(),
         ),
         (
             "mesh_targets/mesh_refit.wgsl",
             "BvhNode",
-            size_of::<wisp::mesh::bvh::BvhNode>(),
+            std::mem::size_of::<wisp::mesh::bvh::BvhNode>(),
         ),
         (
             "mesh_targets/target_embed.wgsl",
             "Locator",
-            size_of::<wisp::mesh::LocatorGpu>(),
+            uniform_size::<wisp::mesh::LocatorGpu>(),
         ),
-        ("emit/emit.wgsl", "RangeParams", size_of::<P::RangeParams>()),
         (
             "render/shadow_map.wgsl",
             "RenderParams",
-            size_of::<S::render::RenderParams>(),
+            uniform_size::<S::render::RenderParams>(),
         ),
         (
             "render/composite_gather.wgsl",
             "GatherParams",
-            size_of::<S::render::composite::GatherParams>(),
+            uniform_size::<S::render::composite::GatherParams>(),
         ),
-        ("advect/advect.wgsl", "RangeParams", size_of::<P::RangeParams>()),
-        (
-            "redistribute/redistribute.wgsl",
-            "RangeParams",
-            size_of::<P::RangeParams>(),
-        ),
-        ("stats/marker_stats.wgsl", "RangeParams", size_of::<P::RangeParams>()),
         (
             "place/place_darts.wgsl",
             "BatchParams",
-            size_of::<S::place::BatchParams>(),
+            uniform_size::<S::place::BatchParams>(),
         ),
         (
             "place/place_commit.wgsl",
             "BatchParams",
-            size_of::<S::place::BatchParams>(),
+            uniform_size::<S::place::BatchParams>(),
         ),
         (
             "correspondence/swap.wgsl",
             "SwapParams",
-            size_of::<S::correspondence::SwapParams>(),
+            uniform_size::<S::correspondence::SwapParams>(),
         ),
-        ("prims/count_add.wgsl", "CountParams", size_of::<count::CountParams>()),
         (
             "vortices/vortex_splat.wgsl",
             "VortexParams",
-            size_of::<S::vortices::VortexParams>(),
+            uniform_size::<S::vortices::VortexParams>(),
         ),
         (
             "volume/blocks.wgsl",
             "VolumeParams",
-            size_of::<wisp::volume::VolumeParams>(),
+            uniform_size::<wisp::volume::VolumeParams>(),
         ),
         (
             "volume/gather.wgsl",
             "VolumeParams",
-            size_of::<wisp::volume::VolumeParams>(),
+            uniform_size::<wisp::volume::VolumeParams>(),
         ),
+        #[cfg(feature = "view")]
+        ("view/blit.wgsl", "Blit", uniform_size::<wisp::view::blit::BlitParams>()),
     ];
     for &(file, name, rust) in cases {
         assert_eq!(wgsl_struct_size(file, name) as usize, rust, "{file}: struct {name}");
     }
-    assert_eq!(size_of::<wisp::grid::GridGpu>(), 48);
+    assert_eq!(uniform_size::<wisp::grid::GridGpu>(), 48);
 }

@@ -103,7 +103,7 @@ fn render_stages_match_twins() {
     for frame in [5u32, 6] {
         let mut f = fp;
         f.frame = frame;
-        twin::write(ctx, &frameu, std::slice::from_ref(&f));
+        twin::write(ctx, &frameu, &wisp::gpu::uniform_bytes(&f));
         let mut enc = ctx.encoder("render");
         r.shadow_map.record(&pipes, &mut enc);
         r.occlusion.record(&pipes, &mut enc);

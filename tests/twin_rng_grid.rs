@@ -16,7 +16,7 @@ fn hash_agrees_bit_for_bit_on_two_million_counters() {
         let mut ch = vec![0u32; n as usize];
         let mut cx = vec![0u32; n as usize];
         let mut cf = vec![0f32; n as usize];
-        testing::rng_fill(&RngParams { seed, n, _pad: [0; 2] }, &mut ch, &mut cx, &mut cf);
+        testing::rng_fill(&RngParams { seed, n }, &mut ch, &mut cx, &mut cf);
         let first_bad = (0..n as usize).find(|&i| h[i] != ch[i] || x[i] != cx[i] || f[i].to_bits() != cf[i].to_bits());
         assert_eq!(first_bad, None, "seed {seed}: first mismatch");
     }

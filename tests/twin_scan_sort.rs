@@ -221,7 +221,6 @@ fn float_keys_sort_depths_in_order() {
             &sort::FloatKeyParams {
                 n: n as u32,
                 descending: descending as u32,
-                _pad: [0; 2],
             },
             &vals,
             &mut ck,

@@ -80,7 +80,7 @@ fn emit_matches_twin() {
     let pos = twin::upload(&g.ctx, "pos", &nan).unwrap();
     let vel = twin::upload(&g.ctx, "vel", &vec![Vec4::ONE; m]).unwrap();
     let em = EmitterGpu::from_scene(&sc);
-    let emb = twin::upload(&g.ctx, "emitters", &em).unwrap();
+    let emb = twin::upload_shader(&g.ctx, "emitters", &em).unwrap();
     let (mut cp, mut cv) = (nan.clone(), vec![Vec4::ONE; m]);
     // Two ranges, as markers beyond one binding are processed.
     let half = (m / 2) as u32;
@@ -90,7 +90,6 @@ fn emit_matches_twin() {
             let rp = RangeParams {
                 first,
                 len,
-                _pad: 0,
                 group_base: 0,
             };
             let pr = g.ctx.storage_buffer("pos.range", len as u64 * 16).unwrap();
@@ -844,7 +843,7 @@ fn advection_case(g: &common::Gpu, it: wisp::scene::Integrator) {
         .collect();
     let vb = twin::upload(ctx, "vel", &vel).unwrap();
     // The grid into the texture the kernel reads, by the fill kernel.
-    let tex = advect::velocity_texture_for(ctx, sim.grid.dims).unwrap();
+    let tex = advect::velocity_texture_for(ctx, sim.grid.dims.to_array()).unwrap();
     let view = tex.create_view(&Default::default());
     let fill = advect::VelocityTextureBinds::KERNEL.pipeline(ctx).unwrap();
     advect::VelocityTextureBinds {
@@ -858,7 +857,7 @@ fn advection_case(g: &common::Gpu, it: wisp::scene::Integrator) {
     advect::velocity_texture(&sim, &vel, &mut texels);
     // The texture read back (rows padded to the copy's 256-byte alignment)
     // holds the twin's texels exactly.
-    let [dx, dy, dz] = sim.grid.dims;
+    let [dx, dy, dz] = sim.grid.dims.to_array();
     let row = (dx * 16).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
     let rb = ctx.storage_buffer("texels", row as u64 * (dy * dz) as u64).unwrap();
     let mut enc = ctx.encoder("texels");
@@ -902,7 +901,6 @@ fn advection_case(g: &common::Gpu, it: wisp::scene::Integrator) {
             let rp = RangeParams {
                 first: f as u32,
                 len: l as u32,
-                _pad: 0,
                 group_base: 0,
             };
             advect::AdvectBinds {
@@ -998,7 +996,6 @@ fn redistribution_moves_the_same_markers() {
     let rp = RangeParams {
         first: 0,
         len: m as u32,
-        _pad: 0,
         group_base: 0,
     };
     RedistributeBinds {
@@ -1143,7 +1140,6 @@ fn stats_partials_match_twins() {
     let rp = RangeParams {
         first: 0,
         len: n as u32,
-        _pad: 0,
         group_base: 0,
     };
     let groups = n.div_ceil(256);

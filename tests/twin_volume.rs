@@ -55,7 +55,7 @@ fn volume_blocks_and_gather_kernels_match_twins_exactly() {
         &pipes(g).blocks,
         "volume_blocks",
         &[
-            Bind::Uniform(bytemuck::bytes_of(&p)),
+            Bind::Uniform(&wisp::gpu::uniform_bytes(&p)),
             Bind::Buffer(&dbuf),
             Bind::Buffer(&flags),
             Bind::Buffer(&offsets),
@@ -83,7 +83,7 @@ fn volume_blocks_and_gather_kernels_match_twins_exactly() {
         &pipes(g).gather,
         "volume_gather",
         &[
-            Bind::Uniform(bytemuck::bytes_of(&p)),
+            Bind::Uniform(&wisp::gpu::uniform_bytes(&p)),
             Bind::Buffer(&dbuf),
             Bind::Buffer(&flags),
             Bind::Buffer(&offsets),

@@ -32,10 +32,11 @@ pub const BAND_CELLS: f32 = 16.0;
 /// Traversal stack entries in the kernels: enough for a tree of depth 60.
 pub const STACK: usize = 64;
 
-/// Mirrors WGSL `struct MeshParams` (shared/mesh.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+/// Mirrors WGSL `struct MeshParams` (shared/mesh.wgsl). Aligned to 16 as WGSL
+/// requires of a uniform's struct, so encase adds the WGSL struct's `_pad0`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, encase::ShaderType)]
 pub struct MeshParams {
+    #[align(16)]
     pub n_verts: u32,
     pub n_tris: u32,
     pub n_nodes: u32,
@@ -47,7 +48,6 @@ pub struct MeshParams {
     /// mesh_sdf: distances are exact up to this far from the surface and
     /// clamp there (the search prunes everything further: far cells are cheap).
     pub band: f32,
-    pub _pad: u32,
 }
 
 /// Mirrors WGSL `struct BvhNode`: 64 bytes.

@@ -82,12 +82,11 @@ pub struct TriMesh {
 }
 
 /// Mirrors WGSL `struct Locator` (shared/mesh.wgsl): a [`tetra::TetLocator`]'s grid.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, encase::ShaderType)]
 pub struct LocatorGpu {
-    pub origin: [f32; 3],
+    pub origin: Vec3,
     pub cell: f32,
-    pub dims: [u32; 3],
+    pub dims: glam::UVec3,
     pub n_tets: u32,
 }
 

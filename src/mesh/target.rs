@@ -141,9 +141,9 @@ impl Tets {
     pub fn gpu_locator(&self) -> super::LocatorGpu {
         let l = &self.locator;
         super::LocatorGpu {
-            origin: l.origin.to_array(),
+            origin: l.origin,
             cell: l.cell,
-            dims: l.dims.to_array(),
+            dims: l.dims,
             n_tets: self.tets.len() as u32,
         }
     }

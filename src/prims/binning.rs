@@ -10,21 +10,20 @@ use crate::grid::{Grid, GridGpu};
 use glam::Vec4;
 
 /// Mirrors WGSL `struct BinParams` (wgsl/prims/bin_keys.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Debug, encase::ShaderType)]
 pub struct BinParams {
     pub grid: GridGpu,
     pub n: u32,
-    pub _pad: [u32; 3],
 }
 
 /// Mirrors WGSL `struct RangeParams` (wgsl/prims/bin_ranges.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+/// Aligned to 16 as WGSL requires of a uniform's struct, so encase adds the
+/// WGSL struct's trailing padding.
+#[derive(Clone, Copy, Debug, encase::ShaderType)]
 pub struct RangeParams {
+    #[align(16)]
     pub n: u32,
     pub n_cells: u32,
-    pub _pad: [u32; 2],
 }
 
 /// Twin of `bin_keys.wgsl`.
@@ -73,7 +72,6 @@ pub fn bin(grid: &Grid, points: &[Vec4]) -> Bins {
         &BinParams {
             grid: grid.gpu(),
             n: n as u32,
-            _pad: [0; 3],
         },
         grid,
         points,
@@ -82,15 +80,7 @@ pub fn bin(grid: &Grid, points: &[Vec4]) -> Bins {
     );
     super::sort::radix_sort(&mut keys, Some(&mut order), bits_for(n_cells));
     let mut ranges = vec![0u32; 2 * n_cells as usize];
-    bin_ranges(
-        &RangeParams {
-            n: n as u32,
-            n_cells,
-            _pad: [0; 2],
-        },
-        &keys,
-        &mut ranges,
-    );
+    bin_ranges(&RangeParams { n: n as u32, n_cells }, &keys, &mut ranges);
     Bins { keys, order, ranges }
 }
 
@@ -122,28 +112,14 @@ impl BinPlan {
         let keys = ctx.storage_buffer("wisp.bin.keys", n as u64 * 4)?;
         let order = ctx.storage_buffer("wisp.bin.order", n as u64 * 4)?;
         let ranges = ctx.storage_buffer("wisp.bin.ranges", n_cells as u64 * 8)?;
-        let kp = ctx.uniform(
-            "wisp.bin_keys.params",
-            &BinParams {
-                grid: grid.gpu(),
-                n,
-                _pad: [0; 3],
-            },
-        );
+        let kp = ctx.uniform("wisp.bin_keys.params", &BinParams { grid: grid.gpu(), n });
         let pts = range(points, 0, (n as u64 * 16).max(16).min(points.size()));
         let keys_bg = ctx.bind(
             "wisp.bin_keys",
             &p.bin_keys,
             &[whole(&kp), pts, whole(&keys), whole(&order)],
         );
-        let rp = ctx.uniform(
-            "wisp.bin_ranges.params",
-            &RangeParams {
-                n,
-                n_cells,
-                _pad: [0; 2],
-            },
-        );
+        let rp = ctx.uniform("wisp.bin_ranges.params", &RangeParams { n, n_cells });
         let ranges_bg = ctx.bind(
             "wisp.bin_ranges",
             &p.bin_ranges,

@@ -27,10 +27,9 @@ pub fn blur_threads(dims: UVec3, axis: usize) -> usize {
 }
 
 /// Mirrors WGSL `struct BlurParams` (wgsl/prims/tent_blur.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Debug, encase::ShaderType)]
 pub struct BlurParams {
-    pub dims: [u32; 3],
+    pub dims: UVec3,
     pub axis: u32,
     pub radius: u32,
     pub n_cells: u32,
@@ -45,7 +44,7 @@ impl BlurParams {
         check_radius(radius)?;
         let r1 = (radius + 1) as f32;
         Ok(BlurParams {
-            dims: dims.to_array(),
+            dims,
             axis,
             radius,
             n_cells: dims.x * dims.y * dims.z,
@@ -93,7 +92,7 @@ fn tent_blur_cell(params: &BlurParams, src: &[u32], i: u32) -> f32 {
 /// The tent sum of cell `i`, `value(j)` the source's cell j as f32.
 #[inline(always)]
 fn tent_blur_terms(params: &BlurParams, i: u32, value: impl Fn(usize) -> f32) -> f32 {
-    let [dx, dy, dz] = params.dims;
+    let [dx, dy, dz] = params.dims.to_array();
     let r = params.radius as i32;
     let c = [i % dx, (i / dx) % dy, i / (dx * dy)];
     let (pos, len, stride) = match params.axis {

@@ -7,13 +7,14 @@ use crate::gpu::whole;
 use crate::kernel::kernel;
 
 /// Mirrors WGSL `struct CountParams` (wgsl/prims/count_add.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+/// Aligned to 16 as WGSL requires of a uniform's struct, so encase adds the
+/// WGSL struct's trailing padding.
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType)]
 pub struct CountParams {
+    #[align(16)]
     pub slot: u32,
     pub cap: u32,
     pub add: u32,
-    pub _pad: u32,
 }
 
 /// Twin of `count_add.wgsl`.

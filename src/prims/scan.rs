@@ -19,12 +19,13 @@ pub const ITEMS: u32 = 8;
 pub const BLOCK: u32 = WORKGROUP * ITEMS;
 
 /// Mirrors WGSL `struct ScanParams` (scan_reduce.wgsl and scan_down.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+/// Aligned to 16 as WGSL requires of a uniform's struct, so encase adds the
+/// WGSL struct's trailing padding.
+#[derive(Clone, Copy, Debug, encase::ShaderType)]
 pub struct ScanParams {
+    #[align(16)]
     pub n: u32,
     pub block_base: u32,
-    pub _pad: [u32; 2],
 }
 
 /// Twin of `scan_reduce.wgsl`: block sums of one range into `partials`.
@@ -61,7 +62,6 @@ pub fn exclusive_scan(data: &mut [u32]) -> u32 {
     let params = ScanParams {
         n: n as u32,
         block_base: 0,
-        _pad: [0; 2],
     };
     scan_reduce(&params, data, &mut partials);
     let total = if nb == 1 {
@@ -162,7 +162,6 @@ impl ScanPlan {
                 let params = ScanParams {
                     n: count as u32,
                     block_base: (first / BLOCK as u64) as u32,
-                    _pad: [0; 2],
                 };
                 let u = ctx.uniform("wisp.scan.params", &params);
                 let r = ctx.bind(

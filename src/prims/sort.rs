@@ -160,12 +160,13 @@ pub fn key_to_float(k: u32) -> f32 {
 }
 
 /// Mirrors WGSL `struct FloatKeyParams` (wgsl/prims/float_keys.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+/// Aligned to 16 as WGSL requires of a uniform's struct, so encase adds the
+/// WGSL struct's trailing padding.
+#[derive(Clone, Copy, Debug, encase::ShaderType)]
 pub struct FloatKeyParams {
+    #[align(16)]
     pub n: u32,
     pub descending: u32,
-    pub _pad: [u32; 2],
 }
 
 /// Twin of `float_keys.wgsl`.
@@ -177,8 +178,7 @@ pub fn float_keys(params: &FloatKeyParams, values: &[f32], keys: &mut [u32]) {
 }
 
 /// Mirrors WGSL `struct RadixParams` (radix_histogram.wgsl and radix_scatter.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType)]
 pub struct RadixParams {
     /// Keys in this piece.
     pub n: u32,
@@ -727,7 +727,6 @@ impl FloatKeyPlan {
             &FloatKeyParams {
                 n,
                 descending: descending as u32,
-                _pad: [0; 2],
             },
         );
         let bind = p.ctx.bind(

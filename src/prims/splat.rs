@@ -53,16 +53,13 @@ impl SplatScale {
 }
 
 /// Mirrors WGSL `struct SplatParams` (wgsl/prims/splat.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Debug, encase::ShaderType)]
 pub struct SplatParams {
     pub grid: GridGpu,
     pub n: u32,
     pub shift: u32,
     pub half: u32,
-    pub _pad0: u32,
     pub qscale: f32,
-    pub _pad1: [u32; 3],
 }
 
 impl SplatParams {
@@ -73,10 +70,8 @@ impl SplatParams {
             n,
             shift,
             half: if shift > 0 { 1 << (shift - 1) } else { 0 },
-            _pad0: 0,
             // Exact: a power of two times inv_cell.
             qscale: ONE as f32 * grid.inv_cell(),
-            _pad1: [0; 3],
         }
     }
 }
@@ -86,8 +81,8 @@ impl SplatParams {
 /// particles skipped for a non-finite position.
 pub fn splat(params: &SplatParams, points: &[Vec4], grid: &mut [i32], status: &mut [u32; 2]) {
     let g = &params.grid;
-    let origin = Vec3::from_array(g.origin);
-    let dims = IVec3::from_array(g.dims.map(|d| d as i32));
+    let origin = g.origin;
+    let dims = g.dims.as_ivec3();
     for p in &points[..params.n as usize] {
         let p = p.truncate();
         if !p.is_finite() {

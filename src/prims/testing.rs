@@ -10,12 +10,13 @@ use crate::twin;
 use glam::Vec4;
 
 /// Mirrors WGSL `struct RngParams` (wgsl/prims/rng_fill.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+/// Aligned to 16 as WGSL requires of a uniform's struct, so encase adds the
+/// WGSL struct's trailing padding.
+#[derive(Clone, Copy, Debug, encase::ShaderType)]
 pub struct RngParams {
+    #[align(16)]
     pub seed: u32,
     pub n: u32,
-    pub _pad: [u32; 2],
 }
 
 /// Twin of `rng_fill.wgsl`; buffers in binding order.
@@ -36,7 +37,7 @@ pub fn rng_fill(params: &RngParams, hashes: &mut [u32], nexts: &mut [u32], unit:
 /// Run `rng_fill.wgsl` on `n` counters; outputs poisoned first.
 pub fn rng_fill_gpu(p: &Primitives, seed: u32, n: u32) -> Result<(Vec<u32>, Vec<u32>, Vec<f32>)> {
     let ctx = &p.ctx;
-    let params = RngParams { seed, n, _pad: [0; 2] };
+    let params = RngParams { seed, n };
     let u = ctx.uniform("rng.params", &params);
     let bytes = n as u64 * 4;
     let h = ctx.storage_buffer("rng.hashes", bytes)?;
@@ -64,12 +65,10 @@ pub fn rng_fill_gpu(p: &Primitives, seed: u32, n: u32) -> Result<(Vec<u32>, Vec<
 }
 
 /// Mirrors WGSL `struct SampleParams` (wgsl/prims/grid_sample.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Debug, encase::ShaderType)]
 pub struct SampleParams {
     pub grid: GridGpu,
     pub n: u32,
-    pub _pad: [u32; 3],
 }
 
 /// Twin of `grid_sample.wgsl`; buffers in binding order.
@@ -87,7 +86,6 @@ pub fn grid_sample_gpu(p: &Primitives, grid: &Grid, points: &[Vec4], values: &[f
     let params = SampleParams {
         grid: grid.gpu(),
         n: n as u32,
-        _pad: [0; 3],
     };
     let u = ctx.uniform("sample.params", &params);
     let pts = twin::upload(ctx, "sample.points", points)?;

@@ -99,7 +99,7 @@ impl Core {
         let counters = sb("counters", 16)?;
         let frame_u = ctx.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("wisp.frame"),
-            size: std::mem::size_of::<FrameParams>() as u64,
+            size: <FrameParams as encase::ShaderSize>::SHADER_SIZE.get(),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -149,7 +149,6 @@ pub fn marker_ranges(ctx: &GpuContext, layout: &Layout) -> Vec<MarkerRange> {
             let rp = RangeParams {
                 first: first as u32,
                 len: len as u32,
-                _pad: 0,
                 group_base,
             };
             group_base += (len as u32).div_ceil(crate::prims::WORKGROUP);

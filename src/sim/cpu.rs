@@ -109,7 +109,6 @@ impl CpuSim {
         RangeParams {
             first: 0,
             len: self.sim.n_markers,
-            _pad: 0,
             group_base: 0,
         }
     }

@@ -272,7 +272,7 @@ impl GpuSim {
     /// buffer of its own, so any number of frames may be recorded before one
     /// submit), and the per-frame counts cleared.
     pub fn begin_frame(&self, fp: &FrameParams, enc: &mut wgpu::CommandEncoder) -> Result<()> {
-        let bytes = bytemuck::bytes_of(fp);
+        let bytes = &crate::gpu::uniform_bytes(fp)[..];
         let staging = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("wisp.frame_params"),
             size: bytes.len() as u64,

@@ -5,7 +5,7 @@
 
 use crate::grid::{Grid, GridGpu};
 use crate::scene::Scene;
-use glam::{Mat3, UVec3, Vec3, Vec4};
+use glam::{Mat3, UVec3, UVec4, Vec3, Vec4};
 
 /// Fixed-point units per control particle in the dart-throwing potential.
 pub const POTENTIAL_SCALE: f32 = 65_536.0;
@@ -13,8 +13,8 @@ pub const POTENTIAL_SCALE: f32 = 65_536.0;
 pub const QUANT_BITS: u32 = 14;
 
 /// Mirrors WGSL `struct SimParams` (wgsl/shared/sim.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+/// (Zeroable: a zero value for tests to fill in.)
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType, bytemuck::Zeroable)]
 pub struct SimParams {
     pub grid: GridGpu,
     pub bins: GridGpu,
@@ -41,39 +41,38 @@ pub struct SimParams {
 /// WGSL `TARGET_MESH`: the kind of a mesh target (its SDF is a grid).
 pub const TARGET_MESH: u32 = 4;
 
-/// Mirrors WGSL `struct TargetFrame`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+/// Mirrors WGSL `struct TargetFrame` (its `_pad0`, `_pad1` are the rounding to
+/// 16 bytes encase adds).
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType, bytemuck::Zeroable)]
 pub struct TargetFrame {
-    pub rot_x: [f32; 4],
-    pub rot_y: [f32; 4],
-    pub rot_z: [f32; 4],
-    pub pos_scale: [f32; 4],
-    pub shape: [f32; 4],
+    pub rot_x: Vec4,
+    pub rot_y: Vec4,
+    pub rot_z: Vec4,
+    pub pos_scale: Vec4,
+    pub shape: Vec4,
     pub kind: u32,
     pub target_id: u32,
-    pub _pad: [u32; 2],
 }
 
 /// Mirrors WGSL `struct FrameParams`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType, bytemuck::Zeroable)]
 pub struct FrameParams {
     pub target: TargetFrame,
     pub frame: u32,
     pub n_emitted: u32,
     pub redistribute_count: u32,
     pub place_threshold: f32,
-    pub emit: [[u32; 4]; 8],
+    pub emit: [UVec4; 8],
 }
 
 /// Mirrors WGSL `struct RangeParams` (emit, advect, redistribute, marker_stats).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+/// Aligned to 16 as WGSL requires of a uniform's struct, so encase adds the
+/// WGSL struct's trailing `_pad`.
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType)]
 pub struct RangeParams {
+    #[align(16)]
     pub first: u32,
     pub len: u32,
-    pub _pad: u32,
     pub group_base: u32,
 }
 
@@ -140,9 +139,9 @@ impl SimParams {
 
 pub fn grid_from(g: &GridGpu) -> Grid {
     Grid {
-        origin: Vec3::from_array(g.origin),
+        origin: g.origin,
         cell: g.cell,
-        dims: UVec3::from_array(g.dims),
+        dims: g.dims,
     }
 }
 
@@ -161,25 +160,23 @@ impl TargetFrame {
             None => t.shape().gpu(),
         };
         TargetFrame {
-            rot_x: m.x_axis.extend(0.0).to_array(),
-            rot_y: m.y_axis.extend(0.0).to_array(),
-            rot_z: m.z_axis.extend(0.0).to_array(),
-            pos_scale: pose.position.extend(pose.scale).to_array(),
-            shape,
+            rot_x: m.x_axis.extend(0.0),
+            rot_y: m.y_axis.extend(0.0),
+            rot_z: m.z_axis.extend(0.0),
+            pos_scale: pose.position.extend(pose.scale),
+            shape: Vec4::from_array(shape),
             kind,
             target_id: id as u32,
-            _pad: [0; 2],
         }
     }
 
     fn axes(&self) -> (Vec3, Vec3, Vec3, Vec3, f32) {
-        let v = |a: [f32; 4]| Vec4::from_array(a).truncate();
         (
-            v(self.rot_x),
-            v(self.rot_y),
-            v(self.rot_z),
-            v(self.pos_scale),
-            self.pos_scale[3],
+            self.rot_x.truncate(),
+            self.rot_y.truncate(),
+            self.rot_z.truncate(),
+            self.pos_scale.truncate(),
+            self.pos_scale.w,
         )
     }
 
@@ -199,7 +196,7 @@ impl TargetFrame {
 
     /// WGSL `target_sdf`.
     pub fn sdf(&self, p: Vec3) -> f32 {
-        shape_sdf(self.kind, Vec4::from_array(self.shape), self.to_local(p)) * self.pos_scale[3]
+        shape_sdf(self.kind, self.shape, self.to_local(p)) * self.pos_scale.w
     }
 }
 
@@ -221,13 +218,13 @@ pub fn shape_sdf(kind: u32, s: Vec4, p: Vec3) -> f32 {
 
 impl FrameParams {
     pub fn from_scene(scene: &Scene, frame: u32) -> Self {
-        let mut emit = [[0u32; 4]; 8];
+        let mut emit = [UVec4::ZERO; 8];
         let mut base = 0u64;
         for (e, slot) in emit.iter_mut().enumerate().take(scene.emitters.len()) {
             let (first, count) = scene.emission(e, frame);
             // [3]: the emitter's markers emitted through this frame, the
             // prefix of its slot range (base .. base + markers) that is live.
-            *slot = [first as u32, count as u32, e as u32, (first + count - base) as u32];
+            *slot = UVec4::new(first as u32, count as u32, e as u32, (first + count - base) as u32);
             base += scene.emitters[e].markers;
         }
         let n_emitted = scene.emitted_through(frame) as u32;
@@ -253,6 +250,6 @@ impl FrameParams {
 
     /// Markers this frame emits.
     pub fn emit_count(&self) -> u32 {
-        self.emit.iter().map(|e| e[1]).sum()
+        self.emit.iter().map(|e| e.y).sum()
     }
 }

@@ -57,13 +57,13 @@ pub fn choose_format(formats: &[F]) -> Option<FormatChoice> {
     })
 }
 
-/// Mirrors WGSL `struct Blit`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
-struct BlitParams {
-    scale: [f32; 2],
-    decode: u32,
-    _pad: u32,
+/// Mirrors WGSL `struct Blit` (its `_pad`: encase rounds to the vec2's 8 bytes).
+#[derive(Clone, Copy, Debug, encase::ShaderType)]
+pub struct BlitParams {
+    /// Frame texels per surface pixel.
+    pub scale: glam::Vec2,
+    /// 1: decode the frame's sRGB bytes (a linear surface format).
+    pub decode: u32,
 }
 
 /// The surface's configuration and the blit that fills it.
@@ -157,7 +157,7 @@ impl Presenter {
         })?;
         let uniform = ctx.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("wisp.view_blit"),
-            size: std::mem::size_of::<BlitParams>() as u64,
+            size: <BlitParams as encase::ShaderSize>::SHADER_SIZE.get(),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -195,14 +195,14 @@ impl Presenter {
         target: &wgpu::Texture,
     ) {
         let params = BlitParams {
-            scale: [
+            scale: glam::Vec2::new(
                 frame_size.0 as f32 / target.width() as f32,
                 frame_size.1 as f32 / target.height() as f32,
-            ],
+            ),
             decode: self.choice.decode as u32,
-            _pad: 0,
         };
-        ctx.queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&params));
+        ctx.queue
+            .write_buffer(&self.uniform, 0, &crate::gpu::uniform_bytes(&params));
         let view = target.create_view(&wgpu::TextureViewDescriptor {
             format: Some(self.choice.view),
             ..Default::default()

@@ -68,7 +68,7 @@ pub fn u32s(seed: u32, n: usize) -> Vec<u32> {
 }
 
 /// A uniform buffer holding `v` (twin tests bind it through a stage's binding struct).
-pub fn u<T: bytemuck::Pod>(ctx: &wisp::GpuContext, v: &T) -> wgpu::Buffer {
+pub fn u<T: wisp::gpu::ShaderParams>(ctx: &wisp::GpuContext, v: &T) -> wgpu::Buffer {
     ctx.uniform("test.uniform", v)
 }
 

@@ -21,12 +21,8 @@ struct SplatParams {
     shift: u32,
     // Rounding offset for that shift (2^(shift-1), or 0).
     half: u32,
-    _pad0: u32,
     // 2^FRAC_BITS / cell.
     qscale: f32,
-    _pad1: u32,
-    _pad2: u32,
-    _pad3: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: SplatParams;

@@ -69,9 +69,10 @@ struct RangeParams {
     // Global index of the first particle bound, and how many are bound.
     first: u32,
     len: u32,
-    _pad: u32,
     // Index of this range's first workgroup in partials (marker_stats).
     group_base: u32,
+    // A uniform's struct is a multiple of 16 bytes (the host's encase adds it).
+    _pad: u32,
 }
 
 // One batch of dart throwing (place_darts, place_commit).

@@ -25,7 +25,7 @@ use crate::scene::Integrator;
 use crate::sim::core::Core;
 use crate::sim::params::{RangeParams, SimParams};
 use crate::sim::shared::{sample_vec, v3};
-use glam::{Vec3, Vec4};
+use glam::Vec4;
 
 // ---- CPU twin ----
 
@@ -65,7 +65,7 @@ fn advect_one(sim: &SimParams, velocity: &[Vec4], position: &mut Vec4, prev_vel:
         Integrator::Rk2 => sample_vec(&g, velocity, p.truncate() + (0.5 * sim.dt) * u),
     };
     let mut q = p.truncate() + sim.dt * step;
-    let hi = Vec3::from_array(sim.grid.max);
+    let hi = sim.grid.max();
     if p.truncate().cmpge(g.origin).all() && p.truncate().cmple(hi).all() {
         q = q.clamp(g.origin, hi);
     }
@@ -106,7 +106,6 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
             let vr = RangeParams {
                 first: 0,
                 len: v.vp.capacity,
-                _pad: 0,
                 group_base: 0,
             };
             advect(&sim, &vr, &v.combined, &mut v.pos, &mut v.prev, it);
@@ -224,7 +223,7 @@ impl AdvectGpu {
     ) -> Result<Self> {
         let pl = p.get(integrator);
         let g = core.sim.grid;
-        let texture = velocity_texture_for(ctx, g.dims)?;
+        let texture = velocity_texture_for(ctx, g.dims.to_array())?;
         let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
         let fill = VelocityTextureBinds {
             sim: whole(&core.sim_u),
@@ -254,7 +253,6 @@ impl AdvectGpu {
                 &RangeParams {
                     first: 0,
                     len: cap,
-                    _pad: 0,
                     group_base: 0,
                 },
             );

@@ -28,14 +28,15 @@ use crate::sim::shared::{below, dist2_q, permute, quantize, v3};
 use glam::Vec4;
 
 /// Mirrors WGSL `struct SwapParams` (swap.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+/// Aligned to 16 as WGSL requires of a uniform's struct, so encase adds the
+/// WGSL struct's trailing padding.
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType)]
 pub struct SwapParams {
+    #[align(16)]
     pub pairs: u32,
     pub batch: u32,
     /// 1 when the scene proposes near pairs (`control.swap_pairs = "near"`).
     pub near: u32,
-    pub _pad: u32,
 }
 
 /// Swap batches of one frame: (pairs, batch) for `swaps` proposals over N
@@ -59,7 +60,6 @@ pub fn swap_batches_for(n_controls: u32, swaps: u32, pairs_from: SwapPairs) -> V
             pairs,
             batch,
             near: (pairs_from == SwapPairs::Near) as u32,
-            _pad: 0,
         });
         left -= pairs;
         batch += 1;

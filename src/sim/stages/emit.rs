@@ -15,11 +15,10 @@ use crate::sim::params::{FrameParams, RangeParams, SimParams};
 use glam::{Vec3, Vec4};
 
 /// Mirrors WGSL `struct EmitterGpu` (wgsl/emit/emit.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType)]
 pub struct EmitterGpu {
-    pub center_kind: [f32; 4],
-    pub half: [f32; 4],
+    pub center_kind: Vec4,
+    pub half: Vec4,
 }
 
 impl EmitterGpu {
@@ -31,14 +30,12 @@ impl EmitterGpu {
                 let c = Vec3::from_array(e.center);
                 match e.shape {
                     EmitterShape::Box => EmitterGpu {
-                        center_kind: c.extend(0.0).to_array(),
-                        half: (Vec3::from_array(e.size.unwrap_or([1.0; 3])) * 0.5)
-                            .extend(0.0)
-                            .to_array(),
+                        center_kind: c.extend(0.0),
+                        half: (Vec3::from_array(e.size.unwrap_or([1.0; 3])) * 0.5).extend(0.0),
                     },
                     EmitterShape::Sphere => EmitterGpu {
-                        center_kind: c.extend(1.0).to_array(),
-                        half: [e.radius.unwrap_or(0.5), 0.0, 0.0, 0.0],
+                        center_kind: c.extend(1.0),
+                        half: Vec4::new(e.radius.unwrap_or(0.5), 0.0, 0.0, 0.0),
                     },
                 }
             })
@@ -61,7 +58,7 @@ pub fn emit(
         let mut t = t0;
         let mut slot = 0;
         for e in 0..8 {
-            let c = frame.emit[e][1];
+            let c = frame.emit[e].y;
             if t < c {
                 slot = e;
                 break;
@@ -69,16 +66,16 @@ pub fn emit(
             t -= c;
         }
         let em = frame.emit[slot];
-        let g = em[0] + t;
+        let g = em.x + t;
         if g < rp.first || g >= rp.first + rp.len {
             continue;
         }
-        let src = emitters[em[2] as usize];
+        let src = emitters[em.z as usize];
         let h = hash(sim.seed, 0, 1, g);
-        let centre = Vec4::from_array(src.center_kind).truncate();
-        let p = if src.center_kind[3] < 0.5 {
+        let centre = src.center_kind.truncate();
+        let p = if src.center_kind.w < 0.5 {
             let u = Vec3::new(u01(next(h, 0)), u01(next(h, 1)), u01(next(h, 2)));
-            centre + (u * 2.0 - Vec3::ONE) * Vec4::from_array(src.half).truncate()
+            centre + (u * 2.0 - Vec3::ONE) * src.half.truncate()
         } else {
             let mut q = Vec3::ZERO;
             for k in 0..16 {
@@ -90,7 +87,7 @@ pub fn emit(
             if q.dot(q) > 1.0 {
                 q *= 0.5;
             }
-            centre + q * src.half[0]
+            centre + q * src.half.x
         };
         positions[(g - rp.first) as usize] = p.extend(0.0);
         velocities[(g - rp.first) as usize] = Vec4::ZERO;
@@ -130,7 +127,7 @@ pub struct EmitGpu {
 
 impl EmitGpu {
     pub fn new(ctx: &GpuContext, p: &Pipelines, core: &Core, scene: &Scene) -> Result<Self> {
-        let emitters = crate::twin::upload(ctx, "emitters", &EmitterGpu::from_scene(scene))?;
+        let emitters = crate::twin::upload_shader(ctx, "emitters", &EmitterGpu::from_scene(scene))?;
         let ranges = core
             .ranges
             .iter()

@@ -24,7 +24,7 @@ use crate::sim::core::Core;
 use crate::sim::params::{FrameParams, SimParams};
 use crate::sim::shared::v3;
 use crate::twin;
-use glam::{UVec3, Vec3, Vec4, Vec4Swizzles};
+use glam::{Vec4, Vec4Swizzles};
 
 pub use crate::mesh::bvh::mesh_refit;
 
@@ -32,7 +32,7 @@ pub use crate::mesh::bvh::mesh_refit;
 /// frame parameters, and rest (sampling) or animated (statistics) vertices.
 /// The stats recompute a mesh target's SDF only when this changes.
 pub fn sdf_tag(fp: &FrameParams, rest: bool, deforming: bool) -> Vec<u8> {
-    let mut t = bytemuck::bytes_of(&fp.target).to_vec();
+    let mut t = crate::gpu::uniform_bytes(&fp.target);
     t.push((rest || !deforming) as u8);
     t
 }
@@ -44,7 +44,7 @@ pub fn sdf_tag(fp: &FrameParams, rest: bool, deforming: bool) -> Vec<u8> {
 pub fn mesh_pose(mp: &MeshParams, frame: &FrameParams, keys: &[Vec4], posed: &mut [Vec4]) {
     let t = &frame.target;
     let n = mp.n_verts as usize;
-    let (a, b, s) = (t.shape[1] as usize, t.shape[2] as usize, t.shape[0]);
+    let (a, b, s) = (t.shape.y as usize, t.shape.z as usize, t.shape.x);
     for v in 0..n {
         let l = if mp.rest == 1 {
             keys[v].xyz()
@@ -94,9 +94,9 @@ pub fn target_embed(
 ) {
     for j in 0..sim.n_controls as usize {
         let (t, l) = crate::mesh::tetra::locate_in(
-            Vec3::from_array(loc.origin),
+            loc.origin,
             loc.cell,
-            UVec3::from_array(loc.dims),
+            loc.dims,
             offsets,
             items,
             tets,

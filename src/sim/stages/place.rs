@@ -25,14 +25,13 @@ use crate::sim::shared::below;
 use glam::{IVec3, UVec3, Vec3, Vec4};
 
 /// Mirrors WGSL `struct BatchParams` (place_darts, place_commit).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType)]
 pub struct BatchParams {
-    pub coarse: [u32; 3],
+    pub coarse: UVec3,
     pub size: u32,
-    pub colour: [u32; 3],
+    pub colour: UVec3,
     pub count: u32,
-    pub per_axis: [u32; 3],
+    pub per_axis: UVec3,
     pub batch: u32,
 }
 
@@ -51,11 +50,11 @@ pub fn dart_batches(grid: &Grid, control_radius_cells: u32, rounds: u32) -> Vec<
                 continue;
             }
             out.push(BatchParams {
-                coarse: coarse.to_array(),
+                coarse,
                 size,
-                colour: c.to_array(),
+                colour: c,
                 count,
-                per_axis: per.to_array(),
+                per_axis: per,
                 batch: round * 8 + colour,
             });
         }
@@ -92,7 +91,6 @@ pub fn control_count(sim: &SimParams) -> CountParams {
         slot: 0,
         cap: sim.n_controls,
         add: 1,
-        _pad: 0,
     }
 }
 
@@ -120,10 +118,10 @@ pub fn place_darts(
     darts: &mut [Vec4],
 ) {
     let g = sim.grid();
-    let per = UVec3::from_array(bp.per_axis);
+    let per = bp.per_axis;
     for k in 0..bp.count {
         let kc = UVec3::new(k % per.x, (k / per.x) % per.y, k / (per.x * per.y));
-        let cc = kc * 2 + UVec3::from_array(bp.colour);
+        let cc = kc * 2 + bp.colour;
         let lo = cc * bp.size;
         let ext = (lo + UVec3::splat(bp.size)).min(g.dims) - lo;
         let h = hash(sim.seed, frame.frame, 2 + (bp.batch << 8), k);

@@ -38,8 +38,7 @@ pub const MAX_SIGMA_Q: u32 = 2047;
 pub const KERNEL_PEAK: f64 = 0.2863;
 
 /// Mirrors WGSL `struct VortexParams` (wgsl/shared/vortex.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType)]
 pub struct VortexParams {
     pub bins: GridGpu,
     pub capacity: u32,
@@ -406,7 +405,6 @@ pub fn vortex_count(vp: &VortexParams, add: bool) -> CountParams {
         slot: 1,
         cap: vp.capacity,
         add: add as u32,
-        _pad: 0,
     }
 }
 

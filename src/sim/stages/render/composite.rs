@@ -36,10 +36,10 @@ fn quantise(x: f32) -> f32 {
 /// render target does.
 pub fn composite(r: &RenderParams, order: &[u32], positions: &[Vec4], shade: &[f32], count: usize) -> Vec<u8> {
     let (w, h) = (r.width as usize, r.height as usize);
-    let bg = Vec4::from_array(r.background);
+    let bg = r.background;
     let mut img: Vec<[f32; 3]> = vec![[quantise(bg.x), quantise(bg.y), quantise(bg.z)]; w * h];
-    let m = Mat4::from_cols_array(&r.view_proj);
-    let color = Vec4::from_array(r.color);
+    let m = r.view_proj;
+    let color = r.color;
     for &mi in &order[..count] {
         let p = positions[mi as usize].truncate();
         if !p.is_finite() {
@@ -212,8 +212,8 @@ fn composite_bands(
 ) -> Vec<u8> {
     use rayon::prelude::*;
     let (w, h) = (r.width as usize, r.height as usize);
-    let m = Mat4::from_cols_array(&r.view_proj);
-    let color = Vec4::from_array(r.color);
+    let m = r.view_proj;
+    let color = r.color;
     let n_bands = h.div_ceil(BAND);
     let lists: Vec<Vec<Vec<Sprite>>> = order[..count]
         .par_chunks(chunk.max(1))
@@ -233,7 +233,7 @@ fn composite_bands(
         .collect();
     let unit = unit();
     let k8 = to_u8;
-    let bg = Vec4::from_array(r.background);
+    let bg = r.background;
     let bgk = [k8(bg.x), k8(bg.y), k8(bg.z)];
     let mut img = vec![0u8; w * h * 4];
     img.par_chunks_mut(w * 4 * BAND).enumerate().for_each(|(b, band)| {
@@ -319,13 +319,14 @@ kernel! {
 pub const KERNELS: &[Kernel] = &[GatherBinds::KERNEL];
 
 /// Mirrors WGSL `struct GatherParams` (wgsl/render/composite_gather.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+/// Aligned to 16 as WGSL requires of a uniform's struct, so encase adds the
+/// WGSL struct's trailing padding.
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType)]
 pub struct GatherParams {
+    #[align(16)]
     pub window_len: u32,
     pub piece_first: u32,
     pub piece_len: u32,
-    pub _pad: u32,
 }
 
 /// A compositing render pipeline with vertex entry point `vs` (`vs_direct`
@@ -498,7 +499,6 @@ impl CompositeGpu {
                                     window_len: len as u32,
                                     piece_first: pc.first as u32,
                                     piece_len: pc.len as u32,
-                                    _pad: 0,
                                 },
                             );
                             GatherBinds {
@@ -550,9 +550,9 @@ impl CompositeGpu {
         let bg = self.rp.background;
         let load = match clear {
             true => wgpu::LoadOp::Clear(wgpu::Color {
-                r: bg[0] as f64,
-                g: bg[1] as f64,
-                b: bg[2] as f64,
+                r: bg.x as f64,
+                g: bg.y as f64,
+                b: bg.z as f64,
                 a: 1.0,
             }),
             false => wgpu::LoadOp::Load,
@@ -671,8 +671,8 @@ mod tests {
             width: 97,
             height: 61,
         });
-        rp.color = [0.9, 0.7, 0.5, 0.35];
-        rp.background = [0.1, 0.2, 0.3, 1.0];
+        rp.color = Vec4::new(0.9, 0.7, 0.5, 0.35);
+        rp.background = Vec4::new(0.1, 0.2, 0.3, 1.0);
         rp.particle_size = 0.02;
         rp.strength = 0.8;
         let n = 3000u32;

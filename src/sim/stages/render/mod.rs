@@ -31,17 +31,17 @@ use glam::{IVec3, IVec4, Mat4, Vec3, Vec4};
 pub const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 
 /// Mirrors WGSL `struct RenderParams` (wgsl/shared/render.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+/// (Zeroable: a zero value for tests to fill in.)
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType, bytemuck::Zeroable)]
 pub struct RenderParams {
-    pub light_u: [i32; 4],
-    pub light_v: [i32; 4],
-    pub light_w: [i32; 4],
-    pub cam_f: [i32; 4],
-    pub centre: [f32; 4],
-    pub view_proj: [f32; 16],
-    pub color: [f32; 4],
-    pub background: [f32; 4],
+    pub light_u: IVec4,
+    pub light_v: IVec4,
+    pub light_w: IVec4,
+    pub cam_f: IVec4,
+    pub centre: Vec4,
+    pub view_proj: Mat4,
+    pub color: Vec4,
+    pub background: Vec4,
     pub n_markers: u32,
     pub shadow_res: u32,
     pub shadow_log2: u32,
@@ -57,15 +57,12 @@ pub struct RenderParams {
     pub depth_bits: u32,
     /// 1: occlusion also writes per-marker occluder counts (twin tests).
     pub occluders: u32,
-    /// WGSL rounds the struct up to 16 bytes.
-    pub _pad: [u32; 3],
 }
 
 const RQ_LIMIT: i32 = 8192;
 
-fn axis_q(a: Vec3) -> [i32; 4] {
-    let q = (a * 16384.0).round().as_ivec3();
-    [q.x, q.y, q.z, 0]
+fn axis_q(a: Vec3) -> IVec4 {
+    (a * 16384.0).round().as_ivec3().extend(0)
 }
 
 /// The camera part of `[render]`, and the picture's size in pixels. Only the
@@ -136,8 +133,7 @@ impl RenderParams {
         let aspect = c.width as f32 / c.height as f32;
         let fov = c.fov.to_radians();
         self.cam_f = axis_q(f);
-        self.view_proj =
-            (Mat4::perspective_rh(fov, aspect, 0.01, 100.0) * Mat4::look_at_rh(eye, at, up)).to_cols_array();
+        self.view_proj = Mat4::perspective_rh(fov, aspect, 0.01, 100.0) * Mat4::look_at_rh(eye, at, up);
         self.px_scale = c.height as f32 / (2.0 * (fov * 0.5).tan());
         self.width = c.width;
         self.height = c.height;
@@ -158,11 +154,11 @@ impl RenderParams {
             light_u: axis_q(u),
             light_v: axis_q(v),
             light_w: axis_q(w),
-            cam_f: [0; 4],
-            centre: centre.extend(qscale).to_array(),
-            view_proj: [0.0; 16],
-            color: Vec3::from_array(r.color).extend(r.opacity).to_array(),
-            background: Vec3::from_array(r.background).extend(1.0).to_array(),
+            cam_f: IVec4::ZERO,
+            centre: centre.extend(qscale),
+            view_proj: Mat4::ZERO,
+            color: Vec3::from_array(r.color).extend(r.opacity),
+            background: Vec3::from_array(r.background).extend(1.0),
             n_markers: scene.total_markers() as u32,
             shadow_res: r.shadow_resolution,
             shadow_log2: r.shadow_resolution.trailing_zeros(),
@@ -177,21 +173,20 @@ impl RenderParams {
             bias: (2.0 * r.particle_size / radius * 67_108_864.0) as i32,
             depth_bits: r.depth_bits,
             occluders: 0,
-            _pad: [0; 3],
         }
     }
 }
 
 /// WGSL `render_q`.
 pub fn render_q(r: &RenderParams, p: Vec3) -> IVec3 {
-    let c = Vec4::from_array(r.centre);
+    let c = r.centre;
     crate::grid::floor3((p - c.truncate()) * c.w)
         .clamp(Vec3::splat(-(RQ_LIMIT as f32)), Vec3::splat(RQ_LIMIT as f32))
         .as_ivec3()
 }
 
-pub fn idot(a: IVec3, b: [i32; 4]) -> i32 {
-    a.dot(IVec4::from_array(b).truncate())
+pub fn idot(a: IVec3, b: IVec4) -> i32 {
+    a.dot(b.truncate())
 }
 
 /// WGSL `light_texel`: (x, y) or None, and the depth key.
@@ -425,7 +420,8 @@ impl RenderGpu {
             self.composite.resize(ctx, &rp)?;
         }
         self.rp = rp;
-        ctx.queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&self.rp));
+        ctx.queue
+            .write_buffer(&self.uniform, 0, &crate::gpu::uniform_bytes(&self.rp));
         Ok(())
     }
 
