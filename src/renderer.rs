@@ -18,7 +18,7 @@
 //! each frame and adds only the sort and gather for the app's camera.
 
 use crate::error::{Result, WispError};
-use crate::gpu::{whole, GpuContext};
+use crate::gpu::{uniform_bytes, whole, GpuContext};
 use crate::prims::Primitives;
 use crate::scene::Render;
 use crate::sim::core::marker_ranges;
@@ -26,7 +26,7 @@ use crate::sim::stages::render::composite::{GatherBinds, GatherParams};
 use crate::sim::stages::render::depth_sort::DepthSortGpu;
 use crate::sim::stages::render::occlusion::OcclusionGpu;
 use crate::sim::stages::render::shadow_map::ShadowMapGpu;
-use crate::sim::stages::render::{axis_q, Pipelines, RenderInputs, RenderParams};
+use crate::sim::stages::render::{axis_q, DrawParams, Pipelines, RenderInputs, RenderParams};
 use crate::sim::Simulation;
 use crate::split::{Layout, Limits, SplitBuffer};
 use glam::{Mat4, UVec2, Vec3};
@@ -157,21 +157,6 @@ impl SmokeCamera {
             false => Err(bad("a view matrix with no forward direction")),
         }
     }
-}
-
-/// Mirrors WGSL `struct DrawParams` (wgsl/render/smoke_draw.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub(crate) struct DrawParams {
-    pub view: [f32; 16],
-    pub proj: [f32; 16],
-    pub color: [f32; 4],
-    pub viewport: [f32; 2],
-    pub particle_size: f32,
-    pub strength: f32,
-    pub clip_gl: u32,
-    /// WGSL rounds the struct up to 16 bytes.
-    pub _pad: [u32; 3],
 }
 
 /// One window of the back-to-front order: its sprites (a binding of at most
@@ -349,17 +334,16 @@ impl SmokeRenderer {
         let s = &mut self.slots[k];
         s.rp.cam_f = axis_q(forward);
         let dp = DrawParams {
-            view: camera.view.to_cols_array(),
-            proj: camera.proj.to_cols_array(),
-            color: Vec3::from_array(s.look.color).extend(s.look.opacity).to_array(),
-            viewport: camera.viewport.as_vec2().to_array(),
+            view: camera.view,
+            proj: camera.proj,
+            color: Vec3::from_array(s.look.color).extend(s.look.opacity),
+            viewport: camera.viewport.as_vec2(),
             particle_size: s.look.particle_size,
             strength: s.look.shadow_strength,
             clip_gl: (camera.clip_depth == ClipDepth::NegOneToOne) as u32,
-            _pad: [0; 3],
         };
-        self.ctx.queue.write_buffer(&s.ru, 0, bytemuck::bytes_of(&s.rp));
-        self.ctx.queue.write_buffer(&s.du, 0, bytemuck::bytes_of(&dp));
+        self.ctx.queue.write_buffer(&s.ru, 0, &uniform_bytes(&s.rp));
+        self.ctx.queue.write_buffer(&s.du, 0, &uniform_bytes(&dp));
         if let Some((shadow_map, occlusion)) = &s.own {
             if s.shaded != Some(sim.frame()) {
                 shadow_map.record(p, enc);
@@ -442,7 +426,7 @@ impl SmokeRenderer {
             (None, None) => unreachable!("one of the two is made above"),
         };
         let depth_sort = DepthSortGpu::new(ctx, p, &self.prims, &inp, &layout, &ranges, &rp, &ru)?;
-        let du = ctx.uniform("wisp.smoke.draw", &DrawParams::zeroed());
+        let du = ctx.uniform("wisp.smoke.draw", &DrawParams::default());
         let per_window = (ctx.max_binding() / 16).clamp(1, u32::MAX as u64);
         let mut windows = Vec::new();
         let mut bytes = 0u64;
@@ -461,7 +445,6 @@ impl SmokeRenderer {
                             window_len: len as u32,
                             piece_first: pc.first as u32,
                             piece_len: pc.len as u32,
-                            _pad: 0,
                         },
                     );
                     GatherBinds {
@@ -520,8 +503,6 @@ impl SmokeRenderer {
         })
     }
 }
-
-use bytemuck::Zeroable;
 
 /// The draw pipeline for one target set.
 fn pipeline(ctx: &GpuContext, t: &SmokeTarget) -> Result<wgpu::RenderPipeline> {

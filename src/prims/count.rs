@@ -7,17 +7,17 @@ use crate::gpu::whole;
 use crate::kernel::kernel;
 
 /// Mirrors WGSL `struct CountParams` (wgsl/prims/count_add.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+/// Aligned to 16 as WGSL requires of a uniform's struct, so encase adds the
+/// WGSL struct's trailing padding.
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType)]
 pub struct CountParams {
+    #[align(16)]
     /// The counter updated (index into `counters`).
     pub slot: u32,
     /// The most it may hold.
     pub cap: u32,
     /// Non-zero: add the total to the counter; zero: set it to the total.
     pub add: u32,
-    /// Padding to the WGSL layout.
-    pub _pad: u32,
 }
 
 /// Twin of `count_add.wgsl`.

@@ -165,15 +165,15 @@ pub fn key_to_float(k: u32) -> f32 {
 }
 
 /// Mirrors WGSL `struct FloatKeyParams` (wgsl/prims/float_keys.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+/// Aligned to 16 as WGSL requires of a uniform's struct, so encase adds the
+/// WGSL struct's trailing padding.
+#[derive(Clone, Copy, Debug, encase::ShaderType)]
 pub struct FloatKeyParams {
+    #[align(16)]
     /// Values to turn into keys.
     pub n: u32,
     /// Non-zero: keys inverted, so the largest value sorts first.
     pub descending: u32,
-    /// Padding to the WGSL layout.
-    pub _pad: [u32; 2],
 }
 
 /// Twin of `float_keys.wgsl`.
@@ -185,8 +185,7 @@ pub fn float_keys(params: &FloatKeyParams, values: &[f32], keys: &mut [u32]) {
 }
 
 /// Mirrors WGSL `struct RadixParams` (radix_histogram.wgsl and radix_scatter.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType)]
 pub struct RadixParams {
     /// Keys in this piece.
     pub n: u32,
@@ -767,7 +766,6 @@ impl FloatKeyPlan {
             &FloatKeyParams {
                 n,
                 descending: descending as u32,
-                _pad: [0; 2],
             },
         );
         let bind = p.ctx.bind(

@@ -57,8 +57,7 @@ impl SplatScale {
 }
 
 /// Mirrors WGSL `struct SplatParams` (wgsl/prims/splat.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Debug, encase::ShaderType)]
 pub struct SplatParams {
     /// The grid splatted into.
     pub grid: GridGpu,
@@ -68,12 +67,8 @@ pub struct SplatParams {
     pub shift: u32,
     /// Half of 2^`shift` (0 when `shift` is 0): weights round to nearest.
     pub half: u32,
-    /// Padding to the WGSL layout.
-    pub _pad0: u32,
     /// Fixed-point coordinate units per domain unit: 2^[`FRAC_BITS`] / cell.
     pub qscale: f32,
-    /// Padding to the WGSL layout.
-    pub _pad1: [u32; 3],
 }
 
 impl SplatParams {
@@ -85,10 +80,8 @@ impl SplatParams {
             n,
             shift,
             half: if shift > 0 { 1 << (shift - 1) } else { 0 },
-            _pad0: 0,
             // Exact: a power of two times inv_cell.
             qscale: ONE as f32 * grid.inv_cell(),
-            _pad1: [0; 3],
         }
     }
 }
@@ -98,8 +91,8 @@ impl SplatParams {
 /// particles skipped for a non-finite position.
 pub fn splat(params: &SplatParams, points: &[Vec4], grid: &mut [i32], status: &mut [u32; 2]) {
     let g = &params.grid;
-    let origin = Vec3::from_array(g.origin);
-    let dims = IVec3::from_array(g.dims.map(|d| d as i32));
+    let origin = g.origin;
+    let dims = g.dims.as_ivec3();
     for p in &points[..params.n as usize] {
         let p = p.truncate();
         if !p.is_finite() {
