@@ -40,12 +40,12 @@ pub struct Options {
 impl Default for Options {
     fn default() -> Self {
         Options {
-            frames: 90,
+            frames: 48,
             width: 640,
             height: 480,
             formats: vec![wgpu::TextureFormat::Rgba8UnormSrgb],
             samples: 4,
-            markers: 150_000,
+            markers: 100_000,
             layers: false,
             balls: Vec::new(),
         }
@@ -392,6 +392,15 @@ pub async fn render(o: &Options, mut frame: impl FnMut(&Frame) -> Result<(), Err
             }
         }
         queue.submit(Some(enc.finish()));
+        if f == 0 && !o.layers {
+            let mb = |b: u64| b as f64 / 1048576.0;
+            println!(
+                "scene: {} markers; the renderer keeps {:.1} MiB for them, {:.1} bytes a marker",
+                scene.total_markers(),
+                mb(outputs[0].smoke.bytes_for(&sim)),
+                outputs[0].smoke.bytes_for(&sim) as f64 / scene.total_markers() as f64
+            );
+        }
         let markers = match o.layers {
             true => sim.markers()?,
             false => Vec::new(),

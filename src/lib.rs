@@ -73,3 +73,8 @@ pub use prims::Primitives;
 pub use renderer::{SmokeCamera, SmokeRenderer, SmokeTarget};
 pub use sim::Simulation;
 pub use split::{Layout, SplitBuffer};
+
+// The README's library snippet, compiled as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;
