@@ -1,6 +1,9 @@
 //! The depth sort (integer depth keys + GPU radix sort) against a CPU sort at
 //! 10^5 to 4·10^6 markers, and the whole render (shadow map, occlusion, depth
-//! sort, composite) at two shadow-map sizes, GPU beside the CPU twins.
+//! sort, composite) at two shadow-map sizes, GPU beside the CPU twins; and
+//! `SmokeRenderer` drawing a simulation into an app's 640×480 pass with a
+//! depth buffer (the sort for the app's camera, the gather and the draw: what
+//! each redraw costs; the shadows are the simulation's).
 //!
 //! `cargo bench --bench render` (sizes: `WISP_BENCH_SIZES=1e5,1e6`).
 
@@ -169,6 +172,93 @@ fn main() {
                 c,
                 c / g
             );
+            if shadow == 512 {
+                let g = app_pass(&ctx, &sc, &mut timer);
+                println!("{:<34} {:>9} {:>10.3} {:>10} {:>9}", "SmokeRenderer redraw, 640x480", n, g, "-", "-");
+            }
         }
     }
+}
+
+/// One frame of `sc` simulated, then the best of several redraws through
+/// `SmokeRenderer` (prepare: sort for the app's camera and gather; draw into a
+/// 640×480 pass with a depth buffer).
+fn app_pass(ctx: &GpuContext, sc: &Scene, timer: &mut Option<GpuTimer>) -> f64 {
+    use wisp::renderer::SmokeCamera;
+    let (w, h) = (640u32, 480u32);
+    let mut sim = wisp::Simulation::gpu(sc, ctx).expect("simulation");
+    sim.step().expect("a frame");
+    let target = wisp::SmokeTarget::new(wgpu::TextureFormat::Rgba8Unorm, Some(wgpu::TextureFormat::Depth32Float));
+    let mut smoke = wisp::SmokeRenderer::new(ctx, target).expect("renderer");
+    let tex = |format| {
+        ctx.device
+            .create_texture(&wgpu::TextureDescriptor {
+                label: Some("bench.target"),
+                size: wgpu::Extent3d {
+                    width: w,
+                    height: h,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+                view_formats: &[],
+            })
+            .create_view(&Default::default())
+    };
+    let (color, depth) = (tex(target.color), tex(wgpu::TextureFormat::Depth32Float));
+    let view = glam::Mat4::look_at_rh(glam::Vec3::new(0.0, 0.3, 2.7), glam::Vec3::ZERO, glam::Vec3::Y);
+    let proj = glam::Mat4::perspective_rh(40f32.to_radians(), w as f32 / h as f32, 0.01, 100.0);
+    let cam = SmokeCamera::new(view, proj, glam::UVec2::new(w, h));
+    let mut record = |enc: &mut wgpu::CommandEncoder| {
+        smoke.prepare(&sim, enc, &cam).expect("prepare");
+        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("bench.pass"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &color,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        smoke.draw(&mut pass);
+    };
+    let mut best = f64::INFINITY;
+    for i in 0..4 {
+        let mut enc = ctx.encoder("bench.app");
+        let ms = match timer.as_mut() {
+            Some(t) => {
+                t.span(&mut enc, "x", |e| record(e));
+                t.finish(ctx, enc).expect("timestamps")[0].1
+            }
+            None => {
+                let t0 = Instant::now();
+                record(&mut enc);
+                ctx.submit_and_wait(enc).expect("submit");
+                t0.elapsed().as_secs_f64() * 1e3
+            }
+        };
+        // The first includes the renderer's buffers and the simulation's
+        // shadows being taken over: not a redraw.
+        if i > 0 {
+            best = best.min(ms);
+        }
+    }
+    best
 }
