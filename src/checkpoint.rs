@@ -227,7 +227,7 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<Meta> {
     if meta.scene_fingerprint != want {
         return Err(corrupt(
             path,
-            "it was written for another scene (or another seed or render setting); resume with the scene and options that wrote it",
+            "it was written for another scene (or another seed, render setting or --set override); resume with the scene and options that wrote it",
         ));
     }
     let expected = sim.state_sections();

@@ -77,6 +77,15 @@ enum Command {
         /// The scene file (not needed with --resume: the checkpoint names it).
         #[arg(required_unless_present = "resume")]
         scene: Option<PathBuf>,
+        /// Override a scene key, KEY=VALUE: the key dotted as in the scene
+        /// format (control.attraction, emitter[0].markers,
+        /// target[1].keyframe[0].position, render.camera_fov), the value TOML
+        /// (20, [0,1,0], '"box"'). Repeatable; the last of a key wins. The value
+        /// meets every check a file's does; a key the file leaves out may be set.
+        /// With --resume, give the overrides the run was started with: a
+        /// checkpoint taken with other overrides (or none) is refused.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
         /// Frames: N (the first N, default the scene's `frames`), or a range
         /// A..B (frames A to B-1) or A..=B (A to B) of the run, written alone
         /// (started from the latest checkpoint at or before A with --resume,
@@ -131,6 +140,13 @@ enum Command {
     /// Per-stage milliseconds for each backend and marker count, and the GPU/CPU ratio.
     Bench {
         scene: PathBuf,
+        /// Override a scene key, KEY=VALUE: the key dotted as in the scene
+        /// format (control.attraction, emitter[0].markers,
+        /// target[1].keyframe[0].position, render.camera_fov), the value TOML
+        /// (20, [0,1,0], '"box"'). Repeatable; the last of a key wins. The value
+        /// meets every check a file's does; a key the file leaves out may be set.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
         /// Marker counts (the scene's emitters scaled to each, all emitted on frame 0).
         #[arg(long, value_delimiter = ',', default_value = "1e5,1e6,4e6")]
         markers: Vec<String>,
@@ -154,6 +170,13 @@ enum Command {
     /// it costs; DIR/accuracy.json, DIR/accuracy.md and DIR/accuracy.png.
     Accuracy {
         scene: PathBuf,
+        /// Override a scene key, KEY=VALUE: the key dotted as in the scene
+        /// format (control.attraction, emitter[0].markers,
+        /// target[1].keyframe[0].position, render.camera_fov), the value TOML
+        /// (20, [0,1,0], '"box"'). Repeatable; the last of a key wins. The value
+        /// meets every check a file's does; a key the file leaves out may be set.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
         /// Knobs to measure (default: every knob the scene uses); `name=v1:v2:v3`
         /// measures those values instead of the knob's ladder.
         #[arg(long, value_delimiter = ',')]
@@ -169,7 +192,16 @@ enum Command {
     },
     /// Without running: the stages the scene runs, each buffer and its size,
     /// bytes per marker, total device memory, and whether the adapter holds it.
-    Plan { scene: PathBuf },
+    Plan {
+        scene: PathBuf,
+        /// Override a scene key, KEY=VALUE: the key dotted as in the scene
+        /// format (control.attraction, emitter[0].markers,
+        /// target[1].keyframe[0].position, render.camera_fov), the value TOML
+        /// (20, [0,1,0], '"box"'). Repeatable; the last of a key wins. The value
+        /// meets every check a file's does; a key the file leaves out may be set.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
     /// The simulation live in a window, restarted when the scene file or its
     /// meshes are saved. Mouse: left drag orbits, right (or shift) drag pans,
     /// wheel zooms. Keys: space pause, . one frame, r restart, l loop at the
@@ -178,6 +210,13 @@ enum Command {
     #[cfg(feature = "view")]
     View {
         scene: PathBuf,
+        /// Override a scene key, KEY=VALUE: the key dotted as in the scene
+        /// format (control.attraction, emitter[0].markers,
+        /// target[1].keyframe[0].position, render.camera_fov), the value TOML
+        /// (20, [0,1,0], '"box"'). Repeatable; the last of a key wins. The value
+        /// meets every check a file's does; a key the file leaves out may be set.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
         /// auto and gpu: the window's GPU device; cpu: the CPU twin, its frames uploaded.
         #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
         backend: BackendArg,
@@ -246,6 +285,7 @@ impl From<WispError> for Failure {
     fn from(e: WispError) -> Self {
         let code = match e {
             WispError::Scene { .. }
+            | WispError::Override { .. }
             | WispError::Mesh { .. }
             | WispError::InvalidParameter { .. }
             | WispError::Io { .. }
@@ -279,6 +319,7 @@ pub fn main() -> ExitCode {
         })(),
         Command::Run {
             scene,
+            set,
             frames,
             backend,
             seed,
@@ -294,6 +335,7 @@ pub fn main() -> ExitCode {
             no_render,
         } => run(RunArgs {
             scene,
+            set,
             frames,
             backend,
             seed,
@@ -310,30 +352,33 @@ pub fn main() -> ExitCode {
                 no_render,
             },
         }),
-        Command::Plan { scene } => plan(&scene),
+        Command::Plan { scene, set } => plan(&scene, &set),
         #[cfg(feature = "view")]
         Command::View {
             scene,
+            set,
             backend,
             seed,
             frames,
             screenshot,
-        } => view(scene, backend, seed, frames, screenshot),
+        } => view(scene, &set, backend, seed, frames, screenshot),
         Command::Bench {
             scene,
+            set,
             markers,
             backend,
             warmup,
             frames,
             json,
-        } => bench(&scene, &markers, &backend, warmup, frames, json),
+        } => bench(&scene, &set, &markers, &backend, warmup, frames, json),
         Command::Accuracy {
             scene,
+            set,
             knobs,
             quick,
             backend,
             out,
-        } => accuracy(&scene, &knobs, quick, backend, &out),
+        } => accuracy(&scene, &set, &knobs, quick, backend, &out),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -346,8 +391,14 @@ pub fn main() -> ExitCode {
     }
 }
 
-fn load(path: &Path, seed: Option<u32>) -> Result<crate::scene::Scene, Failure> {
-    let mut scene = crate::scene::Scene::load(path)?;
+/// `--set`'s arguments, each checked for its KEY=VALUE form (the values are
+/// checked when the scene is read).
+fn overrides(set: &[String]) -> Result<Vec<crate::scene::Override>, Failure> {
+    Ok(crate::scene::Override::parse_all(set)?)
+}
+
+fn load(path: &Path, seed: Option<u32>, set: &[String]) -> Result<crate::scene::Scene, Failure> {
+    let mut scene = crate::scene::Scene::load_with(path, &overrides(set)?)?;
     if let Some(s) = seed {
         scene.seed = s;
     }
@@ -399,6 +450,7 @@ fn backend_words(k: BackendKind) -> &'static str {
 /// `wisp run`'s arguments.
 struct RunArgs {
     scene: Option<PathBuf>,
+    set: Vec<String>,
     frames: Option<String>,
     backend: Option<BackendArg>,
     seed: Option<u32>,
@@ -428,6 +480,8 @@ fn install_stop() -> std::sync::Arc<std::sync::atomic::AtomicUsize> {
 
 fn run(a: RunArgs) -> Result<(), Failure> {
     use crate::runner::{self, FrameRange, RunOptions};
+    // Malformed overrides are refused before anything else happens.
+    overrides(&a.set)?;
     // `..B` (or `..=B`): run (with --resume, go on) to frame B, then stop
     // with a checkpoint as a signal would, so that a later --resume goes on.
     let open_start = a.frames.as_deref().is_some_and(|f| f.trim_start().starts_with(".."));
@@ -448,6 +502,7 @@ fn run(a: RunArgs) -> Result<(), Failure> {
             let first = range_arg.map(|r| r.first);
             let mut tell = |m: &str| say!("{m}");
             let (opts, path, meta) = runner::resume_options(dir, first, &mut tell)?;
+            runner::same_overrides(&opts.set, &a.set, &path)?;
             say!(
                 "wisp: {} holds frame {} of {}",
                 path.display(),
@@ -479,6 +534,7 @@ fn run(a: RunArgs) -> Result<(), Failure> {
             let abs = std::fs::canonicalize(&path).unwrap_or(path.clone());
             let opts = RunOptions {
                 scene: abs,
+                set: a.set.clone(),
                 seed: a.seed,
                 no_render: a.images.no_render,
                 export: a
@@ -510,7 +566,7 @@ fn run(a: RunArgs) -> Result<(), Failure> {
     }
     // Messages name the scene as the user spelled it; checkpoints record it absolute.
     let shown = a.scene.clone().unwrap_or_else(|| options.scene.clone());
-    let mut scene = load(&shown, options.seed)?;
+    let mut scene = load(&shown, options.seed, &options.set)?;
     if options.no_render {
         scene.render = None;
     }
@@ -638,6 +694,7 @@ fn run(a: RunArgs) -> Result<(), Failure> {
 #[cfg(feature = "view")]
 fn view(
     path: PathBuf,
+    set: &[String],
     backend: BackendArg,
     seed: Option<u32>,
     frames: Option<u32>,
@@ -648,6 +705,7 @@ fn view(
             .join(path.file_stem().unwrap_or_default())
             .join("snapshots"),
         scene_path: path,
+        set: overrides(set)?,
         // The CPU backend and the twin compute the same bits; the window shows either.
         cpu: matches!(backend, BackendArg::Cpu | BackendArg::Twin),
         auto: backend == BackendArg::Auto,
@@ -655,13 +713,13 @@ fn view(
         frames,
         screenshot,
     };
-    let scene = opts.prepare(load(&opts.scene_path, seed)?)?;
+    let scene = opts.prepare(load(&opts.scene_path, seed, set)?)?;
     Ok(crate::view::run(opts, scene)?)
 }
 
-fn plan(path: &Path) -> Result<(), Failure> {
+fn plan(path: &Path, set: &[String]) -> Result<(), Failure> {
     use crate::sim::memory;
-    let scene = load(path, None)?;
+    let scene = load(path, None, set)?;
     let grid = scene.grid();
     out!(
         "scene {} ({}): {} frames, {} markers, {} control particles, grid {}x{}x{} cells of {:.4}",
@@ -675,6 +733,13 @@ fn plan(path: &Path) -> Result<(), Failure> {
         grid.dims.z,
         grid.cell
     );
+    if !set.is_empty() {
+        let shown: Vec<String> = set
+            .iter()
+            .map(|a| format!("--set {}", shell_word(Path::new(a))))
+            .collect();
+        out!("overrides (in order, the last of a key winning): {}", shown.join(" "));
+    }
     out!("stages, in frame order (module; kernels under wgsl/; when):");
     for s in sim::schedule(&scene) {
         out!("  {:<17} {}", s.name, s.module);
@@ -817,13 +882,14 @@ fn human(b: u64) -> String {
 
 fn bench(
     path: &Path,
+    set: &[String],
     markers: &[String],
     backends: &[BenchBackend],
     warmup: u32,
     frames: u32,
     json: Option<PathBuf>,
 ) -> Result<(), Failure> {
-    let scene = load(path, None)?;
+    let scene = load(path, None, set)?;
     let mut counts = Vec::new();
     for m in markers {
         let v: f64 = m
@@ -928,9 +994,16 @@ fn bench(
     Ok(())
 }
 
-fn accuracy(path: &Path, knobs: &[String], quick: bool, backend: AccuracyBackend, out: &Path) -> Result<(), Failure> {
+fn accuracy(
+    path: &Path,
+    set: &[String],
+    knobs: &[String],
+    quick: bool,
+    backend: AccuracyBackend,
+    out: &Path,
+) -> Result<(), Failure> {
     use crate::accuracy::{self, Backend, Options, Request};
-    let scene = load(path, None)?;
+    let scene = load(path, None, set)?;
     crate::runner::writable_dir(out)?;
     let opts = Options {
         knobs: knobs

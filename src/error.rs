@@ -119,6 +119,23 @@ pub enum WispError {
         message: String,
     },
 
+    /// A `--set KEY=VALUE` scene override that cannot be used: malformed, an
+    /// unknown key, a value of the wrong type or out of range. Names the
+    /// override as typed and, where the fault is deeper in its value (or in
+    /// the table it is in), the key at fault.
+    #[error("--set {arg}: {}{message}", if key.is_empty() { String::new() } else { format!("{key}: ") })]
+    Override {
+        /// The override as given, `KEY=VALUE`.
+        arg: String,
+        /// The dotted key at fault when it is not the override's own key
+        /// (a key inside a table value, or the table the key is in); else empty.
+        key: String,
+        /// The scene file the override applies to.
+        file: PathBuf,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
+
     /// A mesh file that cannot be a target (names the file and why).
     #[error("{}: {message}", file.display())]
     Mesh {

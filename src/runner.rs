@@ -9,7 +9,7 @@
 use crate::checkpoint::{self, Meta};
 use crate::error::{Result, WispError};
 use crate::export;
-use crate::scene::Scene;
+use crate::scene::{Override, Scene};
 use crate::sim::{BackendKind, FrameStats, Simulation};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -33,6 +33,10 @@ pub struct RunOptions {
     /// gives it: a path that is not UTF-8 (legal on Unix) is kept as bytes.
     #[serde(with = "os_path")]
     pub scene: PathBuf,
+    /// The scene overrides (`--set KEY=VALUE`, as given, in order); left
+    /// out of the record when there are none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub set: Vec<String>,
     pub seed: Option<u32>,
     pub no_render: bool,
     pub export: Vec<Export>,
@@ -186,7 +190,7 @@ pub struct Run<'a> {
 
 /// The scene as the options make it.
 pub fn load(options: &RunOptions) -> Result<Scene> {
-    let mut scene = Scene::load(&options.scene)?;
+    let mut scene = Scene::load_with(&options.scene, &Override::parse_all(&options.set)?)?;
     if let Some(s) = options.seed {
         scene.seed = s;
     }
@@ -210,6 +214,44 @@ pub fn resume_options(
         source: std::io::Error::new(std::io::ErrorKind::InvalidData, format!("its run options: {e}")),
     })?;
     Ok((opts, path, meta))
+}
+
+/// Refuse to continue from `checkpoint`, taken with the overrides
+/// `recorded`, with other overrides `given` (what each sets in the end is
+/// compared, so a repeated key counts once, its last value).
+pub fn same_overrides(recorded: &[String], given: &[String], checkpoint: &Path) -> Result<()> {
+    let (r, g) = (Override::parse_all(recorded)?, Override::parse_all(given)?);
+    let (r, g) = (crate::scene::effective(&r), crate::scene::effective(&g));
+    let mut differ = Vec::new();
+    for (k, v) in &r {
+        match g.iter().find(|(x, _)| x == k) {
+            Some((_, w)) if w == v => {}
+            Some((_, w)) => differ.push(format!("{k}: the checkpoint's {v}, here {w}")),
+            None => differ.push(format!("{k}: the checkpoint's {v}, here not set")),
+        }
+    }
+    for (k, w) in &g {
+        if !r.iter().any(|(x, _)| x == k) {
+            differ.push(format!("{k}: not set in the checkpoint's run, here {w}"));
+        }
+    }
+    if differ.is_empty() {
+        return Ok(());
+    }
+    let list = |s: &[String]| match s.is_empty() {
+        true => "none".to_string(),
+        false => s.iter().map(|a| format!("--set {a}")).collect::<Vec<_>>().join(" "),
+    };
+    Err(WispError::invalid(
+        "--set",
+        list(given),
+        &format!(
+            "the overrides {} was taken with ({}); they differ in {}; resume with the same --set options, or start the run again",
+            checkpoint.display(),
+            list(recorded),
+            differ.join("; ")
+        ),
+    ))
 }
 
 fn io(p: &Path) -> impl Fn(std::io::Error) -> WispError + '_ {
@@ -255,6 +297,11 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
             true => from.clone(),
             false => checkpoint::latest_usable(from, before, run.say)?.0,
         };
+        let recorded: RunOptions = serde_json::from_value(checkpoint::read_meta(&path)?.run).map_err(|e| WispError::Io {
+            path: path.clone(),
+            source: std::io::Error::new(std::io::ErrorKind::InvalidData, format!("its run options: {e}")),
+        })?;
+        same_overrides(&recorded.set, &opts.set, &path)?;
         let meta = checkpoint::restore(&path, sim)?;
         if meta.backend != sim.backend().name() && !(same_results(&meta.backend) && same_results(sim.backend().name()))
         {
@@ -300,6 +347,10 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
     let preview_every = n.div_ceil(60).max(1);
     let (mut sheet, mut gif_frames) = (Vec::new(), Vec::new());
     let fingerprint = checkpoint::fingerprint(sim.scene());
+    let set_json = match opts.set.is_empty() {
+        true => None,
+        false => Some(serde_json::to_string(&opts.set).map_err(|e| WispError::invalid("--set", e, "serialisable"))?),
+    };
     let meta_run = serde_json::to_value(opts).map_err(|e| WispError::invalid("run options", e, "serialisable"))?;
     let checkpoint_at = |sim: &mut Simulation, lines: &[String]| -> Result<PathBuf> {
         let f = sim.frame();
@@ -326,7 +377,12 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
             let s = sim.stats()?;
             let writing = f >= range.first;
             if writing {
-                let line = serde_json::to_string(&s).map_err(|e| WispError::invalid("stats", e, "serialisable"))?;
+                let mut line =
+                    serde_json::to_string(&s).map_err(|e| WispError::invalid("stats", e, "serialisable"))?;
+                // The overrides, on every line (none: the line as without them).
+                if let Some(set) = &set_json {
+                    line.insert_str(line.len() - 1, &format!(",\"set\":{set}"));
+                }
                 lines.push(line);
                 // The whole run's export frames, so a range writes the same files.
                 let exported = f % opts.every == 0 || f + 1 == total;

@@ -2,26 +2,199 @@
 //! only from exactly three numbers, and parse errors located by dotted key
 //! (`target[1].keyframe[0].position`) with line and column.
 
+use super::set::{Override, Part};
 use super::Scene;
 use crate::error::WispError;
 use serde::de::{self, Deserialize, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
 use std::collections::HashMap;
 use std::fmt;
 use std::path::Path;
+use toml::de::{DeTable, DeValue};
+use toml::Spanned;
 
 /// Parse scene text (not yet checked).
 pub(super) fn read(text: &str, path: &Path) -> Result<Scene, WispError> {
     bounded(text, path)?;
-    toml::from_str(text).map_err(|e| {
-        let at = e.span().map(|s| s.start);
-        let (line, col) = at.map(|o| line_col(text, o)).unwrap_or((0, 0));
-        WispError::Scene {
-            file: path.to_path_buf(),
-            key: error_key(e.message(), text, at),
-            line: (line > 0).then_some((line, col)),
-            message: e.message().trim().to_string(),
+    toml::from_str(text).map_err(|e| located(&e, text, path))
+}
+
+/// A TOML error in the file's text, by line and dotted key.
+fn located(e: &toml::de::Error, text: &str, path: &Path) -> WispError {
+    let at = e.span().map(|s| s.start);
+    let (line, col) = at.map(|o| line_col(text, o)).unwrap_or((0, 0));
+    WispError::Scene {
+        file: path.to_path_buf(),
+        key: error_key(e.message(), text, at),
+        line: (line > 0).then_some((line, col)),
+        message: e.message().trim().to_string(),
+    }
+}
+
+/// Parse scene text with overrides applied to its document (not yet
+/// checked). Each override's key and value are parsed as if they followed
+/// the file's text, so their spans lie past its end: an error there is the
+/// override's, one within the file is located in the file as [`read`] does.
+pub(super) fn read_with(text: &str, path: &Path, set: &[Override]) -> Result<Scene, WispError> {
+    if set.is_empty() {
+        return read(text, path);
+    }
+    bounded(text, path)?;
+    let mut full = String::with_capacity(text.len() + set.iter().map(|o| o.arg().len() + 2).sum::<usize>());
+    full.push_str(text);
+    // Per override: where its key and its value are in `full`.
+    let mut at = Vec::with_capacity(set.len());
+    for o in set {
+        full.push('\n');
+        let k0 = full.len();
+        full.push_str(&o.key());
+        let k1 = full.len();
+        full.push('=');
+        let v0 = full.len();
+        full.push_str(o.value());
+        at.push((k0..k1, v0..full.len()));
+    }
+    for (o, (_, v)) in set.iter().zip(&at) {
+        // The same bound on nesting as a file's (the value is one TOML value).
+        bounded(&format!("x = {}", &full[v.clone()]), path).map_err(|e| o.error(path, "", strip(e)))?;
+    }
+    let root = DeTable::parse(&full[..text.len()]).map_err(|e| located(&e, text, path))?;
+    let (span, mut root) = (root.span(), root.into_inner());
+    for (o, (k, v)) in set.iter().zip(&at) {
+        let value = DeValue::parse(&full[v.clone()]).map_err(|e| {
+            o.error(
+                path,
+                "",
+                format!("not a TOML value ({}): {}", value_hint(o.value()), e.message().trim()),
+            )
+        })?;
+        let value = shift(value, v.start);
+        place(&mut root, o.parts(), k.clone(), value).map_err(|m| o.error(path, "", m))?;
+    }
+    let de = toml::de::Deserializer::from(Spanned::new(span.start..full.len(), root));
+    Scene::deserialize(de).map_err(|e| {
+        let at_byte = e.span().map(|s| s.start);
+        match at_byte.and_then(|b| at.iter().rposition(|(k, v)| b >= k.start && b <= v.end)) {
+            Some(i) => set[i].error(path, "", e.message().trim()),
+            None => located(&e, text, path),
         }
     })
+}
+
+/// A hint for a value that is not TOML: most often an unquoted string.
+fn value_hint(v: &str) -> &'static str {
+    match v.chars().next() {
+        Some(c) if c.is_ascii_alphabetic() && !matches!(v, "true" | "false" | "inf" | "nan") => {
+            "strings are quoted, e.g. '\"box\"' in the shell"
+        }
+        _ => "a number, true or false, a quoted string, [x, y, z] or { key = value }",
+    }
+}
+
+/// The message of a pre-scan error (its line and column are of a made-up line).
+fn strip(e: WispError) -> String {
+    match e {
+        WispError::Scene { message, .. } => message,
+        other => other.to_string(),
+    }
+}
+
+/// A value parsed alone, its spans moved to where it lies in the whole text.
+fn shift(v: Spanned<DeValue<'_>>, by: usize) -> Spanned<DeValue<'_>> {
+    let s = v.span();
+    let inner = match v.into_inner() {
+        DeValue::Array(a) => DeValue::Array(a.into_iter().map(|e| shift(e, by)).collect()),
+        DeValue::Table(t) => DeValue::Table(
+            t.into_iter()
+                .map(|(k, e)| {
+                    let ks = k.span();
+                    (Spanned::new(ks.start + by..ks.end + by, k.into_inner()), shift(e, by))
+                })
+                .collect(),
+        ),
+        other => other,
+    };
+    Spanned::new(s.start + by..s.end + by, inner)
+}
+
+/// Put `value` at `parts` in the document: tables on the way made where the
+/// file has none, array-of-tables entries only where the file has them.
+fn place<'i>(
+    root: &mut DeTable<'i>,
+    parts: &[Part],
+    key_span: std::ops::Range<usize>,
+    value: Spanned<DeValue<'i>>,
+) -> Result<(), String> {
+    let mut table = root;
+    let mut shown = String::new();
+    let mut header = String::new();
+    let key = |name: &str| Spanned::new(key_span.clone(), std::borrow::Cow::Owned(name.to_string()));
+    for (n, part) in parts.iter().enumerate() {
+        let last = n + 1 == parts.len();
+        if !shown.is_empty() {
+            shown.push('.');
+        }
+        shown.push_str(&part.name);
+        if !header.is_empty() {
+            header.push('.');
+        }
+        header.push_str(&part.name);
+        let slot = match part.index {
+            None if last => {
+                table.insert(key(&part.name), value);
+                return Ok(());
+            }
+            None => table
+                .entry(key(&part.name))
+                .or_insert_with(|| Spanned::new(key_span.clone(), DeValue::Table(DeTable::new()))),
+            Some(i) => {
+                let Some(entry) = table.get_mut(part.name.as_str()) else {
+                    return Err(format!(
+                        "{shown}[{i}]: the scene has no [[{header}]] table there; an index addresses one the file has"
+                    ));
+                };
+                let what = entry.get_ref().type_str();
+                let DeValue::Array(a) = entry.get_mut() else {
+                    return Err(format!("{shown}[{i}]: {shown} is {what}, not an array of tables"));
+                };
+                let len = a.len();
+                if i >= len {
+                    return Err(format!(
+                        "{shown}[{i}]: index out of range: the scene has {len} {shown} entr{} ({shown}[0]{})",
+                        if len == 1 { "y" } else { "ies" },
+                        if len > 1 {
+                            format!(" to {shown}[{}]", len - 1)
+                        } else {
+                            String::new()
+                        }
+                    ));
+                }
+                if last {
+                    a.as_mut()[i] = value;
+                    return Ok(());
+                }
+                &mut a.as_mut()[i]
+            }
+        };
+        if let Some(i) = part.index {
+            shown.push_str(&format!("[{i}]"));
+        }
+        table = match slot.get_mut() {
+            DeValue::Table(t) => t,
+            DeValue::Array(a) if a.iter().all(|e| e.get_ref().is_table()) && !a.is_empty() => {
+                return Err(format!(
+                    "{shown} is an array of {} tables: give an index, {shown}[0]{}",
+                    a.len(),
+                    if a.len() > 1 {
+                        format!(" to {shown}[{}]", a.len() - 1)
+                    } else {
+                        String::new()
+                    }
+                ))
+            }
+            other => return Err(format!("{shown} is {}, not a table", other.type_str())),
+        };
+    }
+    Ok(())
 }
 
 /// Dotted parts one key may have: scene keys have at most four

@@ -10,6 +10,7 @@
 mod check;
 mod de;
 mod pose;
+mod set;
 pub mod spec;
 #[cfg(test)]
 mod tests;
@@ -21,6 +22,7 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 pub use pose::{euler_deg, Pose, Shape};
+pub use set::{effective, Override};
 pub use spec::{
     MAX_ATTRACT_SUBSTEPS, MAX_CONTROLS, MAX_EMITTERS, MAX_MARKERS, MAX_TARGETS, MAX_VORTEX_RADIUS_CELLS, MAX_VORTICES,
 };
@@ -567,6 +569,14 @@ fn d_scale() -> f32 {
 impl Scene {
     /// Read and check a scene file.
     pub fn load(path: &Path) -> Result<Scene> {
+        Scene::load_with(path, &[])
+    }
+
+    /// Read a scene file, apply `set` (`--set KEY=VALUE`, in order, the last
+    /// of a key winning) to its document, and check the result as a file
+    /// holding those values would be checked. An error about an override
+    /// names it ([`WispError::Override`]).
+    pub fn load_with(path: &Path, set: &[Override]) -> Result<Scene> {
         let bytes = crate::error::read_limited(path, spec::MAX_SCENE_BYTES)?;
         let text = String::from_utf8(bytes).map_err(|e| WispError::Scene {
             file: path.to_path_buf(),
@@ -577,7 +587,7 @@ impl Scene {
                 e.utf8_error().valid_up_to()
             ),
         })?;
-        Scene::parse(&text, path)
+        Scene::parse_with(&text, path, set)
     }
 
     /// Check a scene changed in code (a knob turned, a count scaled) as
@@ -588,9 +598,44 @@ impl Scene {
 
     /// Parse and check scene text; `path` names it in messages.
     pub fn parse(text: &str, path: &Path) -> Result<Scene> {
-        let mut scene = de::read(text, path)?;
+        Scene::parse_with(text, path, &[])
+    }
+
+    /// Parse scene text, apply `set` to it and check it (see [`Scene::load_with`]).
+    pub fn parse_with(text: &str, path: &Path, set: &[Override]) -> Result<Scene> {
+        let mut scene = de::read_with(text, path, set)?;
         scene.path = path.to_path_buf();
-        scene.check()?;
+        scene.check().map_err(|e| match e {
+            // A check's error on an overridden key (or inside its value, or
+            // on the table it is in) is the last such override's.
+            WispError::Scene {
+                key,
+                message,
+                line: None,
+                ..
+            } if set.iter().any(|o| o.concerns(&key)) => {
+                let o = set.iter().rev().find(|o| o.concerns(&key)).expect("one concerns it");
+                o.error(path, &key, message)
+            }
+            WispError::Scene {
+                file,
+                key,
+                line,
+                message,
+            } if !set.is_empty() && line.is_none() => WispError::Scene {
+                file,
+                key,
+                line,
+                message: format!(
+                    "{message} (in the scene as {} make it)",
+                    set.iter()
+                        .map(|o| format!("--set {}", o.arg()))
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                ),
+            },
+            other => other,
+        })?;
         Ok(scene)
     }
 

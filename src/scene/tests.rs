@@ -1326,3 +1326,89 @@ fn the_key_tables_words_match_its_constants() {
     assert!(doc.contains(&format!("within {} longest extents", spec::CAMERA_REACH)));
     assert!(doc.contains("a scene at most 64 MiB") && spec::MAX_SCENE_BYTES == 64 << 20);
 }
+
+// ---- --set overrides ----
+
+fn with_set(text: &str, set: &[&str]) -> Result<Scene> {
+    Scene::parse_with(text, Path::new("x.toml"), &Override::parse_all(set)?)
+}
+
+fn set_err(text: &str, set: &[&str]) -> String {
+    match with_set(text, set) {
+        Ok(_) => panic!("--set {set:?} should have been refused"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn overrides_give_the_scene_an_edited_file_gives() {
+    let base = with(
+        "seed = 3",
+        "[render]\nwidth = 64\nheight = 64\n[[target.keyframe]]\nframe = 0\n",
+    );
+    let edited = base
+        .replace("seed = 3", "seed = 9")
+        .replace("markers = 20000", "markers = 30000")
+        .replace("position = ", "x = ")
+        .replace(
+            "[[target.keyframe]]\nframe = 0\n",
+            "[[target.keyframe]]\nframe = 0\nposition = [0, 0.1, 0]\n",
+        )
+        + "\n[control]\nattraction = 20.0\n";
+    let edited = edited.replace("width = 64", "width = 64\ncamera_fov = 30");
+    let a = with_set(
+        &base,
+        &[
+            "seed=9",
+            "emitter[0].markers=30000",
+            "control.attraction=20",
+            "target[0].keyframe[0].position=[0,0.1,0]",
+            "render.camera_fov=30",
+        ],
+    )
+    .unwrap();
+    let b = parse(&edited).unwrap();
+    assert_eq!(format!("{:?}", a), format!("{:?}", b));
+    // The last of a key wins; a table the file lacks is made.
+    let s = with_set(&base, &["seed=1", "seed=2", "turbulence.capacity=64"]).unwrap();
+    assert_eq!(s.seed, 2);
+    assert_eq!(s.turbulence.unwrap().capacity, 64);
+}
+
+#[test]
+fn bad_overrides_name_the_override() {
+    let base = with("", "[control]\ncount = 500\n");
+    let cases: &[(&str, &[&str])] = &[
+        ("control.attraction=abc", &["not a TOML value", "quoted"]),
+        ("control.attraction=\"abc\"", &["invalid type", "string"]),
+        ("control.atraction=3", &["unknown field `atraction`"]),
+        ("nope=3", &["unknown field `nope`"]),
+        ("control.damping=2", &["damping"]),
+        ("emitter[1].markers=5", &["index out of range", "1 emitter entry"]),
+        ("emitter.markers=5", &["array of 1 tables", "emitter[0]"]),
+        ("seed.x=1", &["invalid type: map, expected u32"]),
+        ("control.count.x=1", &["control.count is integer, not a table"]),
+        (
+            "target[0].keyframe[0].scale=1",
+            &["target[0].keyframe[0]: the scene has no [[target.keyframe]] table there"],
+        ),
+        ("domain.max=[1,1]", &["3 numbers"]),
+        ("emitter[0].markers=2e6", &["invalid type: floating point"]),
+        ("render={width=3}", &["render.width: "]),
+    ];
+    for (arg, words) in cases {
+        let e = set_err(&base, &[arg]);
+        assert!(e.starts_with(&format!("--set {arg}: ")), "{arg}: {e}");
+        for w in *words {
+            assert!(e.contains(w), "{arg}: {e} lacks {w:?}");
+        }
+    }
+    // A file error stays the file's, by line.
+    let e = set_err(&with("seed = -1", ""), &["control.attraction=3"]);
+    assert!(e.starts_with("x.toml:1:"), "{e}");
+    // Without overrides, nothing changes.
+    assert_eq!(
+        err(&with("seed = -1", "")),
+        with_set(&with("seed = -1", ""), &[]).unwrap_err().to_string()
+    );
+}

@@ -51,6 +51,8 @@ const TITLE_EVERY: Duration = Duration::from_millis(250);
 #[derive(Clone, Debug)]
 pub struct ViewOptions {
     pub scene_path: PathBuf,
+    /// `--set` overrides, applied on every (re)load of the scene file.
+    pub set: Vec<crate::scene::Override>,
     /// Run the CPU twin (its frames are uploaded to the window's device).
     pub cpu: bool,
     /// Choose as `wisp run --backend auto` does: the window's device when it
@@ -323,7 +325,7 @@ impl Viewer {
         let sim = build(&ctx, opts.cpu, &scene, cam.camera(w, h))?;
         let o = opts.clone();
         let load: reload::Loader =
-            Box::new(move |p| Scene::load(p).and_then(|s| o.prepare(s)).map_err(|e| e.to_string()));
+            Box::new(move |p| Scene::load_with(p, &o.set).and_then(|s| o.prepare(s)).map_err(|e| e.to_string()));
         let watcher = match reload::Watcher::start(&opts.scene_path, &scene, load, move |r| {
             let _ = proxy.send_event(r);
         }) {
