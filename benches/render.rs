@@ -174,7 +174,10 @@ fn main() {
             );
             if shadow == 512 {
                 let g = app_pass(&ctx, &sc, &mut timer);
-                println!("{:<34} {:>9} {:>10.3} {:>10} {:>9}", "SmokeRenderer redraw, 640x480", n, g, "-", "-");
+                println!(
+                    "{:<34} {:>9} {:>10.3} {:>10} {:>9}",
+                    "SmokeRenderer redraw, 640x480", n, g, "-", "-"
+                );
             }
         }
     }

@@ -50,7 +50,7 @@ pub(super) fn read_with(text: &str, path: &Path, set: &[Override]) -> Result<Sce
         let k1 = full.len();
         full.push('=');
         let v0 = full.len();
-        full.push_str(o.value());
+        full.push_str(&o.toml_value());
         at.push((k0..k1, v0..full.len()));
     }
     for (o, (_, v)) in set.iter().zip(&at) {

@@ -82,6 +82,34 @@ impl Override {
         &self.parts
     }
 
+    /// The value as TOML text for the scene: a whole number written as a
+    /// float (`2e6`, `1.5e5`) for an integer key (`emitter[0].markers`)
+    /// becomes that integer, as a count is naturally written on a command
+    /// line; everything else as given.
+    pub(super) fn toml_value(&self) -> std::borrow::Cow<'_, str> {
+        let pattern: Vec<String> = self
+            .parts
+            .iter()
+            .map(|p| match p.index {
+                Some(_) => format!("{}[]", p.name),
+                None => p.name.clone(),
+            })
+            .collect();
+        let integer = super::spec::ALL
+            .iter()
+            .any(|k| k.key == pattern.join(".") && k.ty.starts_with("integer"));
+        let v = self.value.trim();
+        if integer && v.parse::<i64>().is_err() {
+            if let Ok(x) = v.replace('_', "").parse::<f64>() {
+                // Exact in f64 and in every integer key's type's reach.
+                if x.is_finite() && x.fract() == 0.0 && x.abs() <= 9.007_199_254_740_992e15 {
+                    return format!("{}", x as i64).into();
+                }
+            }
+        }
+        self.value.as_str().into()
+    }
+
     /// An error about this override.
     pub(super) fn error(&self, file: &Path, key: &str, message: impl Into<String>) -> WispError {
         WispError::Override {

@@ -1373,6 +1373,18 @@ fn overrides_give_the_scene_an_edited_file_gives() {
     let s = with_set(&base, &["seed=1", "seed=2", "turbulence.capacity=64"]).unwrap();
     assert_eq!(s.seed, 2);
     assert_eq!(s.turbulence.unwrap().capacity, 64);
+    // A count written as a float is that count; a float key stays a float.
+    let s = with_set(
+        &base,
+        &[
+            "emitter[0].markers=3e4",
+            "control.count=1.5e3",
+            "control.attraction=2e1",
+        ],
+    )
+    .unwrap();
+    assert_eq!((s.emitters[0].markers, s.control.count), (30_000, 1500));
+    assert_eq!(s.control.attraction, 20.0);
 }
 
 #[test]
@@ -1393,7 +1405,9 @@ fn bad_overrides_name_the_override() {
             &["target[0].keyframe[0]: the scene has no [[target.keyframe]] table there"],
         ),
         ("domain.max=[1,1]", &["3 numbers"]),
-        ("emitter[0].markers=2e6", &["invalid type: floating point"]),
+        // A whole number as a float is that integer; a fraction is not.
+        ("emitter[0].markers=2.5", &["invalid type: floating point"]),
+        ("emitter[0].markers=1e30", &["invalid type: floating point"]),
         ("render={width=3}", &["render.width: "]),
     ];
     for (arg, words) in cases {
