@@ -281,7 +281,7 @@ async fn run(out: &Path) -> Result<(), Box<dyn std::error::Error>> {
         rgba,
     };
     let lit = image.rgba.chunks(4).filter(|p| p[0] > 40 || p[2] > 40).count();
-    wisp::export::write_atomic(out, &image.png()?)?;
+    std::fs::write(out, image.png()?)?;
     println!("embed: wrote {} ({W}x{H}, {lit} lit pixels)", out.display());
     if lit == 0 {
         return Err("the image is blank".into());

@@ -70,7 +70,7 @@ pub use error::{Result, WispError};
 pub use gpu::GpuContext;
 pub use grid::Grid;
 pub use prims::Primitives;
-pub use renderer::{SmokeCamera, SmokeRenderer, SmokeTarget};
+pub use renderer::{ClipDepth, Handedness, SmokeCamera, SmokeRenderer, SmokeTarget};
 pub use sim::Simulation;
 pub use split::{Layout, SplitBuffer};
 

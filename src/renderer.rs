@@ -51,8 +51,9 @@ pub struct SmokeTarget {
     /// The app's depth test: `Less` (or `LessEqual`) for the usual depth, 1 far;
     /// `Greater` for reversed Z, 0 far.
     pub depth_compare: wgpu::CompareFunction,
-    /// The pass's sample count (MSAA): 1, or what the format supports (4 is
-    /// always supported).
+    /// The pass's sample count (MSAA): 1, 2, 4, 8 or 16, as the format and
+    /// adapter support (the depth test is per sample; a sprite's disc edge is
+    /// per pixel).
     pub samples: u32,
 }
 
@@ -125,6 +126,16 @@ impl SmokeCamera {
         }
     }
 
+    /// The same camera with another handedness.
+    pub fn with_handedness(self, handedness: Handedness) -> Self {
+        SmokeCamera { handedness, ..self }
+    }
+
+    /// The same camera with another depth range.
+    pub fn with_clip_depth(self, clip_depth: ClipDepth) -> Self {
+        SmokeCamera { clip_depth, ..self }
+    }
+
     /// The world-space direction the camera looks along (unit length).
     fn forward(&self) -> Result<Vec3> {
         let bad = |what: &str| {
@@ -137,8 +148,11 @@ impl SmokeCamera {
         if !(self.view.is_finite() && self.proj.is_finite()) {
             return Err(bad("a non-finite matrix"));
         }
-        if self.view.determinant().abs() < 1e-12 {
+        if self.view.determinant() == 0.0 {
             return Err(bad("a singular view matrix"));
+        }
+        if self.proj.determinant() == 0.0 {
+            return Err(bad("a singular projection matrix"));
         }
         if !(1..=16384).contains(&self.viewport.x) || !(1..=16384).contains(&self.viewport.y) {
             return Err(WispError::invalid(
@@ -147,11 +161,14 @@ impl SmokeCamera {
                 "1 to 16384 pixels each way",
             ));
         }
-        let look = match self.handedness {
-            Handedness::Right => Vec3::NEG_Z,
-            Handedness::Left => Vec3::Z,
+        // View depth is the third row's dot product (plus a constant), so
+        // sorting along that row is back to front for any affine view, scaled
+        // or sheared ones (a model matrix folded in) included.
+        let row = self.view.row(2).truncate();
+        let f = match self.handedness {
+            Handedness::Right => -row,
+            Handedness::Left => row,
         };
-        let f = self.view.inverse().transform_vector3(look);
         match f.is_finite() && f.length() > 1e-12 {
             true => Ok(f.normalize()),
             false => Err(bad("a view matrix with no forward direction")),
@@ -173,6 +190,8 @@ struct Window {
 #[derive(Debug)]
 struct Slot {
     sim: u64,
+    /// Dead once the simulation is dropped.
+    alive: std::sync::Weak<()>,
     look: Render,
     rp: RenderParams,
     ru: wgpu::Buffer,
@@ -238,7 +257,7 @@ impl SmokeRenderer {
                 "a colour format",
             ));
         }
-        if !target.samples.is_power_of_two() || target.samples > 64 {
+        if !matches!(target.samples, 1 | 2 | 4 | 8 | 16) {
             return Err(WispError::invalid("target.samples", target.samples, "1, 2, 4, 8 or 16"));
         }
         let cache = ctx.cached(|_| Ok(DrawPipelines::default()))?;
@@ -289,7 +308,9 @@ impl SmokeRenderer {
         self.looks.remove(&sim.id());
     }
 
-    /// Device bytes this renderer keeps for `sim` (0 before its first prepare).
+    /// Device bytes this renderer keeps for `sim` (0 before its first prepare):
+    /// the buffers that scale with its markers and the shadow map (a few
+    /// small uniforms aside).
     pub fn bytes_for(&self, sim: &Simulation) -> u64 {
         self.slots.iter().find(|s| s.sim == sim.id()).map_or(0, |s| s.bytes)
     }
@@ -300,9 +321,14 @@ impl SmokeRenderer {
     /// forward axis, and the gathering of the sorted sprites. Nothing is
     /// submitted or waited on. Prepare every simulation to draw, then call
     /// [`SmokeRenderer::draw`]; the first prepare after a draw starts the next
-    /// frame's set. Record it after the simulation's steps, in the same or an
-    /// earlier-submitted encoder; one prepare of a simulation per submit (its
-    /// camera goes through a uniform written at submit).
+    /// frame's set; a simulation prepared for an earlier set and not since is
+    /// not drawn. Record it after the simulation's steps (in the same encoder,
+    /// or the steps in one submitted earlier); one prepare of a simulation per
+    /// submit (its camera goes through a uniform written at submit). The
+    /// shadows, when the renderer makes them, advance once per prepare that
+    /// follows new frames (steps recorded between two prepares smooth them
+    /// once). A simulation's buffers here are made on its first prepare and
+    /// freed by [`SmokeRenderer::forget`] or when the simulation is dropped.
     pub fn prepare(&mut self, sim: &Simulation, enc: &mut wgpu::CommandEncoder, camera: &SmokeCamera) -> Result<()> {
         if self.drawn.swap(false, Ordering::Relaxed) {
             self.epoch += 1;
@@ -322,10 +348,15 @@ impl SmokeRenderer {
             ));
         }
         let forward = camera.forward()?;
+        // Simulations dropped since: their buffers go (the slots' bind groups
+        // would otherwise keep theirs alive too).
+        self.slots.retain(|s| s.alive.strong_count() > 0);
         let k = match self.slots.iter().position(|s| s.sim == sim.id()) {
             Some(k) => k,
             None => {
-                let slot = self.slot(sim)?;
+                // Every bind group and buffer under one error scope: a failure
+                // is an error, not wgpu's panicking handler.
+                let slot = self.ctx.scoped("SmokeRenderer buffers", || self.slot(sim))?;
                 self.slots.push(slot);
                 self.slots.len() - 1
             }
@@ -427,7 +458,10 @@ impl SmokeRenderer {
         };
         let depth_sort = DepthSortGpu::new(ctx, p, &self.prims, &inp, &layout, &ranges, &rp, &ru)?;
         let du = ctx.uniform("wisp.smoke.draw", &DrawParams::default());
-        let per_window = (ctx.max_binding() / 16).clamp(1, u32::MAX as u64);
+        // A window per base piece of the marker layout: its sprites (16 bytes
+        // each, as the positions) fit one binding, and it starts where a piece
+        // of the order starts (an aligned offset, inside one buffer).
+        let per_window = layout.base.max(1);
         let mut windows = Vec::new();
         let mut bytes = 0u64;
         let mut first = 0u64;
@@ -489,6 +523,7 @@ impl SmokeRenderer {
         }
         Ok(Slot {
             sim: sim.id(),
+            alive: sim.alive(),
             look,
             rp,
             ru,

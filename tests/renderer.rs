@@ -264,6 +264,169 @@ fn draws_what_the_compositor_draws() {
     );
 }
 
+/// NDC depth (wgpu's 0 to 1) of a point `d` in front of `cam` along its axis.
+fn ndc_depth(cam: &SmokeCamera, d: f32) -> f32 {
+    let c = cam.proj * glam::Vec4::new(0.0, 0.0, -d, 1.0);
+    match cam.clip_depth {
+        ClipDepth::ZeroToOne => c.z / c.w,
+        ClipDepth::NegOneToOne => 0.5 * (c.z / c.w + 1.0),
+    }
+}
+
+#[test]
+fn other_cameras_depth_planes_and_several_simulations() {
+    let Some(g) = common::gpu("other_cameras_depth_planes_and_several_simulations") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let s = scene();
+    let bg = s.render.as_ref().unwrap().background;
+    let bgk: Vec<u8> = bg.iter().map(|c| (c * 255.0).round() as u8).collect();
+    let mut sim = Simulation::gpu(&s, ctx).unwrap();
+    let t = SmokeTarget::new(COLOR, Some(DEPTH));
+    let mut r = SmokeRenderer::new(ctx, t).unwrap();
+    let tgt = target(ctx);
+    // Before the first frame there is nothing to draw.
+    let cam0 = scene_camera(&s);
+    let mut enc = ctx.encoder("test.empty");
+    r.prepare(&sim, &mut enc, &cam0).unwrap();
+    assert_eq!(
+        lit(&draw(ctx, &r, &tgt, enc, bg, Some(1.0)), &bgk),
+        0,
+        "no frame run, no smoke"
+    );
+    for _ in 0..6 {
+        sim.step().unwrap();
+    }
+
+    // A camera from the other side, low: the sort is along its axis, not the
+    // scene camera's. wisp's compositor moved to the same camera draws it too.
+    let (eye, at) = (Vec3::new(1.9, -0.2, -1.8), Vec3::new(0.1, -0.3, 0.0));
+    sim.set_camera(wisp::sim::Camera {
+        position: eye,
+        look_at: at,
+        fov: 45.0,
+        width: W,
+        height: H,
+    })
+    .unwrap();
+    let mut enc = ctx.encoder("test.redraw");
+    sim.record_redraw(&mut enc).unwrap();
+    ctx.queue.submit(Some(enc.finish()));
+    let composite = rgb(&sim.image().unwrap().unwrap());
+    let covered = lit(&composite, &bgk);
+    let cam = SmokeCamera::new(
+        Mat4::look_at_rh(eye, at, Vec3::Y),
+        Mat4::perspective_rh(45f32.to_radians(), W as f32 / H as f32, 0.01, 100.0),
+        UVec2::new(W, H),
+    );
+    let mut enc = ctx.encoder("test.other");
+    r.prepare(&sim, &mut enc, &cam).unwrap();
+    let other = draw(ctx, &r, &tgt, enc, bg, Some(1.0));
+    assert!(covered > 2000, "{covered}");
+    let off = differing(&other, &composite, 3);
+    assert!(
+        off * 1000 < covered,
+        "another camera: {off} of {covered} pixels differ from the compositor's"
+    );
+
+    // A depth plane through the middle of the cloud hides the far part of it:
+    // the same part for the usual depth, an OpenGL projection and reversed Z.
+    let markers = sim.markers().unwrap();
+    let mid = markers
+        .iter()
+        .filter(|m| m.is_finite())
+        .map(|m| (m.truncate() - eye).dot((at - eye).normalize()))
+        .sum::<f32>()
+        / markers.iter().filter(|m| m.is_finite()).count() as f32;
+    let full = other;
+    let plane = |r: &mut SmokeRenderer, cam: &SmokeCamera| {
+        let mut enc = ctx.encoder("test.plane");
+        r.prepare(&sim, &mut enc, cam).unwrap();
+        draw(ctx, r, &tgt, enc, bg, Some(ndc_depth(cam, mid)))
+    };
+    let half = plane(&mut r, &cam);
+    let (shown, hidden) = (lit(&half, &bgk), differing(&half, &full, 0));
+    assert!(
+        shown * 10 > covered && hidden * 10 > covered,
+        "a plane mid-cloud: {shown} shown, {hidden} changed of {covered}"
+    );
+    let gl = SmokeCamera {
+        proj: Mat4::perspective_rh_gl(45f32.to_radians(), W as f32 / H as f32, 0.01, 100.0),
+        ..cam
+    }
+    .with_clip_depth(ClipDepth::NegOneToOne);
+    let gl_half = plane(&mut r, &gl);
+    assert!(
+        differing(&gl_half, &half, 3) * 200 < covered,
+        "an OpenGL projection hides the same part"
+    );
+    let mut rev = SmokeRenderer::new(ctx, t.with_depth_compare(wgpu::CompareFunction::Greater)).unwrap();
+    let rev_cam = SmokeCamera {
+        proj: Mat4::perspective_infinite_reverse_rh(45f32.to_radians(), W as f32 / H as f32, 0.01),
+        ..cam
+    };
+    let rev_half = plane(&mut rev, &rev_cam);
+    assert!(
+        differing(&rev_half, &half, 3) * 200 < covered,
+        "reversed Z hides the same part"
+    );
+
+    // An orthographic camera draws the cloud too.
+    let ortho = SmokeCamera {
+        proj: Mat4::orthographic_rh(-1.5, 1.5, -1.1, 1.1, 0.01, 10.0),
+        ..cam
+    };
+    let mut enc = ctx.encoder("test.ortho");
+    r.prepare(&sim, &mut enc, &ortho).unwrap();
+    assert!(
+        lit(&draw(ctx, &r, &tgt, enc, bg, Some(1.0)), &bgk) > 2000,
+        "an orthographic camera sees the smoke"
+    );
+
+    // Two simulations in one pass: the second, emitting at a rate and moved
+    // aside, adds its pixels to the first's; a set of one draws one.
+    let mut s2 = s.clone();
+    s2.emitters[0].rate = 2000;
+    s2.emitters[0].center = [0.45, -0.5, 0.0];
+    s2.recheck().unwrap();
+    let mut b = Simulation::gpu(&s2, ctx).unwrap();
+    for _ in 0..3 {
+        b.step().unwrap();
+    }
+    assert!(b.live_markers() < s2.total_markers() as u32);
+    let mut enc = ctx.encoder("test.b");
+    r.prepare(&b, &mut enc, &cam).unwrap();
+    let only_b = draw(ctx, &r, &tgt, enc, bg, Some(1.0));
+    let mut enc = ctx.encoder("test.ab");
+    r.prepare(&sim, &mut enc, &cam).unwrap();
+    r.prepare(&b, &mut enc, &cam).unwrap();
+    let both = draw(ctx, &r, &tgt, enc, bg, Some(1.0));
+    let lit_b = lit(&only_b, &bgk);
+    assert!(
+        lit_b > 200 && lit(&both, &bgk) > covered.max(lit_b),
+        "both drawn: {} of {covered} + {lit_b}",
+        lit(&both, &bgk)
+    );
+    let mut enc = ctx.encoder("test.a");
+    r.prepare(&sim, &mut enc, &cam).unwrap();
+    assert_eq!(
+        draw(ctx, &r, &tgt, enc, bg, Some(1.0)),
+        full,
+        "a set of one draws that one"
+    );
+    // A dropped simulation's buffers go at the next prepare.
+    let id = b.id();
+    drop(b);
+    let mut enc = ctx.encoder("test.drop");
+    r.prepare(&sim, &mut enc, &cam).unwrap();
+    drop(enc);
+    assert!(
+        format!("{r:?}").contains("simulations: 1"),
+        "{r:?} after dropping simulation {id}"
+    );
+}
+
 #[test]
 fn bad_input_is_an_error() {
     let Some(g) = common::gpu("bad_input_is_an_error") else {

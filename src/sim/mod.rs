@@ -148,6 +148,9 @@ enum Imp {
 pub struct Simulation {
     /// Unique in the process: what a renderer keeps its per-simulation buffers by.
     id: u64,
+    /// Held while the simulation lives: a renderer frees its buffers for it
+    /// once this has no strong count.
+    alive: std::sync::Arc<()>,
     scene: Scene,
     frame: u32,
     imp: Imp,
@@ -171,6 +174,7 @@ impl Simulation {
     pub fn gpu(scene: &Scene, ctx: &GpuContext) -> Result<Self> {
         Ok(Simulation {
             id: next_id(),
+            alive: std::sync::Arc::new(()),
             scene: scene.clone(),
             frame: 0,
             imp: Imp::Gpu(Box::new(gpu::GpuSim::new(ctx, scene)?)),
@@ -194,6 +198,7 @@ impl Simulation {
     fn host(scene: &Scene, parallel: bool) -> Result<Self> {
         Ok(Simulation {
             id: next_id(),
+            alive: std::sync::Arc::new(()),
             scene: scene.clone(),
             frame: 0,
             imp: Imp::Cpu(Box::new(cpu::CpuSim::new(scene, parallel)?)),
@@ -537,6 +542,11 @@ impl Simulation {
         self.id
     }
 
+    /// A handle that dies with the simulation.
+    pub(crate) fn alive(&self) -> std::sync::Weak<()> {
+        std::sync::Arc::downgrade(&self.alive)
+    }
+
     /// The device state (GPU backend).
     pub(crate) fn gpu_sim(&self) -> Option<&gpu::GpuSim> {
         match &self.imp {
@@ -546,6 +556,8 @@ impl Simulation {
     }
 
     /// The CPU state (CPU backend; for tests and tools that compare backends).
+    #[cfg(feature = "internals")]
+    #[doc(hidden)]
     pub fn cpu_state(&self) -> Option<&cpu::CpuSim> {
         match &self.imp {
             Imp::Cpu(c) => Some(c),

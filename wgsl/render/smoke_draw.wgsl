@@ -19,7 +19,7 @@
 struct DrawParams {
     view: mat4x4<f32>,
     proj: mat4x4<f32>,
-    // rgb (as wisp's frames store it) and peak opacity.
+    // rgb (linear: an sRGB target encodes it) and peak opacity.
     color: vec4<f32>,
     // The target's size in pixels.
     viewport: vec2<f32>,
