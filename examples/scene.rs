@@ -147,14 +147,20 @@ pub fn camera(f: u32, o: &Options) -> (Mat4, Mat4) {
     (view, proj)
 }
 
-/// The smoke: the shipped torus scene's look and target, emitted as a ball
-/// around the teapot (so from the first frame some smoke is in front of it
-/// and some behind), pulled into a ring around it.
+/// The smoke: the shipped torus scene's look and target (a ring around the
+/// teapot, tilted 15°), emitted as balls on the ring (or `o.balls`).
 fn smoke_scene(o: &Options) -> Result<wisp::scene::Scene, Error> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/torus.toml");
     let mut scene = wisp::scene::Scene::load(&path)?;
+    // By default eight balls on the target ring itself, so the smoke is a ring
+    // around the teapot from the first frame: in front of it below, behind it above.
+    let ring = |k: u32| {
+        let a = k as f32 * std::f32::consts::TAU / 8.0;
+        let p = glam::Quat::from_rotation_x(15f32.to_radians()) * Vec3::new(0.5 * a.cos(), 0.0, 0.5 * a.sin());
+        (p.to_array(), 0.15)
+    };
     let balls = match o.balls.is_empty() {
-        true => vec![([0.0; 3], 0.62)],
+        true => (0..8).map(ring).collect(),
         false => o.balls.clone(),
     };
     let one = scene.emitters[0].clone();
