@@ -22,7 +22,7 @@ use crate::gpu::{uniform_bytes, whole, GpuContext};
 use crate::prims::Primitives;
 use crate::scene::Render;
 use crate::sim::core::marker_ranges;
-use crate::sim::stages::render::composite::{GatherBinds, GatherParams};
+use crate::sim::stages::render::composite::{window_gathers, GatherBinds};
 use crate::sim::stages::render::depth_sort::DepthSortGpu;
 use crate::sim::stages::render::occlusion::OcclusionGpu;
 use crate::sim::stages::render::shadow_map::ShadowMapGpu;
@@ -469,28 +469,7 @@ impl SmokeRenderer {
             let len = per_window.min(n - first);
             let sprites = ctx.storage_buffer("wisp.smoke.sprites", len * 16)?;
             bytes += len * 16;
-            let gathers = inp
-                .positions
-                .pieces()
-                .map(|pc| {
-                    let u = ctx.uniform(
-                        "wisp.smoke.gather",
-                        &GatherParams {
-                            window_len: len as u32,
-                            piece_first: pc.first as u32,
-                            piece_len: pc.len as u32,
-                        },
-                    );
-                    GatherBinds {
-                        gp: whole(&u),
-                        order: depth_sort.order.binding(first, len),
-                        positions: inp.positions.piece_binding(pc.index),
-                        shade: shade.binding(pc.first, pc.len),
-                        sprites: whole(&sprites),
-                    }
-                    .bind(ctx, &p.gather)
-                })
-                .collect();
+            let gathers = window_gathers(ctx, p, &inp, &depth_sort.order, shade, first, len, &whole(&sprites));
             let draw = ctx.checked("smoke draw bind group", || {
                 ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("wisp.smoke.draw"),

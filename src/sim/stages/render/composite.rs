@@ -329,6 +329,43 @@ pub struct GatherParams {
     pub piece_len: u32,
 }
 
+/// The gathers that fill one window of `sprites` (the `len` sorted slots from
+/// `first` on), one per piece of the positions: the compositor's, and
+/// `SmokeRenderer`'s.
+#[allow(clippy::too_many_arguments)]
+pub fn window_gathers(
+    ctx: &GpuContext,
+    p: &Pipelines,
+    inp: &RenderInputs<'_>,
+    order: &SplitBuffer,
+    shade: &SplitBuffer,
+    first: u64,
+    len: u64,
+    sprites: &wgpu::BufferBinding<'_>,
+) -> Vec<wgpu::BindGroup> {
+    inp.positions
+        .pieces()
+        .map(|pc| {
+            let u = ctx.uniform(
+                "wisp.composite_gather",
+                &GatherParams {
+                    window_len: len as u32,
+                    piece_first: pc.first as u32,
+                    piece_len: pc.len as u32,
+                },
+            );
+            GatherBinds {
+                gp: whole(&u),
+                order: order.binding(first, len),
+                positions: inp.positions.piece_binding(pc.index),
+                shade: shade.binding(pc.first, pc.len),
+                sprites: sprites.clone(),
+            }
+            .bind(ctx, &p.gather)
+        })
+        .collect()
+}
+
 /// A compositing render pipeline with vertex entry point `vs` (`vs_direct`
 /// or `vs_sprites`).
 pub fn pipeline(ctx: &GpuContext, vs: &str) -> Result<wgpu::RenderPipeline> {
@@ -489,28 +526,7 @@ impl CompositeGpu {
                 let mut first = 0u64;
                 while first < n {
                     let len = w.min(n - first);
-                    let gathers = inp
-                        .positions
-                        .pieces()
-                        .map(|pc| {
-                            let u = ctx.uniform(
-                                "wisp.composite_gather",
-                                &GatherParams {
-                                    window_len: len as u32,
-                                    piece_first: pc.first as u32,
-                                    piece_len: pc.len as u32,
-                                },
-                            );
-                            GatherBinds {
-                                gp: whole(&u),
-                                order: order.binding(first, len),
-                                positions: inp.positions.piece_binding(pc.index),
-                                shade: shade.binding(pc.first, pc.len),
-                                sprites: sprites.clone(),
-                            }
-                            .bind(ctx, &p.gather)
-                        })
-                        .collect();
+                    let gathers = window_gathers(ctx, p, inp, order, shade, first, len, &sprites);
                     let bs = [(0, whole(ru)), (4, sprites.clone())];
                     let draw = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
                         label: Some("wisp.composite_sprites"),
