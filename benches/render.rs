@@ -91,6 +91,7 @@ fn main() {
                     sim_uniform: &simu,
                     frame_uniform: &frameu,
                     positions: &pb,
+                    colors: None,
                 },
             )
             .unwrap();
@@ -161,7 +162,7 @@ fn main() {
                 let (mut k, mut o) = (vec![0u32; n], vec![0u32; n]);
                 depth_sort::depth_keys(&rp, &pos, &mut k, &mut o);
                 wisp::prims::sort::radix_sort(&mut k, Some(&mut o), 32);
-                std::hint::black_box(composite::composite(&rp, &o, &pos, &shade, n));
+                std::hint::black_box(composite::composite(&rp, &o, &pos, &shade, None, n));
                 t0.elapsed().as_secs_f64() * 1e3
             });
             println!(

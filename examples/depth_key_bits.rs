@@ -35,7 +35,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let full = {
         let (mut k, mut o) = (keys.clone(), order.clone());
         radix_sort(&mut k, Some(&mut o), 32);
-        composite::composite(&rp, &o, &cpu.marker_pos, &r.shade, live)
+        composite::composite(&rp, &o, &cpu.marker_pos, &r.shade, None, live)
     };
     println!(
         "scene {path}, {n} markers, frame {} composited at {}x{}",
@@ -60,7 +60,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         radix_sort(&mut k, Some(&mut o), bits);
-        let img = composite::composite(&rp, &o, &cpu.marker_pos, &r.shade, live);
+        let img = composite::composite(&rp, &o, &cpu.marker_pos, &r.shade, None, live);
         let (mut sum, mut max, mut changed) = (0u64, 0u8, 0usize);
         for (a, b) in img.chunks(4).zip(full.chunks(4)) {
             let mut any = false;

@@ -160,6 +160,74 @@ pub fn write_markers_ply(
     })
 }
 
+/// Header of the coloured markers PLY: `x y z` float, then `red green blue`
+/// as `uchar` (0 to 255), the vertex colours Blender's PLY importer, Houdini's
+/// and MeshLab read (Houdini maps them to `Cd`), and `plyfile` reads as
+/// `u1`. 8 bits a channel is what the markers carry, so nothing is lost.
+fn colored_ply_header(count: u64) -> String {
+    format!(
+        "ply\nformat binary_little_endian 1.0\ncomment wisp markers\n\
+         element vertex {count}\nproperty float x\nproperty float y\nproperty float z\n\
+         property uchar red\nproperty uchar green\nproperty uchar blue\n\
+         end_header\n"
+    )
+}
+
+/// Binary little-endian PLY of marker positions with their colours
+/// (`positions[i]`'s xyz, then the RGB bytes of `colors[i]`, RGBA8 packed
+/// red in the low byte; see `sim::stages::color`). Pairs past the shorter
+/// slice are not written.
+pub fn colored_markers_ply(positions: &[Vec4], colors: &[u32]) -> Vec<u8> {
+    let n = positions.len().min(colors.len());
+    let header = colored_ply_header(n as u64);
+    let mut out = Vec::with_capacity(header.len() + n * 15);
+    out.extend_from_slice(header.as_bytes());
+    for (p, c) in positions.iter().zip(colors) {
+        push_xyz(&mut out, *p);
+        out.extend_from_slice(&c.to_le_bytes()[..3]);
+    }
+    out
+}
+
+/// [`colored_markers_ply`] written to `path` atomically from chunks of
+/// (positions, colours) of equal length handed over by `source`; `count`
+/// points must come.
+pub fn write_colored_markers_ply(
+    path: &Path,
+    count: u64,
+    source: impl FnOnce(&mut dyn FnMut(&[Vec4], &[u32]) -> Result<()>) -> Result<()>,
+) -> Result<()> {
+    let io_err = |source: io::Error| WispError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    write_atomic_with(path, |w| {
+        w.write_all(colored_ply_header(count).as_bytes()).map_err(io_err)?;
+        let mut written = 0u64;
+        let mut bytes = Vec::new();
+        source(&mut |pos: &[Vec4], col: &[u32]| {
+            if pos.len() != col.len() {
+                return Err(io_err(io::Error::other(format!(
+                    "{} positions with {} colours",
+                    pos.len(),
+                    col.len()
+                ))));
+            }
+            bytes.clear();
+            for (p, c) in pos.iter().zip(col) {
+                push_xyz(&mut bytes, *p);
+                bytes.extend_from_slice(&c.to_le_bytes()[..3]);
+            }
+            written += pos.len() as u64;
+            w.write_all(&bytes).map_err(io_err)
+        })?;
+        if written != count {
+            return Err(io_err(io::Error::other(format!("{written} points of {count}"))));
+        }
+        Ok(())
+    })
+}
+
 /// Binary little-endian PLY of control particles (`kind` 0) followed by target
 /// particles (`kind` 1), with an edge from control `i` to target `assignment[i]`
 /// (vertex `controls.len() + assignment[i]`). Edges whose assignment is out of

@@ -392,11 +392,16 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
                 if opts.export.contains(&Export::Ply) && exported {
                     // Streamed from the device (or the CPU arrays) in chunks:
                     // host memory does not grow with the marker count.
-                    export::write_markers_ply(
-                        &dir.join(format!("markers/{f:05}.ply")),
-                        sim.live_markers() as u64,
-                        |chunk| sim.markers_chunks(chunk),
-                    )?;
+                    let path = dir.join(format!("markers/{f:05}.ply"));
+                    match sim.scene().colored() {
+                        // With red, green, blue per vertex (uchar).
+                        true => export::write_colored_markers_ply(&path, sim.live_markers() as u64, |chunk| {
+                            sim.colored_markers_chunks(chunk)
+                        })?,
+                        false => export::write_markers_ply(&path, sim.live_markers() as u64, |chunk| {
+                            sim.markers_chunks(chunk)
+                        })?,
+                    }
                     let (c, t, a) = sim.controls()?;
                     export::write_atomic(
                         &dir.join(format!("controls/{f:05}.ply")),

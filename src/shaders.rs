@@ -23,6 +23,7 @@ macro_rules! sources {
 }
 
 sources!(
+    "shared/color.wgsl",
     "shared/common.wgsl",
     "shared/float_key.wgsl",
     "shared/grid.wgsl",
@@ -48,6 +49,7 @@ sources!(
     "prims/tent_blur.wgsl",
     "advect/velocity_texture.wgsl",
     "emit/emit.wgsl",
+    "color/emit_color.wgsl",
     "place/place_commit.wgsl",
     "place/place_darts.wgsl",
     "place/place_potential.wgsl",
@@ -82,6 +84,7 @@ sources!(
     "render/composite.wgsl",
     "render/smoke_draw.wgsl",
     "render/composite_gather.wgsl",
+    "render/composite_gather_color.wgsl",
     "render/depth_keys.wgsl",
     "render/occlusion.wgsl",
     "render/shadow_map.wgsl",

@@ -85,6 +85,7 @@ fn render_stages_match_twins() {
             sim_uniform: &simu,
             frame_uniform: &frameu,
             positions: &pb,
+            colors: None,
         },
     )
     .unwrap();
@@ -169,7 +170,7 @@ fn render_stages_match_twins() {
     let ci = Image {
         width: rp.width,
         height: rp.height,
-        rgba: composite::composite(&rp, &order, &pos, &g_shade, live),
+        rgba: composite::composite(&rp, &order, &pos, &g_shade, None, live),
     };
     let diff = gi.mean_abs_diff(&ci);
     assert!(diff < 1.0, "mean absolute difference {diff}/255 per channel");
@@ -254,6 +255,7 @@ fn image_larger_than_the_adapter_allows_is_an_error_naming_the_key() {
             sim_uniform: &simu,
             frame_uniform: &frameu,
             positions: &pb,
+            colors: None,
         },
     )
     .unwrap_err();
@@ -320,6 +322,7 @@ fn depth_sort_on_fewer_bits_matches_twin() {
                 sim_uniform: &simu,
                 frame_uniform: &frameu,
                 positions: &pb,
+                colors: None,
             },
         )
         .unwrap();

@@ -135,6 +135,9 @@ impl Scene {
             let key = |k: &Key| k.at(&[i]);
             self.vec3(&spec::EMITTER_CENTER, &[i], e.center, g)?;
             self.int(&spec::EMITTER_MARKERS, &[i], e.markers, g)?;
+            if let Some(c) = e.color {
+                self.vec3(&spec::EMITTER_COLOR, &[i], c, g)?;
+            }
             let half = match e.shape {
                 EmitterShape::Box => {
                     let s = e
@@ -304,7 +307,16 @@ impl Scene {
                 ));
             }
         }
-        self.float(&spec::EXPORT_VDB_DENSITY_SCALE, &[], e.vdb_density_scale, Some(grid))
+        self.float(&spec::EXPORT_VDB_DENSITY_SCALE, &[], e.vdb_density_scale, Some(grid))?;
+        if e.vdb_color && !self.colored() {
+            // A constant grid nobody asked a colour for: refused rather than
+            // guessed, so an uncoloured scene never builds colour buffers.
+            return Err(self.err(
+                spec::EXPORT_VDB_COLOR.key,
+                "true, but no [[emitter]] has a color: give an emitter color = [r, g, b] (each 0 to 1), or drop vdb_color",
+            ));
+        }
+        Ok(())
     }
 
     fn check_targets(&mut self, grid: &Grid) -> Result<()> {

@@ -130,6 +130,11 @@ pub struct Emitter {
     /// 0 emits all at once on `start_frame`.
     #[serde(default)]
     pub rate: u64,
+    /// RGB its markers carry for the whole run, each channel 0 to 1 (absent:
+    /// `render.color`). Any emitter with a colour makes the scene coloured
+    /// ([`Scene::colored`]).
+    #[serde(default, deserialize_with = "de::opt_vec3")]
+    pub color: Option<[f32; 3]>,
 }
 
 /// The advection integrator (`integrator`): the paper's second-order
@@ -275,6 +280,8 @@ pub struct Export {
     pub vdb_compression: crate::vdb::Compression,
     /// Store values as 16-bit half floats (half the size, 3 significant digits).
     pub vdb_half: bool,
+    /// Also write the markers' colour as a vec3 grid `color` (coloured scenes only).
+    pub vdb_color: bool,
 }
 
 impl Default for Export {
@@ -286,6 +293,7 @@ impl Default for Export {
             vdb_density_scale: const { EXPORT_VDB_DENSITY_SCALE.float() },
             vdb_compression: crate::vdb::Compression::Zlib,
             vdb_half: const { EXPORT_VDB_HALF.bool() },
+            vdb_color: const { EXPORT_VDB_COLOR.bool() },
         }
     }
 }
@@ -659,6 +667,20 @@ impl Scene {
             cell,
             dims: dims.min(UVec3::splat(crate::grid::MAX_DIM)),
         }
+    }
+
+    /// Whether the markers carry colours: some `[[emitter]]` has a `color`.
+    /// Only then is there a colour buffer, a colour stage, and colour in the
+    /// PLY, the frames and (with `vdb_color`) the VDB.
+    pub fn colored(&self) -> bool {
+        self.emitters.iter().any(|e| e.color.is_some())
+    }
+
+    /// Emitter `e`'s colour: its own, else `render.color` (else that key's default).
+    pub fn emitter_color(&self, e: usize) -> [f32; 3] {
+        self.emitters[e]
+            .color
+            .unwrap_or_else(|| self.render.as_ref().map_or(spec::RENDER_COLOR.vec3(), |r| r.color))
     }
 
     /// All markers of all emitters (each at most `MAX_MARKERS`, so no overflow).

@@ -816,6 +816,17 @@ pub const EMITTER_RATE: Key = Key {
     doc: "Markers per frame from `start_frame` on, until `markers` are out; the last frame emits the remainder. `0` emits all `markers` at once on `start_frame`.",
     ..K
 };
+/// `emitter[].color`: RGB its markers carry, each channel 0 to 1; default
+/// `render.color`.
+pub const EMITTER_COLOR: Key = Key {
+    key: "emitter[].color",
+    ty: "`[f, f, f]`",
+    default: Def::Text("`render.color`"),
+    valid: UNIT,
+    part: "channel",
+    doc: "RGB every marker of this emitter carries for the whole run (stored as 8 bits a channel). Any emitter with a `color` makes the scene coloured: frames draw each marker in its colour, the PLY gains `red`, `green`, `blue`, and `[export] vdb_color` may write a `color` grid (see [Colour](#colour)).",
+    ..K
+};
 
 // ---- [control] ----
 
@@ -1574,6 +1585,16 @@ pub const EXPORT_VDB_HALF: Key = Key {
     doc: "Store values as 16-bit half floats (about half the size; values beyond ±65504 are refused).",
     ..K
 };
+/// `export.vdb_color`: also export the markers' colour as a vec3 grid
+/// `color`; default false; needs an emitter with a `color`.
+pub const EXPORT_VDB_COLOR: Key = Key {
+    key: "export.vdb_color",
+    ty: "bool",
+    default: Def::Bool(false),
+    valid: Valid::Text("needs an `[[emitter]]` with a `color`"),
+    doc: "Also write the markers' colour as a vec3 grid `color` (the density-weighted mean colour of the markers near each voxel, 0 to 1, where `density` is active), the name Blender's Principled Volume reads by default (Houdini's Pyro shader reads `Cd`: see `docs/volumes.md`).",
+    ..K
+};
 
 /// Every key, table by table in the docs' order.
 pub static ALL: &[&Key] = &[
@@ -1600,6 +1621,7 @@ pub static ALL: &[&Key] = &[
     &EMITTER_MARKERS,
     &EMITTER_START_FRAME,
     &EMITTER_RATE,
+    &EMITTER_COLOR,
     &CONTROL_COUNT,
     &CONTROL_MARKER_RADIUS,
     &CONTROL_CONTROL_RADIUS,
@@ -1668,6 +1690,7 @@ pub static ALL: &[&Key] = &[
     &EXPORT_VDB_DENSITY_SCALE,
     &EXPORT_VDB_COMPRESSION,
     &EXPORT_VDB_HALF,
+    &EXPORT_VDB_COLOR,
 ];
 
 /// The key of that dotted name (`[]` for array indices).

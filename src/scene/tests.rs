@@ -1223,6 +1223,7 @@ fn defaults_come_from_the_key_table() {
             format!("{:?}", s.export.vdb_compression).to_lowercase(),
         ),
         (&spec::EXPORT_VDB_HALF, s.export.vdb_half.to_string()),
+        (&spec::EXPORT_VDB_COLOR, s.export.vdb_color.to_string()),
     ];
     for (k, v) in &have {
         assert_eq!(&json(k), v, "{}", k.key);

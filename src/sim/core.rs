@@ -38,6 +38,8 @@ pub struct Core {
     pub marker_pos: SplitBuffer,
     /// Marker velocities of the previous step (vec4, xyz).
     pub marker_vel: SplitBuffer,
+    /// Marker colours (RGBA8 in a u32; 0 = not emitted): coloured scenes only.
+    pub marker_color: Option<SplitBuffer>,
     /// The layout's base pieces with their uniforms: kernels over markers
     /// are dispatched once per range and bind that piece of each buffer.
     pub ranges: Vec<MarkerRange>,
@@ -83,6 +85,14 @@ impl Core {
         let marker_vel = layout.buffer(ctx, "markers.prev_vel", 16)?;
         // Not yet emitted: NaN positions, which every kernel skips.
         marker_pos.fill_u32(ctx, f32::NAN.to_bits());
+        let marker_color = match scene.colored() {
+            true => {
+                let c = layout.buffer(ctx, "markers.color", 4)?;
+                c.fill_u32(ctx, 0);
+                Some(c)
+            }
+            false => None,
+        };
         let control_pos = sb("controls.pos", n as u64 * 16)?;
         super::shared::fill_nan(ctx, &control_pos);
         let control_vel = sb("controls.vel", n as u64 * 16)?;
@@ -113,6 +123,7 @@ impl Core {
             layout,
             marker_pos,
             marker_vel,
+            marker_color,
             ranges,
             control_pos,
             control_vel,

@@ -8,7 +8,7 @@ use super::stages::place::BatchParams;
 use super::stages::render::{self, RenderCpu};
 use super::stages::vortices::{VortexCpu, VortexParams};
 use super::stages::{
-    advect, attraction, control_velocity, correspondence, density, emit, place, redistribute, stats, target_switch,
+    advect, attraction, color, control_velocity, correspondence, density, emit, place, redistribute, stats, target_switch,
     targets, vortex_removal, vortices,
 };
 use super::{FrameStats, StageTimes};
@@ -35,6 +35,8 @@ pub struct CpuSim {
     pub emitters: Vec<emit::EmitterGpu>,
     pub marker_pos: Vec<Vec4>,
     pub marker_vel: Vec<Vec4>,
+    /// Marker colours (coloured scenes only; see `stages::color`).
+    pub marker_color: Option<color::ColorCpu>,
     pub control_pos: Vec<Vec4>,
     pub control_vel: Vec<Vec4>,
     pub assignment: Vec<u32>,
@@ -83,6 +85,7 @@ impl CpuSim {
             emitters: emit::EmitterGpu::from_scene(scene),
             marker_pos: try_vec("markers.pos", m, nan)?,
             marker_vel: try_vec("markers.prev_vel", m, Vec4::ZERO)?,
+            marker_color: color::ColorCpu::new(scene, m)?,
             control_pos: vec![nan; n],
             control_vel: vec![Vec4::ZERO; n],
             assignment: correspondence::initial_assignment(scene.seed, sim.n_controls),
@@ -117,6 +120,7 @@ impl CpuSim {
     pub fn run_stage(&mut self, stage: Stage, fp: &FrameParams) -> Result<()> {
         match stage {
             Stage::Emit => emit::run_cpu(self, fp),
+            Stage::Color => color::run_cpu(self, fp),
             Stage::MarkerDensity => density::run_cpu_markers(self)?,
             Stage::Place => place::run_cpu(self, fp),
             Stage::TargetSampling => targets::run_cpu_sampling(self, fp),

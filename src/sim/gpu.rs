@@ -5,7 +5,7 @@ use super::core::Core;
 use super::params::FrameParams;
 use super::plan::{FramePlan, Stage};
 use super::stages::{
-    advect, attraction, control_velocity, correspondence, density::DensityGpu, emit, mesh_targets, place, redistribute,
+    advect, attraction, color, control_velocity, correspondence, density::DensityGpu, emit, mesh_targets, place, redistribute,
     render, stats, target_switch, targets, vortex_removal, vortices,
 };
 use super::{FrameStats, StageTimes};
@@ -58,6 +58,7 @@ pub struct SimPipelines {
     pub prims: Arc<Primitives>,
     pub core: Arc<CorePipelines>,
     pub mesh: Option<Arc<mesh_targets::Pipelines>>,
+    pub color: Option<Arc<color::Pipelines>>,
     pub switch: Option<Arc<target_switch::Pipelines>>,
     pub vortices: Option<Arc<vortices::Pipelines>>,
     pub removal: Option<Arc<vortex_removal::Pipelines>>,
@@ -72,6 +73,10 @@ impl SimPipelines {
             core: ctx.cached(CorePipelines::new)?,
             mesh: match scene.targets.iter().any(|t| t.loaded.is_some()) {
                 true => Some(ctx.cached(mesh_targets::Pipelines::new)?),
+                false => None,
+            },
+            color: match scene.colored() {
+                true => Some(ctx.cached(color::Pipelines::new)?),
                 false => None,
             },
             switch: match Stage::TargetSwitch.in_scene(scene) {
@@ -116,6 +121,7 @@ pub struct GpuSim {
     pub pipes: SimPipelines,
     pub core: Core,
     emit: emit::EmitGpu,
+    color: Option<color::ColorGpu>,
     pub markers: DensityGpu,
     place: place::PlaceGpu,
     targets: targets::TargetsGpu,
@@ -157,6 +163,10 @@ impl GpuSim {
         let grid = sim.grid();
         let (pr, cp) = (&*pipes.prims, &*pipes.core);
         let emit = emit::EmitGpu::new(ctx, &cp.emit, &core, scene)?;
+        let color = match &pipes.color {
+            Some(p) => color::ColorGpu::new(ctx, p, &core, scene)?,
+            None => None,
+        };
         let markers = DensityGpu::new(
             pr,
             "grid.marker_density",
@@ -245,6 +255,7 @@ impl GpuSim {
             pipes,
             core,
             emit,
+            color,
             markers,
             place,
             targets,
@@ -299,6 +310,11 @@ impl GpuSim {
         let (pr, cp) = (&*self.pipes.prims, &*self.pipes.core);
         match stage {
             Stage::Emit => self.emit.record(&cp.emit, enc, fp),
+            Stage::Color => {
+                if let (Some(c), Some(p)) = (&self.color, &self.pipes.color) {
+                    c.record(p, enc, fp);
+                }
+            }
             Stage::MarkerDensity => self.markers.record(pr, enc),
             Stage::Place => self.place.record(&cp.place, pr, enc),
             Stage::TargetSampling => {

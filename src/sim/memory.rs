@@ -42,6 +42,9 @@ pub fn device(scene: &Scene) -> Vec<PerMarker> {
             "statistics: one partial sum (vec4) per 256 markers",
         ),
     ];
+    if scene.colored() {
+        v.push(pm("markers.color", 4.0, "colour (RGBA8); kept"));
+    }
     if scene.render.is_some() {
         v.extend([
             pm("render.shade", 4.0, "smoothed shadow; kept (the smoothing runs over frames)"),
@@ -73,6 +76,9 @@ pub fn host(scene: &Scene, parallel: bool) -> Vec<PerMarker> {
         pm("markers.prev_vel", 16.0, "velocity of the previous step"),
         pm("stats.marker_partials", 1.0 / 16.0, "statistics (while they are read)"),
     ];
+    if scene.colored() {
+        v.push(pm("markers.color", 4.0, "colour (RGBA8)"));
+    }
     if scene.render.is_some() {
         v.extend([
             pm("render.shade", 4.0, "smoothed shadow"),

@@ -448,6 +448,49 @@ impl Simulation {
         Ok(())
     }
 
+    /// The colours of the markers emitted so far with their positions, in
+    /// slot order, handed to `f` in chunks of equal length (RGBA8, red in the
+    /// low byte; see `stages::color`). Coloured scenes only
+    /// ([`Scene::colored`]); otherwise an error naming `emitter[].color`.
+    pub fn colored_markers_chunks(&self, mut f: impl FnMut(&[Vec4], &[u32]) -> Result<()>) -> Result<()> {
+        if !self.scene.colored() {
+            return Err(no_colors());
+        }
+        for r in self.emitted_ranges() {
+            match &self.imp {
+                Imp::Gpu(g) => {
+                    let colors = g.core.marker_color.as_ref().ok_or_else(no_colors)?;
+                    let mut at = r.start as u64;
+                    g.read_markers_chunks(r.start, r.end - r.start, |pos| {
+                        let col: Vec<u32> = colors.read(&g.ctx, at, pos.len() as u64)?;
+                        at += pos.len() as u64;
+                        f(pos, &col)
+                    })?
+                }
+                Imp::Cpu(c) => {
+                    let colors = &c.marker_color.as_ref().ok_or_else(no_colors)?.colors;
+                    let per = (crate::split::READ_CHUNK / 16) as usize;
+                    let (a, b) = (r.start as usize, r.end as usize);
+                    for (pos, col) in c.marker_pos[a..b].chunks(per).zip(colors[a..b].chunks(per)) {
+                        f(pos, col)?;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Every marker slot's colour (0 where not yet emitted): coloured scenes only.
+    pub fn marker_color_slots(&self) -> Result<Vec<u32>> {
+        match &self.imp {
+            Imp::Gpu(g) => {
+                let c = g.core.marker_color.as_ref().ok_or_else(no_colors)?;
+                c.read(&g.ctx, 0, c.len())
+            }
+            Imp::Cpu(c) => Ok(c.marker_color.as_ref().ok_or_else(no_colors)?.colors.clone()),
+        }
+    }
+
     /// The grid velocity the markers were last advected with (u_c, plus u_v
     /// with turbulence), one vec4 per cell of the scene's grid.
     pub fn advect_velocity(&self) -> Result<Vec<Vec4>> {
@@ -564,6 +607,15 @@ impl Simulation {
             Imp::Gpu(_) => None,
         }
     }
+}
+
+/// Colours asked of a scene whose markers carry none.
+fn no_colors() -> crate::error::WispError {
+    crate::error::WispError::invalid(
+        "marker colours",
+        "a scene with no [[emitter]] color",
+        "a scene where some emitter has color = [r, g, b]",
+    )
 }
 
 fn next_id() -> u64 {

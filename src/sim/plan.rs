@@ -19,6 +19,8 @@ use crate::scene::{Placement, Scene};
 pub enum Stage {
     /// New markers from the emitters.
     Emit,
+    /// The new markers take their emitter's colour (coloured scenes only).
+    Color,
     /// Markers splatted into a grid and blurred (tent filter of radius r_m).
     MarkerDensity,
     /// Control particles placed by dart throwing.
@@ -60,8 +62,9 @@ pub enum Stage {
 
 impl Stage {
     /// Every stage in frame order: the one place the order is written.
-    pub const ALL: [Stage; 18] = [
+    pub const ALL: [Stage; 19] = [
         Stage::Emit,
+        Stage::Color,
         Stage::MarkerDensity,
         Stage::Place,
         Stage::TargetSampling,
@@ -85,6 +88,7 @@ impl Stage {
     pub fn name(self) -> &'static str {
         match self {
             Stage::Emit => "emit",
+            Stage::Color => "color",
             Stage::MarkerDensity => "marker density",
             Stage::Place => "place",
             Stage::TargetSampling => "target sampling",
@@ -114,6 +118,7 @@ impl Stage {
     pub fn module(self) -> &'static str {
         match self {
             Stage::Emit => "src/sim/stages/emit.rs",
+            Stage::Color => "src/sim/stages/color.rs",
             Stage::MarkerDensity | Stage::ControlDensity => "src/sim/stages/density.rs",
             Stage::Place => "src/sim/stages/place.rs",
             Stage::TargetSampling | Stage::TargetPose => "src/sim/stages/targets.rs",
@@ -137,6 +142,7 @@ impl Stage {
         let own = |k: &[crate::kernel::Kernel]| k.iter().map(|k| k.file).collect::<Vec<_>>();
         let mut v = match self {
             Stage::Emit => own(stages::emit::KERNELS),
+            Stage::Color => own(stages::color::KERNELS),
             Stage::MarkerDensity | Stage::ControlDensity => Vec::new(),
             Stage::Place => own(stages::place::KERNELS),
             Stage::TargetSampling => own(&stages::targets::KERNELS[..2]),
@@ -180,6 +186,7 @@ impl Stage {
     pub fn in_scene(self, scene: &Scene) -> bool {
         match self {
             Stage::TargetSwitch => scene.targets.len() > 1,
+            Stage::Color => scene.colored(),
             Stage::Correspondence => {
                 !stages::correspondence::swap_batches(scene.control.count, scene.control.swaps).is_empty()
             }
@@ -200,6 +207,7 @@ impl Stage {
             .count();
         match self {
             Stage::Emit => "frames that emit markers".into(),
+            Stage::Color => "frames that emit markers (some [[emitter]] has a color)".into(),
             Stage::Place => match scene.control.placement {
                 Placement::Once => "frames that emit markers (policy once)".into(),
                 Placement::EveryFrame => "every frame until N control particles (policy every_frame)".into(),
@@ -240,6 +248,7 @@ impl Stage {
             .position(|t| t.from_frame == fp.frame && fp.frame > 0);
         match self {
             Stage::Emit => (fp.emit_count() > 0).then(|| format!("emits {} markers", fp.emit_count())),
+            Stage::Color => (fp.emit_count() > 0).then(|| format!("colours {} markers", fp.emit_count())),
             Stage::Place => stages::place::places(scene, fp).then(|| match scene.control.placement {
                 Placement::Once => "policy once: this frame emits".to_string(),
                 Placement::EveryFrame => "policy every_frame".to_string(),

@@ -42,6 +42,11 @@ pub fn sections(scene: &Scene) -> Vec<Section> {
     let mut s = vec![
         sec("markers.pos", m * v4),
         sec("markers.prev_vel", m * v4),
+    ];
+    if scene.colored() {
+        s.push(sec("markers.color", m * 4));
+    }
+    s.extend([
         sec("controls.pos", n * v4),
         sec("controls.vel", n * v4),
         sec("controls.assignment", n * 4),
@@ -52,7 +57,7 @@ pub fn sections(scene: &Scene) -> Vec<Section> {
         sec("grid.marker_density", cells * 4),
         sec("grid.control_density", cells * 4),
         sec("target.sdf", cells * 4),
-    ];
+    ]);
     if let Some(t) = &scene.turbulence {
         let cap = t.capacity as usize;
         s.extend([
@@ -85,6 +90,7 @@ fn cpu_slice<'a>(c: &'a mut CpuSim, name: &str) -> Result<&'a mut [u8]> {
     Ok(match name {
         "markers.pos" => b(&mut c.marker_pos[..]),
         "markers.prev_vel" => b(&mut c.marker_vel[..]),
+        "markers.color" => b(&mut c.marker_color.as_mut().ok_or_else(|| missing(name))?.colors[..]),
         "controls.pos" => b(&mut c.control_pos[..]),
         "controls.vel" => b(&mut c.control_vel[..]),
         "controls.assignment" => b(&mut c.assignment[..]),
@@ -163,6 +169,7 @@ fn split_buffer<'a>(g: &'a GpuSim, name: &str) -> Result<Option<&'a SplitBuffer>
     Ok(match name {
         "markers.pos" => Some(&g.core.marker_pos),
         "markers.prev_vel" => Some(&g.core.marker_vel),
+        "markers.color" => Some(g.core.marker_color.as_ref().ok_or_else(|| missing(name))?),
         "render.shade" => Some(&g.render.as_ref().ok_or_else(|| missing(name))?.occlusion.shade),
         _ => None,
     })

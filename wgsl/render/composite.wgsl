@@ -13,7 +13,12 @@
 //   piece (composite_gather.wgsl) when positions span several bindings (a
 //   vertex shader cannot index across bindings without binding arrays, which
 //   are not portable). The same floats reach sprite(), so both draw the same.
+// Coloured scenes draw with vs_direct_color / vs_sprites_color: each sprite's
+// base colour is its marker's (colors[m], RGBA8) instead of rp.color.rgb, lit
+// the same way (colour x light). Their pipelines exist only in such scenes;
+// the uncoloured entry points read neither colour binding.
 #include "shared/render.wgsl"
+#include "shared/color.wgsl"
 
 @group(0) @binding(0) var<uniform> rp: RenderParams;
 @group(0) @binding(1) var<storage, read> order: array<u32>;
@@ -21,6 +26,10 @@
 @group(0) @binding(3) var<storage, read> shade: array<f32>;
 // xyz position, w shade, in sorted order (one window).
 @group(0) @binding(4) var<storage, read> sprites: array<vec4<f32>>;
+// RGBA8 per marker (vs_direct_color).
+@group(0) @binding(5) var<storage, read> colors: array<u32>;
+// The window's colours in sorted order (vs_sprites_color; composite_gather_color.wgsl).
+@group(0) @binding(6) var<storage, read> sprite_colors: array<u32>;
 
 struct Sprite {
     @builtin(position) clip: vec4<f32>,
@@ -29,6 +38,11 @@ struct Sprite {
 }
 
 fn sprite(p: vec3<f32>, s: f32, v: u32) -> Sprite {
+    return sprite_rgb(p, s, rp.color.rgb, v);
+}
+
+// A sprite whose fully lit colour is `base`.
+fn sprite_rgb(p: vec3<f32>, s: f32, base: vec3<f32>, v: u32) -> Sprite {
     var out: Sprite;
     let c = rp.view_proj * vec4<f32>(p, 1.0);
     // An equilateral triangle around the unit disc, its inradius just over
@@ -49,7 +63,7 @@ fn sprite(p: vec3<f32>, s: f32, v: u32) -> Sprite {
     out.clip = vec4<f32>(c.xy + off, 0.5 * c.w, c.w);
     out.uv = k;
     let lit = 1.0 - rp.strength * select(0.0, s, wisp_is_finite(s));
-    out.rgb = rp.color.rgb * lit;
+    out.rgb = base * lit;
     return out;
 }
 
@@ -63,6 +77,18 @@ fn vs_direct(@builtin(vertex_index) v: u32, @builtin(instance_index) j: u32) -> 
 fn vs_sprites(@builtin(vertex_index) v: u32, @builtin(instance_index) j: u32) -> Sprite {
     let s = sprites[j];
     return sprite(s.xyz, s.w, v);
+}
+
+@vertex
+fn vs_direct_color(@builtin(vertex_index) v: u32, @builtin(instance_index) j: u32) -> Sprite {
+    let m = order[j];
+    return sprite_rgb(positions[m].xyz, shade[m], wisp_unpack_rgb(colors[m]), v);
+}
+
+@vertex
+fn vs_sprites_color(@builtin(vertex_index) v: u32, @builtin(instance_index) j: u32) -> Sprite {
+    let s = sprites[j];
+    return sprite_rgb(s.xyz, s.w, wisp_unpack_rgb(sprite_colors[j]), v);
 }
 
 @fragment

@@ -7,6 +7,7 @@
 //! | stage | module | kernels |
 //! |---|---|---|
 //! | emit | [`emit`] | `wgsl/emit/` |
+//! | color (coloured scenes) | [`color`] | `wgsl/color/` |
 //! | marker density, control density | [`density`] | `wgsl/prims/` (splat, blur) |
 //! | place | [`place`] | `wgsl/place/` |
 //! | target sampling, target pose | [`targets`] (+ [`mesh_targets`]) | `wgsl/targets/`, `wgsl/mesh_targets/` |
@@ -23,6 +24,7 @@
 
 pub mod advect;
 pub mod attraction;
+pub mod color;
 pub mod control_velocity;
 pub mod correspondence;
 pub mod density;
@@ -43,6 +45,7 @@ use crate::kernel::Kernel;
 pub fn kernels() -> Vec<Kernel> {
     [
         emit::KERNELS,
+        color::KERNELS,
         place::KERNELS,
         targets::KERNELS,
         mesh_targets::KERNELS,

@@ -6,6 +6,13 @@
 //!
 //! Shader `wgsl/render/composite.wgsl` (a render pipeline); twin [`composite`]
 //! (a CPU rasteriser with the same rules); host [`CompositeGpu`].
+//!
+//! Coloured scenes (some `[[emitter]] color`) give each sprite its marker's
+//! colour (RGBA8, `stages::color`) as the fully lit colour in place of
+//! `render.color`: lit colour = marker colour × (1 − strength · shadow). Their
+//! entry points (`vs_direct_color`, `vs_sprites_color`) and the colour gather
+//! (`composite_gather_color.wgsl`) are built only for such scenes
+//! ([`ColorPipelines`]).
 
 use super::{Pipelines, RenderInputs, RenderParams, FORMAT};
 use crate::error::{Result, WispError};
@@ -17,11 +24,12 @@ use crate::prims::WORKGROUP;
 use crate::sim::params::FrameParams;
 use crate::split::SplitBuffer;
 use crate::twin;
-use glam::{Mat4, Vec4};
+use crate::sim::stages::color::unpack;
+use glam::{Mat4, Vec3, Vec4};
 
 /// The shader file and its bindings, in order (a test checks them).
 pub const SHADER: &str = "render/composite.wgsl";
-pub const BINDINGS: &[&str] = &["rp", "order", "positions", "shade", "sprites"];
+pub const BINDINGS: &[&str] = &["rp", "order", "positions", "shade", "sprites", "colors", "sprite_colors"];
 
 // ---- CPU twin ----
 
@@ -33,8 +41,16 @@ fn quantise(x: f32) -> f32 {
 /// front into an RGBA8 image (row-major, top row first), with the shader's
 /// coverage (pixel centres inside the sprite's disc, found in its square)
 /// and "over" blending quantised to 8 bits after every sprite, as an 8-bit
-/// render target does.
-pub fn composite(r: &RenderParams, order: &[u32], positions: &[Vec4], shade: &[f32], count: usize) -> Vec<u8> {
+/// render target does. `colors` (coloured scenes; `vs_direct_color`): each
+/// marker's RGBA8 colour, drawn in place of `r.color`'s rgb.
+pub fn composite(
+    r: &RenderParams,
+    order: &[u32],
+    positions: &[Vec4],
+    shade: &[f32],
+    colors: Option<&[u32]>,
+    count: usize,
+) -> Vec<u8> {
     let (w, h) = (r.width as usize, r.height as usize);
     let bg = r.background;
     let mut img: Vec<[f32; 3]> = vec![[quantise(bg.x), quantise(bg.y), quantise(bg.z)]; w * h];
@@ -55,7 +71,8 @@ pub fn composite(r: &RenderParams, order: &[u32], positions: &[Vec4], shade: &[f
         let py = (0.5 - c.y / c.w * 0.5) * h as f32;
         let s = shade[mi as usize];
         let lit = 1.0 - r.strength * if s.is_finite() { s } else { 0.0 };
-        let rgb = color.truncate() * lit;
+        let base = colors.map_or(color.truncate(), |c| Vec3::from_array(unpack(c[mi as usize])));
+        let rgb = base * lit;
         let x0 = (ceil_f32(px - rad - 0.5).max(0.0)) as usize;
         let x1 = (ceil_f32(px + rad - 0.5).min(w as f32)).max(0.0) as usize;
         let y0 = (ceil_f32(py - rad - 0.5).max(0.0)) as usize;
@@ -100,7 +117,7 @@ struct Sprite {
     y1: u16,
 }
 
-fn sprite(r: &RenderParams, m: &Mat4, color: Vec4, p: Vec4, s: f32) -> Option<Sprite> {
+fn sprite(r: &RenderParams, m: &Mat4, base: Vec3, p: Vec4, s: f32) -> Option<Sprite> {
     let (w, h) = (r.width as usize, r.height as usize);
     let p = p.truncate();
     if !p.is_finite() {
@@ -114,7 +131,7 @@ fn sprite(r: &RenderParams, m: &Mat4, color: Vec4, p: Vec4, s: f32) -> Option<Sp
     let px = (c.x / c.w * 0.5 + 0.5) * w as f32;
     let py = (0.5 - c.y / c.w * 0.5) * h as f32;
     let lit = 1.0 - r.strength * if s.is_finite() { s } else { 0.0 };
-    let rgb = (color.truncate() * lit).to_array();
+    let rgb = (base * lit).to_array();
     let x0 = (ceil_f32(px - rad - 0.5).max(0.0)) as usize;
     let x1 = (ceil_f32(px + rad - 0.5).min(w as f32)).max(0.0) as usize;
     let y0 = (ceil_f32(py - rad - 0.5).max(0.0)) as usize;
@@ -183,8 +200,15 @@ fn blend(d: [u8; 3], rgb: &[f32; 3], a: f32, unit: &[f32]) -> [u8; 3] {
 /// every sprite that touches it in the same back-to-front order with the same
 /// arithmetic per pixel, so the image is the twin's byte for byte. Pixels are
 /// kept as their 8-bit values (the twin keeps k/255 in f32, the same number).
-pub fn composite_par(r: &RenderParams, order: &[u32], positions: &[Vec4], shade: &[f32], count: usize) -> Vec<u8> {
-    composite_bands(r, order, positions, shade, count, 1 << 15)
+pub fn composite_par(
+    r: &RenderParams,
+    order: &[u32],
+    positions: &[Vec4],
+    shade: &[f32],
+    colors: Option<&[u32]>,
+    count: usize,
+) -> Vec<u8> {
+    composite_bands(r, order, positions, shade, colors, count, 1 << 15)
 }
 
 /// k/255 for every 8-bit k: a pixel's value as the twin holds it.
@@ -207,6 +231,7 @@ fn composite_bands(
     order: &[u32],
     positions: &[Vec4],
     shade: &[f32],
+    colors: Option<&[u32]>,
     count: usize,
     chunk: usize,
 ) -> Vec<u8> {
@@ -218,12 +243,15 @@ fn composite_bands(
     let lists: Vec<Vec<Vec<Sprite>>> = order[..count]
         .par_chunks(chunk.max(1))
         .map(|ids| {
-            let marks: Vec<(Vec4, f32)> = ids
+            let marks: Vec<(Vec4, f32, Vec3)> = ids
                 .iter()
-                .map(|&mi| (positions[mi as usize], shade[mi as usize]))
+                .map(|&mi| {
+                    let base = colors.map_or(color.truncate(), |c| Vec3::from_array(unpack(c[mi as usize])));
+                    (positions[mi as usize], shade[mi as usize], base)
+                })
                 .collect();
             let mut bands: Vec<Vec<Sprite>> = vec![Vec::new(); n_bands];
-            for sp in marks.into_iter().filter_map(|(p, s)| sprite(r, &m, color, p, s)) {
+            for sp in marks.into_iter().filter_map(|(p, s, base)| sprite(r, &m, base, p, s)) {
                 for list in &mut bands[sp.y0 as usize / BAND..=(sp.y1 as usize - 1) / BAND] {
                     list.push(sp);
                 }
@@ -283,6 +311,7 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
             &r.order,
             &s.marker_pos,
             &r.shade,
+            s.marker_color.as_ref().map(|c| &c.colors[..]),
             fp.n_emitted.min(rp.n_markers) as usize,
         );
         r.image = Some(Image {
@@ -316,7 +345,74 @@ kernel! {
     }
 }
 
-pub const KERNELS: &[Kernel] = &[GatherBinds::KERNEL];
+kernel! {
+    /// `wgsl/render/composite_gather_color.wgsl`: one thread per sorted slot of a window.
+    pub struct GatherColorBinds("render/composite_gather_color.wgsl", "wisp.composite_gather_color", WORKGROUP) {
+        gp, order, colors, sprite_colors
+    }
+}
+
+pub const KERNELS: &[Kernel] = &[GatherBinds::KERNEL, GatherColorBinds::KERNEL];
+
+/// The coloured compositing pipelines, built once per device on first use by
+/// a coloured scene (uncoloured scenes never build them).
+#[derive(Debug)]
+pub struct ColorPipelines {
+    /// `vs_direct_color`: positions and colours through the order.
+    pub composite: wgpu::RenderPipeline,
+    /// `vs_sprites_color`: a gathered window of sprites and their colours.
+    pub composite_sprites: wgpu::RenderPipeline,
+    pub gather: wgpu::ComputePipeline,
+}
+
+impl ColorPipelines {
+    pub fn new(ctx: &GpuContext) -> Result<Self> {
+        Ok(ColorPipelines {
+            composite: pipeline(ctx, "vs_direct_color")?,
+            composite_sprites: pipeline(ctx, "vs_sprites_color")?,
+            gather: GatherColorBinds::KERNEL.pipeline(ctx)?,
+        })
+    }
+
+    /// The device's, compiled on first use.
+    pub fn shared(ctx: &GpuContext) -> Result<std::sync::Arc<Self>> {
+        ctx.cached(Self::new)
+    }
+}
+
+/// The colour gathers that fill `sprite_colors` for one window (as
+/// [`window_gathers`] fills its sprites), one per piece of `colors`.
+#[allow(clippy::too_many_arguments)]
+pub fn window_color_gathers(
+    ctx: &GpuContext,
+    p: &ColorPipelines,
+    colors: &SplitBuffer,
+    order: &SplitBuffer,
+    first: u64,
+    len: u64,
+    sprite_colors: &wgpu::BufferBinding<'_>,
+) -> Vec<wgpu::BindGroup> {
+    colors
+        .pieces()
+        .map(|pc| {
+            let u = ctx.uniform(
+                "wisp.composite_gather_color",
+                &GatherParams {
+                    window_len: len as u32,
+                    piece_first: pc.first as u32,
+                    piece_len: pc.len as u32,
+                },
+            );
+            GatherColorBinds {
+                gp: whole(&u),
+                order: order.binding(first, len),
+                colors: colors.piece_binding(pc.index),
+                sprite_colors: sprite_colors.clone(),
+            }
+            .bind(ctx, &p.gather)
+        })
+        .collect()
+}
 
 /// Mirrors WGSL `struct GatherParams` (wgsl/render/composite_gather.wgsl).
 /// Aligned to 16 as WGSL requires of a uniform's struct, so encase adds the
@@ -422,6 +518,8 @@ struct Window {
     first: u32,
     len: u32,
     gathers: Vec<wgpu::BindGroup>,
+    /// Coloured scenes: the window's colour gathers.
+    color_gathers: Vec<wgpu::BindGroup>,
     draw: wgpu::BindGroup,
 }
 
@@ -440,6 +538,9 @@ pub struct CompositeGpu {
     pub view: wgpu::TextureView,
     draw: Draw,
     rp: RenderParams,
+    /// Coloured scenes: the coloured pipelines, and the gathered path's
+    /// window of sprite colours (when it gathers).
+    color: Option<(std::sync::Arc<ColorPipelines>, Option<wgpu::Buffer>)>,
 }
 
 /// wisp's own render target at `rp`'s size, and its view.
@@ -499,13 +600,26 @@ impl CompositeGpu {
     ) -> Result<Self> {
         let (target, view) = target(ctx, rp)?;
         let n = rp.n_markers as u64;
+        let cp = match inp.colors {
+            Some(_) => Some(ColorPipelines::shared(ctx)?),
+            None => None,
+        };
+        let colors_single = inp.colors.map(|c| c.single());
         let direct = (inp.positions.single(), order.single(), shade.single());
+        let mut sprite_colors = None;
         let draw = match direct {
-            (Some(pos), Some(ord), Some(sh)) => {
-                let bs = [(0, whole(ru)), (1, ord), (2, pos), (3, sh)];
+            (Some(pos), Some(ord), Some(sh)) if !matches!(colors_single, Some(None)) => {
+                let mut bs = vec![(0, whole(ru)), (1, ord), (2, pos), (3, sh)];
+                let layout = match (&cp, colors_single.flatten()) {
+                    (Some(cp), Some(col)) => {
+                        bs.push((5, col));
+                        cp.composite.get_bind_group_layout(0)
+                    }
+                    _ => p.composite.get_bind_group_layout(0),
+                };
                 Draw::Direct(ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("wisp.composite"),
-                    layout: &p.composite.get_bind_group_layout(0),
+                    layout: &layout,
                     entries: &entries(&bs),
                 }))
             }
@@ -522,21 +636,37 @@ impl CompositeGpu {
                     });
                 }
                 let sprites = scratch.binding(0, 4 * w);
+                // Coloured: a window of colours beside the sprites (4 bytes
+                // a sprite, allocated only in coloured scenes).
+                if let (Some(_), Some(_)) = (&cp, inp.colors) {
+                    sprite_colors = Some(ctx.storage_buffer("render.sprite_colors", w * 4)?);
+                }
                 let mut windows = Vec::new();
                 let mut first = 0u64;
                 while first < n {
                     let len = w.min(n - first);
                     let gathers = window_gathers(ctx, p, inp, order, shade, first, len, &sprites);
-                    let bs = [(0, whole(ru)), (4, sprites.clone())];
+                    let mut bs = vec![(0, whole(ru)), (4, sprites.clone())];
+                    let (layout, color_gathers) = match (&cp, inp.colors, &sprite_colors) {
+                        (Some(cp), Some(col), Some(sc)) => {
+                            bs.push((6, whole(sc)));
+                            (
+                                cp.composite_sprites.get_bind_group_layout(0),
+                                window_color_gathers(ctx, cp, col, order, first, len, &whole(sc)),
+                            )
+                        }
+                        _ => (p.composite_sprites.get_bind_group_layout(0), Vec::new()),
+                    };
                     let draw = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
                         label: Some("wisp.composite_sprites"),
-                        layout: &p.composite_sprites.get_bind_group_layout(0),
+                        layout: &layout,
                         entries: &entries(&bs),
                     });
                     windows.push(Window {
                         first: first as u32,
                         len: len as u32,
                         gathers,
+                        color_gathers,
                         draw,
                     });
                     first += len;
@@ -549,6 +679,7 @@ impl CompositeGpu {
             view,
             draw,
             rp: *rp,
+            color: cp.map(|c| (c, sprite_colors)),
         })
     }
 
@@ -605,7 +736,10 @@ impl CompositeGpu {
         match &self.draw {
             Draw::Direct(bg) => {
                 let mut pass = self.pass(enc, view, true);
-                pass.set_pipeline(&p.composite);
+                match &self.color {
+                    Some((cp, _)) => pass.set_pipeline(&cp.composite),
+                    None => pass.set_pipeline(&p.composite),
+                }
                 pass.set_bind_group(0, bg, &[]);
                 pass.draw(0..3, 0..count);
             }
@@ -617,8 +751,16 @@ impl CompositeGpu {
                     for g in &w.gathers {
                         GatherBinds::KERNEL.dispatch(enc, &p.gather, g, len as usize);
                     }
+                    if let Some((cp, _)) = &self.color {
+                        for g in &w.color_gathers {
+                            GatherColorBinds::KERNEL.dispatch(enc, &cp.gather, g, len as usize);
+                        }
+                    }
                     let mut pass = self.pass(enc, view, false);
-                    pass.set_pipeline(&p.composite_sprites);
+                    match &self.color {
+                        Some((cp, _)) => pass.set_pipeline(&cp.composite_sprites),
+                        None => pass.set_pipeline(&p.composite_sprites),
+                    }
                     pass.set_bind_group(0, &w.draw, &[]);
                     pass.draw(0..3, 0..len);
                 }
@@ -705,15 +847,21 @@ mod tests {
         // Any back-to-front order will do for the check: a shuffle.
         let mut order: Vec<u32> = (0..n).collect();
         order.sort_by_key(|&i| hash(9, i, 0, 0));
+        // Coloured markers: any RGBA8 (alpha ignored).
+        let colors: Vec<u32> = (0..n).map(|i| hash(11, i, 0, 0)).collect();
         for count in [0, 1, 2000, n as usize] {
-            let twin = composite(&rp, &order, &positions, &shade, count);
+            let twin_c = composite(&rp, &order, &positions, &shade, Some(&colors), count);
+            assert!(count < 2000 || twin_c != composite(&rp, &order, &positions, &shade, None, count));
+            let twin = composite(&rp, &order, &positions, &shade, None, count);
             assert!(
                 count < 2000 || twin.chunks(4).any(|p| p[..3] != twin[..3]),
                 "nothing drawn"
             );
             for chunk in [1, 7, 256, 1 << 15] {
-                let par = composite_bands(&rp, &order, &positions, &shade, count, chunk);
+                let par = composite_bands(&rp, &order, &positions, &shade, None, count, chunk);
                 assert!(par == twin, "count {count}, chunk {chunk}");
+                let par = composite_bands(&rp, &order, &positions, &shade, Some(&colors), count, chunk);
+                assert!(par == twin_c, "coloured: count {count}, chunk {chunk}");
             }
         }
     }

@@ -298,6 +298,8 @@ pub struct RenderInputs<'a> {
     /// Marker positions (vec4), in base pieces of a [`Layout`] (the render
     /// buffers are cut the same way).
     pub positions: &'a SplitBuffer,
+    /// Marker colours (RGBA8, cut like the positions): coloured scenes only.
+    pub colors: Option<&'a SplitBuffer>,
 }
 
 /// What the render stages keep beyond what the next frame needs.
@@ -325,6 +327,7 @@ impl<'a> RenderInputs<'a> {
             sim_uniform: &core.sim_u,
             frame_uniform: &core.frame_u,
             positions: &core.marker_pos,
+            colors: core.marker_color.as_ref(),
         }
     }
 }
