@@ -90,6 +90,7 @@ sources!(
     "render/shadow_map.wgsl",
     "view/blit.wgsl",
     "volume/blocks.wgsl",
+    "volume/color_splat.wgsl",
     "volume/gather.wgsl",
 );
 

@@ -24,7 +24,7 @@ use glam::{UVec3, Vec3, Vec4};
 
 use crate::error::{Result, WispError};
 use crate::gpu::{whole, GpuContext};
-use crate::grid::Grid;
+use crate::grid::{Grid, GridGpu};
 use crate::prims::blur::{tent_blur_3d_fixed, BlurPlan};
 use crate::prims::scan::{exclusive_scan, ScanPlan};
 use crate::prims::splat::{self, SplatParams, SplatPlan, SplatScale};
@@ -221,8 +221,292 @@ crate::kernel::kernel! {
     }
 }
 
+crate::kernel::kernel! {
+    /// `wgsl/volume/color_splat.wgsl`: one thread per marker slot of a piece.
+    pub struct ColorSplatBinds("volume/color_splat.wgsl", "wisp.volume_color_splat", crate::prims::WORKGROUP) {
+        params, points, colors, grid, status
+    }
+}
+
 /// The export's kernels (not a stage of the frame: run only on exported frames).
-pub const KERNELS: &[crate::kernel::Kernel] = &[BlocksBinds::KERNEL, GatherBinds::KERNEL];
+pub const KERNELS: &[crate::kernel::Kernel] = &[BlocksBinds::KERNEL, GatherBinds::KERNEL, ColorSplatBinds::KERNEL];
+
+// ---- colour (`[export] vdb_color`) ----
+//
+// The `color` grid is the mean colour of the markers near each voxel, weighted
+// as the density is: the sums Σ c (per channel, of the 8-bit colours) and Σ 255
+// of the markers in each voxel, each blurred with the tent filter, then
+// divided voxel by voxel. A nearest-cell splat (exact integer sums) followed
+// by a blur one voxel wider than the density's covers every voxel the
+// density's cloud-in-cell splat reaches, so every active density voxel has a
+// colour. It is written where the density is active, 0 to 1 per channel.
+
+/// Mirrors WGSL `struct ColorSplatParams` (wgsl/volume/color_splat.wgsl).
+#[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType)]
+pub struct ColorSplatParams {
+    pub grid: GridGpu,
+    /// Marker slots in this dispatch.
+    pub n: u32,
+    /// 0, 1, 2: red, green, blue; 3: the weight (255 a marker).
+    pub channel: u32,
+    /// Right shift of every value ([`color_shift`]).
+    pub shift: u32,
+}
+
+/// The shift that keeps `markers` values of at most 255 >> shift within
+/// i32: the smallest with markers · (255 >> shift) ≤ 2³¹ − 1 (0 up to 8 421 504
+/// markers, so full 8-bit precision there).
+pub fn color_shift(markers: u64) -> u32 {
+    (0..8)
+        .find(|&s| markers.saturating_mul(255 >> s) <= i32::MAX as u64)
+        .unwrap_or(8)
+}
+
+/// Twin of `color_splat.wgsl`: buffers in binding order. `grid` accumulates
+/// (the caller clears it); `status[0]` counts overflowing adds.
+pub fn color_splat(params: &ColorSplatParams, points: &[Vec4], colors: &[u32], grid: &mut [i32], status: &mut [u32]) {
+    let g = &params.grid;
+    let geo = Grid {
+        origin: g.origin,
+        cell: g.cell,
+        dims: g.dims,
+    };
+    for i in 0..params.n as usize {
+        let cell = geo.cell_of(points[i].truncate());
+        if cell >= g.n_cells {
+            continue;
+        }
+        let v = match params.channel {
+            c @ 0..=2 => (colors[i] >> (8 * c)) & 255,
+            _ => 255,
+        };
+        let add = (v >> params.shift) as i32;
+        if add == 0 {
+            continue;
+        }
+        let old = grid[cell as usize];
+        grid[cell as usize] = old.wrapping_add(add);
+        if old < 0 || old > i32::MAX - add {
+            status[0] += 1;
+        }
+    }
+}
+
+/// The colour blur's radius: one voxel wider than the density's (at most 16).
+pub fn color_radius(radius: u32) -> u32 {
+    (radius + 1).min(16)
+}
+
+/// The four channels (red, green, blue, weight) of the markers' colour sums
+/// on `grid`, blurred, packed like `density`'s active blocks (the CPU twin of
+/// [`ColorPlan`]). `markers` and `colors` are slots (NaN positions skipped).
+pub fn color_channels_cpu(
+    density: &ActiveBlocks,
+    radius: u32,
+    markers: &[Vec4],
+    colors: &[u32],
+) -> Result<[Vec<f32>; 4]> {
+    let grid = &density.grid;
+    let n = markers.len().min(colors.len());
+    let n32 = u32::try_from(n).map_err(|_| WispError::invalid("volume markers", n, "at most 2^31 - 1 markers"))?;
+    let shift = color_shift(n as u64);
+    let r = color_radius(radius);
+    let mut out: [Vec<f32>; 4] = Default::default();
+    for (ch, o) in out.iter_mut().enumerate() {
+        let mut fixed = vec![0i32; grid.n_cells()];
+        let p = ColorSplatParams {
+            grid: grid.gpu(),
+            n: n32,
+            channel: ch as u32,
+            shift,
+        };
+        color_splat(&p, markers, colors, &mut fixed, &mut [0]);
+        let blurred = tent_blur_3d_fixed(grid.dims, r, &fixed, 1.0)?;
+        *o = density.gather(&blurred);
+    }
+    Ok(out)
+}
+
+impl ActiveBlocks {
+    /// `dense`'s values (one per cell of this grid) in these blocks, in their
+    /// order (what `volume_gather.wgsl` packs with these blocks' flags).
+    pub fn gather(&self, dense: &[f32]) -> Vec<f32> {
+        let p = VolumeParams::new(&self.grid);
+        let d = p.dims;
+        let mut out = Vec::with_capacity(self.ids.len() * LEAF_VOXELS);
+        for &b in &self.ids {
+            let lo = block_corner(&p, b);
+            for l in 0..LEAF_VOXELS as u32 {
+                let c = lo + UVec3::new(l >> 6, (l >> 3) & 7, l & 7);
+                out.push(match c.cmplt(d).all() {
+                    true => dense[(c.x + d.x * (c.y + d.y * c.z)) as usize],
+                    false => 0.0,
+                });
+            }
+        }
+        out
+    }
+}
+
+/// The `color` grid (vec3, 0 to 1) where `density` is active: the blurred
+/// channel sums over the blurred weight. A voxel with density but no colour
+/// weight (possible only where the blur radius is clamped at 16) takes
+/// `fallback`.
+pub fn color_grid(density: &ActiveBlocks, channels: &[Vec<f32>; 4], fallback: [f32; 3], half: bool) -> Result<SparseGrid<[f32; 3]>> {
+    let c = density.grid.cell_centre(UVec3::ZERO);
+    let mut g = SparseGrid::new(
+        "color",
+        GridClass::Unknown,
+        density.grid.cell as f64,
+        [c.x as f64, c.y as f64, c.z as f64],
+    )?;
+    g.save_half = half;
+    let mut leaf = [[0f32; 3]; LEAF_VOXELS];
+    for (k, &id) in density.ids.iter().enumerate() {
+        for (l, v) in leaf.iter_mut().enumerate() {
+            let i = k * LEAF_VOXELS + l;
+            *v = if !nonzero(density.values[i]) {
+                [0.0; 3]
+            } else if channels[3][i] > 0.0 {
+                [0, 1, 2].map(|ch| (channels[ch][i] / channels[3][i]).clamp(0.0, 1.0))
+            } else {
+                fallback
+            };
+        }
+        g.insert_leaf(density.block_origin(id), &leaf)?;
+    }
+    Ok(g)
+}
+
+/// The colour channels of one export grid on the GPU: per channel, the
+/// splat over every piece of the markers, the blur, and the gather of the
+/// density's active blocks (its flags and offsets, so the same blocks in the
+/// same order); bind groups built once.
+#[derive(Debug)]
+pub struct ColorPlan {
+    fixed: wgpu::Buffer,
+    status: wgpu::Buffer,
+    blur: BlurPlan,
+    packed: wgpu::Buffer,
+    /// Per channel: (bind group, markers) per piece.
+    splats: Vec<Vec<(wgpu::BindGroup, u32)>>,
+    gather: wgpu::BindGroup,
+    n_blocks: u32,
+    splat_pipe: wgpu::ComputePipeline,
+}
+
+impl ColorPlan {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        ctx: &GpuContext,
+        prims: &Primitives,
+        pipes: &VolumePipelines,
+        positions: &SplitBuffer,
+        colors: &SplitBuffer,
+        count: u32,
+        density: &DensityPlan,
+        radius: u32,
+    ) -> Result<Self> {
+        ctx.scoped("volume ColorPlan::new", || {
+            let grid = density.blocks.grid;
+            if count as u64 > positions.len().min(colors.len()) || colors.elem() != 4 {
+                return Err(WispError::TooLarge {
+                    what: "volume export colour slots (RGBA8)".into(),
+                    needed: count as u64,
+                    limit: colors.len(),
+                });
+            }
+            let cells = grid.n_cells() as u64;
+            let fixed = ctx.storage_buffer("wisp.volume.color_fixed", cells * 4)?;
+            let status = ctx.storage_buffer("wisp.volume.color_status", 16)?;
+            let blurred = ctx.storage_buffer("wisp.volume.color_blurred", cells * 4)?;
+            let blur = BlurPlan::from_fixed(prims, grid.dims, color_radius(radius), &fixed, 1.0, &blurred)?;
+            let p = VolumeParams::new(&grid);
+            let nb = p.n_blocks as u64;
+            let packed = ctx.storage_buffer("wisp.volume.color_packed", nb * LEAF_VOXELS as u64 * 4)?;
+            let ids = ctx.storage_buffer("wisp.volume.color_block_ids", nb * 4)?;
+            let u = ctx.uniform("wisp.volume.params", &p);
+            let gather = GatherBinds {
+                params: whole(&u),
+                density: whole(&blurred),
+                flags: whole(&density.blocks.flags),
+                offsets: whole(&density.blocks.offsets),
+                packed: whole(&packed),
+                block_ids: whole(&ids),
+            }
+            .bind(ctx, &pipes.gather);
+            let splat_pipe = ColorSplatBinds::KERNEL.pipeline(ctx)?;
+            let shift = color_shift(count as u64);
+            // Positions and colours are cut at the same marker indices (one
+            // layout), so a position piece's range is bound from both.
+            let splats = (0..4u32)
+                .map(|channel| {
+                    positions
+                        .pieces()
+                        .map(|pc| (pc.first, pc.len.min((count as u64).saturating_sub(pc.first))))
+                        .filter(|&(_, len)| len > 0)
+                        .map(|(first, len)| {
+                            let u = ctx.uniform(
+                                "wisp.volume.color_splat",
+                                &ColorSplatParams {
+                                    grid: grid.gpu(),
+                                    n: len as u32,
+                                    channel,
+                                    shift,
+                                },
+                            );
+                            let bg = ColorSplatBinds {
+                                params: whole(&u),
+                                points: positions.binding(first, len),
+                                colors: colors.binding(first, len),
+                                grid: whole(&fixed),
+                                status: whole(&status),
+                            }
+                            .bind(ctx, &splat_pipe);
+                            (bg, len as u32)
+                        })
+                        .collect()
+                })
+                .collect();
+            Ok(ColorPlan {
+                fixed,
+                status,
+                blur,
+                packed,
+                splats,
+                gather,
+                n_blocks: p.n_blocks,
+                splat_pipe,
+            })
+        })
+    }
+
+    /// The four channels of the frame last run, packed as `density`'s
+    /// active blocks (read after [`DensityPlan::run`], whose flags they use).
+    pub fn run(&self, ctx: &GpuContext, prims: &Primitives, pipes: &VolumePipelines, active: usize) -> Result<[Vec<f32>; 4]> {
+        let mut out: [Vec<f32>; 4] = Default::default();
+        for (ch, o) in out.iter_mut().enumerate() {
+            let mut enc = ctx.encoder("wisp.volume_color");
+            enc.clear_buffer(&self.fixed, 0, None);
+            enc.clear_buffer(&self.status, 0, None);
+            for (bg, len) in &self.splats[ch] {
+                ColorSplatBinds::KERNEL.dispatch(&mut enc, &self.splat_pipe, bg, *len as usize);
+            }
+            self.blur.record(prims, &mut enc);
+            GatherBinds::KERNEL.dispatch(&mut enc, &pipes.gather, &self.gather, self.n_blocks as usize * LEAF_VOXELS);
+            ctx.scoped("volume colour", || ctx.submit_and_wait(enc))?;
+            if crate::twin::read::<u32>(ctx, &self.status, 1)?[0] != 0 {
+                return Err(WispError::TooLarge {
+                    what: "volume colour splat fixed-point sums (overflowing adds)".into(),
+                    needed: 1,
+                    limit: 0,
+                });
+            }
+            *o = crate::twin::read(ctx, &self.packed, active * LEAF_VOXELS)?;
+        }
+        Ok(out)
+    }
+}
 
 /// The two volume kernels, built once per device (see [`VolumePipelines::shared`]).
 #[derive(Debug)]
@@ -482,6 +766,10 @@ pub struct VolumeSpec {
     /// Value per (blurred) marker in a voxel.
     pub factor: f32,
     pub velocity: bool,
+    /// Write the `color` grid (`[export] vdb_color`; coloured scenes only).
+    pub color: bool,
+    /// The colour of a voxel with density but no colour weight: `render.color`.
+    pub fallback_color: [f32; 3],
     pub compression: vdb::Compression,
     /// Half-float values.
     pub half: bool,
@@ -501,6 +789,8 @@ impl VolumeSpec {
             unit,
             factor: (scene.export.vdb_density_scale as f64 / (voxel * unit)) as f32,
             velocity: scene.export.vdb_velocity,
+            color: scene.export.vdb_color && scene.colored(),
+            fallback_color: scene.render.as_ref().map_or(crate::scene::spec::RENDER_COLOR.vec3(), |r| r.color),
             compression: scene.export.vdb_compression,
             half: scene.export.vdb_half,
         }
@@ -532,6 +822,8 @@ pub fn velocity_grid(grid: &Grid, velocity: &[Vec4]) -> Result<SparseGrid<[f32; 
 pub struct VolumeExporter {
     pub spec: VolumeSpec,
     gpu: Option<(GpuContext, Arc<Primitives>, Arc<VolumePipelines>, DensityPlan)>,
+    /// The GPU colour plan (`vdb_color` on the GPU backend).
+    color: Option<ColorPlan>,
 }
 
 impl VolumeExporter {
@@ -556,7 +848,26 @@ impl VolumeExporter {
             }
             _ => None,
         };
-        Ok(VolumeExporter { spec, gpu })
+        let color = match (&gpu, sim.view(), spec.color) {
+            (Some((ctx, prims, pipes, plan)), Some(view), true) => {
+                let colors = sim
+                    .gpu_sim()
+                    .and_then(|g| g.core.marker_color.as_ref())
+                    .ok_or_else(|| WispError::invalid("export.vdb_color", "true", "a scene with emitter colours"))?;
+                Some(ColorPlan::new(
+                    ctx,
+                    prims,
+                    pipes,
+                    view.markers.positions,
+                    colors,
+                    view.markers.capacity,
+                    plan,
+                    spec.radius,
+                )?)
+            }
+            _ => None,
+        };
+        Ok(VolumeExporter { spec, gpu, color })
     }
 
     /// The export density of the frame last run, as blocks.
@@ -570,7 +881,16 @@ impl VolumeExporter {
 
     /// The VDB file of the frame last run: `density`, and `vel` when the scene asks.
     pub fn frame_file(&self, sim: &crate::sim::Simulation) -> Result<Vec<u8>> {
-        let mut grids: Vec<AnyGrid> = vec![self.spec.density_grid(&self.blocks(sim)?)?.into()];
+        let blocks = self.blocks(sim)?;
+        let mut grids: Vec<AnyGrid> = vec![self.spec.density_grid(&blocks)?.into()];
+        if self.spec.color {
+            let s = &self.spec;
+            let channels = match (&self.gpu, &self.color) {
+                (Some((ctx, p, v, _)), Some(c)) => c.run(ctx, p, v, blocks.ids.len())?,
+                _ => color_channels_cpu(&blocks, s.radius, &sim.marker_slots()?, &sim.marker_color_slots()?)?,
+            };
+            grids.push(color_grid(&blocks, &channels, s.fallback_color, s.half)?.into());
+        }
         if self.spec.velocity {
             let mut v = velocity_grid(&sim.scene().grid(), &sim.advect_velocity()?)?;
             v.save_half = self.spec.half;

@@ -63,6 +63,8 @@ shadow_kernel = 3
 camera_position = [0.0, 0.0, 2.8]
 camera_look_at = [0.0, 0.0, 0.0]
 color = [0.8, 0.8, 0.8]
+particle_size = 0.02
+opacity = 0.3
 "#;
 
 fn tmp(name: &str) -> PathBuf {
@@ -310,14 +312,21 @@ fn gathered_compositing_draws_the_same_coloured_frames() {
         l
     })
     .unwrap();
-    // 200 000 markers: positions in several 1 MiB pieces.
+    // 101 000 markers: positions in two 1 MiB pieces, the 4-byte buffers
+    // in one (a window of a quarter of them, 25 250, is not aligned: the
+    // compositor rounds its windows down to 64 slots).
     let text = SCENE
         .replace("markers = 9000\ncolor", "markers = 90000\ncolor")
         .replace("rate = 3000", "rate = 30000");
     let sc = Scene::parse(&text, Path::new("scene.toml")).unwrap();
     let mut a = Simulation::gpu(&sc, &low).unwrap();
     let mut b = Simulation::gpu(&sc, &g.ctx).unwrap();
-    assert!(a.view().unwrap().markers.positions.n_pieces() >= 3);
+    let pieces = a.view().unwrap().markers.positions.n_pieces();
+    assert!(
+        pieces >= 2,
+        "positions in {pieces} pieces ({} markers)",
+        sc.total_markers()
+    );
     for f in 0..2 {
         a.step().unwrap();
         b.step().unwrap();

@@ -627,7 +627,12 @@ impl CompositeGpu {
                 // A window of W sprites (16 bytes) in the first piece of the
                 // scratch (4 bytes a marker): a quarter of that piece, which
                 // also divides the order's pieces, so no window crosses one.
-                let w = (scratch.piece(0).len / 4).max(1);
+                // Rounded down to 64 slots (256 bytes, the largest storage
+                // offset alignment a device may ask): with the keys in one
+                // piece (every 4-byte buffer in one binding, positions in
+                // several), a quarter of the marker count need not be aligned.
+                let q = scratch.piece(0).len / 4;
+                let w = if q >= 64 { q / 64 * 64 } else { q.max(1) };
                 if w * 16 > scratch.piece(0).len.max(1) * 4 {
                     return Err(WispError::TooLarge {
                         what: "compositing window (sprites in the depth keys' first piece)".into(),
