@@ -113,3 +113,93 @@ fn emit_color_matches_twin() {
         base += em.markers as usize;
     }
 }
+
+/// `color_splat.wgsl` against its twin on 600 000 seeded random markers
+/// (some outside the grid, some NaN) with random colours, every channel,
+/// exactly (integer sums); then the whole GPU colour chain (splat, blur,
+/// gather of the density's blocks) against the CPU's, within the blur's float
+/// rounding.
+#[test]
+fn color_splat_and_channels_match_twin() {
+    use wisp::volume::*;
+    let Some(g) = common::gpu("color_splat_and_channels_match_twin") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let grid = wisp::Grid::cube(-1.0, 2.0, 40).unwrap();
+    let n = 600_000usize;
+    let mut pts = common::points(21, n, -1.1, 1.1);
+    for p in pts.iter_mut().step_by(97) {
+        *p = glam::Vec4::splat(f32::NAN);
+    }
+    let cols: Vec<u32> = common::u32s(22, n).into_iter().map(|c| c | 0xff00_0000).collect();
+    let pipe = ColorSplatBinds::KERNEL.pipeline(ctx).unwrap();
+    let pb = twin::upload(ctx, "points", &pts).unwrap();
+    let cb = twin::upload(ctx, "colors", &cols).unwrap();
+    let shift = color_shift(n as u64);
+    assert_eq!(shift, 0, "full 8-bit precision at this count");
+    for channel in 0..4 {
+        let p = ColorSplatParams {
+            grid: grid.gpu(),
+            n: n as u32,
+            channel,
+            shift,
+        };
+        let fixed = ctx.storage_buffer("fixed", grid.n_cells() as u64 * 4).unwrap();
+        let status = ctx.storage_buffer("status", 16).unwrap();
+        ColorSplatBinds {
+            params: w(&u(ctx, &p)),
+            points: w(&pb),
+            colors: w(&cb),
+            grid: w(&fixed),
+            status: w(&status),
+        }
+        .run(ctx, &pipe, n)
+        .unwrap();
+        let mut want = vec![0i32; grid.n_cells()];
+        let mut st = [0u32];
+        color_splat(&p, &pts, &cols, &mut want, &mut st);
+        let got: Vec<i32> = twin::read(ctx, &fixed, grid.n_cells()).unwrap();
+        let first = (0..want.len()).find(|&i| got[i] != want[i]);
+        assert_eq!(first, None, "channel {channel}: first differing cell {first:?}");
+        assert_eq!(twin::read::<u32>(ctx, &status, 1).unwrap()[0], 0);
+        assert_eq!(st[0], 0);
+        // Every marker inside the grid counted once: the weight channel
+        // sums to 255 per marker inside.
+        if channel == 3 {
+            let inside = pts
+                .iter()
+                .filter(|p| grid.cell_of(p.truncate()) < grid.n_cells() as u32)
+                .count();
+            assert_eq!(want.iter().map(|&v| v as i64).sum::<i64>(), 255 * inside as i64);
+        }
+    }
+
+    // The chain: a simulation's own buffers (one layout) through ColorPlan.
+    let layout = wisp::Layout::new(ctx, n as u64).unwrap();
+    let ps = wisp::split::SplitBuffer::upload(ctx, "points", &layout, &pts).unwrap();
+    let cs = wisp::split::SplitBuffer::upload(ctx, "colors", &layout, &cols).unwrap();
+    let prims = wisp::Primitives::shared(ctx).unwrap();
+    let pipes = VolumePipelines::shared(ctx).unwrap();
+    let radius = 2;
+    let dplan = DensityPlan::new(ctx, &prims, &pipes, &ps, n as u32, &grid, radius).unwrap();
+    let blocks = dplan.run(ctx, &prims, &pipes).unwrap();
+    let cplan = ColorPlan::new(ctx, &prims, &pipes, &ps, &cs, n as u32, &dplan, radius).unwrap();
+    let gch = cplan.run(ctx, &prims, &pipes, blocks.ids.len()).unwrap();
+    let cpu_blocks = ActiveBlocks::from_dense(&grid, &density_cpu(&grid, radius, &pts).unwrap()).unwrap();
+    assert_eq!(blocks.ids, cpu_blocks.ids, "the same active blocks");
+    let cch = color_channels_cpu(&cpu_blocks, radius, &pts, &cols).unwrap();
+    for ch in 0..4 {
+        twin::assert_close(&format!("blurred colour channel {ch}"), &gch[ch], &cch[ch], 1.0, 1e-5);
+    }
+    let (gg, cg) = (
+        color_grid(&blocks, &gch, [0.5; 3], false).unwrap(),
+        color_grid(&cpu_blocks, &cch, [0.5; 3], false).unwrap(),
+    );
+    let gv: Vec<[f32; 3]> = gg.active_voxels().map(|(_, v)| v).collect();
+    let cv: Vec<[f32; 3]> = cg.active_voxels().map(|(_, v)| v).collect();
+    twin::assert_close_abs("colour grid", &gv, &cv, 1e-5);
+    // Random colours average to about mid-grey where many markers meet.
+    let mid = cv.iter().filter(|c| c.iter().all(|&x| (x - 0.5).abs() < 0.1)).count();
+    assert!(mid > cv.len() / 2, "{mid} of {} voxels near grey", cv.len());
+}

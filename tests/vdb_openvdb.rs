@@ -590,3 +590,151 @@ fn cli_finer_export_with_velocity_every_other_frame() {
     }
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// Markers with their colours from a coloured PLY (`red green blue` uchar
+/// after `x y z` float; the layout tests/colour.rs reads field by field).
+fn ply_colored_markers(path: &Path) -> (Vec<Vec4>, Vec<u32>) {
+    let b = std::fs::read(path).unwrap();
+    let end = b"end_header\n";
+    let h = b.windows(end.len()).position(|w| w == end).unwrap() + end.len();
+    let header = std::str::from_utf8(&b[..h]).unwrap();
+    assert!(header.contains("property uchar red\nproperty uchar green\nproperty uchar blue\nend_header"));
+    b[h..]
+        .chunks_exact(15)
+        .map(|r| {
+            let f = |k: usize| f32::from_le_bytes(r[4 * k..4 * k + 4].try_into().unwrap());
+            (
+                Vec4::new(f(0), f(1), f(2), 0.0),
+                u32::from_le_bytes([r[12], r[13], r[14], 255]),
+            )
+        })
+        .unzip()
+}
+
+/// Red smoke on the left, blue on the right, exported with `vdb_color`.
+const COLOURED: &str = r#"
+seed = 3
+frames = 10
+[domain]
+min = [-1.0, -1.0, -1.0]
+max = [1.0, 1.0, 1.0]
+cells = 32
+[[emitter]]
+shape = "sphere"
+center = [-0.5, 0.0, 0.0]
+radius = 0.3
+markers = 12000
+color = [1.0, 0.0, 0.0]
+[[emitter]]
+shape = "sphere"
+center = [0.5, 0.0, 0.0]
+radius = 0.3
+markers = 12000
+color = [0.0, 0.0, 1.0]
+[control]
+count = 500
+[[target]]
+shape = "sphere"
+radius = 0.4
+[export]
+vdb_color = true
+"#;
+
+/// `--export vdb` of a coloured scene with `vdb_color`: OpenVDB reads a
+/// vec3 grid `color` beside `density`, active exactly where the density is,
+/// each channel 0 to 1, red where the red smoke is and blue where the blue
+/// is, and voxel for voxel what wisp computes from the frame's PLY (exactly
+/// on the CPU, within the blur's rounding on the GPU).
+fn coloured_frames_read_by_openvdb(backend: &str, tag: &str) {
+    let Some(t) = tools(tag) else {
+        return;
+    };
+    let out = scratch(tag);
+    let scene_path = out.join("coloured.toml");
+    std::fs::write(&scene_path, COLOURED).unwrap();
+    let run = out.join("run");
+    run_wisp(&[
+        "run",
+        scene_path.to_str().unwrap(),
+        "--frames",
+        "3",
+        "--backend",
+        backend,
+        "--no-render",
+        "--no-timing",
+        "--export",
+        "ply,vdb",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    let scene = wisp::scene::Scene::load(&scene_path).unwrap();
+    let spec = wisp::volume::VolumeSpec::from_scene(&scene);
+    assert!(spec.color);
+    for f in 0..3 {
+        let file = run.join(format!("volumes/{f:05}.vdb"));
+        let text = vdb_print(&["-l", "-m"], &file);
+        assert!(text.contains("Name: density") && text.contains("Name: color"), "{text}");
+        assert!(text.contains("Type: Tree_vec3s_5_4_3"), "{text}");
+        let desc = py_read(&t, &file, "voxels");
+        let d = grid_named(&desc, "density");
+        let c = grid_named(&desc, "color");
+        assert_eq!(c["value_type"], "vec3s");
+        assert_eq!(c["voxel_size"], d["voxel_size"], "the density's voxels");
+        assert_eq!(c["world_000"], d["world_000"]);
+        assert_eq!(
+            c["active_voxel_count"], d["active_voxel_count"],
+            "frame {f}: active where the density is"
+        );
+        // wisp's own colour grid from the PLY's markers and colours.
+        let (m, cols) = ply_colored_markers(&run.join(format!("markers/{f:05}.ply")));
+        let blocks = wisp::volume::ActiveBlocks::from_dense(
+            &spec.grid,
+            &wisp::volume::density_cpu(&spec.grid, spec.radius, &m).unwrap(),
+        )
+        .unwrap();
+        let ch = wisp::volume::color_channels_cpu(&blocks, spec.radius, &m, &cols).unwrap();
+        let want = wisp::volume::color_grid(&blocks, &ch, spec.fallback_color, false).unwrap();
+        let got = voxels(c, 3);
+        assert_eq!(got.len() as u64, want.active_voxel_count(), "frame {f}");
+        let (mut red, mut blue) = (0, 0);
+        for (ijk, v) in &got {
+            assert!(v.iter().all(|x| (0.0..=1.0).contains(x)), "frame {f}: {v:?} at {ijk:?}");
+            let w = want
+                .get(*ijk)
+                .unwrap_or_else(|| panic!("frame {f}: no colour at {ijk:?}"));
+            for k in 0..3 {
+                if backend == "cpu" {
+                    assert_eq!(v[k].to_bits(), w[k].to_bits(), "frame {f}: {ijk:?}");
+                } else {
+                    assert!((v[k] - w[k]).abs() <= 1e-5, "frame {f}: {ijk:?}: {v:?} vs {w:?}");
+                }
+            }
+            // The domain's left half holds the red smoke, the right the blue.
+            let x = spec.grid.cell_centre(UVec3::new(ijk[0] as u32, 0, 0)).x;
+            if x < -0.3 {
+                assert!(v[0] > 0.9 && v[2] < 0.1, "frame {f}: {v:?} on the red side");
+                red += 1;
+            } else if x > 0.3 {
+                assert!(v[2] > 0.9 && v[0] < 0.1, "frame {f}: {v:?} on the blue side");
+                blue += 1;
+            }
+        }
+        assert!(red > 500 && blue > 500, "frame {f}: {red} red, {blue} blue voxels");
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn cli_coloured_frames_read_by_openvdb_cpu() {
+    coloured_frames_read_by_openvdb("cpu", "colour-cpu");
+}
+
+#[test]
+fn cli_coloured_frames_read_by_openvdb_gpu() {
+    let backend = if std::env::var("WISP_REQUIRE_GPU").as_deref() == Ok("1") {
+        "gpu"
+    } else {
+        "auto"
+    };
+    coloured_frames_read_by_openvdb(backend, "colour-gpu");
+}
