@@ -1515,7 +1515,7 @@ pub const RENDER_COLOR: Key = Key {
     default: Def::Vec3([0.92, 0.92, 0.95]),
     valid: UNIT,
     part: "channel",
-    doc: "RGB of a fully lit particle.",
+    doc: "RGB of a fully lit particle; in a coloured scene (an `[[emitter]]` with a `color`), the colour of the markers of emitters without one.",
     ..K
 };
 /// `render.background`: RGB the image is cleared to, each channel 0 to 1;
@@ -1592,7 +1592,7 @@ pub const EXPORT_VDB_COLOR: Key = Key {
     ty: "bool",
     default: Def::Bool(false),
     valid: Valid::Text("needs an `[[emitter]]` with a `color`"),
-    doc: "Also write the markers' colour as a vec3 grid `color` (the density-weighted mean colour of the markers near each voxel, 0 to 1, where `density` is active), the name Blender's Principled Volume reads by default (Houdini's Pyro shader reads `Cd`: see `docs/volumes.md`).",
+    doc: "Also write the markers' colour as a vec3 grid `color` (the mean colour of the markers near each voxel, 0 to 1, where `density` is active): the name Blender's smoke simulations give their colour grid, which its Principled Volume takes as *Color Attribute*; Houdini's name for colour is `Cd` (see `docs/volumes.md`).",
     ..K
 };
 
