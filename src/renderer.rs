@@ -22,7 +22,9 @@ use crate::gpu::{uniform_bytes, whole, GpuContext};
 use crate::prims::Primitives;
 use crate::scene::Render;
 use crate::sim::core::marker_ranges;
-use crate::sim::stages::render::composite::{window_gathers, GatherBinds};
+use crate::sim::stages::render::composite::{
+    window_color_gathers, window_gathers, ColorPipelines, GatherBinds, GatherColorBinds,
+};
 use crate::sim::stages::render::depth_sort::DepthSortGpu;
 use crate::sim::stages::render::occlusion::OcclusionGpu;
 use crate::sim::stages::render::shadow_map::ShadowMapGpu;
@@ -183,6 +185,8 @@ struct Window {
     first: u32,
     len: u32,
     gathers: Vec<wgpu::BindGroup>,
+    /// Coloured scenes: the gathers of the sprites' colours.
+    color_gathers: Vec<wgpu::BindGroup>,
     draw: wgpu::BindGroup,
 }
 
@@ -201,6 +205,10 @@ struct Slot {
     own: Option<(ShadowMapGpu, OcclusionGpu)>,
     depth_sort: DepthSortGpu,
     windows: Vec<Window>,
+    /// The draw pipeline: `vs_color`'s for a coloured scene, else the renderer's.
+    pipeline: wgpu::RenderPipeline,
+    /// Coloured scenes: the colour gather's pipelines.
+    color: Option<Arc<ColorPipelines>>,
     /// The simulation frame whose shadows `own` last computed.
     shaded: Option<u32>,
     /// Sprites to draw (the markers emitted so far).
@@ -209,9 +217,26 @@ struct Slot {
     bytes: u64,
 }
 
-/// The draw pipelines of one device, one per target set.
+/// The draw pipelines of one device, one per target set and entry point
+/// (coloured or not).
 #[derive(Default)]
-struct DrawPipelines(Mutex<HashMap<SmokeTarget, wgpu::RenderPipeline>>);
+struct DrawPipelines(Mutex<HashMap<(SmokeTarget, bool), wgpu::RenderPipeline>>);
+
+/// The device's draw pipeline for `target` (`colored`: `vs_color`), built on first use.
+fn draw_pipeline(ctx: &GpuContext, target: &SmokeTarget, colored: bool) -> Result<wgpu::RenderPipeline> {
+    let cache = ctx.cached(|_| Ok(DrawPipelines::default()))?;
+    let found = cache.0.lock().ok().and_then(|m| m.get(&(*target, colored)).cloned());
+    Ok(match found {
+        Some(p) => p,
+        None => {
+            let p = pipeline(ctx, target, if colored { "vs_color" } else { "vs_main" })?;
+            if let Ok(mut m) = cache.0.lock() {
+                m.insert((*target, colored), p.clone());
+            }
+            p
+        }
+    })
+}
 
 /// Draws simulations' smoke into the app's render pass (see the [module
 /// docs](self)). Built once per device and target set; any number of
@@ -260,18 +285,7 @@ impl SmokeRenderer {
         if !matches!(target.samples, 1 | 2 | 4 | 8 | 16) {
             return Err(WispError::invalid("target.samples", target.samples, "1, 2, 4, 8 or 16"));
         }
-        let cache = ctx.cached(|_| Ok(DrawPipelines::default()))?;
-        let found = cache.0.lock().ok().and_then(|m| m.get(&target).cloned());
-        let pipeline = match found {
-            Some(p) => p,
-            None => {
-                let p = pipeline(ctx, &target)?;
-                if let Ok(mut m) = cache.0.lock() {
-                    m.insert(target, p.clone());
-                }
-                p
-            }
-        };
+        let pipeline = draw_pipeline(ctx, &target, false)?;
         Ok(SmokeRenderer {
             ctx: ctx.clone(),
             target,
@@ -389,6 +403,11 @@ impl SmokeRenderer {
             for bg in &w.gathers {
                 GatherBinds::KERNEL.dispatch(enc, &p.gather, bg, len);
             }
+            if let Some(cp) = &s.color {
+                for bg in &w.color_gathers {
+                    GatherColorBinds::KERNEL.dispatch(enc, &cp.gather, bg, len);
+                }
+            }
         }
         s.epoch = self.epoch;
         Ok(())
@@ -401,8 +420,8 @@ impl SmokeRenderer {
     /// other).
     pub fn draw(&self, pass: &mut wgpu::RenderPass<'_>) {
         self.drawn.store(true, Ordering::Relaxed);
-        pass.set_pipeline(&self.pipeline);
         for s in self.slots.iter().filter(|s| s.epoch == self.epoch) {
+            pass.set_pipeline(&s.pipeline);
             for w in s.windows.iter().filter(|w| w.first < s.count) {
                 pass.set_bind_group(0, &w.draw, &[]);
                 pass.draw(0..3, 0..w.len.min(s.count - w.first));
@@ -458,6 +477,15 @@ impl SmokeRenderer {
         };
         let depth_sort = DepthSortGpu::new(ctx, p, &self.prims, &inp, &layout, &ranges, &rp, &ru)?;
         let du = ctx.uniform("wisp.smoke.draw", &DrawParams::default());
+        // A coloured scene: each window's colours beside its sprites, drawn by `vs_color`.
+        let colors = inp
+            .colors
+            .map(|c| Ok::<_, WispError>((c, ColorPipelines::shared(ctx)?)))
+            .transpose()?;
+        let pipeline = match colors {
+            Some(_) => draw_pipeline(ctx, &self.target, true)?,
+            None => self.pipeline.clone(),
+        };
         // A window per base piece of the marker layout: its sprites (16 bytes
         // each, as the positions) fit one binding, and it starts where a piece
         // of the order starts (an aligned offset, inside one buffer).
@@ -470,26 +498,44 @@ impl SmokeRenderer {
             let sprites = ctx.storage_buffer("wisp.smoke.sprites", len * 16)?;
             bytes += len * 16;
             let gathers = window_gathers(ctx, p, &inp, &depth_sort.order, shade, first, len, &whole(&sprites));
+            let mut entries = vec![
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: du.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: sprites.as_entire_binding(),
+                },
+            ];
+            let mut color_gathers = Vec::new();
+            let sprite_colors = match &colors {
+                Some((c, cp)) => {
+                    let sc = ctx.storage_buffer("wisp.smoke.sprite_colors", len * 4)?;
+                    bytes += len * 4;
+                    color_gathers = window_color_gathers(ctx, cp, c, &depth_sort.order, first, len, &whole(&sc));
+                    Some(sc)
+                }
+                None => None,
+            };
+            if let Some(sc) = &sprite_colors {
+                entries.push(wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: sc.as_entire_binding(),
+                });
+            }
             let draw = ctx.checked("smoke draw bind group", || {
                 ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("wisp.smoke.draw"),
-                    layout: &self.pipeline.get_bind_group_layout(0),
-                    entries: &[
-                        wgpu::BindGroupEntry {
-                            binding: 0,
-                            resource: du.as_entire_binding(),
-                        },
-                        wgpu::BindGroupEntry {
-                            binding: 1,
-                            resource: sprites.as_entire_binding(),
-                        },
-                    ],
+                    layout: &pipeline.get_bind_group_layout(0),
+                    entries: &entries,
                 })
             })?;
             windows.push(Window {
                 first: first as u32,
                 len: len as u32,
                 gathers,
+                color_gathers,
                 draw,
             });
             first += len;
@@ -510,6 +556,8 @@ impl SmokeRenderer {
             own,
             depth_sort,
             windows,
+            pipeline,
+            color: colors.map(|(_, cp)| cp),
             shaded: None,
             count: 0,
             epoch: u64::MAX,
@@ -518,8 +566,8 @@ impl SmokeRenderer {
     }
 }
 
-/// The draw pipeline for one target set.
-fn pipeline(ctx: &GpuContext, t: &SmokeTarget) -> Result<wgpu::RenderPipeline> {
+/// The draw pipeline for one target set, vertex entry point `vs`.
+fn pipeline(ctx: &GpuContext, t: &SmokeTarget, vs: &str) -> Result<wgpu::RenderPipeline> {
     let src = crate::shaders::assemble(SHADER)?;
     ctx.count_pipeline();
     ctx.scoped(SHADER, || {
@@ -532,7 +580,7 @@ fn pipeline(ctx: &GpuContext, t: &SmokeTarget) -> Result<wgpu::RenderPipeline> {
             layout: None,
             vertex: wgpu::VertexState {
                 module: &module,
-                entry_point: Some("vs_main"),
+                entry_point: Some(vs),
                 compilation_options: Default::default(),
                 buffers: &[],
             },

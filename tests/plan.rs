@@ -71,7 +71,7 @@ fn check(sim: &mut Simulation, sc: &Scene, frames: u32, what: &str) -> Vec<Vec<&
 /// not from `FramePlan`: emission on frames whose emitters add markers,
 /// placement by its policy, sampling on frame 0 and each target change,
 /// swaps when the scene asks for some, vortices with turbulence, the
-/// render stages with [render].
+/// render stages with [render], the colour stage in coloured scenes.
 fn expected(sc: &Scene, f: u32) -> Vec<&'static str> {
     let before = if f == 0 { 0 } else { sc.emitted_through(f - 1) };
     let emits = sc.emitted_through(f) > before;
@@ -84,6 +84,8 @@ fn expected(sc: &Scene, f: u32) -> Vec<&'static str> {
         }
     };
     push(emits, "emit");
+    // Coloured scenes (an emitter with a color) colour the new markers.
+    push(emits && sc.emitters.iter().any(|e| e.color.is_some()), "color");
     push(true, "marker density");
     push(emits || every_frame, "place");
     push(f == 0 || starts, "target sampling");

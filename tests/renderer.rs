@@ -495,3 +495,68 @@ fn bad_input_is_an_error() {
     r.forget(&sim);
     assert_eq!(r.bytes_for(&sim), 0);
 }
+
+/// A coloured scene (two emitters, red and blue): the renderer draws each
+/// marker in its colour, the picture wisp's compositor draws, and a
+/// simulation without its own `[render]` (the renderer's own shadows) the same
+/// bytes.
+#[test]
+fn draws_coloured_smoke_as_the_compositor_does() {
+    let Some(g) = common::gpu("draws_coloured_smoke_as_the_compositor_does") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let mut s = scene();
+    let mut blue = s.emitters[0].clone();
+    s.emitters[0].markers = 10_000;
+    s.emitters[0].color = Some([0.95, 0.1, 0.05]);
+    blue.center[0] += 0.35;
+    blue.markers = 10_000;
+    blue.color = Some([0.05, 0.2, 0.95]);
+    s.emitters.push(blue);
+    s.recheck().unwrap();
+    assert!(s.colored());
+    let look = s.render.clone().unwrap();
+    let bg = look.background;
+    let mut own = Simulation::gpu(&s, ctx).unwrap();
+    let mut bare_scene = s.clone();
+    bare_scene.render = None;
+    let mut bare = Simulation::gpu(&bare_scene, ctx).unwrap();
+    let t = SmokeTarget::new(COLOR, Some(DEPTH));
+    let mut r_own = SmokeRenderer::new(ctx, t).unwrap();
+    let mut r_bare = SmokeRenderer::new(ctx, t).unwrap();
+    r_bare.set_look(&bare, &look).unwrap();
+    let cam = scene_camera(&s);
+    let tgt = target(ctx);
+    let mut last = (Vec::new(), Vec::new());
+    for f in 0..3 {
+        let mut enc = ctx.encoder("test.frame");
+        own.record_step(&mut enc).unwrap();
+        bare.record_step(&mut enc).unwrap();
+        r_own.prepare(&own, &mut enc, &cam).unwrap();
+        r_bare.prepare(&bare, &mut enc, &cam).unwrap();
+        ctx.queue.submit(Some(enc.finish()));
+        if f == 2 {
+            let a = draw(ctx, &r_own, &tgt, ctx.encoder("test.a"), bg, Some(1.0));
+            let b = draw(ctx, &r_bare, &tgt, ctx.encoder("test.b"), bg, Some(1.0));
+            last = (a, b);
+        }
+    }
+    let (a, b) = last;
+    let composite = rgb(&own.image().unwrap().unwrap());
+    let bgk: Vec<u8> = bg.iter().map(|c| (c * 255.0).round() as u8).collect();
+    let covered = lit(&composite, &bgk);
+    assert!(covered > 2000, "the compositor's frame shows smoke ({covered} pixels)");
+    let off = differing(&a, &composite, 3);
+    assert!(
+        off * 1000 < covered,
+        "{off} of {covered} smoke pixels differ from wisp's compositor"
+    );
+    assert_eq!(differing(&a, &b, 0), 0, "the renderer's own shadows, to the byte");
+    // Both colours on screen, each clearly dominant somewhere.
+    let (red, blue) = a.chunks(3).fold((0, 0), |(r, b), p| {
+        let (pr, pb) = (p[0] as i32, p[2] as i32);
+        (r + (pr > pb + 30) as usize, b + (pb > pr + 30) as usize)
+    });
+    assert!(red > 300 && blue > 300, "{red} red and {blue} blue pixels");
+}

@@ -59,6 +59,13 @@ pub fn device(scene: &Scene) -> Vec<PerMarker> {
             pm("render.depth_keys.hist", 0.25, "radix sort: 256 digit counts per 4096 keys"),
             pm("wisp.scan.partials", 1.0 / 8192.0, "radix sort: the scan of its counts"),
         ]);
+        if scene.colored() {
+            v.push(pm(
+                "render.sprite_colors",
+                1.0,
+                "the compositor's gather window of colours (only when positions span several bindings)",
+            ));
+        }
     }
     v
 }

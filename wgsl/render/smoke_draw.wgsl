@@ -11,10 +11,14 @@
 // - colours are linear values, as an app's own shaders write them: an sRGB
 //   target encodes them (and blends in linear light), so it holds the same
 //   picture as a linear target up to the transfer function.
+// Coloured scenes draw with vs_color: each sprite's fully lit colour is its
+// marker's (sprite_colors[j], gathered beside sprites[j] by
+// composite_gather_color.wgsl) instead of dp.color.rgb.
 // Twin: sim::stages::render::composite::composite, which draws the same
 // sprites for wisp's own camera; tests/renderer.rs holds the two pictures
 // to each other.
 #include "shared/common.wgsl"
+#include "shared/color.wgsl"
 
 struct DrawParams {
     view: mat4x4<f32>,
@@ -31,6 +35,8 @@ struct DrawParams {
 
 @group(0) @binding(0) var<uniform> dp: DrawParams;
 @group(0) @binding(1) var<storage, read> sprites: array<vec4<f32>>;
+// RGBA8 per sprite (vs_color only).
+@group(0) @binding(2) var<storage, read> sprite_colors: array<u32>;
 
 struct Sprite {
     @builtin(position) clip: vec4<f32>,
@@ -40,6 +46,16 @@ struct Sprite {
 
 @vertex
 fn vs_main(@builtin(vertex_index) v: u32, @builtin(instance_index) j: u32) -> Sprite {
+    return sprite(v, j, dp.color.rgb);
+}
+
+@vertex
+fn vs_color(@builtin(vertex_index) v: u32, @builtin(instance_index) j: u32) -> Sprite {
+    return sprite(v, j, wisp_unpack_rgb(sprite_colors[j]));
+}
+
+// Sprite j's corner v, fully lit in `base`.
+fn sprite(v: u32, j: u32, base: vec3<f32>) -> Sprite {
     var out: Sprite;
     var corners = array<vec2<f32>, 3>(vec2(0.0, 2.01), vec2(-1.7407, -1.005), vec2(1.7407, -1.005));
     let k = corners[v];
@@ -62,7 +78,7 @@ fn vs_main(@builtin(vertex_index) v: u32, @builtin(instance_index) j: u32) -> Sp
         z = 0.5 * (c.z + c.w);
     }
     out.clip = vec4<f32>(c.xy + off, z, c.w);
-    out.rgb = dp.color.rgb * (1.0 - dp.strength * select(0.0, s.w, wisp_is_finite(s.w)));
+    out.rgb = base * (1.0 - dp.strength * select(0.0, s.w, wisp_is_finite(s.w)));
     return out;
 }
 
