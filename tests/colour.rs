@@ -171,11 +171,11 @@ fn colours_survive_redistribution(backend: &str, tag: &str) -> PathBuf {
         assert_eq!(v.len() as u64, sc.emitted_through(f), "frame {f}");
         // Slot order: each emitter's emitted markers, emitter by emitter.
         let mut at = 0usize;
-        for e in 0..3 {
+        for (e, &c) in want.iter().enumerate() {
             let (first, count) = sc.emission(e, f);
             let base: u64 = sc.emitters[..e].iter().map(|x| x.markers).sum();
             let n = (first + count - base) as usize;
-            let bad = v[at..at + n].iter().filter(|m| m.1 != want[e]).count();
+            let bad = v[at..at + n].iter().filter(|m| m.1 != c).count();
             assert_eq!(bad, 0, "frame {f}: emitter {e}: {bad} of {n} markers lost their colour");
             at += n;
         }

@@ -203,3 +203,57 @@ fn color_splat_and_channels_match_twin() {
     let mid = cv.iter().filter(|c| c.iter().all(|&x| (x - 0.5).abs() < 0.1)).count();
     assert!(mid > cv.len() / 2, "{mid} of {} voxels near grey", cv.len());
 }
+
+/// `composite_gather_color.wgsl` against its twin: a window of 300 000 slots
+/// of a shuffled order over 700 000 markers, gathered piece by piece from two
+/// pieces of the colours (as the compositor does when markers span several
+/// bindings), exactly; slots whose marker is in neither piece keep the poison.
+#[test]
+fn composite_gather_color_matches_twin() {
+    use wisp::sim::stages::render::composite::{composite_gather_color, GatherColorBinds, GatherParams};
+    let Some(g) = common::gpu("composite_gather_color_matches_twin") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let n = 700_000u32;
+    let mut order: Vec<u32> = (0..n).collect();
+    order.sort_by_key(|&i| wisp::rng::hash(3, i, 0, 0));
+    let colors = common::u32s(4, n as usize);
+    let (first, len) = (123_456usize, 300_000usize);
+    let window = &order[first..first + len];
+    let pipe = wisp::sim::stages::render::composite::ColorPipelines::new(ctx)
+        .unwrap()
+        .gather;
+    let ob = twin::upload(ctx, "order", window).unwrap();
+    let out = ctx.storage_buffer("sprite_colors", len as u64 * 4).unwrap();
+    twin::poison(ctx, &out);
+    let mut want = vec![twin::POISON; len];
+    // Two pieces covering markers [0, 400 000) and [400 000, 650 000): the
+    // last 50 000 markers are in none.
+    for (pf, pl) in [(0u32, 400_000u32), (400_000, 250_000)] {
+        let gp = GatherParams {
+            window_len: len as u32,
+            piece_first: pf,
+            piece_len: pl,
+        };
+        let piece = &colors[pf as usize..(pf + pl) as usize];
+        let cb = twin::upload(ctx, "colors.piece", piece).unwrap();
+        GatherColorBinds {
+            gp: w(&u(ctx, &gp)),
+            order: w(&ob),
+            colors: w(&cb),
+            sprite_colors: w(&out),
+        }
+        .run(ctx, &pipe, len)
+        .unwrap();
+        composite_gather_color(&gp, window, piece, &mut want);
+    }
+    let got: Vec<u32> = twin::read(ctx, &out, len).unwrap();
+    let bad = (0..len).find(|&i| got[i] != want[i]);
+    assert_eq!(bad, None, "first differing slot {bad:?}");
+    // The twin did the gather: slots of covered markers hold their colours.
+    for (t, &m) in window.iter().enumerate() {
+        let c = if m < 650_000 { colors[m as usize] } else { twin::POISON };
+        assert_eq!(want[t], c, "slot {t}");
+    }
+}

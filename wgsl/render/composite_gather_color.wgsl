@@ -2,8 +2,7 @@
 // the back-to-front order gathered from one piece of the marker colours,
 // beside composite_gather.wgsl's sprites (same window, same pieces), so that
 // vs_sprites_color reads sprite_colors[j] for sprites[j].
-// Twin: none needed (a copy: composite() reads colors[order[j]] directly;
-// the frames are compared).
+// Twin: sim::stages::render::composite::composite_gather_color.
 #include "shared/common.wgsl"
 
 struct GatherParams {

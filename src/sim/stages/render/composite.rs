@@ -354,6 +354,18 @@ kernel! {
 
 pub const KERNELS: &[Kernel] = &[GatherBinds::KERNEL, GatherColorBinds::KERNEL];
 
+/// Twin of `composite_gather_color.wgsl`: buffers in binding order. Slot `t`
+/// of the window takes the colour of marker `order[t]` when that marker is in
+/// the piece bound (`colors` is the piece: its marker `piece_first + m` at `m`).
+pub fn composite_gather_color(gp: &GatherParams, order: &[u32], colors: &[u32], sprite_colors: &mut [u32]) {
+    for t in 0..gp.window_len as usize {
+        let m = order[t].wrapping_sub(gp.piece_first);
+        if m < gp.piece_len {
+            sprite_colors[t] = colors[m as usize];
+        }
+    }
+}
+
 /// The coloured compositing pipelines, built once per device on first use by
 /// a coloured scene (uncoloured scenes never build them).
 #[derive(Debug)]
