@@ -207,7 +207,13 @@ impl Stage {
             .count();
         match self {
             Stage::Emit => "frames that emit markers".into(),
-            Stage::Color => "frames that emit markers (some [[emitter]] has a color)".into(),
+            Stage::Color => {
+                let mut w = String::from("frames that emit markers (some [[emitter]] has a color)");
+                if scene.render.is_some() {
+                    w += "; composite then draws each marker in its colour (vs_direct_color, or vs_sprites_color with render/composite_gather_color.wgsl)";
+                }
+                w
+            }
             Stage::Place => match scene.control.placement {
                 Placement::Once => "frames that emit markers (policy once)".into(),
                 Placement::EveryFrame => "every frame until N control particles (policy every_frame)".into(),

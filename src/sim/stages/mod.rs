@@ -62,6 +62,7 @@ pub fn kernels() -> Vec<Kernel> {
         render::occlusion::KERNELS,
         render::depth_sort::KERNELS,
         render::composite::KERNELS,
+        render::composite::COLOR_KERNELS,
     ]
     .concat()
 }

@@ -352,7 +352,10 @@ kernel! {
     }
 }
 
-pub const KERNELS: &[Kernel] = &[GatherBinds::KERNEL, GatherColorBinds::KERNEL];
+pub const KERNELS: &[Kernel] = &[GatherBinds::KERNEL];
+/// The coloured scenes' gather: not in the stage's list `wisp plan` prints
+/// for every scene (the color stage's line names the coloured drawing).
+pub const COLOR_KERNELS: &[Kernel] = &[GatherColorBinds::KERNEL];
 
 /// Twin of `composite_gather_color.wgsl`: buffers in binding order. Slot `t`
 /// of the window takes the colour of marker `order[t]` when that marker is in
