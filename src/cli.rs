@@ -136,6 +136,67 @@ enum Command {
         /// Simulate only: ignore the scene's [render] table.
         #[arg(long, conflicts_with_all = ["contact_sheet", "preview"])]
         no_render: bool,
+        /// Write only stats.jsonl and checkpoints (one at frame 0, then every
+        /// --checkpoint-every frames, all kept): a farm's simulate task. The
+        /// frames, PLY and VDB files come from `wisp run --resume DIR --frames
+        /// A..B` runs started at those checkpoints (which write none of
+        /// their own).
+        #[arg(long, requires = "checkpoint_every", conflicts_with_all = ["resume", "contact_sheet", "preview"])]
+        only_checkpoints: bool,
+    },
+    /// Write a farm job: DIR/job.yaml, an Open Job Description template
+    /// (jobtemplate-2023-09) with steps simulate (a task per wedge), render
+    /// (a task per wedge and chunk of frames) and assemble; and
+    /// DIR/wedges.json, each wedge's overrides and folder. Run it with
+    /// `openjd run DIR/job.yaml`, or submit it to a farm (docs/farm.md).
+    Farm {
+        scene: PathBuf,
+        /// The job's output root: job.yaml, wedges.json, and every task's files.
+        #[arg(long)]
+        out: PathBuf,
+        /// Frames per render task.
+        #[arg(long, default_value_t = 10)]
+        chunk: u32,
+        /// A key and the values its wedges take, KEY=V1,V2,... (TOML values,
+        /// split at the commas outside brackets and quotes). Repeatable: the
+        /// wedges are the cross product of the lists.
+        #[arg(long = "wedge", value_name = "KEY=V1,V2,...")]
+        wedge: Vec<String>,
+        /// Override a scene key in every wedge, KEY=VALUE, as `wisp run --set`
+        /// (before the wedge's own).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Where the tasks run (default auto on each node: give one for a farm
+        /// of mixed machines, as only the backend that wrote a checkpoint
+        /// continues its bytes).
+        #[arg(long, value_enum)]
+        backend: Option<BackendArg>,
+        /// Override the scene's seed.
+        #[arg(long)]
+        seed: Option<u32>,
+        /// Frames of each run (default the scene's `frames`).
+        #[arg(long)]
+        frames: Option<u32>,
+        /// Export formats, as `wisp run --export`.
+        #[arg(long, value_enum, value_delimiter = ',')]
+        export: Vec<ExportArg>,
+        /// Export every K-th frame (and the last).
+        #[arg(long, default_value_t = 1, requires = "export", value_parser = clap::value_parser!(u32).range(1..))]
+        every: u32,
+        /// Leave per-stage times out of stats.jsonl.
+        #[arg(long)]
+        no_timing: bool,
+        /// Simulate only: ignore the scene's [render] table.
+        #[arg(long)]
+        no_render: bool,
+    },
+    /// A farm job's last step: gather its tasks' files (DIR/wedges.json:
+    /// per wedge the chunks' files, stats.jsonl in frame order, the contact
+    /// sheet, the GIF, then DIR/wedge-sheet.png; DIR/ladder.json: the
+    /// accuracy report from every task's row).
+    Assemble {
+        /// The job's output root.
+        dir: PathBuf,
     },
     /// Per-stage milliseconds for each backend and marker count, and the GPU/CPU ratio.
     Bench {
@@ -187,8 +248,13 @@ enum Command {
         #[arg(long, value_enum, default_value_t = AccuracyBackend::Gpu)]
         backend: AccuracyBackend,
         /// Output directory.
-        #[arg(long)]
-        out: PathBuf,
+        #[arg(long, required_unless_present = "farm", conflicts_with = "farm")]
+        out: Option<PathBuf>,
+        /// Instead of measuring here, write the ladder as a farm job in DIR:
+        /// DIR/job.yaml (Open Job Description: a measure task per knob value,
+        /// then assemble, which writes the report into DIR) and DIR/ladder.json.
+        #[arg(long, value_name = "DIR")]
+        farm: Option<PathBuf>,
     },
     /// Without running: the stages the scene runs, each buffer and its size,
     /// bytes per marker, total device memory, and whether the adapter holds it.
@@ -333,6 +399,7 @@ pub fn main() -> ExitCode {
             contact_sheet,
             preview,
             no_render,
+            only_checkpoints,
         } => run(RunArgs {
             scene,
             set,
@@ -351,7 +418,66 @@ pub fn main() -> ExitCode {
                 preview,
                 no_render,
             },
+            only_checkpoints,
         }),
+        Command::Farm {
+            scene,
+            out,
+            chunk,
+            wedge,
+            set,
+            backend,
+            seed,
+            frames,
+            export,
+            every,
+            no_timing,
+            no_render,
+        } => {
+            let mut run_args = Vec::new();
+            if let Some(b) = backend {
+                run_args.extend(["--backend".to_string(), value_word(b)]);
+            }
+            if let Some(s) = seed {
+                run_args.extend(["--seed".to_string(), s.to_string()]);
+            }
+            if let Some(f) = frames {
+                run_args.extend(["--frames".to_string(), f.to_string()]);
+            }
+            if !export.is_empty() {
+                let e: Vec<String> = export.iter().map(|&e| value_word(e)).collect();
+                run_args.extend(["--export".to_string(), e.join(",")]);
+                if every != 1 {
+                    run_args.extend(["--every".to_string(), every.to_string()]);
+                }
+            }
+            if no_render {
+                run_args.push("--no-render".into());
+            }
+            if no_timing {
+                run_args.push("--no-timing".into());
+            }
+            farm(
+                crate::farm::FarmRequest {
+                    scene,
+                    out,
+                    chunk,
+                    wedges: Vec::new(),
+                    set,
+                    run_args,
+                    seed,
+                    frames,
+                    no_render,
+                },
+                &wedge,
+            )
+        }
+        Command::Assemble { dir } => (|| {
+            let mut tell = |m: &str| say!("{m}");
+            let wrote = crate::farm::assemble(&dir, &mut tell)?;
+            say!("wisp: assembled {} ({} files written)", dir.display(), wrote.len());
+            Ok(())
+        })(),
         Command::Plan { scene, set } => plan(&scene, &set),
         #[cfg(feature = "view")]
         Command::View {
@@ -378,7 +504,18 @@ pub fn main() -> ExitCode {
             quick,
             backend,
             out,
-        } => accuracy(&scene, &set, &knobs, quick, backend, &out),
+            farm,
+        } => match farm {
+            Some(dir) => accuracy_farm(&scene, &set, &knobs, quick, backend, &dir),
+            None => accuracy(
+                &scene,
+                &set,
+                &knobs,
+                quick,
+                backend,
+                out.as_deref().unwrap_or(Path::new(".")),
+            ),
+        },
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -427,6 +564,92 @@ fn make_sim(scene: &crate::scene::Scene, backend: BackendArg) -> Result<Simulati
     Ok(sim)
 }
 
+/// A clap value as the command line spells it (`cpu`, `ply`).
+fn value_word<V: ValueEnum>(v: V) -> String {
+    v.to_possible_value()
+        .map(|p| p.get_name().to_string())
+        .unwrap_or_default()
+}
+
+/// `wisp farm`: every wedge's scene checked, then job.yaml and wedges.json.
+fn farm(mut req: crate::farm::FarmRequest, wedges: &[String]) -> Result<(), Failure> {
+    overrides(&req.set)?;
+    req.wedges = wedges
+        .iter()
+        .map(|w| crate::farm::Wedge::parse(w))
+        .collect::<crate::Result<_>>()?;
+    let m = crate::farm::write_job(&req)?;
+    let dir = shell_word(&req.out);
+    say!(
+        "wisp: {}/job.yaml: {} wedges x {} chunks of {} frames ({} tasks); wedges in {}/wedges.json",
+        req.out.display(),
+        m.wedges.len(),
+        m.chunks.len(),
+        m.chunk,
+        m.wedges.len() * (m.chunks.len() + 1) + 1,
+        req.out.display()
+    );
+    say!("wisp: run it here with `openjd run {dir}/job.yaml`, or see docs/farm.md for a farm");
+    Ok(())
+}
+
+/// `wisp accuracy --farm DIR`: the ladder as a job, a task per knob value.
+fn accuracy_farm(
+    path: &Path,
+    set: &[String],
+    knobs: &[String],
+    quick: bool,
+    backend: AccuracyBackend,
+    dir: &Path,
+) -> Result<(), Failure> {
+    use crate::accuracy::{Options, Request};
+    let scene = load(path, None, set)?;
+    let opts = Options {
+        knobs: knobs
+            .iter()
+            .filter(|k| !k.trim().is_empty())
+            .map(|k| Request::parse(k))
+            .collect(),
+        quick,
+    };
+    let (values, skipped) = crate::accuracy::ladder(&scene, &opts)?;
+    if values.is_empty() {
+        return Err(WispError::invalid("--knobs", knobs.join(","), "at least one knob value the scene takes").into());
+    }
+    let mut args = vec!["--backend".to_string(), value_word(backend)];
+    if quick {
+        args.push("--quick".into());
+    }
+    for s in set {
+        args.extend(["--set".to_string(), s.clone()]);
+    }
+    let ladder = crate::farm::Ladder {
+        wisp_accuracy_farm: crate::farm::MANIFEST_VERSION,
+        scene: path.display().to_string(),
+        args,
+        tasks: values
+            .into_iter()
+            .enumerate()
+            .map(|(i, (knob, value))| crate::farm::LadderTask {
+                index: i as u32,
+                knob,
+                value,
+                out: format!("tasks/{i}"),
+            })
+            .collect(),
+        skipped,
+    };
+    crate::farm::write_accuracy_job(dir, path, &ladder)?;
+    say!(
+        "wisp: {}/job.yaml: {} measure tasks, then assemble (the report in {}); run it with `openjd run {}/job.yaml`",
+        dir.display(),
+        ladder.tasks.len(),
+        dir.display(),
+        shell_word(dir)
+    );
+    Ok(())
+}
+
 /// `p` as one shell word: as it is when that is safe, else in single quotes.
 fn shell_word(p: &Path) -> String {
     let s = p.to_string_lossy();
@@ -462,6 +685,7 @@ struct RunArgs {
     resume: Option<PathBuf>,
     timed: bool,
     images: Images,
+    only_checkpoints: bool,
 }
 
 /// SIGINT and SIGTERM ask the run to stop after the current frame (a second
@@ -654,6 +878,7 @@ fn run(a: RunArgs) -> Result<(), Failure> {
             stop_at,
             on_frame: &mut on_frame,
             say: &mut tell,
+            checkpoints_only: a.only_checkpoints,
         },
     );
     bar.finish_and_clear();

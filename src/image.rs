@@ -35,6 +35,41 @@ impl Image {
         Ok(out)
     }
 
+    /// An image from PNG bytes (any bit depth and colour type, as 8-bit RGBA).
+    pub fn from_png(bytes: &[u8]) -> Result<Image> {
+        let err = |e: png::DecodingError| WispError::InvalidParameter {
+            name: "png".into(),
+            value: e.to_string(),
+            allowed: "a PNG image".into(),
+        };
+        let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
+        dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+        let mut reader = dec.read_info().map_err(err)?;
+        let size = reader.output_buffer_size().ok_or_else(|| WispError::InvalidParameter {
+            name: "png".into(),
+            value: "too large".into(),
+            allowed: "a PNG image that fits in memory".into(),
+        })?;
+        let mut buf = vec![0u8; size];
+        let info = reader.next_frame(&mut buf).map_err(err)?;
+        let (w, h) = (info.width, info.height);
+        let px = (w * h) as usize;
+        let data = &buf[..info.buffer_size()];
+        let rgba = match info.color_type {
+            png::ColorType::Rgba => data.to_vec(),
+            png::ColorType::Rgb => data.chunks(3).flat_map(|c| [c[0], c[1], c[2], 255]).collect(),
+            png::ColorType::GrayscaleAlpha => data.chunks(2).flat_map(|c| [c[0], c[0], c[0], c[1]]).collect(),
+            png::ColorType::Grayscale => data.iter().flat_map(|&g| [g, g, g, 255]).collect(),
+            png::ColorType::Indexed => unreachable!("EXPAND turns palettes into RGB(A)"),
+        };
+        debug_assert_eq!(rgba.len(), px * 4);
+        Ok(Image {
+            width: w,
+            height: h,
+            rgba,
+        })
+    }
+
     /// Box-filtered down by an integer factor.
     pub fn shrink(&self, f: u32) -> Image {
         let f = f.max(1);

@@ -50,6 +50,7 @@ internal! {
     mod bench;
     mod checkpoint;
     mod export;
+    mod farm;
     mod host;
     mod info;
     mod kernel;

@@ -186,6 +186,12 @@ pub struct Run<'a> {
     pub on_frame: &'a mut dyn FnMut(&FrameStats),
     /// Messages for the user (stderr in the CLI).
     pub say: &'a mut dyn FnMut(&str),
+    /// A farm's simulate task (`--only-checkpoints`): write stats.jsonl and
+    /// the checkpoints (frame 0's and every `checkpoint_every`-th, all kept)
+    /// and nothing else. The checkpoints record the options with
+    /// `checkpoint_every` 0, so the `--resume DIR --frames A..B` runs that
+    /// write the frames from them leave no checkpoints of their own.
+    pub checkpoints_only: bool,
 }
 
 /// The scene as the options make it.
@@ -282,7 +288,10 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
         ));
     }
     let dir = &run.out;
-    prepare_out(dir, opts, sim.scene().render.is_some())?;
+    match run.checkpoints_only {
+        true => writable_dir(dir)?,
+        false => prepare_out(dir, opts, sim.scene().render.is_some())?,
+    }
     // One run per folder: held until this function returns.
     let _lock = OutputLock::take(dir, run.say)?;
     remove_temporaries(dir);
@@ -338,20 +347,23 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
         }
         export::write_atomic(&stats_path, text.as_bytes())
     };
-    // Evenly spaced frames for the contact sheet (12), and up to 60 for the preview.
     let n = total;
-    let count = 12.min(n);
-    let sheet_frames: Vec<u32> = (0..count)
-        .map(|k| if count > 1 { k * (n - 1) / (count - 1) } else { 0 })
-        .collect();
-    let preview_every = n.div_ceil(60).max(1);
+    let sheet_frames = sheet_frames(n);
+    let preview_every = preview_every(n);
     let (mut sheet, mut gif_frames) = (Vec::new(), Vec::new());
     let fingerprint = checkpoint::fingerprint(sim.scene());
     let set_json = match opts.set.is_empty() {
         true => None,
         false => Some(serde_json::to_string(&opts.set).map_err(|e| WispError::invalid("--set", e, "serialisable"))?),
     };
-    let meta_run = serde_json::to_value(opts).map_err(|e| WispError::invalid("run options", e, "serialisable"))?;
+    let recorded = match run.checkpoints_only {
+        true => RunOptions {
+            checkpoint_every: 0,
+            ..opts.clone()
+        },
+        false => opts.clone(),
+    };
+    let meta_run = serde_json::to_value(&recorded).map_err(|e| WispError::invalid("run options", e, "serialisable"))?;
     let checkpoint_at = |sim: &mut Simulation, lines: &[String]| -> Result<PathBuf> {
         let f = sim.frame();
         let path = checkpoint::path_for(dir, f);
@@ -363,15 +375,22 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
             stats: lines.to_vec(),
         };
         checkpoint::write(&path, sim, &meta)?;
-        // Only now that the new one is whole may older ones go.
-        checkpoint::prune(dir, opts.keep_checkpoints)?;
+        // Only now that the new one is whole may older ones go (a farm's
+        // simulate task keeps all: each is a render task's start).
+        if !run.checkpoints_only {
+            checkpoint::prune(dir, opts.keep_checkpoints)?;
+        }
         Ok(path)
     };
-    let volumes = match opts.export.contains(&Export::Vdb) {
+    let volumes = match opts.export.contains(&Export::Vdb) && !run.checkpoints_only {
         true => Some(crate::volume::VolumeExporter::new(sim)?),
         false => None,
     };
     let result = (|| -> Result<Outcome> {
+        // The state before frame 0, so that the chunk from frame 0 resumes too.
+        if run.checkpoints_only && start == 0 {
+            checkpoint_at(sim, &lines)?;
+        }
         for f in start..range.end {
             sim.step()?;
             let s = sim.stats()?;
@@ -384,6 +403,8 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
                     line.insert_str(line.len() - 1, &format!(",\"set\":{set}"));
                 }
                 lines.push(line);
+            }
+            if writing && !run.checkpoints_only {
                 // The whole run's export frames, so a range writes the same files.
                 let exported = f % opts.every == 0 || f + 1 == total;
                 if let Some(v) = volumes.as_ref().filter(|_| exported) {
@@ -455,6 +476,25 @@ pub fn run(sim: &mut Simulation, run: Run<'_>) -> Result<Outcome> {
         }
     }
     Ok(outcome)
+}
+
+/// The frames of an `n`-frame run on its contact sheet: 12 evenly spaced.
+pub fn sheet_frames(n: u32) -> Vec<u32> {
+    let count = 12.min(n);
+    (0..count)
+        .map(|k| if count > 1 { k * (n - 1) / (count - 1) } else { 0 })
+        .collect()
+}
+
+/// Every how many frames the GIF preview takes one (up to 60 of them).
+fn preview_every(n: u32) -> u32 {
+    n.div_ceil(60).max(1)
+}
+
+/// The frames of an `n`-frame run in its GIF preview, in order.
+pub fn preview_frames(n: u32) -> Vec<u32> {
+    let every = preview_every(n);
+    (0..n).filter(|f| f % every == 0 || f + 1 == n).collect()
 }
 
 /// The CPU backend and the twin compute the same bits.

@@ -105,6 +105,15 @@ impl Value {
             Value::Word(_) => f64::NAN,
         }
     }
+    /// The value as `--knobs name=v` takes it, exactly (Display rounds
+    /// floats for labels; this is the shortest text that parses back to it).
+    pub fn exact(&self) -> String {
+        match self {
+            Value::Int(v) => v.to_string(),
+            Value::Float(v) => format!("{v:?}"),
+            Value::Word(w) => w.to_string(),
+        }
+    }
     pub fn as_u64(&self) -> u64 {
         match self {
             Value::Int(v) => *v,
@@ -317,13 +326,17 @@ fn values_for(k: &dyn Knob, scene: &Scene, req: &Request, quick: bool) -> Result
     Ok(out)
 }
 
-/// Run the report: every requested knob's values, measured on `backend`.
-pub fn run(scene: &Scene, opts: &Options, backend: &Backend, bar: &indicatif::ProgressBar) -> Result<Report> {
-    let all = knobs();
-    let base = prepare(scene, opts.quick)?;
-    // Which knobs, and their values, all checked before anything runs.
-    // Each knob with its values, and why the scene refuses a value (if it does).
-    type Planned<'a> = (&'a dyn Knob, Vec<(Value, Option<String>)>);
+/// Each knob with its values, and why the scene refuses a value (if it does).
+type Planned<'a> = (&'a dyn Knob, Vec<(Value, Option<String>)>);
+
+/// Which knobs, and their values, all checked before anything runs; and the
+/// (knob, value, why) left out.
+#[allow(clippy::type_complexity)]
+fn planned<'a>(
+    all: &'a [Box<dyn Knob>],
+    base: &Scene,
+    opts: &Options,
+) -> Result<(Vec<Planned<'a>>, Vec<(String, String, String)>)> {
     let mut plan: Vec<Planned> = Vec::new();
     let mut skipped = Vec::new();
     let reqs: Vec<Request> = match opts.knobs.is_empty() {
@@ -340,15 +353,44 @@ pub fn run(scene: &Scene, opts: &Options, backend: &Backend, bar: &indicatif::Pr
         let Some(k) = all.iter().find(|k| k.name() == r.name) else {
             return Err(bad("--knobs", format!("no knob named `{}`", r.name)));
         };
-        if let Err(why) = k.applies(&base) {
+        if let Err(why) = k.applies(base) {
             if !opts.knobs.is_empty() {
                 return Err(bad("--knobs", format!("{}: {why}", k.name())));
             }
             skipped.push((k.name().to_string(), String::new(), why));
             continue;
         }
-        plan.push((k.as_ref(), values_for(k.as_ref(), &base, r, opts.quick)?));
+        plan.push((k.as_ref(), values_for(k.as_ref(), base, r, opts.quick)?));
     }
+    Ok((plan, skipped))
+}
+
+/// The values a run measures, one (knob, value) each, the value written so
+/// that `--knobs knob=value` measures exactly it; and the (knob, value,
+/// why) the report lists as not run. What `wisp accuracy --farm` makes a
+/// task of each.
+#[allow(clippy::type_complexity)]
+pub fn ladder(scene: &Scene, opts: &Options) -> Result<(Vec<(String, String)>, Vec<(String, String, String)>)> {
+    let all = knobs();
+    let base = prepare(scene, opts.quick)?;
+    let (plan, mut skipped) = planned(&all, &base, opts)?;
+    let mut tasks = Vec::new();
+    for (k, vals) in plan {
+        for (v, why) in vals {
+            match why {
+                Some(w) => skipped.push((k.name().to_string(), v.to_string(), w)),
+                None => tasks.push((k.name().to_string(), v.exact())),
+            }
+        }
+    }
+    Ok((tasks, skipped))
+}
+
+/// Run the report: every requested knob's values, measured on `backend`.
+pub fn run(scene: &Scene, opts: &Options, backend: &Backend, bar: &indicatif::ProgressBar) -> Result<Report> {
+    let all = knobs();
+    let base = prepare(scene, opts.quick)?;
+    let (plan, mut skipped) = planned(&all, &base, opts)?;
     bar.set_length(
         plan.iter()
             .map(|(k, v)| k.steps(v.iter().filter(|x| x.1.is_none()).count()) as u64)

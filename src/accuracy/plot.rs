@@ -14,7 +14,8 @@ use plotters::prelude::*;
 
 static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
-fn register() {
+/// The embedded font, registered once for plotters' text.
+pub fn register() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // The embedded file is a valid TrueType font (a test draws with it).

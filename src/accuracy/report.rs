@@ -1,10 +1,22 @@
 //! The report's rows, `accuracy.json` and `accuracy.md`.
 
-use serde::Serialize;
+use serde::{Deserialize, Deserializer, Serialize};
 use std::collections::BTreeMap;
 
-/// One knob at one value.
-#[derive(Clone, Debug, Serialize)]
+/// A number as accuracy.json writes it: JSON has no NaN or infinity, so
+/// serde_json writes them as null; null reads back as NaN.
+fn num_or_null<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+fn nums_or_null<'de, D: Deserializer<'de>>(d: D) -> Result<BTreeMap<String, f64>, D::Error> {
+    let m = BTreeMap::<String, Option<f64>>::deserialize(d)?;
+    Ok(m.into_iter().map(|(k, v)| (k, v.unwrap_or(f64::NAN))).collect())
+}
+
+/// One knob at one value (read back by `wisp assemble` from an accuracy
+/// job's tasks).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Row {
     pub knob: String,
     /// The scene key it sets.
@@ -13,12 +25,16 @@ pub struct Row {
     /// Whether this is the scene's own value.
     pub scene_value: bool,
     pub metric: String,
+    #[serde(deserialize_with = "num_or_null")]
     pub error: f64,
     /// Further metrics (PSNR, ratios at chosen frames, the error elsewhere, ...).
+    #[serde(deserialize_with = "nums_or_null")]
     pub extra: BTreeMap<String, f64>,
     /// The stages `stage_ms` is the time of (`frame` for the whole frame).
     pub stages: Vec<String>,
+    #[serde(deserialize_with = "num_or_null")]
     pub stage_ms: f64,
+    #[serde(deserialize_with = "num_or_null")]
     pub frame_ms: f64,
     pub adapter: String,
     pub backend: String,
@@ -29,7 +45,7 @@ pub struct Row {
 }
 
 /// A whole `wisp accuracy` run.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Report {
     pub scene: String,
     pub name: String,
