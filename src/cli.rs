@@ -74,7 +74,9 @@ enum Command {
     /// Run a scene: stats.jsonl (one JSON object per frame), frames, optional
     /// PLY point clouds; checkpoints, resumption and frame ranges.
     Run {
-        /// The scene file (not needed with --resume: the checkpoint names it).
+        /// The scene file. With --resume it may be left out (the checkpoint
+        /// names it); given, it says where the same scene is now (another
+        /// node's mount of it, as a farm's path mapping gives).
         #[arg(required_unless_present = "resume")]
         scene: Option<PathBuf>,
         /// Override a scene key, KEY=VALUE: the key dotted as in the scene
@@ -121,7 +123,7 @@ enum Command {
         /// Continue the run in DIR from its latest checkpoint (the scene and
         /// options are the checkpoint's); the files from there on are those an
         /// uninterrupted run writes.
-        #[arg(long, conflicts_with_all = ["scene", "seed", "export", "no_render"])]
+        #[arg(long, conflicts_with_all = ["seed", "export", "no_render"])]
         resume: Option<PathBuf>,
         /// Leave per-stage times out of stats.jsonl (on a software adapter,
         /// timing waits for the device around every stage).
@@ -589,7 +591,7 @@ fn farm(mut req: crate::farm::FarmRequest, wedges: &[String]) -> Result<(), Fail
         m.wedges.len() * (m.chunks.len() + 1) + 1,
         req.out.display()
     );
-    say!("wisp: run it here with `openjd run {dir}/job.yaml`, or see docs/farm.md for a farm");
+    say!("wisp: run it here with `openjd run {dir}/job.yaml -p file://{dir}/params.json`, or see docs/farm.md for a farm");
     Ok(())
 }
 
@@ -641,11 +643,11 @@ fn accuracy_farm(
     };
     crate::farm::write_accuracy_job(dir, path, &ladder)?;
     say!(
-        "wisp: {}/job.yaml: {} measure tasks, then assemble (the report in {}); run it with `openjd run {}/job.yaml`",
+        "wisp: {}/job.yaml: {} measure tasks, then assemble (the report in {}); run it with `openjd run {d}/job.yaml -p file://{d}/params.json`",
         dir.display(),
         ladder.tasks.len(),
         dir.display(),
-        shell_word(dir)
+        d = shell_word(dir)
     );
     Ok(())
 }
@@ -751,6 +753,12 @@ fn run(a: RunArgs) -> Result<(), Failure> {
                 resume_backend = Some(meta.backend.clone());
             }
             resume_file = Some(path);
+            let mut opts = opts;
+            // The same scene where it is now (the checkpoint's fingerprint
+            // still has to match it).
+            if let Some(p) = &a.scene {
+                opts.scene = std::fs::canonicalize(p).unwrap_or(p.clone());
+            }
             (opts, dir.clone())
         }
         None => {

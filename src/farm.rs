@@ -485,7 +485,12 @@ fn template(m: &Manifest, name: &str) -> String {
         let _ = key;
         wedge_params.push((format!("Set{k}"), "STRING", values));
     }
-    let zip = |ps: &[(String, &str, Vec<String>)]| format!("({})", ps.iter().map(|p| p.0.clone()).collect::<Vec<_>>().join(", "));
+    // Parameters taken together, value k of each (OpenJD's association);
+    // a lone one is just its name (an association needs two).
+    let zip = |ps: &[(String, &str, Vec<String>)]| match ps.len() {
+        1 => ps[0].0.clone(),
+        _ => format!("({})", ps.iter().map(|p| p.0.clone()).collect::<Vec<_>>().join(", ")),
+    };
     let sets = |args: &mut Vec<String>| {
         for s in &m.common {
             args.push("--set".into());
@@ -525,6 +530,7 @@ fn template(m: &Manifest, name: &str) -> String {
     param_space(&mut y, &ps, Some(comb));
     let mut args: Vec<String> = vec![
         "run".into(),
+        "{{Param.Scene}}".into(),
         "--resume".into(),
         format!("{wedge_dir}/simulate"),
         "--frames".into(),
@@ -851,6 +857,8 @@ fn assemble_accuracy(root: &Path, l: &Ladder) -> Result<Vec<PathBuf>> {
     }
     let mut report = merged.ok_or_else(|| WispError::invalid("ladder.json", "no tasks", "at least one knob value"))?;
     report.skipped = l.skipped.clone();
+    // The scene as `wisp accuracy --farm` was given it (the tasks had the job's path).
+    report.scene = l.scene.clone();
     let mut wrote = Vec::new();
     for (name, bytes) in [
         ("accuracy.json", report.json().into_bytes()),
