@@ -408,6 +408,21 @@ fn bad_farm_input_is_refused_with_its_name_and_nothing_written() {
         assert_eq!(out.status.code(), Some(2), "{err}");
         assert!(err.contains("read-only"), "{err}");
     }
+    // The accuracy job: an unknown knob, and a value the scene refuses.
+    for (knob, named) in [("nope", "nope"), ("dt=5", "dt=5")] {
+        let job = root.join("acc");
+        let out = wisp()
+            .arg("accuracy")
+            .arg(&scene)
+            .args(["--quick", "--knobs", knob, "--farm"])
+            .arg(&job)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{knob}: {err}");
+        assert!(err.contains(named), "{knob}: {err}");
+        assert!(!job.join("job.yaml").exists(), "{knob}: wrote a job");
+    }
     // Assembling before the render tasks ran says which chunk is missing.
     let job = root.join("early");
     ok(wisp()
