@@ -47,6 +47,9 @@ pub mod stage {
     pub const REDISTRIBUTE: u32 = 5;
     pub const VORTEX_SPAWN: u32 = 6;
     pub const SHADOW_JITTER: u32 = 7;
+    /// Curl noise's lattice gradients: 8 + 3 × force index + component, so
+    /// 8 to 55 (the next site takes 56).
+    pub const CURL_NOISE: u32 = 8;
 }
 
 /// A seeded stream for host-side test and scene inputs (same hash, sequential index).

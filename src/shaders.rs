@@ -24,6 +24,7 @@ macro_rules! sources {
 
 sources!(
     "shared/common.wgsl",
+    "shared/forces.wgsl",
     "shared/float_key.wgsl",
     "shared/grid.wgsl",
     "shared/mesh.wgsl",
@@ -48,6 +49,8 @@ sources!(
     "prims/tent_blur.wgsl",
     "advect/velocity_texture.wgsl",
     "emit/emit.wgsl",
+    "forces/control_forces.wgsl",
+    "forces/noise_field.wgsl",
     "place/place_commit.wgsl",
     "place/place_darts.wgsl",
     "place/place_potential.wgsl",

@@ -279,6 +279,16 @@ fn shared_struct_sizes_match() {
         ("emit/emit.wgsl", "SimParams", uniform_size::<P::SimParams>()),
         ("emit/emit.wgsl", "FrameParams", uniform_size::<P::FrameParams>()),
         ("emit/emit.wgsl", "TargetFrame", uniform_size::<P::TargetFrame>()),
+        (
+            "forces/control_forces.wgsl",
+            "Force",
+            uniform_size::<S::forces::ForceGpu>(),
+        ),
+        (
+            "forces/control_forces.wgsl",
+            "ForceParams",
+            uniform_size::<S::forces::ForceParams>(),
+        ),
         ("emit/emit.wgsl", "EmitterGpu", storage_size::<S::emit::EmitterGpu>()),
         ("emit/emit.wgsl", "RangeParams", uniform_size::<P::RangeParams>()),
         ("advect/advect.wgsl", "RangeParams", uniform_size::<P::RangeParams>()),

@@ -659,32 +659,80 @@ fn keyed_permutation_is_a_bijection() {
 
 #[test]
 fn attraction_matches_twin() {
-    attraction_case("[control]\ncount = 50000\nattraction_offset = 0.05\n", 1);
+    attraction_case("[control]\ncount = 50000\nattraction_offset = 0.05\n", "", 1);
     // Strong attraction, no damping: the frame is split into substeps.
-    attraction_case("[control]\ncount = 50000\nattraction = 10000.0\ndamping = 0.0\n", 11);
+    attraction_case(
+        "[control]\ncount = 50000\nattraction = 10000.0\ndamping = 0.0\n",
+        "",
+        11,
+    );
 }
 
-fn attraction_case(control: &str, substeps: u32) {
+/// Target strengths: a ramp across the target (values 2 to 0, so some
+/// particles are pulled harder than the paper's, some not at all), a
+/// keyframed release, and substeps with a strength below 1 (the damping's
+/// power).
+#[test]
+fn attraction_with_strength_matches_twin() {
+    let ramp =
+        "[target.strength_map]\nkind = \"ramp\"\naxis = [1.0, 1.0, 0.0]\nfrom = -0.3\nto = 0.4\nvalues = [2.0, 0.0]\n";
+    attraction_case("[control]\ncount = 50000\n", &format!("strength = 0.8\n{ramp}"), 1);
+    let kf = "[[target.keyframe]]\nframe = 20\nstrength = 0.0\n";
+    attraction_case("[control]\ncount = 50000\n", kf, 1);
+    attraction_case(
+        "[control]\ncount = 50000\nattraction = 3000.0\n",
+        &format!("strength = 0.5\n{ramp}"),
+        6,
+    );
+}
+
+/// `target_extra` goes at the end of the scene's target (strength keys), and
+/// the kernel runs frame 10.
+fn attraction_case(control: &str, target_extra: &str, substeps: u32) {
     let Some(g) = common::gpu("attraction_matches_twin") else {
         return;
     };
     let ctx = &g.ctx;
-    let sc = scene(control);
+    let mut sc = scene(control);
+    if !target_extra.is_empty() {
+        // The strength keys, read from a small scene of their own and set on
+        // the test scene's target (whose pose keyframe they ride on).
+        let extra = Scene::parse(
+            &format!(
+                "[domain]\nmin = [-1.0, -1.0, -1.0]\nmax = [1.0, 1.0, 1.0]\n[[emitter]]\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 0.3\nmarkers = 1000\n[control]\ncount = 100\n[[target]]\nshape = \"sphere\"\nradius = 0.5\n{target_extra}"
+            ),
+            Path::new("extra.toml"),
+        )
+        .unwrap();
+        let t = &extra.targets[0];
+        sc.targets[0].strength = t.strength;
+        sc.targets[0].strength_map = t.strength_map.clone();
+        for k in t.keyframes.iter().filter(|k| k.strength != 1.0) {
+            let mut kf = sc.targets[0].keyframes[0];
+            (kf.frame, kf.strength) = (k.frame, k.strength);
+            sc.targets[0].keyframes.push(kf);
+        }
+        sc.recheck().unwrap();
+    }
     let sim = SimParams::from_scene(&sc);
     assert_eq!(sim.attract_substeps, substeps);
+    let fp = FrameParams::from_scene(&sc, 10);
+    assert_eq!(fp.strength_mode != STRENGTH_OFF, !target_extra.is_empty());
     let n = sim.n_controls as usize;
     let live = n - 123;
     let mut cp = common::points(51, n, -0.9, 0.9);
     cp[5] = Vec4::ZERO; // exactly on its target below
     let cv: Vec<Vec4> = common::points(52, n, -1.0, 1.0);
     let mut tp = common::points(53, n, -0.5, 0.5);
+    let tl = common::points(54, n, -0.5, 0.5);
     let assign: Vec<u32> = (0..n as u32).rev().collect();
     tp[assign[5] as usize] = Vec4::ZERO;
     let p = attraction::AttractBinds::KERNEL.pipeline(ctx).unwrap();
     let counters = twin::upload(ctx, "counters", &[live as u32, 0, 0, 0]).unwrap();
-    let (tb, ab) = (
+    let (tb, ab, lb) = (
         twin::upload(ctx, "t", &tp).unwrap(),
         twin::upload(ctx, "a", &assign).unwrap(),
+        twin::upload(ctx, "l", &tl).unwrap(),
     );
     let (pb, vb) = (
         twin::upload(ctx, "p", &cp).unwrap(),
@@ -697,16 +745,29 @@ fn attraction_case(control: &str, substeps: u32) {
         assign: w(&ab),
         ctrl_pos: w(&pb),
         ctrl_vel: w(&vb),
+        frame: w(&u(ctx, &fp)),
+        target_local: w(&lb),
     }
     .run(ctx, &p, n)
     .unwrap();
     let (mut c_p, mut c_v) = (cp.clone(), cv.clone());
-    attraction::attract(&sim, &[live as u32], &tp, &assign, &mut c_p, &mut c_v);
+    attraction::attract(&sim, &[live as u32], &tp, &assign, &mut c_p, &mut c_v, &fp, &tl);
     let (gp, gv): (Vec<Vec4>, Vec<Vec4>) = (twin::read(ctx, &pb, n).unwrap(), twin::read(ctx, &vb, n).unwrap());
     twin::assert_close_abs("attracted positions", &gp, &c_p, 1e-5);
     twin::assert_close_abs("attracted velocities", &gv, &c_v, 1e-4);
     assert!(gp[live..] == cp[live..], "dead particles untouched");
     assert!(gv.iter().all(|v| v.is_finite()), "d = 0 gives no force, not NaN");
+    if fp.strength_mode == STRENGTH_RAMP {
+        // The ramp reaches 0 for some particles: those keep their velocity exactly.
+        let free = (0..live)
+            .filter(|&i| attraction::strength(&fp, &tl, assign[i] as usize) == 0.0)
+            .count();
+        assert!(free > 1000, "only {free} particles at strength 0");
+        let kept = (0..live)
+            .filter(|&i| attraction::strength(&fp, &tl, assign[i] as usize) == 0.0 && c_v[i] == cv[i])
+            .count();
+        assert_eq!(kept, free, "a particle at strength 0 is neither pulled nor damped");
+    }
 }
 
 /// The Shepard gather at three bin sizes against a 64³ grid of 0.031 cells:

@@ -4,7 +4,7 @@
 
 use super::pose::{inside, world_box};
 use super::spec::{self, Ctx, Key, Refusal, Value};
-use super::{EmitterShape, Keyframe, Scene, TargetShape};
+use super::{EmitterShape, ForceKind, Keyframe, RegionShape, Scene, StrengthMapKind, TargetShape};
 use crate::error::{Result, WispError};
 use crate::grid::Grid;
 use glam::Vec3;
@@ -19,6 +19,7 @@ impl Scene {
         self.check_render(&grid)?;
         self.check_redistribute(&grid)?;
         self.check_targets(&grid)?;
+        self.check_forces(&grid)?;
         self.check_export(&grid)
     }
 
@@ -213,8 +214,15 @@ impl Scene {
             return Err(self.err(
                 CONTROL_ATTRACTION_RAMP.key,
                 format!(
-                    "{} with control.attraction {} and dt {}: dt · √(attraction · attraction_ramp) = {w_dt:.0}, at most {MAX_ATTRACT_SUBSTEPS} (the attraction is integrated in that many substeps a frame; lower attraction_ramp, attraction or dt)",
-                    c.attraction_ramp, c.attraction, self.dt
+                    "{} with control.attraction {} and dt {}{}: dt · √(attraction · attraction_ramp{}) = {w_dt:.0}, at most {MAX_ATTRACT_SUBSTEPS} (the attraction is integrated in that many substeps a frame; lower attraction_ramp, attraction or dt)",
+                    c.attraction_ramp,
+                    c.attraction,
+                    self.dt,
+                    match self.uses_strength() {
+                        true => format!(" and the targets' largest strength {}", self.max_strength()),
+                        false => String::new(),
+                    },
+                    if self.uses_strength() { " · strength" } else { "" },
                 ),
             ));
         }
@@ -397,6 +405,155 @@ impl Scene {
                 self.targets[i].keyframes.push(Keyframe::rest());
             }
             self.check_keyframes(i, grid, room)?;
+            self.check_strength(i, grid)?;
+        }
+        Ok(())
+    }
+
+    /// Target `i`'s strength, its keyframes' strengths and its strength map.
+    fn check_strength(&self, i: usize, grid: &Grid) -> Result<()> {
+        use spec::*;
+        let g = Some(grid);
+        let t = &self.targets[i];
+        self.float(&TARGET_STRENGTH, &[i], t.strength, g)?;
+        for (j, kf) in t.keyframes.iter().enumerate() {
+            self.float(&KEYFRAME_STRENGTH, &[i, j], kf.strength, g)?;
+        }
+        let Some(m) = &t.strength_map else { return Ok(()) };
+        let key = |k: &Key| k.at(&[i]);
+        match m.kind {
+            StrengthMapKind::Ramp => {
+                let need = |k: &Key| self.err(key(k), format!("a ramp strength map needs {}", k.name()));
+                let axis = m.axis.ok_or_else(|| need(&STRENGTH_MAP_AXIS))?;
+                self.vec3(&STRENGTH_MAP_AXIS, &[i], axis, g)?;
+                let from = m.from.ok_or_else(|| need(&STRENGTH_MAP_FROM))?;
+                self.float(&STRENGTH_MAP_FROM, &[i], from, g)?;
+                let to = m.to.ok_or_else(|| need(&STRENGTH_MAP_TO))?;
+                self.float(&STRENGTH_MAP_TO, &[i], to, g)?;
+                // 1 / (to − from) must be a finite number.
+                let inv = 1.0 / (to - from);
+                if !inv.is_finite() || inv == 0.0 {
+                    return Err(self.err(
+                        key(&STRENGTH_MAP_TO),
+                        format!("{to} equals from ({from}) or is too close to it: the ramp needs a length (to − from non-zero, and finite)"),
+                    ));
+                }
+                let values = m.values.as_ref().ok_or_else(|| need(&STRENGTH_MAP_VALUES))?;
+                if values.len() != 2 {
+                    return Err(self.err(
+                        key(&STRENGTH_MAP_VALUES),
+                        format!(
+                            "{} numbers: a ramp takes two, [value at from, value at to]",
+                            values.len()
+                        ),
+                    ));
+                }
+                if let Some(v) = values.iter().find(|v| !(0.0..=MAX_STRENGTH as f32).contains(*v)) {
+                    return Err(self.err(
+                        key(&STRENGTH_MAP_VALUES),
+                        format!("{v} is out of range: each value 0 to {MAX_STRENGTH}"),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The `[[force]]` tables: the keys of each kind, its region, its keyframes.
+    fn check_forces(&self, grid: &Grid) -> Result<()> {
+        use spec::*;
+        let g = Some(grid);
+        let n = self.forces.len();
+        if n > MAX_FORCES {
+            return Err(self.err(
+                "force",
+                format!("{n} forces: a scene takes 0 to {MAX_FORCES} [[force]] tables"),
+            ));
+        }
+        for (i, f) in self.forces.iter().enumerate() {
+            let key = |k: &Key| k.at(&[i]);
+            let kind = f.kind.name();
+            let need = |k: &Key| self.err(key(k), format!("a {kind} force needs {}", k.name()));
+            match f.kind {
+                ForceKind::Wind => {
+                    let v = f.velocity.ok_or_else(|| need(&FORCE_VELOCITY))?;
+                    self.vec3(&FORCE_VELOCITY, &[i], v, g)?;
+                    if let Some(d) = f.drag {
+                        self.float(&FORCE_DRAG, &[i], d, g)?;
+                    }
+                }
+                ForceKind::Buoyancy => {
+                    let a = f.acceleration.ok_or_else(|| need(&FORCE_ACCELERATION))?;
+                    self.vec3(&FORCE_ACCELERATION, &[i], a, g)?;
+                }
+                ForceKind::CurlNoise => {
+                    // The defaults too: `scale`'s lower bound is in cells of this grid.
+                    self.float(&FORCE_AMPLITUDE, &[i], f.amplitude_or_default(), g)?;
+                    self.float(&FORCE_SCALE, &[i], f.scale_or_default(), g)?;
+                    self.float(&FORCE_SPEED, &[i], f.speed_or_default(), g)?;
+                    let slices = self.frames as f64 * self.dt as f64 * f.speed_or_default() as f64;
+                    if slices >= MAX_NOISE_SLICES {
+                        return Err(self.err(
+                            key(&FORCE_SPEED),
+                            format!("{}: frames · dt · speed = {slices}, below 2^24 (the noise's pattern index is exact in f32 only that far)", f.speed_or_default()),
+                        ));
+                    }
+                }
+            }
+            // A key of another kind is a mistake (wind has no amplitude).
+            let own: &[&Key] = match f.kind {
+                ForceKind::Wind => &[&FORCE_VELOCITY, &FORCE_DRAG],
+                ForceKind::Buoyancy => &[&FORCE_ACCELERATION],
+                ForceKind::CurlNoise => &[&FORCE_AMPLITUDE, &FORCE_SCALE, &FORCE_SPEED],
+            };
+            let given: [(&Key, bool); 6] = [
+                (&FORCE_VELOCITY, f.velocity.is_some()),
+                (&FORCE_DRAG, f.drag.is_some()),
+                (&FORCE_ACCELERATION, f.acceleration.is_some()),
+                (&FORCE_AMPLITUDE, f.amplitude.is_some()),
+                (&FORCE_SCALE, f.scale.is_some()),
+                (&FORCE_SPEED, f.speed.is_some()),
+            ];
+            if let Some((k, _)) = given.iter().find(|(k, g)| *g && !own.iter().any(|o| o.key == k.key)) {
+                let names: Vec<&str> = own.iter().map(|o| o.name()).collect();
+                return Err(self.err(
+                    key(k),
+                    format!("a {kind} force has no {}; its keys are {}", k.name(), names.join(", ")),
+                ));
+            }
+            if let Some(r) = &f.region {
+                self.vec3(&REGION_CENTER, &[i], r.center, g)?;
+                match r.shape {
+                    RegionShape::Box => {
+                        let s = r
+                            .size
+                            .ok_or_else(|| self.err(key(&REGION_SIZE), "a box region needs size = [x, y, z]"))?;
+                        self.vec3(&REGION_SIZE, &[i], s, g)?;
+                        if r.radius.is_some() {
+                            return Err(self.err(key(&REGION_RADIUS), "a box region takes size, not radius"));
+                        }
+                    }
+                    RegionShape::Sphere => {
+                        let rad = r
+                            .radius
+                            .ok_or_else(|| self.err(key(&REGION_RADIUS), "a sphere region needs radius"))?;
+                        self.float(&REGION_RADIUS, &[i], rad, g)?;
+                        if r.size.is_some() {
+                            return Err(self.err(key(&REGION_SIZE), "a sphere region takes radius, not size"));
+                        }
+                    }
+                }
+                self.float(&REGION_FALLOFF, &[i], r.falloff, g)?;
+            }
+            for (j, kf) in f.keyframes.iter().enumerate() {
+                if j > 0 && kf.frame <= f.keyframes[j - 1].frame {
+                    return Err(self.err(
+                        FORCE_KEYFRAME_FRAME.at(&[i, j]),
+                        "keyframes must be in increasing frame order",
+                    ));
+                }
+                self.float(&FORCE_KEYFRAME_STRENGTH, &[i, j], kf.strength, g)?;
+            }
         }
         Ok(())
     }

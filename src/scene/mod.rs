@@ -24,7 +24,8 @@ use std::path::{Path, PathBuf};
 pub use pose::{euler_deg, Pose, Shape};
 pub use set::{effective, Override};
 pub use spec::{
-    MAX_ATTRACT_SUBSTEPS, MAX_CONTROLS, MAX_EMITTERS, MAX_MARKERS, MAX_TARGETS, MAX_VORTEX_RADIUS_CELLS, MAX_VORTICES,
+    MAX_ATTRACT_SUBSTEPS, MAX_CONTROLS, MAX_EMITTERS, MAX_FORCES, MAX_MARKERS, MAX_TARGETS, MAX_VORTEX_RADIUS_CELLS,
+    MAX_VORTICES,
 };
 
 /// A scene: the domain, the emitters, the targets the smoke is steered into,
@@ -74,6 +75,10 @@ pub struct Scene {
     /// `from_frame`, 1 to [`MAX_TARGETS`].
     #[serde(rename = "target", deserialize_with = "de::tables")]
     pub targets: Vec<Target>,
+    /// `[[force]]`: wind, buoyancy and curl noise acting on the smoke, 0 to
+    /// [`MAX_FORCES`]; none: no force stage runs and no force buffer exists.
+    #[serde(default, rename = "force", deserialize_with = "de::tables")]
+    pub forces: Vec<Force>,
     /// The file it was read from (for messages), not a key.
     #[serde(skip)]
     pub path: PathBuf,
@@ -509,6 +514,14 @@ pub struct Target {
     /// read without any gets [`Keyframe::rest`] from the check.
     #[serde(default, rename = "keyframe", deserialize_with = "de::tables")]
     pub keyframes: Vec<Keyframe>,
+    /// Multiplier of the attraction towards this target (0 releases the
+    /// smoke), times its keyframes' `strength`.
+    #[serde(default = "d_strength")]
+    pub strength: f32,
+    /// A per-particle multiplier of the strength over the target's local
+    /// coordinates; absent: every particle is pulled alike.
+    #[serde(default, deserialize_with = "de::opt_table")]
+    pub strength_map: Option<StrengthMap>,
     /// The loaded mesh (mesh targets), filled in by the scene check.
     #[serde(skip)]
     pub loaded: Option<std::sync::Arc<crate::mesh::target::TargetMesh>>,
@@ -530,6 +543,10 @@ pub struct Keyframe {
     /// Uniform scale of the shape, greater than 0 and at most 100.
     #[serde(default = "d_scale")]
     pub scale: f32,
+    /// Multiplier of the target's `strength` at this frame (linear between
+    /// keyframes, held before the first and after the last).
+    #[serde(default = "d_strength")]
+    pub strength: f32,
 }
 
 impl Keyframe {
@@ -540,8 +557,135 @@ impl Keyframe {
             position: d_position(),
             rotation: d_rotation(),
             scale: d_scale(),
+            strength: d_strength(),
         }
     }
+}
+
+/// A target's `[target.strength_map]`: each target particle's strength is
+/// the target's times the map's value where the particle was sampled.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StrengthMap {
+    /// The kind of map (`"ramp"`).
+    pub kind: StrengthMapKind,
+    /// Ramp: the direction in the target's local coordinates (non-zero).
+    #[serde(default, deserialize_with = "de::opt_vec3")]
+    pub axis: Option<[f32; 3]>,
+    /// Ramp: where along `axis` (local units, along the unit axis) the ramp starts.
+    #[serde(default)]
+    pub from: Option<f32>,
+    /// Ramp: where it ends (not equal to `from`).
+    #[serde(default)]
+    pub to: Option<f32>,
+    /// Ramp: the multiplier at `from` and at `to` (linear between, clamped beyond).
+    #[serde(default)]
+    pub values: Option<Vec<f32>>,
+}
+
+/// The kind of a strength map (`target[].strength_map.kind`).
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum StrengthMapKind {
+    /// `"ramp"`: linear along an axis of the target's local coordinates.
+    Ramp,
+}
+
+/// What a `[[force]]` is (`force[].kind`).
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ForceKind {
+    /// `"wind"`: the smoke's velocity relaxes towards `velocity` at rate `drag`.
+    Wind,
+    /// `"buoyancy"`: the smoke accelerates by `acceleration`.
+    Buoyancy,
+    /// `"curl_noise"`: a divergence-free procedural flow (Bridson et al. 2007).
+    CurlNoise,
+}
+
+impl ForceKind {
+    /// The value as a scene file writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            ForceKind::Wind => "wind",
+            ForceKind::Buoyancy => "buoyancy",
+            ForceKind::CurlNoise => "curl_noise",
+        }
+    }
+}
+
+/// One `[[force]]` table; which keys it takes depends on its `kind`.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Force {
+    /// Wind, buoyancy or curl noise.
+    pub kind: ForceKind,
+    /// Wind: the wind's velocity (domain units per second).
+    #[serde(default, deserialize_with = "de::opt_vec3")]
+    pub velocity: Option<[f32; 3]>,
+    /// Wind: the rate (per second) at which the smoke's velocity relaxes to the wind's.
+    #[serde(default)]
+    pub drag: Option<f32>,
+    /// Buoyancy: the acceleration (domain units per second²).
+    #[serde(default, deserialize_with = "de::opt_vec3")]
+    pub acceleration: Option<[f32; 3]>,
+    /// Curl noise: the RMS speed of the flow (domain units per second).
+    #[serde(default)]
+    pub amplitude: Option<f32>,
+    /// Curl noise: the feature size (domain units).
+    #[serde(default)]
+    pub scale: Option<f32>,
+    /// Curl noise: how fast the pattern changes (new patterns per second).
+    #[serde(default)]
+    pub speed: Option<f32>,
+    /// Where the force acts; absent: everywhere.
+    #[serde(default, deserialize_with = "de::opt_table")]
+    pub region: Option<Region>,
+    /// The force's strength over time; none: 1 throughout.
+    #[serde(default, rename = "keyframe", deserialize_with = "de::tables")]
+    pub keyframes: Vec<ForceKeyframe>,
+}
+
+/// The shape of a force's region (`force[].region.shape`).
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum RegionShape {
+    /// `"box"`: an axis-aligned box of full extents `size`.
+    Box,
+    /// `"sphere"`: a ball of `radius`.
+    Sphere,
+}
+
+/// A force's `[force.region]`: full strength inside, fading to nothing over
+/// `falloff` outside.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Region {
+    /// Box or sphere.
+    pub shape: RegionShape,
+    /// Its centre (domain units).
+    #[serde(deserialize_with = "de::vec3")]
+    pub center: [f32; 3],
+    /// Box: full extents, each positive.
+    #[serde(default, deserialize_with = "de::opt_vec3")]
+    pub size: Option<[f32; 3]>,
+    /// Sphere: radius, positive.
+    #[serde(default)]
+    pub radius: Option<f32>,
+    /// Distance outside the region over which the force fades to 0 (0: a hard edge).
+    #[serde(default = "d_falloff")]
+    pub falloff: f32,
+}
+
+/// One `[[force.keyframe]]`: the force's strength multiplier at a frame.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ForceKeyframe {
+    /// The frame (strictly increasing within a force).
+    pub frame: u32,
+    /// The multiplier (linear between keyframes, held before the first and after the last).
+    #[serde(default = "d_strength")]
+    pub strength: f32,
 }
 
 fn d_seed() -> u32 {
@@ -564,6 +708,12 @@ fn d_rotation() -> [f32; 3] {
 }
 fn d_scale() -> f32 {
     const { spec::KEYFRAME_SCALE.float() }
+}
+fn d_strength() -> f32 {
+    const { spec::TARGET_STRENGTH.float() }
+}
+fn d_falloff() -> f32 {
+    const { spec::REGION_FALLOFF.float() }
 }
 
 impl Scene {
@@ -704,7 +854,9 @@ impl Scene {
     /// resolves only while ω·dt stays small. See [`Scene::attract_substeps`].
     pub fn attraction_omega_dt(&self) -> f64 {
         let c = &self.control;
-        self.dt as f64 * (c.attraction as f64 * c.attraction_ramp as f64).max(0.0).sqrt()
+        // A target's strength multiplies the spring's stiffness (1 in scenes without strengths).
+        let s = self.max_strength() as f64;
+        self.dt as f64 * (c.attraction as f64 * c.attraction_ramp as f64 * s).max(0.0).sqrt()
     }
 
     /// Attraction substeps per frame, so that ω·h ≤ 1 in each: ⌈ω·dt⌉ (1 for
@@ -714,6 +866,19 @@ impl Scene {
         self.attraction_omega_dt()
             .ceil()
             .clamp(1.0, MAX_ATTRACT_SUBSTEPS as f64) as u32
+    }
+
+    /// The largest strength any target particle has at any frame (1 without strengths).
+    pub fn max_strength(&self) -> f32 {
+        match self.targets.iter().any(Target::uses_strength) {
+            true => self.targets.iter().map(Target::max_strength).fold(0.0, f32::max),
+            false => 1.0,
+        }
+    }
+
+    /// Whether the attraction runs its strength path (some target's strength is not the paper's 1).
+    pub fn uses_strength(&self) -> bool {
+        self.targets.iter().any(Target::uses_strength)
     }
 
     /// A radius in domain units as whole cells (1 to 16).

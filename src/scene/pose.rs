@@ -198,3 +198,80 @@ pub fn euler_deg(r: [f32; 3]) -> Quat {
     let [x, y, z] = r.map(f32::to_radians);
     Quat::from_rotation_z(z) * Quat::from_rotation_y(y) * Quat::from_rotation_x(x)
 }
+
+/// A piecewise-linear curve of (frame, value) points in increasing frame
+/// order at `frame`: linear between points, held before the first and after
+/// the last; `empty` when there are none.
+pub(super) fn curve(points: impl ExactSizeIterator<Item = (u32, f32)> + Clone, frame: u32, empty: f32) -> f32 {
+    let k: Vec<(u32, f32)> = points.collect();
+    if k.is_empty() {
+        return empty;
+    }
+    let j = k.partition_point(|p| p.0 < frame);
+    if j == 0 {
+        return k[0].1;
+    }
+    if j == k.len() {
+        return k[j - 1].1;
+    }
+    let ((f0, a), (f1, b)) = (k[j - 1], k[j]);
+    let t = (frame - f0) as f32 / (f1 - f0) as f32;
+    a + (b - a) * t
+}
+
+impl Target {
+    /// The target's strength at `frame`: `strength` times its keyframes'
+    /// `strength` curve (before any strength map).
+    pub fn strength_at(&self, frame: u32) -> f32 {
+        self.strength * curve(self.keyframes.iter().map(|k| (k.frame, k.strength)), frame, 1.0)
+    }
+
+    /// The largest strength a particle of this target can have at any frame
+    /// (its base, keyframes and map together).
+    /// Values not yet checked count as 1 (their own key's check refuses them).
+    pub fn max_strength(&self) -> f32 {
+        let ok = |x: f32| if x.is_finite() && x >= 0.0 { x } else { 1.0 };
+        let kf = match self.keyframes.is_empty() {
+            true => 1.0,
+            false => self.keyframes.iter().map(|k| ok(k.strength)).fold(0.0f32, f32::max),
+        };
+        let map = self
+            .strength_map
+            .as_ref()
+            .and_then(|m| m.values.as_ref())
+            .map_or(1.0, |v| v.iter().copied().map(ok).fold(0.0f32, f32::max));
+        ok(self.strength) * kf * map
+    }
+
+    /// Whether anything about this target's strength differs from the
+    /// paper's one global pull (so the attraction needs its strength path).
+    pub fn uses_strength(&self) -> bool {
+        self.strength != 1.0 || self.strength_map.is_some() || self.keyframes.iter().any(|k| k.strength != 1.0)
+    }
+}
+
+impl super::Force {
+    /// The force's strength multiplier at `frame` (its keyframes; 1 without any).
+    pub fn strength_at(&self, frame: u32) -> f32 {
+        curve(self.keyframes.iter().map(|k| (k.frame, k.strength)), frame, 1.0)
+    }
+}
+
+impl super::Force {
+    /// Wind: `drag`, or its default.
+    pub fn drag_or_default(&self) -> f32 {
+        self.drag.unwrap_or(const { super::spec::FORCE_DRAG.float() })
+    }
+    /// Curl noise: `amplitude`, or its default.
+    pub fn amplitude_or_default(&self) -> f32 {
+        self.amplitude.unwrap_or(const { super::spec::FORCE_AMPLITUDE.float() })
+    }
+    /// Curl noise: `scale`, or its default.
+    pub fn scale_or_default(&self) -> f32 {
+        self.scale.unwrap_or(const { super::spec::FORCE_SCALE.float() })
+    }
+    /// Curl noise: `speed`, or its default.
+    pub fn speed_or_default(&self) -> f32 {
+        self.speed.unwrap_or(const { super::spec::FORCE_SPEED.float() })
+    }
+}

@@ -566,6 +566,13 @@ impl Key {
 pub const MAX_EMITTERS: usize = 8;
 /// Most targets a scene may have.
 pub const MAX_TARGETS: usize = 16;
+/// Most forces a scene may have (one uniform array of them).
+pub const MAX_FORCES: usize = 16;
+/// Largest target strength, keyframe strength or strength-map value.
+pub const MAX_STRENGTH: f64 = 100.0;
+/// Curl noise changes pattern `frames · dt · speed` times in a run: below
+/// 2²⁴, so the pattern's index is exact in f32 on both backends.
+pub const MAX_NOISE_SLICES: f64 = 16_777_216.0;
 /// Markers per scene: bounded by device memory in practice; this keeps every
 /// marker index and count inside 32 bits with room to spare.
 pub const MAX_MARKERS: u64 = 1 << MARKER_BITS;
@@ -691,6 +698,15 @@ pub const TARGET: Key = Key {
     ty: "array of tables",
     valid: from_to(1.0, MAX_TARGETS as f64),
     doc: "See [`[[target]]`](#target).",
+    ..K
+};
+/// `[[force]]`: wind, buoyancy and curl noise, 0 to [`MAX_FORCES`].
+pub const FORCE: Key = Key {
+    key: "force",
+    ty: "array of tables",
+    default: Def::Text("none"),
+    valid: from_to(0.0, MAX_FORCES as f64),
+    doc: "See [`[[force]]`](#force). Without any, no force stage runs and the scene's outputs are the paper's method alone.",
     ..K
 };
 /// `[render]`: rendering every frame to a PNG, only when the table is present.
@@ -1285,6 +1301,26 @@ pub const TARGET_KEYFRAME: Key = Key {
     ..K
 };
 
+/// `target[].strength`: multiplier of the attraction towards this target, 0
+/// to 100; default 1.
+pub const TARGET_STRENGTH: Key = Key {
+    key: "target[].strength",
+    ty: "float",
+    default: Def::Float(1.0),
+    valid: from_to(0.0, MAX_STRENGTH),
+    doc: "Multiplier of the pull towards this target, times the keyframes' `strength` and the `strength_map`: 0 releases the smoke (nothing pulls it; forces and turbulence carry it), 1 is the paper's attraction. See [Strength](#strength).",
+    ..K
+};
+/// `[target.strength_map]`: a per-particle strength multiplier; default none.
+pub const TARGET_STRENGTH_MAP: Key = Key {
+    key: "target[].strength_map",
+    ty: "table",
+    default: Def::Text("none: every particle alike"),
+    valid: Valid::Text("see [below](#targetstrength_map)"),
+    doc: "Each target particle's own multiplier, from where it was sampled in the target's local coordinates.",
+    ..K
+};
+
 // ---- [[target.mesh_keyframe]] ----
 
 /// `target[].mesh_keyframe[].frame`: the frame these positions are reached,
@@ -1346,6 +1382,221 @@ pub const KEYFRAME_SCALE: Key = Key {
     default: Def::Float(1.0),
     valid: above_to(0.0, 100.0),
     doc: "Uniform scale of the shape.",
+    ..K
+};
+
+/// `target[].keyframe[].strength`: the target's strength multiplier at this
+/// frame, 0 to 100; default 1.
+pub const KEYFRAME_STRENGTH: Key = Key {
+    key: "target[].keyframe[].strength",
+    ty: "float",
+    default: Def::Float(1.0),
+    valid: from_to(0.0, MAX_STRENGTH),
+    doc: "Multiplier of the target's `strength` at this frame: linear between keyframes, held before the first and after the last. A keyframe is a whole pose: one added to change the strength repeats the position, rotation and scale it should keep.",
+    ..K
+};
+
+// ---- [target.strength_map] ----
+
+/// `target[].strength_map.kind`: `"ramp"`; required.
+pub const STRENGTH_MAP_KIND: Key = Key {
+    key: "target[].strength_map.kind",
+    ty: "`\"ramp\"`",
+    doc: "A linear ramp along an axis of the target's local coordinates.",
+    ..K
+};
+/// `target[].strength_map.axis`: the ramp's direction in local coordinates; required.
+pub const STRENGTH_MAP_AXIS: Key = Key {
+    key: "target[].strength_map.axis",
+    ty: "`[f, f, f]`",
+    valid: Valid::Direction,
+    doc: "The ramp's direction in the target's **local** coordinates (normalised: only its direction matters).",
+    ..K
+};
+/// `target[].strength_map.from`: where along the axis the ramp starts; required.
+pub const STRENGTH_MAP_FROM: Key = Key {
+    key: "target[].strength_map.from",
+    ty: "float",
+    valid: FINITE,
+    doc: "Where the ramp starts: a local position's component along the unit axis (local units).",
+    ..K
+};
+/// `target[].strength_map.to`: where it ends, not equal to `from`; required.
+pub const STRENGTH_MAP_TO: Key = Key {
+    key: "target[].strength_map.to",
+    ty: "float",
+    valid: FINITE,
+    also: "; not equal to `from`",
+    doc: "Where the ramp ends (it may be below `from`: the ramp then runs the other way).",
+    ..K
+};
+/// `target[].strength_map.values`: the multiplier at `from` and at `to`; required.
+pub const STRENGTH_MAP_VALUES: Key = Key {
+    key: "target[].strength_map.values",
+    ty: "`[f, f]`",
+    valid: Valid::Text("two numbers, each 0 to 100"),
+    doc: "The multiplier at `from` and at `to`: linear between, clamped beyond (so `[1, 0]` holds the `from` end and frees the `to` end).",
+    ..K
+};
+
+// ---- [[force]] ----
+
+const VELOCITY_RANGE: Valid = from_to(-1e4, 1e4);
+
+/// `force[].kind`: `"wind"`, `"buoyancy"` or `"curl_noise"`; required.
+pub const FORCE_KIND: Key = Key {
+    key: "force[].kind",
+    ty: "`\"wind\"`, `\"buoyancy\"` or `\"curl_noise\"`",
+    doc: "What the force is; it decides which keys below it takes.",
+    ..K
+};
+/// `force[].velocity`: the wind's velocity; required for wind.
+pub const FORCE_VELOCITY: Key = Key {
+    key: "force[].velocity",
+    ty: "`[f, f, f]`",
+    default: Def::Text("none"),
+    when: "wind: *required*",
+    valid: VELOCITY_RANGE,
+    doc: "The wind's velocity (domain units per second).",
+    ..K
+};
+/// `force[].drag`: the rate the smoke's velocity relaxes to the wind's; default 1.
+pub const FORCE_DRAG: Key = Key {
+    key: "force[].drag",
+    ty: "float",
+    default: Def::Float(1.0),
+    when: "wind only",
+    valid: from_to(0.0, 1000.0),
+    unit: "(per second)",
+    doc: "**k**: the smoke's velocity relaxes to the wind's at this rate, v ← w + (v − w)·e^(−k·dt) (exact, so stable for any k): after 1/k seconds a released smoke has gone 63% of the way to the wind's speed.",
+    ..K
+};
+/// `force[].acceleration`: buoyancy's acceleration; required for buoyancy.
+pub const FORCE_ACCELERATION: Key = Key {
+    key: "force[].acceleration",
+    ty: "`[f, f, f]`",
+    default: Def::Text("none"),
+    when: "buoyancy: *required*",
+    valid: VELOCITY_RANGE,
+    doc: "The acceleration (domain units per second²), v ← v + a·dt; `[0, 2, 0]`: hot smoke rises.",
+    ..K
+};
+/// `force[].amplitude`: curl noise's RMS speed; default 0.2.
+pub const FORCE_AMPLITUDE: Key = Key {
+    key: "force[].amplitude",
+    ty: "float",
+    default: Def::Float(0.2),
+    when: "curl_noise only",
+    valid: from_to(0.0, 1000.0),
+    doc: "The flow's RMS speed (domain units per second), over space and at every moment.",
+    ..K
+};
+/// `force[].scale`: curl noise's feature size; default 0.25.
+pub const FORCE_SCALE: Key = Key {
+    key: "force[].scale",
+    ty: "float",
+    default: Def::Float(0.25),
+    when: "curl_noise only",
+    valid: range(Lo::AtLeast(Bound::Cells(2.0)), Bound::Extent(10.0)),
+    doc: "The feature size (domain units): the noise's lattice spacing, so eddies are about this wide. At least two cells, so the grid resolves it (`wisp accuracy` measures how well).",
+    ..K
+};
+/// `force[].speed`: how often curl noise changes pattern; default 0.5.
+pub const FORCE_SPEED: Key = Key {
+    key: "force[].speed",
+    ty: "float",
+    default: Def::Float(0.5),
+    when: "curl_noise only",
+    valid: from_to(0.0, 1000.0),
+    also: "; `frames` · `dt` · `speed` below 2²⁴",
+    unit: "(per second)",
+    doc: "How fast the pattern changes: one independent pattern per 1/speed seconds, blended smoothly between (0: a steady flow).",
+    ..K
+};
+/// `[force.region]`: where the force acts; default everywhere.
+pub const FORCE_REGION: Key = Key {
+    key: "force[].region",
+    ty: "table",
+    default: Def::Text("none: everywhere"),
+    valid: Valid::Text("see [below](#forceregion)"),
+    doc: "Where the force acts: fully inside, fading to nothing over `falloff` outside.",
+    ..K
+};
+/// `[[force.keyframe]]`: the force's strength over time; default 1 throughout.
+pub const FORCE_KEYFRAME: Key = Key {
+    key: "force[].keyframe",
+    ty: "array of tables",
+    default: Def::Text("none: strength 1 throughout"),
+    valid: Valid::Text("see [below](#forcekeyframe)"),
+    doc: "The force's strength multiplier over time.",
+    ..K
+};
+
+// ---- [force.region] ----
+
+/// `force[].region.shape`: `"box"` or `"sphere"`; required.
+pub const REGION_SHAPE: Key = Key {
+    key: "force[].region.shape",
+    ty: "`\"box\"` or `\"sphere\"`",
+    doc: "The region's solid (axis-aligned, in domain coordinates).",
+    ..K
+};
+/// `force[].region.center`: the region's centre; required.
+pub const REGION_CENTER: Key = Key {
+    key: "force[].region.center",
+    ty: "`[f, f, f]`",
+    valid: Valid::Near(10.0),
+    doc: "Its centre (domain units).",
+    ..K
+};
+/// `force[].region.size`: a box region's full extents; required for a box.
+pub const REGION_SIZE: Key = Key {
+    key: "force[].region.size",
+    ty: "`[f, f, f]`",
+    default: Def::Text("none"),
+    when: "box: *required*; sphere: not allowed",
+    valid: POSITIVE,
+    part: "extent",
+    doc: "**Full** extents of the box.",
+    ..K
+};
+/// `force[].region.radius`: a sphere region's radius; required for a sphere.
+pub const REGION_RADIUS: Key = Key {
+    key: "force[].region.radius",
+    ty: "float",
+    default: Def::Text("none"),
+    when: "sphere: *required*; box: not allowed",
+    valid: POSITIVE,
+    doc: "Radius of the ball.",
+    ..K
+};
+/// `force[].region.falloff`: how far outside the force fades; default 0.
+pub const REGION_FALLOFF: Key = Key {
+    key: "force[].region.falloff",
+    ty: "float",
+    default: Def::Float(0.0),
+    valid: range(Lo::AtLeast(Bound::Num(0.0)), Bound::Extent(10.0)),
+    doc: "Distance outside the region over which the force fades to 0, smoothly (weight 3s² − 2s³, s = 1 − distance/falloff); 0: a hard edge. Curl noise stays divergence-free across a falloff, not across a hard edge.",
+    ..K
+};
+
+// ---- [[force.keyframe]] ----
+
+/// `force[].keyframe[].frame`: the frame; required, strictly increasing.
+pub const FORCE_KEYFRAME_FRAME: Key = Key {
+    key: "force[].keyframe[].frame",
+    ty: "integer (u32)",
+    valid: Valid::Text("strictly increasing within a force"),
+    doc: "The frame this strength is reached.",
+    ..K
+};
+/// `force[].keyframe[].strength`: the force's multiplier there, 0 to 1000; default 1.
+pub const FORCE_KEYFRAME_STRENGTH: Key = Key {
+    key: "force[].keyframe[].strength",
+    ty: "float",
+    default: Def::Float(1.0),
+    valid: from_to(0.0, 1000.0),
+    doc: "Multiplier of the force: linear between keyframes, held before the first and after the last.",
     ..K
 };
 
@@ -1588,6 +1839,7 @@ pub static ALL: &[&Key] = &[
     &REDISTRIBUTE,
     &TURBULENCE,
     &TARGET,
+    &FORCE,
     &RENDER,
     &EXPORT,
     &DOMAIN_MIN,
@@ -1642,12 +1894,36 @@ pub static ALL: &[&Key] = &[
     &TARGET_MESH,
     &TARGET_MESH_KEYFRAME,
     &TARGET_KEYFRAME,
+    &TARGET_STRENGTH,
+    &TARGET_STRENGTH_MAP,
     &MESH_KEYFRAME_FRAME,
     &MESH_KEYFRAME_FILE,
     &KEYFRAME_FRAME,
     &KEYFRAME_POSITION,
     &KEYFRAME_ROTATION,
     &KEYFRAME_SCALE,
+    &KEYFRAME_STRENGTH,
+    &STRENGTH_MAP_KIND,
+    &STRENGTH_MAP_AXIS,
+    &STRENGTH_MAP_FROM,
+    &STRENGTH_MAP_TO,
+    &STRENGTH_MAP_VALUES,
+    &FORCE_KIND,
+    &FORCE_VELOCITY,
+    &FORCE_DRAG,
+    &FORCE_ACCELERATION,
+    &FORCE_AMPLITUDE,
+    &FORCE_SCALE,
+    &FORCE_SPEED,
+    &FORCE_REGION,
+    &FORCE_KEYFRAME,
+    &REGION_SHAPE,
+    &REGION_CENTER,
+    &REGION_SIZE,
+    &REGION_RADIUS,
+    &REGION_FALLOFF,
+    &FORCE_KEYFRAME_FRAME,
+    &FORCE_KEYFRAME_STRENGTH,
     &RENDER_WIDTH,
     &RENDER_HEIGHT,
     &RENDER_CAMERA_POSITION,

@@ -116,7 +116,8 @@ fn minimal_scene_parses_and_fills_defaults() {
             frame: 0,
             position: [0.0; 3],
             rotation: [0.0; 3],
-            scale: 1.0
+            scale: 1.0,
+            strength: 1.0,
         }]
     );
     assert_eq!(
@@ -670,6 +671,9 @@ fn refused() -> Vec<No> {
         seventeen.push_str(&format!("\n{TARGET}from_frame = {i}\n"));
     }
     let big = EMITTER.replace("markers = 20000", "markers = 200000000");
+    let ramp =
+        "[target.strength_map]\nkind = \"ramp\"\naxis = [0.0, 0.0, 0.0]\nfrom = -0.5\nto = 0.5\nvalues = [1.0, 0.0]\n";
+    let wind = "[[force]]\nkind = \"wind\"\nvelocity = [1.0, 0.0, 0.0]\n";
     vec![
         // Syntax: the parser's line and column.
         no_at("x.toml:3:", "name = \"a\"\nframes = 10\n[control\ncount = 5\n", "", &[]),
@@ -894,6 +898,37 @@ fn refused() -> Vec<No> {
         no(with_keyframes("[[target.keyframe]]\nframe = 0\nscale = 1e-30\n"), "target[0].keyframe[0].scale", &["thinner than one grid cell"]),
         // Square across: fits at 0 and 90 degrees, not at 45.
         no(turning, "target[0].keyframe", &["between keyframes", "at frame"]),
+        // Strengths and strength maps.
+        no(with_target(&format!("{TARGET}strength = -1.0\n")), "target[0].strength", &["0 to 100"]),
+        no(with_keyframes("[[target.keyframe]]\nframe = 0\nstrength = -0.5\n"), "target[0].keyframe[0].strength", &["0 to 100"]),
+        no(with_target(&format!("{TARGET}{ramp}")), "target[0].strength_map.axis", &["non-zero"]),
+        no(with_target(&format!("{TARGET}{}", ramp.replace("[0.0, 0.0, 0.0]", "[0.0, 1.0, 0.0]").replace("to = 0.5", "to = -0.5"))), "target[0].strength_map.to", &["equals from", "non-zero"]),
+        no(with_target(&format!("{TARGET}{}", ramp.replace("[0.0, 0.0, 0.0]", "[0.0, 1.0, 0.0]").replace("[1.0, 0.0]", "[1.0, 0.5, 0.0]"))), "target[0].strength_map.values", &["3 numbers", "takes two"]),
+        no(with_target(&format!("{TARGET}{}", ramp.replace("[0.0, 0.0, 0.0]", "[0.0, 1.0, 0.0]").replace("[1.0, 0.0]", "[1.0, -2.0]"))), "target[0].strength_map.values", &["-2", "0 to 100"]),
+        no(with_target(&format!("{TARGET}{}", ramp.replace("[0.0, 0.0, 0.0]", "[0.0, 1.0, 0.0]").replace("from = -0.5\n", ""))), "target[0].strength_map.from", &["needs from"]),
+        no(with_target(&format!("{TARGET}{}", ramp.replace("\"ramp\"", "\"vertex_color\""))), "target[0].strength_map.kind", &["unknown variant", "ramp"]),
+        no(with_target(&format!("{TARGET}{}bogus = 1\n", ramp)), "bogus", &["unknown field", "`values`"]),
+        // Forces.
+        no(with("", &"[[force]]\nkind = \"buoyancy\"\nacceleration = [0.0, 1.0, 0.0]\n".repeat(17)), "force", &["17 forces", "0 to 16"]),
+        no(with("", "[[force]]\nkind = \"wind\"\n"), "force[0].velocity", &["a wind force needs velocity"]),
+        no(with("", "[[force]]\nkind = \"buoyancy\"\n"), "force[0].acceleration", &["a buoyancy force needs acceleration"]),
+        no(with("", &format!("{wind}amplitude = 1.0\n")), "force[0].amplitude", &["a wind force has no amplitude", "velocity, drag"]),
+        no(with("", "[[force]]\nkind = \"curl_noise\"\ndrag = 1.0\n"), "force[0].drag", &["a curl_noise force has no drag", "amplitude, scale, speed"]),
+        no(with("", "[[force]]\nkind = \"gust\"\n"), "force[0].kind", &["unknown variant", "wind", "buoyancy", "curl_noise"]),
+        no(with("", &format!("{wind}gust = 1.0\n")), "gust", &["unknown field", "`drag`"]),
+        no(with("", &format!("{wind}[force.region]\nshape = \"box\"\ncenter = [0.0, 0.0, 0.0]\n")), "force[0].region.size", &["needs size"]),
+        no(with("", &format!("{wind}[force.region]\nshape = \"box\"\ncenter = [0.0, 0.0, 0.0]\nsize = [1.0, 0.0, 1.0]\n")), "force[0].region.size", &["every extent must be positive"]),
+        no(with("", &format!("{wind}[force.region]\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 0.0\n")), "force[0].region.radius", &["must be positive"]),
+        no(with("", &format!("{wind}[force.region]\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 0.5\nsize = [1.0, 1.0, 1.0]\n")), "force[0].region.size", &["takes radius, not size"]),
+        no(with("", &format!("{wind}[force.region]\nshape = \"sphere\"\ncenter = [1e9, 0.0, 0.0]\nradius = 0.5\n")), "force[0].region.center", &["at most 10 × the longest extent"]),
+        no(with("", &format!("{wind}[force.region]\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 0.5\nsoft = 1\n")), "soft", &["unknown field", "`falloff`"]),
+        no(with("", &format!("{wind}[[force.keyframe]]\nframe = 5\n[[force.keyframe]]\nframe = 5\n")), "force[0].keyframe[1].frame", &["increasing frame order"]),
+        no(with("", &format!("{wind}[[force.keyframe]]\nframe = 5\nstrength = -1.0\n")), "force[0].keyframe[0].strength", &["0 to 1000"]),
+        // 64 cells over 2 units: two cells are 0.0625.
+        no(with("", "[[force]]\nkind = \"curl_noise\"\nscale = 0.05\n"), "force[0].scale", &["0.0625", "2 cells"]),
+        // The default scale, 0.25, is under two cells of a coarse grid (8 cells over 2 units).
+        no(build("", &edit(DOMAIN, "cells", "cells = 8"), EMITTER, TARGET, "[control]\nvelocity_radius = 0.3\n[[force]]\nkind = \"curl_noise\"\n"), "force[0].scale", &["0.5", "2 cells"]),
+        no(with("frames = 1000000\ndt = 1.0", "[[force]]\nkind = \"curl_noise\"\nspeed = 100.0\n"), "force[0].speed", &["below 2^24"]),
         // Mesh paths that are not files (a directory; on Unix, an endless device).
         no(with_target("[[target]]\nshape = \"mesh\"\nmesh = \".\"\n"), "target[0].mesh", &["not a regular file"]),
         #[cfg(unix)]
@@ -1040,6 +1075,31 @@ fn set(key: &str, value: &str) -> String {
             with_target(&edit(&format!("[[target]]\n{shape}\n"), name, &line(name)))
         }
         "target[].keyframe[]" => with_keyframes(&format!("[[target.keyframe]]\nframe = 0\n{}\n", line(name))),
+        "target[].strength_map" => with_target(&edit(
+            &format!("{TARGET}[target.strength_map]\nkind = \"ramp\"\naxis = [1.0, 0.0, 0.0]\nfrom = -0.5\nto = 0.5\nvalues = [1.0, 0.0]\n"),
+            name,
+            &line(name),
+        )),
+        "force[]" => {
+            let force = match name {
+                "acceleration" => "kind = \"buoyancy\"\nacceleration = [0.0, 1.0, 0.0]",
+                "amplitude" | "scale" | "speed" => "kind = \"curl_noise\"",
+                _ => "kind = \"wind\"\nvelocity = [1.0, 0.0, 0.0]",
+            };
+            with("", &edit(&format!("[[force]]\n{force}\n"), name, &line(name)))
+        }
+        "force[].region" => {
+            let region = match name {
+                "size" => "shape = \"box\"\ncenter = [0.0, 0.0, 0.0]",
+                _ => "shape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 0.3",
+            };
+            let text = format!("[[force]]\nkind = \"wind\"\nvelocity = [1.0, 0.0, 0.0]\n[force.region]\n{region}\n");
+            with("", &edit(&text, name, &line(name)))
+        }
+        "force[].keyframe[]" => with(
+            "",
+            &format!("[[force]]\nkind = \"wind\"\nvelocity = [1.0, 0.0, 0.0]\n[[force.keyframe]]\nframe = 0\n{}\n", line(name)),
+        ),
         t => with("", &format!("[{t}]\n{}\n", line(name))),
     }
 }
@@ -1109,7 +1169,7 @@ fn every_range_in_the_key_table_is_checked() {
     let mut tried = 0;
     for k in spec::ALL {
         // Counts of tables are checked by the table counts above; the seed takes any u32.
-        if matches!(k.key, "emitter" | "target" | "seed") {
+        if matches!(k.key, "emitter" | "target" | "force" | "seed") {
             continue;
         }
         for v in outside(k, &cx) {
@@ -1128,7 +1188,9 @@ fn every_range_in_the_key_table_is_checked() {
 
 #[test]
 fn defaults_come_from_the_key_table() {
-    let s = parse(&with("", "[turbulence]\n[render]\n")).unwrap();
+    let forces = "[[force]]\nkind = \"wind\"\nvelocity = [1.0, 0.0, 0.0]\n[force.region]\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 0.3\n[[force.keyframe]]\nframe = 0\n[[force]]\nkind = \"curl_noise\"\n";
+    let s = parse(&with("", &format!("[turbulence]\n[render]\n{forces}"))).unwrap();
+    let (wind, curl) = (&s.forces[0], &s.forces[1]);
     let json = |k: &spec::Key| -> String {
         match k.default {
             spec::Def::Int(v) => v.to_string(),
@@ -1198,6 +1260,20 @@ fn defaults_come_from_the_key_table() {
         (&spec::KEYFRAME_POSITION, format!("{:?}", kf.position)),
         (&spec::KEYFRAME_ROTATION, format!("{:?}", kf.rotation)),
         (&spec::KEYFRAME_SCALE, format!("{:?}", kf.scale)),
+        (&spec::KEYFRAME_STRENGTH, format!("{:?}", kf.strength)),
+        (&spec::TARGET_STRENGTH, format!("{:?}", s.targets[0].strength)),
+        (&spec::FORCE_DRAG, format!("{:?}", wind.drag_or_default())),
+        (&spec::FORCE_AMPLITUDE, format!("{:?}", curl.amplitude_or_default())),
+        (&spec::FORCE_SCALE, format!("{:?}", curl.scale_or_default())),
+        (&spec::FORCE_SPEED, format!("{:?}", curl.speed_or_default())),
+        (
+            &spec::REGION_FALLOFF,
+            format!("{:?}", wind.region.as_ref().unwrap().falloff),
+        ),
+        (
+            &spec::FORCE_KEYFRAME_STRENGTH,
+            format!("{:?}", wind.keyframes[0].strength),
+        ),
         (&spec::RENDER_WIDTH, r.width.to_string()),
         (&spec::RENDER_HEIGHT, r.height.to_string()),
         (&spec::RENDER_CAMERA_POSITION, format!("{:?}", r.camera_position)),
@@ -1250,9 +1326,13 @@ fn doc_rows(doc: &str) -> Vec<(String, String)> {
             } else if let Some(t) = h.strip_prefix("`[[").and_then(|t| t.strip_suffix("]]`")) {
                 Some(t.split('.').map(|p| format!("{p}[].")).collect())
             } else {
+                // `[force.region]`: a table inside each entry of an array of tables.
                 h.strip_prefix("`[")
                     .and_then(|t| t.strip_suffix("]`"))
-                    .map(|t| format!("{t}."))
+                    .map(|t| match t.rsplit_once('.') {
+                        Some((array, name)) => format!("{array}[].{name}."),
+                        None => format!("{t}."),
+                    })
             };
             continue;
         }

@@ -92,8 +92,11 @@ impl Core {
         let velocity = sb("grid.velocity", cells * 16)?;
         // With turbulence, markers and vortices move on u_c + u_v; without it
         // there is no combined grid and they read u_c directly.
+        // Curl noise adds its flow into a grid of its own (or into the combined one).
+        let curl = scene.forces.iter().any(|f| f.kind == crate::scene::ForceKind::CurlNoise);
         let advect_velocity = match scene.turbulence {
             Some(_) => sb("grid.combined", cells * 16)?,
+            None if curl => sb("grid.flow", cells * 16)?,
             None => velocity.clone(),
         };
         let counters = sb("counters", 16)?;

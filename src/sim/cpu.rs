@@ -8,7 +8,7 @@ use super::stages::place::BatchParams;
 use super::stages::render::{self, RenderCpu};
 use super::stages::vortices::{VortexCpu, VortexParams};
 use super::stages::{
-    advect, attraction, control_velocity, correspondence, density, emit, place, redistribute, stats, target_switch,
+    advect, attraction, control_velocity, correspondence, density, emit, forces, place, redistribute, stats, target_switch,
     targets, vortex_removal, vortices,
 };
 use super::{FrameStats, StageTimes};
@@ -48,6 +48,8 @@ pub struct CpuSim {
     pub counters: [u32; 4],
     pub misses: u32,
     pub vortex: Option<VortexCpu>,
+    /// Wind, buoyancy and curl noise (scenes with `[[force]]`).
+    pub forces: Option<forces::ForcesCpu>,
     pub render: Option<RenderCpu>,
     /// The current target's signed distance on the grid.
     pub sdf: Vec<f32>,
@@ -97,6 +99,7 @@ impl CpuSim {
                 .turbulence
                 .as_ref()
                 .map(|t| VortexCpu::new(&sim, VortexParams::from_scene(scene, t))),
+            forces: (!scene.forces.is_empty()).then(|| forces::ForcesCpu::new(scene, &sim)),
             render: scene.render.as_ref().map(|r| RenderCpu::new(scene, r)).transpose()?,
             sdf: vec![0.0; grid.n_cells()],
             meshes,
@@ -113,6 +116,16 @@ impl CpuSim {
         }
     }
 
+    /// The grid the markers move on: u_c + u_v with turbulence, u_c + the
+    /// curl noise with that alone, else u_c.
+    pub fn advect_grid(&self) -> &[Vec4] {
+        match (&self.vortex, self.forces.as_ref().and_then(|f| f.flow.as_ref())) {
+            (Some(v), _) => &v.combined,
+            (None, Some(flow)) => flow,
+            (None, None) => &self.velocity,
+        }
+    }
+
     /// Run one stage of the frame `fp`.
     pub fn run_stage(&mut self, stage: Stage, fp: &FrameParams) -> Result<()> {
         match stage {
@@ -123,10 +136,12 @@ impl CpuSim {
             Stage::TargetPose => targets::run_cpu_pose(self, fp),
             Stage::TargetSwitch => target_switch::run_cpu(self),
             Stage::Correspondence => correspondence::run_cpu(self, fp),
-            Stage::Attraction => attraction::run_cpu(self),
+            Stage::Forces => forces::run_cpu_forces(self, fp),
+            Stage::Attraction => attraction::run_cpu(self, fp),
             Stage::ControlDensity => density::run_cpu_controls(self)?,
             Stage::ControlVelocity => control_velocity::run_cpu(self),
             Stage::Vortices => vortices::run_cpu(self, fp),
+            Stage::CurlNoise => forces::run_cpu_noise(self, fp),
             Stage::Advect => advect::run_cpu(self),
             Stage::VortexRemoval => vortex_removal::run_cpu(self),
             Stage::Redistribute => redistribute::run_cpu(self, fp),

@@ -5,7 +5,8 @@ use super::core::Core;
 use super::params::FrameParams;
 use super::plan::{FramePlan, Stage};
 use super::stages::{
-    advect, attraction, control_velocity, correspondence, density::DensityGpu, emit, mesh_targets, place, redistribute,
+    advect, attraction, control_velocity, correspondence, density::DensityGpu, emit, forces, mesh_targets, place,
+    redistribute,
     render, stats, target_switch, targets, vortex_removal, vortices,
 };
 use super::{FrameStats, StageTimes};
@@ -61,6 +62,7 @@ pub struct SimPipelines {
     pub switch: Option<Arc<target_switch::Pipelines>>,
     pub vortices: Option<Arc<vortices::Pipelines>>,
     pub removal: Option<Arc<vortex_removal::Pipelines>>,
+    pub forces: Option<Arc<forces::Pipelines>>,
     pub render: Option<Arc<render::Pipelines>>,
 }
 
@@ -87,6 +89,10 @@ impl SimPipelines {
                 Some(ctx.cached(vortex_removal::Pipelines::new)?)
             } else {
                 None
+            },
+            forces: match Stage::Forces.in_scene(scene) {
+                true => Some(ctx.cached(forces::Pipelines::new)?),
+                false => None,
             },
             render: match scene.render.is_some() {
                 true => Some(ctx.cached(render::Pipelines::new)?),
@@ -123,6 +129,7 @@ pub struct GpuSim {
     pub meshes: Vec<Option<mesh_targets::MeshGpu>>,
     switch: Option<target_switch::SwitchGpu>,
     correspondence: correspondence::CorrespondenceGpu,
+    forces: Option<forces::ForcesGpu>,
     attraction: attraction::AttractionGpu,
     pub controls: DensityGpu,
     control_velocity: control_velocity::ControlVelocityGpu,
@@ -198,6 +205,7 @@ impl GpuSim {
             scene.control.swaps,
             scene.control.swap_pairs,
         )?;
+        let forces = pipes.forces.as_ref().map(|p| forces::ForcesGpu::new(ctx, p, &core, scene));
         let attraction = attraction::AttractionGpu::new(ctx, &cp.attraction, &core);
         let control_velocity = control_velocity::ControlVelocityGpu::new(ctx, &cp.control_velocity, pr, &core)?;
         let vortex = match (&scene.turbulence, &pipes.vortices) {
@@ -251,6 +259,7 @@ impl GpuSim {
             meshes,
             switch,
             correspondence,
+            forces,
             attraction,
             controls,
             control_velocity,
@@ -318,6 +327,14 @@ impl GpuSim {
                 }
             }
             Stage::Correspondence => self.correspondence.record(&cp.correspondence, pr, enc),
+            Stage::Forces | Stage::CurlNoise => {
+                if let (Some(f), Some(p)) = (&self.forces, &self.pipes.forces) {
+                    match stage {
+                        Stage::Forces => f.record_control(p, enc),
+                        _ => f.record_noise(p, enc),
+                    }
+                }
+            }
             Stage::Attraction => self.attraction.record(&cp.attraction, enc),
             Stage::ControlDensity => self.controls.record(pr, enc),
             Stage::ControlVelocity => self.control_velocity.record(&cp.control_velocity, pr, enc),

@@ -453,7 +453,7 @@ impl Simulation {
     pub fn advect_velocity(&self) -> Result<Vec<Vec4>> {
         match &self.imp {
             Imp::Gpu(g) => crate::twin::read(&g.ctx, &g.core.advect_velocity, self.scene.grid().n_cells()),
-            Imp::Cpu(c) => Ok(c.vortex.as_ref().map_or(&c.velocity, |v| &v.combined).clone()),
+            Imp::Cpu(c) => Ok(c.advect_grid().to_vec()),
         }
     }
 

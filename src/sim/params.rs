@@ -63,7 +63,31 @@ pub struct FrameParams {
     pub redistribute_count: u32,
     pub place_threshold: f32,
     pub emit: [UVec4; 8],
+    /// The attraction's path: [`STRENGTH_OFF`] (the paper's one global pull),
+    /// [`STRENGTH_UNIFORM`] or [`STRENGTH_RAMP`] (see `stages::attraction`).
+    pub strength_mode: u32,
+    /// Forces of the scene (the first `n_forces` of `forces` and of the forces uniform).
+    pub n_forces: u32,
+    /// The frame's target's strength: (multiplier at this frame, ramp `from`,
+    /// 1 / (`to` − `from`), 0).
+    pub strength: Vec4,
+    /// The ramp's unit axis in the target's local coordinates (w = 0).
+    pub strength_axis: Vec4,
+    /// The ramp's values at `from` and `to` (z, w = 0).
+    pub strength_values: Vec4,
+    /// Per force, this frame: (strength multiplier, curl-noise blend b of
+    /// pattern k to k + 1, curl-noise potential factor, 0); see `stages::forces`.
+    pub forces: [Vec4; 16],
+    /// Per force (4 a vector): the curl-noise pattern k of this frame.
+    pub force_slices: [UVec4; 4],
 }
+
+/// `FrameParams::strength_mode`: the paper's attraction, untouched.
+pub const STRENGTH_OFF: u32 = 0;
+/// `FrameParams::strength_mode`: one strength for every particle of the target.
+pub const STRENGTH_UNIFORM: u32 = 1;
+/// `FrameParams::strength_mode`: the strength times a ramp over local coordinates.
+pub const STRENGTH_RAMP: u32 = 2;
 
 /// Mirrors WGSL `struct RangeParams` (emit, advect, redistribute, marker_stats).
 /// Aligned to 16 as WGSL requires of a uniform's struct, so encase adds the
@@ -216,6 +240,30 @@ pub fn shape_sdf(kind: u32, s: Vec4, p: Vec3) -> f32 {
     }
 }
 
+/// The frame's target's strength for the attraction: (mode, strength,
+/// axis, values) as [`FrameParams`] holds them.
+fn target_strength(scene: &Scene, frame: u32) -> (u32, Vec4, Vec4, Vec4) {
+    if !scene.uses_strength() {
+        return (STRENGTH_OFF, Vec4::new(1.0, 0.0, 0.0, 0.0), Vec4::ZERO, Vec4::ZERO);
+    }
+    let t = &scene.targets[scene.target_at(frame)];
+    let s = t.strength_at(frame);
+    match &t.strength_map {
+        Some(m) => {
+            let (from, to) = (m.from.unwrap_or(0.0), m.to.unwrap_or(1.0));
+            let axis = Vec3::from_array(m.axis.unwrap_or([1.0, 0.0, 0.0])).normalize_or_zero();
+            let v = m.values.as_deref().unwrap_or(&[1.0, 1.0]);
+            (
+                STRENGTH_RAMP,
+                Vec4::new(s, from, 1.0 / (to - from), 0.0),
+                axis.extend(0.0),
+                Vec4::new(v[0], v[1], 0.0, 0.0),
+            )
+        }
+        None => (STRENGTH_UNIFORM, Vec4::new(s, 0.0, 0.0, 0.0), Vec4::ZERO, Vec4::ZERO),
+    }
+}
+
 impl FrameParams {
     pub fn from_scene(scene: &Scene, frame: u32) -> Self {
         let mut emit = [UVec4::ZERO; 8];
@@ -238,6 +286,8 @@ impl FrameParams {
         } else {
             0.0
         };
+        let (strength_mode, strength, strength_axis, strength_values) = target_strength(scene, frame);
+        let (forces, force_slices) = crate::sim::stages::forces::frame_forces(scene, frame);
         FrameParams {
             target: TargetFrame::from_scene(scene, frame),
             frame,
@@ -245,6 +295,13 @@ impl FrameParams {
             redistribute_count,
             place_threshold,
             emit,
+            strength_mode,
+            n_forces: scene.forces.len() as u32,
+            strength,
+            strength_axis,
+            strength_values,
+            forces,
+            force_slices,
         }
     }
 

@@ -33,6 +33,8 @@ pub enum Stage {
     TargetSwitch,
     /// Swap proposals that improve which target each control particle goes to.
     Correspondence,
+    /// Wind, buoyancy and curl noise on the control particles (`[[force]]` only).
+    Forces,
     /// Control particles pulled to their targets, and moved.
     Attraction,
     /// Control particles splatted into a grid and blurred (radius r_c).
@@ -42,6 +44,9 @@ pub enum Stage {
     /// Vortex particles spawned, exchanged and splatted onto the velocity
     /// grid (`[turbulence]` only).
     Vortices,
+    /// The curl-noise flow added to the grid the markers move on
+    /// (`[[force]]` of kind `curl_noise` only).
+    CurlNoise,
     /// Markers (and vortices) moved through the velocity grid.
     Advect,
     /// Vortices that left the smoke or faded, dropped (`[turbulence]` only).
@@ -60,7 +65,7 @@ pub enum Stage {
 
 impl Stage {
     /// Every stage in frame order: the one place the order is written.
-    pub const ALL: [Stage; 18] = [
+    pub const ALL: [Stage; 20] = [
         Stage::Emit,
         Stage::MarkerDensity,
         Stage::Place,
@@ -68,10 +73,12 @@ impl Stage {
         Stage::TargetPose,
         Stage::TargetSwitch,
         Stage::Correspondence,
+        Stage::Forces,
         Stage::Attraction,
         Stage::ControlDensity,
         Stage::ControlVelocity,
         Stage::Vortices,
+        Stage::CurlNoise,
         Stage::Advect,
         Stage::VortexRemoval,
         Stage::Redistribute,
@@ -91,10 +98,12 @@ impl Stage {
             Stage::TargetPose => "target pose",
             Stage::TargetSwitch => "target switch",
             Stage::Correspondence => "correspondence",
+            Stage::Forces => "forces",
             Stage::Attraction => "attraction",
             Stage::ControlDensity => "control density",
             Stage::ControlVelocity => "control velocity",
             Stage::Vortices => "vortices",
+            Stage::CurlNoise => "curl noise",
             Stage::Advect => "advect",
             Stage::VortexRemoval => "vortex removal",
             Stage::Redistribute => "redistribute",
@@ -119,6 +128,7 @@ impl Stage {
             Stage::TargetSampling | Stage::TargetPose => "src/sim/stages/targets.rs",
             Stage::TargetSwitch => "src/sim/stages/target_switch.rs",
             Stage::Correspondence => "src/sim/stages/correspondence.rs",
+            Stage::Forces | Stage::CurlNoise => "src/sim/stages/forces.rs",
             Stage::Attraction => "src/sim/stages/attraction.rs",
             Stage::ControlVelocity => "src/sim/stages/control_velocity.rs",
             Stage::Vortices => "src/sim/stages/vortices.rs",
@@ -143,6 +153,8 @@ impl Stage {
             Stage::TargetPose => own(&stages::targets::KERNELS[2..]),
             Stage::TargetSwitch => own(stages::target_switch::KERNELS),
             Stage::Correspondence => own(stages::correspondence::KERNELS),
+            Stage::Forces => own(&stages::forces::KERNELS[..1]),
+            Stage::CurlNoise => own(&stages::forces::KERNELS[1..]),
             Stage::Attraction => own(stages::attraction::KERNELS),
             Stage::ControlVelocity => own(stages::control_velocity::KERNELS),
             Stage::Vortices => own(stages::vortices::KERNELS),
@@ -184,6 +196,11 @@ impl Stage {
                 !stages::correspondence::swap_batches(scene.control.count, scene.control.swaps).is_empty()
             }
             Stage::Vortices | Stage::VortexRemoval => scene.turbulence.is_some(),
+            Stage::Forces => !scene.forces.is_empty(),
+            Stage::CurlNoise => scene
+                .forces
+                .iter()
+                .any(|f| f.kind == crate::scene::ForceKind::CurlNoise),
             Stage::Redistribute => scene.redistribute.enabled && scene.redistribute.count > 0,
             Stage::ShadowMap | Stage::Occlusion | Stage::DepthSort | Stage::Composite => scene.render.is_some(),
             _ => true,
@@ -224,6 +241,14 @@ impl Stage {
                 "at each target change: the correspondence restarts from the control particles' positions".into()
             }
             Stage::ControlDensity => "every frame, after the control particles move".into(),
+            Stage::Forces => {
+                let names: Vec<&str> = scene.forces.iter().map(|f| f.kind.name()).collect();
+                format!("frames where a force's strength is not 0 ({})", names.join(", "))
+            }
+            Stage::CurlNoise => "every frame (the grid the markers move on is u_c + the noise)".into(),
+            Stage::Attraction if scene.uses_strength() => {
+                "every frame, each particle pulled by its target's strength".into()
+            }
             _ => "every frame".into(),
         }
     }
@@ -256,6 +281,10 @@ impl Stage {
                 format!("target[{k}] replaces target[{before}]")
             }),
             Stage::Redistribute => (fp.redistribute_count > 0).then(|| format!("{} picks", fp.redistribute_count)),
+            Stage::Forces => {
+                let on = fp.forces[..fp.n_forces as usize].iter().filter(|f| f.x != 0.0).count();
+                (on > 0).then(|| format!("{on} of {} forces act", fp.n_forces))
+            }
             _ => Some("every frame".into()),
         }
     }

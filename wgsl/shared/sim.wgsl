@@ -60,6 +60,21 @@ struct FrameParams {
     // it has emitted through this frame). Each emitter fills its own slot
     // range, so the emitted markers are one prefix per emitter, not one prefix.
     emit: array<vec4<u32>, 8>,
+    // The attraction's path: 0 the paper's global pull, 1 one strength for
+    // the target's particles, 2 that strength times a ramp (attract.wgsl).
+    strength_mode: u32,
+    // Forces of the scene (forces/*.wgsl).
+    n_forces: u32,
+    // (strength at this frame, ramp from, 1 / (to - from), 0).
+    strength: vec4<f32>,
+    // The ramp's unit axis in the target's local coordinates.
+    strength_axis: vec4<f32>,
+    // The ramp's values at from and at to.
+    strength_values: vec4<f32>,
+    // Per force: (strength multiplier, curl-noise blend b, curl-noise potential factor, 0).
+    forces: array<vec4<f32>, 16>,
+    // Per force: the curl-noise pattern k (4 forces a vector).
+    force_slices: array<vec4<u32>, 4>,
 }
 
 // The particle range one dispatch may touch (particle buffers are bound in

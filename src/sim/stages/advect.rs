@@ -111,7 +111,14 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
             advect(&sim, &vr, &v.combined, &mut v.pos, &mut v.prev, it);
             markers(&sim, &all, &v.combined, &mut s.marker_pos, &mut s.marker_vel, it);
         }
-        None => markers(&sim, &all, &s.velocity, &mut s.marker_pos, &mut s.marker_vel, it),
+        None => {
+            // u_c, or u_c + the curl noise (its own grid).
+            let grid = match s.forces.as_ref().and_then(|f| f.flow.as_ref()) {
+                Some(flow) => flow,
+                None => &s.velocity,
+            };
+            markers(&sim, &all, grid, &mut s.marker_pos, &mut s.marker_vel, it)
+        }
     }
 }
 

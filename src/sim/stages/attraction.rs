@@ -6,6 +6,14 @@
 //! into substeps (`Scene::attract_substeps`), so strong attraction, no
 //! damping or long frames stay stable.
 //!
+//! With target strengths (`target[].strength`, its keyframes and its
+//! `strength_map`), target particle j has a strength s_j: F is scaled by s_j
+//! and the damping by min(s_j, 1), v ← (v + s_j·F·dt)·(1 − damping·min(s_j, 1)).
+//! The damping is the attraction's (the paper's, to keep its spring stable):
+//! a released particle (s = 0) keeps its momentum, for wind to relax to the
+//! wind's velocity and buoyancy to accelerate as its acceleration says.
+//! Scenes without strengths run the paper's formula, untouched.
+//!
 //! Kernel `wgsl/attraction/attract.wgsl`; twin [`attract`]; host
 //! [`AttractionGpu`].
 
@@ -14,7 +22,7 @@ use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
 use crate::sim::core::Core;
-use crate::sim::params::SimParams;
+use crate::sim::params::{FrameParams, SimParams, STRENGTH_OFF, STRENGTH_RAMP};
 use crate::sim::shared::v3;
 use glam::{Vec3, Vec4};
 
@@ -33,7 +41,46 @@ fn force(sim: &SimParams, t: Vec3, c: Vec3) -> Vec3 {
     }
 }
 
+/// The strength of target particle `j` (WGSL `strength`): the target's at
+/// this frame, times the ramp over the particle's local position.
+pub fn strength(frame: &FrameParams, target_local: &[Vec4], j: usize) -> f32 {
+    let mut s = frame.strength.x;
+    if frame.strength_mode == STRENGTH_RAMP {
+        let along = v3(target_local[j]).dot(frame.strength_axis.truncate());
+        let t = ((along - frame.strength.y) * frame.strength.z).clamp(0.0, 1.0);
+        let (a, b) = (frame.strength_values.x, frame.strength_values.y);
+        s *= a + (b - a) * t;
+    }
+    s
+}
+
+/// WGSL `attract_strength`: one particle pulled with strength `s`.
+fn attract_strength(sim: &SimParams, t: Vec3, s: f32, pos: &mut Vec4, vel: &mut Vec4) {
+    let damp = sim.damping * s.min(1.0);
+    if sim.attract_substeps <= 1 {
+        let c = v3(*pos);
+        let v = (v3(*vel) + force(sim, t, c) * (s * sim.dt)) * (1.0 - damp);
+        *vel = v.extend(0.0);
+        *pos = (c + v * sim.dt).extend(0.0);
+        return;
+    }
+    let h = sim.dt / sim.attract_substeps as f32;
+    let keep = if s < 1.0 {
+        (1.0 - damp).powf(1.0 / sim.attract_substeps as f32)
+    } else {
+        sim.attract_keep
+    };
+    let (mut c, mut v) = (v3(*pos), v3(*vel));
+    for _ in 0..sim.attract_substeps {
+        v = (v + force(sim, t, c) * (s * h)) * keep;
+        c += v * h;
+    }
+    *vel = v.extend(0.0);
+    *pos = c.extend(0.0);
+}
+
 /// Twin of `attract.wgsl`.
+#[allow(clippy::too_many_arguments)]
 pub fn attract(
     sim: &SimParams,
     counters: &[u32],
@@ -41,9 +88,16 @@ pub fn attract(
     assign: &[u32],
     ctrl_pos: &mut [Vec4],
     ctrl_vel: &mut [Vec4],
+    frame: &FrameParams,
+    target_local: &[Vec4],
 ) {
     for i in 0..counters[0] as usize {
         let t = v3(targets[assign[i] as usize]);
+        if frame.strength_mode != STRENGTH_OFF {
+            let s = strength(frame, target_local, assign[i] as usize);
+            attract_strength(sim, t, s, &mut ctrl_pos[i], &mut ctrl_vel[i]);
+            continue;
+        }
         if sim.attract_substeps <= 1 {
             let c = v3(ctrl_pos[i]);
             let v = (v3(ctrl_vel[i]) + force(sim, t, c) * sim.dt) * (1.0 - sim.damping);
@@ -63,7 +117,7 @@ pub fn attract(
 }
 
 /// The CPU executor's attraction.
-pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
+pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
     attract(
         &s.sim,
         &s.counters,
@@ -71,6 +125,8 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
         &s.assignment,
         &mut s.control_pos,
         &mut s.control_vel,
+        fp,
+        &s.target_local,
     );
 }
 
@@ -79,7 +135,7 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim) {
 kernel! {
     /// `wgsl/attraction/attract.wgsl`: one thread per control particle.
     pub struct AttractBinds("attraction/attract.wgsl", "wisp.attract", WORKGROUP) {
-        sim, counters, targets, assign, ctrl_pos, ctrl_vel
+        sim, counters, targets, assign, ctrl_pos, ctrl_vel, frame, target_local
     }
 }
 
@@ -113,6 +169,8 @@ impl AttractionGpu {
             assign: whole(&core.assignment),
             ctrl_pos: whole(&core.control_pos),
             ctrl_vel: whole(&core.control_vel),
+            frame: whole(&core.frame_u),
+            target_local: whole(&core.target_local),
         }
         .bind(ctx, &p.attract);
         AttractionGpu {

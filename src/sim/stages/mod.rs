@@ -12,9 +12,11 @@
 //! | target sampling, target pose | [`targets`] (+ [`mesh_targets`]) | `wgsl/targets/`, `wgsl/mesh_targets/` |
 //! | target switch | [`target_switch`] | `wgsl/target_switch/` |
 //! | correspondence | [`correspondence`] | `wgsl/correspondence/` |
+//! | forces | [`forces`] | `wgsl/forces/` |
 //! | attraction | [`attraction`] | `wgsl/attraction/` |
 //! | control velocity | [`control_velocity`] | `wgsl/control_velocity/` |
 //! | vortices | [`vortices`] | `wgsl/vortices/` |
+//! | curl noise | [`forces`] | `wgsl/forces/` |
 //! | advect | [`advect`] | `wgsl/advect/` |
 //! | vortex removal | [`vortex_removal`] | `wgsl/vortex_removal/` |
 //! | redistribute | [`redistribute`] | `wgsl/redistribute/` |
@@ -27,6 +29,7 @@ pub mod control_velocity;
 pub mod correspondence;
 pub mod density;
 pub mod emit;
+pub mod forces;
 pub mod mesh_targets;
 pub mod place;
 pub mod redistribute;
@@ -48,6 +51,7 @@ pub fn kernels() -> Vec<Kernel> {
         mesh_targets::KERNELS,
         target_switch::KERNELS,
         correspondence::KERNELS,
+        forces::KERNELS,
         attraction::KERNELS,
         control_velocity::KERNELS,
         vortices::KERNELS,
