@@ -70,8 +70,9 @@ fn check(sim: &mut Simulation, sc: &Scene, frames: u32, what: &str) -> Vec<Vec<&
 /// alone (what the README and docs/scene-format.md say each effect needs),
 /// not from `FramePlan`: emission on frames whose emitters add markers,
 /// placement by its policy, sampling on frame 0 and each target change,
-/// swaps when the scene asks for some, vortices with turbulence, the
-/// render stages with [render].
+/// swaps when the scene asks for some, forces on frames where one acts, curl
+/// noise with a curl-noise force, vortices with turbulence, the render stages
+/// with [render].
 fn expected(sc: &Scene, f: u32) -> Vec<&'static str> {
     let before = if f == 0 { 0 } else { sc.emitted_through(f - 1) };
     let emits = sc.emitted_through(f) > before;
@@ -90,10 +91,16 @@ fn expected(sc: &Scene, f: u32) -> Vec<&'static str> {
     push(true, "target pose");
     push(starts, "target switch");
     push(sc.control.swaps > 0 && sc.control.count > 1, "correspondence");
+    // Forces on frames where one of them has a non-zero strength.
+    push(sc.forces.iter().any(|x| x.strength_at(f) != 0.0), "forces");
     push(true, "attraction");
     push(true, "control density");
     push(true, "control velocity");
     push(sc.turbulence.is_some(), "vortices");
+    push(
+        sc.forces.iter().any(|x| x.kind == wisp::scene::ForceKind::CurlNoise),
+        "curl noise",
+    );
     push(true, "advect");
     push(sc.turbulence.is_some(), "vortex removal");
     let live = sc.emitted_through(f);
