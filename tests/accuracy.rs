@@ -141,3 +141,41 @@ fn bad_knob_names_and_values_exit_2_listing_the_knobs() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The curl-noise knob on a scene with curl noise: a finer grid follows the
+/// analytic flow more closely and is closer to divergence-free.
+#[test]
+fn curl_noise_knob_orders_error_and_divergence_by_cells() {
+    let dir = std::env::temp_dir().join(format!("wisp-accuracy-noise-{}", std::process::id()));
+    let out = wisp()
+        .args([
+            "accuracy",
+            "scenes/trail.toml",
+            "--quick",
+            "--knobs",
+            "curl_noise_cells=16:32",
+            "--backend",
+            backend(),
+            "--out",
+        ])
+        .arg(&dir)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("accuracy.json")).unwrap()).unwrap();
+    let rows: Vec<&serde_json::Value> = j["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["knob"] == "curl_noise_cells")
+        .collect();
+    assert_eq!(rows.len(), 2, "{j}");
+    let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+    let (coarse, fine) = (rows[0], rows[1]);
+    assert!(f(fine, "error") < f(coarse, "error") && f(fine, "error") > 0.0, "{j}");
+    let div = |r: &serde_json::Value| r["extra"]["divergence"].as_f64().unwrap_or(f64::NAN);
+    assert!(div(fine) < div(coarse) && div(fine) < 0.2, "{j}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -10,8 +10,9 @@
 //! the exact optimal assignment), `density` (the density grid against the
 //! continuous kernel), `velocity` (the Shepard grid against an unbinned sum),
 //! `vortex` (the fixed-point splat against a direct sum), `advect`
-//! (trajectories against RK4), `render` (images against a finer render) and
-//! `quality` (the scene's own statistics at the end).
+//! (trajectories against RK4), `noise` (the curl-noise grid against the
+//! analytic curl), `render` (images against a finer render) and `quality`
+//! (the scene's own statistics at the end).
 
 /// The methods every knob that varies `domain.cells` shares (the density,
 /// velocity and quality families each measure the grid against their own
@@ -49,6 +50,7 @@ macro_rules! measure_each {
 mod advect;
 mod correspondence;
 mod density;
+mod noise;
 pub mod plot;
 pub mod probe;
 mod quality;
@@ -209,6 +211,7 @@ pub fn knobs() -> Vec<Box<dyn Knob>> {
     v.extend(velocity::knobs());
     v.extend(vortex::knobs());
     v.extend(advect::knobs());
+    v.extend(noise::knobs());
     v.extend(render::knobs());
     v.extend(quality::knobs());
     v

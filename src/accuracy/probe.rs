@@ -259,14 +259,12 @@ impl Probe {
         }
     }
 
-    /// The grid markers are advected on (u_c + u_v with turbulence, else u_c).
+    /// The grid markers are advected on (u_c + u_v with turbulence, + u_n
+    /// with curl noise, else u_c).
     pub fn advect_field(&self) -> Result<Vec<Vec4>> {
         match &self.imp {
             Imp::Gpu(g) => twin::read(&g.ctx, &g.core.advect_velocity, g.core.sim.grid.n_cells as usize),
-            Imp::Cpu(c) => Ok(match &c.vortex {
-                Some(v) => v.combined.clone(),
-                None => c.velocity.clone(),
-            }),
+            Imp::Cpu(c) => Ok(c.advect_grid().to_vec()),
         }
     }
 
@@ -274,9 +272,10 @@ impl Probe {
     pub fn set_advect_field(&mut self, field: &[Vec4]) {
         match &mut self.imp {
             Imp::Gpu(g) => twin::write(&g.ctx, &g.core.advect_velocity, field),
-            Imp::Cpu(c) => match &mut c.vortex {
-                Some(v) => v.combined.copy_from_slice(field),
-                None => c.velocity.copy_from_slice(field),
+            Imp::Cpu(c) => match (&mut c.vortex, c.forces.as_mut().and_then(|f| f.flow.as_mut())) {
+                (Some(v), _) => v.combined.copy_from_slice(field),
+                (None, Some(flow)) => flow.copy_from_slice(field),
+                (None, None) => c.velocity.copy_from_slice(field),
             },
         }
     }
