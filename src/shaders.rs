@@ -25,6 +25,7 @@ macro_rules! sources {
 sources!(
     "shared/color.wgsl",
     "shared/common.wgsl",
+    "shared/forces.wgsl",
     "shared/float_key.wgsl",
     "shared/grid.wgsl",
     "shared/mesh.wgsl",
@@ -50,6 +51,8 @@ sources!(
     "advect/velocity_texture.wgsl",
     "emit/emit.wgsl",
     "color/emit_color.wgsl",
+    "forces/control_forces.wgsl",
+    "forces/noise_field.wgsl",
     "place/place_commit.wgsl",
     "place/place_darts.wgsl",
     "place/place_potential.wgsl",
