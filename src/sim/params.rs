@@ -309,4 +309,18 @@ impl FrameParams {
     pub fn emit_count(&self) -> u32 {
         self.emit.iter().map(|e| e.y).sum()
     }
+
+    /// Emission thread `t` of this frame: the index into `emit` of its
+    /// emitter's range and its marker slot (None past the frame's emission).
+    /// Twin of `emission_of` in `wgsl/shared/sim.wgsl`.
+    pub fn emission(&self, t: u32) -> Option<(usize, u32)> {
+        let mut t = t;
+        for (e, r) in self.emit.iter().enumerate() {
+            if t < r.y {
+                return Some((e, r.x + t));
+            }
+            t -= r.y;
+        }
+        None
+    }
 }

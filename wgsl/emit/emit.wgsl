@@ -20,26 +20,13 @@ struct EmitterGpu {
 @compute @workgroup_size(256)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
-    var t = wisp_workgroup_index(wid, nwg) * 256u + lid;
-    var total = 0u;
-    for (var e = 0u; e < 8u; e++) {
-        total += frame.emit[e].y;
-    }
-    if (t >= total) {
+    // This thread's emitter among the frame's emission ranges, and its slot.
+    let at = emission_of(frame, wisp_workgroup_index(wid, nwg) * 256u + lid);
+    if (at.x >= 8u) {
         return;
     }
-    // Find this thread's emitter among the frame's emission ranges.
-    var slot = 0u;
-    for (var e = 0u; e < 8u; e++) {
-        let c = frame.emit[e].y;
-        if (t < c) {
-            slot = e;
-            break;
-        }
-        t -= c;
-    }
-    let em = frame.emit[slot];
-    let g = em.x + t;
+    let em = frame.emit[at.x];
+    let g = at.y;
     if (g < rp.first || g >= rp.first + rp.len) {
         return;
     }

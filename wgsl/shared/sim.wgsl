@@ -77,6 +77,21 @@ struct FrameParams {
     force_slices: array<vec4<u32>, 4>,
 }
 
+// Emission thread t of this frame: (the index into f.emit of its emitter's
+// range, its marker slot), or x = 8 when t is past the frame's emission.
+// Shared by emit.wgsl and emit_color.wgsl (twin: FrameParams::emission).
+fn emission_of(f: FrameParams, t0: u32) -> vec2<u32> {
+    var t = t0;
+    for (var e = 0u; e < 8u; e++) {
+        let c = f.emit[e].y;
+        if (t < c) {
+            return vec2<u32>(e, f.emit[e].x + t);
+        }
+        t -= c;
+    }
+    return vec2<u32>(8u, 0u);
+}
+
 // The particle range one dispatch may touch (particle buffers are bound in
 // ranges no larger than a storage binding); emit, advect, redistribute and
 // marker_stats.

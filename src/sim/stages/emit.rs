@@ -54,19 +54,9 @@ pub fn emit(
     positions: &mut [Vec4],
     velocities: &mut [Vec4],
 ) {
-    for t0 in 0..frame.emit_count() {
-        let mut t = t0;
-        let mut slot = 0;
-        for e in 0..8 {
-            let c = frame.emit[e].y;
-            if t < c {
-                slot = e;
-                break;
-            }
-            t -= c;
-        }
+    for t in 0..frame.emit_count() {
+        let Some((slot, g)) = frame.emission(t) else { break };
         let em = frame.emit[slot];
-        let g = em.x + t;
         if g < rp.first || g >= rp.first + rp.len {
             continue;
         }
