@@ -4,8 +4,9 @@
 //! present, on it: released smoke takes the wind's velocity; buoyancy raises
 //! it as its acceleration says; curl noise moves it at about its amplitude and
 //! keeps its density even; a target whose strength falls to 0 loses its
-//! shape after that frame; a ramp strength map holds one half of a shape and
-//! not the other; a run's bytes repeat.
+//! shape after that frame; a ramp strength map, and a mesh's vertex colours,
+//! hold one half of a shape and not the other; a run's bytes repeat; bad
+//! vertex colours are refused naming the key or the file.
 
 mod common;
 use glam::{Vec3, Vec4};
@@ -201,6 +202,141 @@ fn a_ramp_map_holds_one_half_and_not_the_other() {
         let (l, r) = (half(true), half(false));
         assert!(l > 6000, "{b}: the held half keeps its smoke: {l}");
         assert!(r < l / 5, "{b}: the free half is blown away: {r} left of {l}");
+    }
+}
+
+/// A closed box mesh of half-size 0.4, cut at x = ±0.05, each vertex's
+/// colour `v x y z r g b` with red 1 at x < 0 and 0 at x > 0 (`colors`
+/// false: plain `v x y z`).
+fn split_box_obj(colors: bool) -> String {
+    let xs = [-0.4f32, -0.05, 0.05, 0.4];
+    let mut v: Vec<[f32; 3]> = Vec::new();
+    let mut f: Vec<[usize; 4]> = Vec::new();
+    let mut quad = |a: [f32; 3], b: [f32; 3], c: [f32; 3], d: [f32; 3]| {
+        let i = v.len() + 1;
+        v.extend([a, b, c, d]);
+        f.push([i, i + 1, i + 2, i + 3]);
+    };
+    let h = 0.4f32;
+    for w in xs.windows(2) {
+        let (x0, x1) = (w[0], w[1]);
+        // The four sides around x, outward.
+        quad([x0, -h, -h], [x1, -h, -h], [x1, -h, h], [x0, -h, h]);
+        quad([x0, h, -h], [x0, h, h], [x1, h, h], [x1, h, -h]);
+        quad([x0, -h, -h], [x0, h, -h], [x1, h, -h], [x1, -h, -h]);
+        quad([x0, -h, h], [x1, -h, h], [x1, h, h], [x0, h, h]);
+    }
+    quad([-h, -h, -h], [-h, -h, h], [-h, h, h], [-h, h, -h]);
+    quad([h, -h, -h], [h, h, -h], [h, h, h], [h, -h, h]);
+    let mut obj = String::new();
+    for p in &v {
+        let red = if p[0] < 0.0 { 1.0 } else { 0.0 };
+        obj += &format!("v {} {} {}", p[0], p[1], p[2]);
+        obj += &if colors {
+            format!(" {red} 0.5 0.5\n")
+        } else {
+            "\n".into()
+        };
+    }
+    for q in &f {
+        obj += &format!("f {} {} {} {}\n", q[0], q[1], q[2], q[3]);
+    }
+    obj
+}
+
+/// A fresh folder for one test's files.
+fn scratch(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("wisp-forces-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The scene of [`scene`] with the split box as a mesh target (written to
+/// `dir`) instead of the sphere, and `map`.
+fn painted_scene(dir: &Path, obj: &str, map: &str, rest: &str) -> Result<Scene, String> {
+    std::fs::write(dir.join("split.obj"), obj).unwrap();
+    let text = format!(
+        "seed = 4\nframes = 80\ndt = {DT}\n[domain]\nmin = [-1.0, -1.0, -1.0]\nmax = [1.0, 1.0, 1.0]\ncells = 32\n\
+         [[emitter]]\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 0.45\nmarkers = 20000\n\
+         [control]\ncount = 2000\nswaps = 5000\n[redistribute]\nenabled = false\n\
+         [[target]]\nshape = \"mesh\"\nmesh = \"split.obj\"\n{map}{rest}"
+    );
+    let path = dir.join("painted.toml");
+    std::fs::write(&path, text).unwrap();
+    Scene::load(&path).map_err(|e| e.to_string())
+}
+
+/// The box's vertex reds (1 on the −x half, 0 on the +x half) and a wind:
+/// the −x half keeps its smoke, the +x half loses it, as the ramp does.
+#[test]
+fn a_vertex_color_map_holds_the_red_half_and_not_the_other() {
+    let dir = scratch("holds");
+    let map = "[target.strength_map]\nkind = \"vertex_color\"\n";
+    let wind = "[[force]]\nkind = \"wind\"\nvelocity = [0.0, 1.0, 0.0]\ndrag = 4.0\n";
+    let sc = painted_scene(&dir, &split_box_obj(true), map, wind).unwrap();
+    for (b, mut sim) in backends(&sc, "a_vertex_color_map_holds_the_red_half_and_not_the_other") {
+        for _ in 0..40 {
+            sim.step().unwrap();
+        }
+        let m = sim.markers().unwrap();
+        let half = |left: bool| {
+            m.iter()
+                .filter(|p| p.truncate().abs().max_element() < 0.4 && (p.x < -0.1) == left && (p.x > 0.1) != left)
+                .count()
+        };
+        let (l, r) = (half(true), half(false));
+        assert!(l > 6000, "{b}: the red half keeps its smoke: {l}");
+        assert!(r < l / 5, "{b}: the other half is blown away: {r} left of {l}");
+    }
+}
+
+/// Vertex colour maps that cannot work are refused, naming the key (or the
+/// mesh file and its line).
+#[test]
+fn bad_vertex_color_maps_are_refused() {
+    let dir = scratch("refused");
+    let map = "[target.strength_map]\nkind = \"vertex_color\"\n";
+    let colored = split_box_obj(true);
+    let mut mixed = split_box_obj(false);
+    mixed = mixed.replacen("v -0.4 -0.4 -0.4\n", "v -0.4 -0.4 -0.4 1 0 0\n", 1);
+    let cases: Vec<(String, String, &[&str])> = vec![
+        (
+            split_box_obj(false),
+            map.into(),
+            &["target[0].strength_map.kind", "split.obj has no vertex colours"],
+        ),
+        (
+            mixed,
+            map.into(),
+            &["target[0].mesh", "line 1 gives a vertex colour", "gives none"],
+        ),
+        (
+            colored.replace(" 1 0.5 0.5", " 255 0.5 0.5"),
+            map.into(),
+            &["target[0].mesh", "red of 255", "0 to 1"],
+        ),
+        (
+            colored.clone(),
+            format!("{map}axis = [1.0, 0.0, 0.0]\n"),
+            &["target[0].strength_map.axis", "vertex_color strength map has no axis"],
+        ),
+        (
+            colored.clone(),
+            format!("{map}values = [1.0]\n"),
+            &["target[0].strength_map.values", "1 numbers", "takes two"],
+        ),
+        (
+            colored.clone(),
+            format!("{map}values = [0.0, -1.0]\n"),
+            &["target[0].strength_map.values", "0 to 100"],
+        ),
+    ];
+    for (obj, map, want) in cases {
+        let e = painted_scene(&dir, &obj, &map, "").expect_err(&map);
+        for w in want {
+            assert!(e.contains(w), "{map}: {e:?} should say {w:?}");
+        }
     }
 }
 

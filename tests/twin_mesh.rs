@@ -1,5 +1,5 @@
 //! GPU-vs-CPU tests of the mesh-target kernels (mesh_pose, mesh_refit,
-//! mesh_sdf, target_embed, target_pose_mesh) on the shipped meshes at the
+//! mesh_sdf, target_embed, target_paint, target_pose_mesh) on the shipped meshes at the
 //! simulation's grid size, and the tree-based SDF against brute force.
 
 mod common;
@@ -10,7 +10,9 @@ use std::path::Path;
 use wisp::mesh::bvh::{self, Bvh, BvhNode, MeshParams};
 use wisp::scene::Scene;
 use wisp::sim::params::*;
-use wisp::sim::stages::mesh_targets::{self as mt, EmbedBinds, PoseBinds, PoseMeshBinds, RefitBinds, SdfBinds};
+use wisp::sim::stages::mesh_targets::{
+    self as mt, EmbedBinds, PaintBinds, PaintPipeline, PoseBinds, PoseMeshBinds, RefitBinds, SdfBinds,
+};
 use wisp::twin;
 
 fn scene(name: &str) -> Scene {
@@ -294,4 +296,71 @@ fn embedding_and_deformed_pose_match_twins() {
     mt::target_pose_mesh(&sim, &t.tets, &ct, &cb, &posed, &mut cw);
     let gw: Vec<Vec4> = twin::read(ctx, &world, n).unwrap();
     twin::assert_close_elements("deformed targets", &gw, &cw, 1.0, 1e-5);
+}
+
+/// target_paint against its twin on the bunny (a scan) at the scene's control
+/// count: random vertex reds, samples spread over and around the mesh (inside
+/// take their nearest surface's value, outside too). Two triangles within
+/// rounding of the same distance may be picked differently on each side of a
+/// medial surface; such samples are allowed at a rate of 1 in 10⁴.
+#[test]
+fn target_paint_matches_twin() {
+    let Some(g) = common::gpu("target_paint_matches_twin") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let sc = scene("bunny.toml");
+    let sim = SimParams::from_scene(&sc);
+    let fp = FrameParams::from_scene(&sc, 0);
+    let m = sc.targets[0].loaded.clone().expect("a mesh target");
+    let b = Bvh::build(&m.mesh.positions, &m.mesh.triangles);
+    let nv = m.mesh.positions.len();
+    let mp = MeshParams {
+        n_verts: nv as u32,
+        rest: 1,
+        ..Default::default()
+    };
+    let mut posed = vec![Vec4::ZERO; nv];
+    mt::mesh_pose(&mp, &fp, &m.slots(), &mut posed);
+    let nodes = bvh::refit_all(&b, &posed);
+    let reds: Vec<f32> = common::u32s(11, nv)
+        .iter()
+        .map(|&x| (x >> 8) as f32 / (1u32 << 24) as f32)
+        .collect();
+    let n = sim.n_controls as usize;
+    let (lo, hi) = m.local_bounds();
+    let span = hi - lo;
+    let local: Vec<Vec4> = common::points(12, n, -0.1, 1.1)
+        .iter()
+        .map(|p| (lo + p.xyz() * span).extend(0.0))
+        .collect();
+    let lb = twin::upload(ctx, "local", &local).unwrap();
+    PaintBinds {
+        sim: w(&u(ctx, &sim)),
+        frame: w(&u(ctx, &fp)),
+        posed: w(&twin::upload(ctx, "posed", &posed).unwrap()),
+        tris: w(&twin::upload(ctx, "tris", &b.tris).unwrap()),
+        topo: w(&twin::upload(ctx, "topo", &b.topo).unwrap()),
+        nodes: w(&twin::upload(ctx, "nodes", &nodes).unwrap()),
+        reds: w(&twin::upload(ctx, "reds", &reds).unwrap()),
+        local_pos: w(&lb),
+    }
+    .run(ctx, &PaintPipeline::new(ctx).unwrap().0, n)
+    .unwrap();
+    let mut cl = local.clone();
+    mt::target_paint(&sim, &fp, &posed, &b.tris, &b.topo, &nodes, &reds, &mut cl);
+    let gl: Vec<Vec4> = twin::read(ctx, &lb, n).unwrap();
+    let mut off = 0;
+    for j in 0..n {
+        assert_eq!(gl[j].xyz(), local[j].xyz(), "sample {j}: the position is kept");
+        assert!(
+            (0.0..=1.0).contains(&cl[j].w),
+            "sample {j}: value {} outside the reds' range",
+            cl[j].w
+        );
+        off += ((gl[j].w - cl[j].w).abs() > 1e-4) as usize;
+    }
+    let spread = cl.iter().map(|l| l.w).fold(0.0f32, f32::max) - cl.iter().map(|l| l.w).fold(1.0f32, f32::min);
+    assert!(spread > 0.9, "the values span the reds: {spread}");
+    assert!(off * 10000 <= n, "{off} of {n} samples painted differently");
 }

@@ -684,7 +684,13 @@ fn attraction_with_strength_matches_twin() {
         &format!("strength = 0.5\n{ramp}"),
         6,
     );
+    attraction_case("[control]\ncount = 50000\n", PAINTED, 1);
 }
+
+/// `attraction_case`'s target strength 0.8 times each target particle's
+/// painted value (a `vertex_color` map's path: random values in the w of the
+/// local positions, a fifth of them 0, the map's values 0 to 2).
+const PAINTED: &str = "strength = 0.8\n# painted\n";
 
 /// `target_extra` goes at the end of the scene's target (strength keys), and
 /// the kernel runs frame 10.
@@ -716,7 +722,7 @@ fn attraction_case(control: &str, target_extra: &str, substeps: u32) {
     }
     let sim = SimParams::from_scene(&sc);
     assert_eq!(sim.attract_substeps, substeps);
-    let fp = FrameParams::from_scene(&sc, 10);
+    let mut fp = FrameParams::from_scene(&sc, 10);
     assert_eq!(fp.strength_mode != STRENGTH_OFF, !target_extra.is_empty());
     let n = sim.n_controls as usize;
     let live = n - 123;
@@ -724,7 +730,14 @@ fn attraction_case(control: &str, target_extra: &str, substeps: u32) {
     cp[5] = Vec4::ZERO; // exactly on its target below
     let cv: Vec<Vec4> = common::points(52, n, -1.0, 1.0);
     let mut tp = common::points(53, n, -0.5, 0.5);
-    let tl = common::points(54, n, -0.5, 0.5);
+    let mut tl = common::points(54, n, -0.5, 0.5);
+    if target_extra == PAINTED {
+        (fp.strength_mode, fp.strength_values) = (STRENGTH_PAINT, Vec4::new(0.0, 2.0, 0.0, 0.0));
+        let values = common::points(55, n, -0.25, 1.0);
+        for (l, v) in tl.iter_mut().zip(&values) {
+            l.w = v.x.max(0.0);
+        }
+    }
     let assign: Vec<u32> = (0..n as u32).rev().collect();
     tp[assign[5] as usize] = Vec4::ZERO;
     let p = attraction::AttractBinds::KERNEL.pipeline(ctx).unwrap();
@@ -757,8 +770,8 @@ fn attraction_case(control: &str, target_extra: &str, substeps: u32) {
     twin::assert_close_abs("attracted velocities", &gv, &c_v, 1e-4);
     assert!(gp[live..] == cp[live..], "dead particles untouched");
     assert!(gv.iter().all(|v| v.is_finite()), "d = 0 gives no force, not NaN");
-    if fp.strength_mode == STRENGTH_RAMP {
-        // The ramp reaches 0 for some particles: those keep their velocity exactly.
+    if fp.strength_mode == STRENGTH_RAMP || fp.strength_mode == STRENGTH_PAINT {
+        // The map reaches 0 for some particles: those keep their velocity exactly.
         let free = (0..live)
             .filter(|&i| attraction::strength(&fp, &tl, assign[i] as usize) == 0.0)
             .count();

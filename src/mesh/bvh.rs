@@ -283,13 +283,26 @@ fn box_dist2(q: Vec3, node: &BvhNode) -> f32 {
 /// Squared distance from q to the nearest triangle, or `limit2` when none is
 /// nearer (WGSL `nearest2`).
 pub fn nearest2(q: Vec3, limit2: f32, posed: &[Vec4], tris: &[[u32; 4]], topo: &[[u32; 2]], nodes: &[BvhNode]) -> f32 {
+    nearest(q, limit2, posed, tris, topo, nodes).0
+}
+
+/// The nearest triangle to q: (squared distance, index into `tris`), or
+/// (`limit2`, `u32::MAX`) when none is nearer (WGSL `mesh_nearest`).
+pub fn nearest(
+    q: Vec3,
+    limit2: f32,
+    posed: &[Vec4],
+    tris: &[[u32; 4]],
+    topo: &[[u32; 2]],
+    nodes: &[BvhNode],
+) -> (f32, u32) {
     let mut stack = [0u32; STACK];
     let mut top = 1usize;
-    let mut best = limit2;
+    let mut best = (limit2, u32::MAX);
     while top > 0 {
         top -= 1;
         let n = stack[top] as usize;
-        if box_dist2(q, &nodes[n]) >= best {
+        if box_dist2(q, &nodes[n]) >= best.0 {
             continue;
         }
         let [first, count] = topo[n];
@@ -316,11 +329,57 @@ pub fn nearest2(q: Vec3, limit2: f32, posed: &[Vec4], tris: &[[u32; 4]], topo: &
                     posed[tri[1] as usize].xyz(),
                     posed[tri[2] as usize].xyz(),
                 );
-                best = best.min(d);
+                if d < best.0 {
+                    best = (d, t);
+                }
             }
         }
     }
     best
+}
+
+/// Barycentric weights of the point of triangle (a, b, c) nearest p, by the
+/// regions of [`tri_dist2`] (WGSL `tri_bary`).
+pub fn tri_bary(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
+    let ab = b - a;
+    let ac = c - a;
+    let ap = p - a;
+    let d1 = ab.dot(ap);
+    let d2 = ac.dot(ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return Vec3::X;
+    }
+    let bp = p - b;
+    let d3 = ab.dot(bp);
+    let d4 = ac.dot(bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return Vec3::Y;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return Vec3::new(1.0 - v, v, 0.0);
+    }
+    let cp = p - c;
+    let d5 = ab.dot(cp);
+    let d6 = ac.dot(cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return Vec3::Z;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return Vec3::new(1.0 - w, 0.0, w);
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return Vec3::new(0.0, 1.0 - w, w);
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let v = vb * denom;
+    let w = vc * denom;
+    Vec3::new(1.0 - v - w, v, w)
 }
 
 /// The signed distance from a winding number and a squared distance.

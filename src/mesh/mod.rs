@@ -129,15 +129,8 @@ pub fn read_obj_counted(path: &Path) -> Result<(ObjContents, usize)> {
     if vertex_lines == 0 {
         return Err(mesh_err(path, "not an OBJ file: it has no vertex lines (\"v x y z\")"));
     }
-    let opts = tobj::LoadOptions {
-        triangulate: false,
-        single_index: false,
-        ignore_points: true,
-        ignore_lines: true,
-    };
-    let mut reader = std::io::BufReader::new(text.as_bytes());
-    let (models, _materials) = tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
-        .map_err(|e| mesh_err(path, format!("not a readable OBJ file: {e}")))?;
+    colored_lines(path, text)?;
+    let models = obj_models(path, text)?;
     let mut positions = Vec::new();
     let mut tris = Vec::new();
     let (mut faces, mut polygons) = (0usize, 0usize);
@@ -208,6 +201,75 @@ pub fn read_obj_counted(path: &Path) -> Result<(ObjContents, usize)> {
         ));
     }
     Ok(((positions, tris, (objects, faces, polygons)), vertex_lines))
+}
+
+/// The OBJ's objects as tobj reads them (faces untriangulated, points and lines skipped).
+fn obj_models(path: &Path, text: &str) -> Result<Vec<tobj::Model>> {
+    let opts = tobj::LoadOptions {
+        triangulate: false,
+        single_index: false,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    let mut reader = std::io::BufReader::new(text.as_bytes());
+    let (models, _materials) = tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
+        .map_err(|e| mesh_err(path, format!("not a readable OBJ file: {e}")))?;
+    Ok(models)
+}
+
+/// Whether the `v` lines carry vertex colours (`v x y z r g b`): all of them
+/// or none, else an error naming a line of each (tobj would pair colours with
+/// the wrong vertices, or fail without saying where).
+fn colored_lines(path: &Path, text: &str) -> Result<bool> {
+    let (mut with, mut without) = (None, None);
+    for (n, line) in text.lines().enumerate() {
+        let mut w = line.split_whitespace();
+        if w.next() != Some("v") {
+            continue;
+        }
+        let slot = if w.count() >= 6 { &mut with } else { &mut without };
+        slot.get_or_insert(n + 1);
+    }
+    match (with, without) {
+        (Some(c), Some(b)) => Err(mesh_err(
+            path,
+            format!(
+                "line {c} gives a vertex colour (v x y z r g b) but line {b} gives none: \
+                 vertex colours must be on every v line or on none"
+            ),
+        )),
+        (with, _) => Ok(with.is_some()),
+    }
+}
+
+/// The red channel of an OBJ's vertex colours (`v x y z r g b`), one per
+/// vertex in [`read_obj`]'s order, or `None` when no `v` line has a colour.
+/// A file where only some `v` lines have colours, or where a red is outside
+/// 0 to 1, is refused (tobj would pair colours with the wrong vertices).
+pub fn read_obj_reds(path: &Path) -> Result<Option<Vec<f32>>> {
+    let bytes = crate::error::read_limited(path, MAX_OBJ_BYTES)?;
+    let text = std::str::from_utf8(&bytes).map_err(|_| mesh_err(path, "not an OBJ file: it is not text"))?;
+    if !colored_lines(path, text)? {
+        return Ok(None);
+    }
+    let mut reds = Vec::new();
+    for m in obj_models(path, text)? {
+        if m.mesh.indices.is_empty() {
+            continue;
+        }
+        reds.extend(m.mesh.vertex_color.chunks_exact(3).map(|c| c[0]));
+    }
+    if let Some(bad) = reds.iter().position(|r| !(0.0..=1.0).contains(r)) {
+        return Err(mesh_err(
+            path,
+            format!(
+                "vertex {} has a red of {}: vertex colours must be 0 to 1 (rescale 0–255 colours by 1/255)",
+                bad + 1,
+                reds[bad]
+            ),
+        ));
+    }
+    Ok(Some(reds))
 }
 
 impl TriMesh {

@@ -13,6 +13,9 @@ pub struct TargetMesh {
     pub mesh: TriMesh,
     /// (frame, vertex positions in file order) per keyframe, frames increasing.
     pub keyframes: Vec<(u32, Vec<Vec3>)>,
+    /// The rest mesh's vertex reds (`v x y z r g b`), one per vertex, read only
+    /// for a `vertex_color` strength map.
+    pub reds: Option<Vec<f32>>,
 }
 
 /// The rest mesh's tetrahedralization and its locator grid.
@@ -62,7 +65,11 @@ impl TargetMesh {
             }
             keyframes.push((*frame, pos));
         }
-        Ok(TargetMesh { mesh, keyframes })
+        Ok(TargetMesh {
+            mesh,
+            keyframes,
+            reds: None,
+        })
     }
 
     /// Whether the vertices move (keyframes given), so samples need the embedding.

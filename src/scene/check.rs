@@ -410,7 +410,13 @@ impl Scene {
                 ));
             }
             if t.shape == TargetShape::Mesh {
-                let loaded = self.load_mesh(i)?;
+                let mut loaded = self.load_mesh(i)?;
+                if t.strength_map
+                    .as_ref()
+                    .is_some_and(|m| m.kind == StrengthMapKind::VertexColor)
+                {
+                    loaded.reds = Some(self.load_reds(i, &loaded)?);
+                }
                 self.targets[i].loaded = Some(std::sync::Arc::new(loaded));
             }
             if t.keyframes.is_empty() {
@@ -433,7 +439,48 @@ impl Scene {
         }
         let Some(m) = &t.strength_map else { return Ok(()) };
         let key = |k: &Key| k.at(&[i]);
+        let two_values = |values: &Vec<f32>, what: &str| -> Result<()> {
+            if values.len() != 2 {
+                return Err(self.err(key(&STRENGTH_MAP_VALUES), format!("{} numbers: {what}", values.len())));
+            }
+            if let Some(v) = values.iter().find(|v| !(0.0..=MAX_STRENGTH as f32).contains(*v)) {
+                return Err(self.err(
+                    key(&STRENGTH_MAP_VALUES),
+                    format!("{v} is out of range: each value 0 to {MAX_STRENGTH}"),
+                ));
+            }
+            Ok(())
+        };
         match m.kind {
+            StrengthMapKind::VertexColor => {
+                if t.shape != TargetShape::Mesh {
+                    return Err(self.err(
+                        key(&STRENGTH_MAP_KIND),
+                        format!(
+                            "a {} target has no vertex colours: kind = \"vertex_color\" needs a mesh target \
+                             whose OBJ has v x y z r g b lines (use kind = \"ramp\" here)",
+                            format!("{:?}", t.shape).to_lowercase()
+                        ),
+                    ));
+                }
+                let ramp = [
+                    (&STRENGTH_MAP_AXIS, m.axis.is_some()),
+                    (&STRENGTH_MAP_FROM, m.from.is_some()),
+                    (&STRENGTH_MAP_TO, m.to.is_some()),
+                ];
+                if let Some((k, _)) = ramp.iter().find(|(_, given)| *given) {
+                    return Err(self.err(
+                        key(k),
+                        format!(
+                            "a vertex_color strength map has no {}: its keys are kind and values (the ramp's keys are axis, from, to)",
+                            k.name()
+                        ),
+                    ));
+                }
+                if let Some(values) = &m.values {
+                    two_values(values, "a vertex_color map takes two, [value at red 0, value at red 1]")?;
+                }
+            }
             StrengthMapKind::Ramp => {
                 let need = |k: &Key| self.err(key(k), format!("a ramp strength map needs {}", k.name()));
                 let axis = m.axis.ok_or_else(|| need(&STRENGTH_MAP_AXIS))?;
@@ -451,21 +498,7 @@ impl Scene {
                     ));
                 }
                 let values = m.values.as_ref().ok_or_else(|| need(&STRENGTH_MAP_VALUES))?;
-                if values.len() != 2 {
-                    return Err(self.err(
-                        key(&STRENGTH_MAP_VALUES),
-                        format!(
-                            "{} numbers: a ramp takes two, [value at from, value at to]",
-                            values.len()
-                        ),
-                    ));
-                }
-                if let Some(v) = values.iter().find(|v| !(0.0..=MAX_STRENGTH as f32).contains(*v)) {
-                    return Err(self.err(
-                        key(&STRENGTH_MAP_VALUES),
-                        format!("{v} is out of range: each value 0 to {MAX_STRENGTH}"),
-                    ));
-                }
+                two_values(values, "a ramp takes two, [value at from, value at to]")?;
             }
         }
         Ok(())
@@ -637,6 +670,24 @@ impl Scene {
             }
         }
         Ok(())
+    }
+
+    /// The vertex reds of target `i`'s rest mesh for its `vertex_color` map;
+    /// errors name the map's kind (a mesh without colours) or the mesh key.
+    fn load_reds(&self, i: usize, loaded: &crate::mesh::target::TargetMesh) -> Result<Vec<f32>> {
+        use spec::*;
+        let path = &loaded.mesh.path;
+        match crate::mesh::read_obj_reds(path) {
+            Ok(Some(reds)) => Ok(reds),
+            Ok(None) => Err(self.err(
+                STRENGTH_MAP_KIND.at(&[i]),
+                format!(
+                    "{} has no vertex colours: kind = \"vertex_color\" reads the red of v x y z r g b lines",
+                    path.display()
+                ),
+            )),
+            Err(e) => Err(self.err(TARGET_MESH.at(&[i]), e.to_string())),
+        }
     }
 
     /// Load target `i`'s mesh and keyframes; errors name the key and the file.

@@ -575,7 +575,7 @@ impl Keyframe {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct StrengthMap {
-    /// The kind of map (`"ramp"`).
+    /// The kind of map (`"ramp"` or `"vertex_color"`).
     pub kind: StrengthMapKind,
     /// Ramp: the direction in the target's local coordinates (non-zero).
     #[serde(default, deserialize_with = "de::opt_vec3")]
@@ -586,7 +586,8 @@ pub struct StrengthMap {
     /// Ramp: where it ends (not equal to `from`).
     #[serde(default)]
     pub to: Option<f32>,
-    /// Ramp: the multiplier at `from` and at `to` (linear between, clamped beyond).
+    /// Ramp: the multiplier at `from` and at `to` (linear between, clamped
+    /// beyond). Vertex colour: the multiplier at red 0 and red 1 (default [0, 1]).
     #[serde(default)]
     pub values: Option<Vec<f32>>,
 }
@@ -597,6 +598,8 @@ pub struct StrengthMap {
 pub enum StrengthMapKind {
     /// `"ramp"`: linear along an axis of the target's local coordinates.
     Ramp,
+    /// `"vertex_color"`: a mesh target's vertex reds at the nearest surface point.
+    VertexColor,
 }
 
 /// What a `[[force]]` is (`force[].kind`).

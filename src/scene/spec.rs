@@ -1409,11 +1409,11 @@ pub const KEYFRAME_STRENGTH: Key = Key {
 
 // ---- [target.strength_map] ----
 
-/// `target[].strength_map.kind`: `"ramp"`; required.
+/// `target[].strength_map.kind`: `"ramp"` or `"vertex_color"`; required.
 pub const STRENGTH_MAP_KIND: Key = Key {
     key: "target[].strength_map.kind",
-    ty: "`\"ramp\"`",
-    doc: "A linear ramp along an axis of the target's local coordinates.",
+    ty: "`\"ramp\"` or `\"vertex_color\"`",
+    doc: "`\"ramp\"`: linear along an axis of the target's local coordinates. `\"vertex_color\"` (mesh targets): the red of the OBJ's vertex colours at the nearest point of the surface.",
     ..K
 };
 /// `target[].strength_map.axis`: the ramp's direction in local coordinates; required.
@@ -1422,6 +1422,8 @@ pub const STRENGTH_MAP_AXIS: Key = Key {
     ty: "`[f, f, f]`",
     valid: Valid::Direction,
     doc: "The ramp's direction in the target's **local** coordinates (normalised: only its direction matters).",
+    default: Def::Text("—"),
+    when: "ramp: *required*; vertex_color: not allowed",
     ..K
 };
 /// `target[].strength_map.from`: where along the axis the ramp starts; required.
@@ -1430,6 +1432,8 @@ pub const STRENGTH_MAP_FROM: Key = Key {
     ty: "float",
     valid: FINITE,
     doc: "Where the ramp starts: a local position's component along the unit axis (local units).",
+    default: Def::Text("—"),
+    when: "ramp: *required*; vertex_color: not allowed",
     ..K
 };
 /// `target[].strength_map.to`: where it ends, not equal to `from`; required.
@@ -1439,14 +1443,18 @@ pub const STRENGTH_MAP_TO: Key = Key {
     valid: FINITE,
     also: "; not equal to `from`",
     doc: "Where the ramp ends (it may be below `from`: the ramp then runs the other way).",
+    default: Def::Text("—"),
+    when: "ramp: *required*; vertex_color: not allowed",
     ..K
 };
 /// `target[].strength_map.values`: the multiplier at `from` and at `to`; required.
 pub const STRENGTH_MAP_VALUES: Key = Key {
     key: "target[].strength_map.values",
     ty: "`[f, f]`",
+    default: Def::Text("vertex_color: `[0, 1]`"),
+    when: "ramp: *required*",
     valid: Valid::Text("two numbers, each 0 to 100"),
-    doc: "The multiplier at `from` and at `to`: linear between, clamped beyond (so `[1, 0]` holds the `from` end and frees the `to` end).",
+    doc: "Ramp: the multiplier at `from` and at `to`: linear between, clamped beyond (so `[1, 0]` holds the `from` end and frees the `to` end). Vertex colour: the multiplier at red 0 and at red 1, linear between.",
     ..K
 };
 

@@ -906,7 +906,8 @@ fn refused() -> Vec<No> {
         no(with_target(&format!("{TARGET}{}", ramp.replace("[0.0, 0.0, 0.0]", "[0.0, 1.0, 0.0]").replace("[1.0, 0.0]", "[1.0, 0.5, 0.0]"))), "target[0].strength_map.values", &["3 numbers", "takes two"]),
         no(with_target(&format!("{TARGET}{}", ramp.replace("[0.0, 0.0, 0.0]", "[0.0, 1.0, 0.0]").replace("[1.0, 0.0]", "[1.0, -2.0]"))), "target[0].strength_map.values", &["-2", "0 to 100"]),
         no(with_target(&format!("{TARGET}{}", ramp.replace("[0.0, 0.0, 0.0]", "[0.0, 1.0, 0.0]").replace("from = -0.5\n", ""))), "target[0].strength_map.from", &["needs from"]),
-        no(with_target(&format!("{TARGET}{}", ramp.replace("\"ramp\"", "\"vertex_color\""))), "target[0].strength_map.kind", &["unknown variant", "ramp"]),
+        no(with_target(&format!("{TARGET}{}", ramp.replace("\"ramp\"", "\"vertex_color\""))), "target[0].strength_map.kind", &["a sphere target has no vertex colours", "kind = \"ramp\""]),
+        no(with_target(&format!("{TARGET}{}", ramp.replace("\"ramp\"", "\"stripes\""))), "target[0].strength_map.kind", &["unknown variant", "ramp", "vertex_color"]),
         no(with_target(&format!("{TARGET}{}bogus = 1\n", ramp)), "bogus", &["unknown field", "`values`"]),
         // Forces.
         no(with("", &"[[force]]\nkind = \"buoyancy\"\nacceleration = [0.0, 1.0, 0.0]\n".repeat(17)), "force", &["17 forces", "0 to 16"]),

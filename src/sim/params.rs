@@ -64,7 +64,7 @@ pub struct FrameParams {
     pub place_threshold: f32,
     pub emit: [UVec4; 8],
     /// The attraction's path: [`STRENGTH_OFF`] (the paper's one global pull),
-    /// [`STRENGTH_UNIFORM`] or [`STRENGTH_RAMP`] (see `stages::attraction`).
+    /// [`STRENGTH_UNIFORM`], [`STRENGTH_RAMP`] or [`STRENGTH_PAINT`] (see `stages::attraction`).
     pub strength_mode: u32,
     /// Forces of the scene (the first `n_forces` of `forces` and of the forces uniform).
     pub n_forces: u32,
@@ -88,6 +88,9 @@ pub const STRENGTH_OFF: u32 = 0;
 pub const STRENGTH_UNIFORM: u32 = 1;
 /// `FrameParams::strength_mode`: the strength times a ramp over local coordinates.
 pub const STRENGTH_RAMP: u32 = 2;
+/// `FrameParams::strength_mode`: the strength times each target particle's
+/// painted value (a mesh's vertex reds, in `targets.local`'s w; `target_paint`).
+pub const STRENGTH_PAINT: u32 = 3;
 
 /// Mirrors WGSL `struct RangeParams` (emit, advect, redistribute, marker_stats).
 /// Aligned to 16 as WGSL requires of a uniform's struct, so encase adds the
@@ -249,6 +252,15 @@ fn target_strength(scene: &Scene, frame: u32) -> (u32, Vec4, Vec4, Vec4) {
     let t = &scene.targets[scene.target_at(frame)];
     let s = t.strength_at(frame);
     match &t.strength_map {
+        Some(m) if m.kind == crate::scene::StrengthMapKind::VertexColor => {
+            let v = m.values.as_deref().unwrap_or(&[0.0, 1.0]);
+            (
+                STRENGTH_PAINT,
+                Vec4::new(s, 0.0, 0.0, 0.0),
+                Vec4::ZERO,
+                Vec4::new(v[0], v[1], 0.0, 0.0),
+            )
+        }
         Some(m) => {
             let (from, to) = (m.from.unwrap_or(0.0), m.to.unwrap_or(1.0));
             let axis = Vec3::from_array(m.axis.unwrap_or([1.0, 0.0, 0.0])).normalize_or_zero();

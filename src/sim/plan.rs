@@ -242,6 +242,13 @@ impl Stage {
                         "; {meshes} mesh target(s): their SDF first (mesh_targets: mesh_pose, mesh_refit, mesh_sdf)"
                     );
                 }
+                if scene
+                    .targets
+                    .iter()
+                    .any(|t| t.loaded.as_ref().is_some_and(|m| m.reds.is_some()))
+                {
+                    w += "; vertex_color strength maps paint the samples (target_paint)";
+                }
                 if deforming > 0 {
                     w += "; deforming meshes embed the samples (target_embed)";
                 }

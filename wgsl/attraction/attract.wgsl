@@ -29,13 +29,18 @@ fn attraction_force(t: vec3<f32>, c: vec3<f32>) -> vec3<f32> {
 }
 
 // The strength of target particle j: the target's at this frame, times the
-// ramp over the particle's local position (twin: attraction::strength).
+// ramp over the particle's local position, or its painted value (w of its
+// local position, from target_paint.wgsl) (twin: attraction::strength).
 fn strength(j: u32) -> f32 {
     var s = frame.strength.x;
+    let a = frame.strength_values.x;
+    let b = frame.strength_values.y;
     if (frame.strength_mode == 2u) {
         let along = dot(target_local[j].xyz, frame.strength_axis.xyz);
         let t = saturate((along - frame.strength.y) * frame.strength.z);
-        s = s * (frame.strength_values.x + (frame.strength_values.y - frame.strength_values.x) * t);
+        s = s * (a + (b - a) * t);
+    } else if (frame.strength_mode == 3u) {
+        s = s * (a + (b - a) * target_local[j].w);
     }
     return s;
 }

@@ -61,7 +61,8 @@ struct FrameParams {
     // range, so the emitted markers are one prefix per emitter, not one prefix.
     emit: array<vec4<u32>, 8>,
     // The attraction's path: 0 the paper's global pull, 1 one strength for
-    // the target's particles, 2 that strength times a ramp (attract.wgsl).
+    // the target's particles, 2 that strength times a ramp, 3 times each
+    // particle's painted value (attract.wgsl, target_paint.wgsl).
     strength_mode: u32,
     // Forces of the scene (forces/*.wgsl).
     n_forces: u32,
@@ -69,7 +70,7 @@ struct FrameParams {
     strength: vec4<f32>,
     // The ramp's unit axis in the target's local coordinates.
     strength_axis: vec4<f32>,
-    // The ramp's values at from and at to.
+    // The ramp's values at from and at to (painted: at 0 and at 1).
     strength_values: vec4<f32>,
     // Per force: (strength multiplier, curl-noise blend b, curl-noise potential factor, 0).
     forces: array<vec4<f32>, 16>,

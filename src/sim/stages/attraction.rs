@@ -22,7 +22,7 @@ use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
 use crate::sim::core::Core;
-use crate::sim::params::{FrameParams, SimParams, STRENGTH_OFF, STRENGTH_RAMP};
+use crate::sim::params::{FrameParams, SimParams, STRENGTH_OFF, STRENGTH_PAINT, STRENGTH_RAMP};
 use crate::sim::shared::v3;
 use glam::{Vec3, Vec4};
 
@@ -42,14 +42,17 @@ fn force(sim: &SimParams, t: Vec3, c: Vec3) -> Vec3 {
 }
 
 /// The strength of target particle `j` (WGSL `strength`): the target's at
-/// this frame, times the ramp over the particle's local position.
+/// this frame, times the ramp over the particle's local position or its
+/// painted value (the w of its local position, written by `target_paint`).
 pub fn strength(frame: &FrameParams, target_local: &[Vec4], j: usize) -> f32 {
     let mut s = frame.strength.x;
+    let (a, b) = (frame.strength_values.x, frame.strength_values.y);
     if frame.strength_mode == STRENGTH_RAMP {
         let along = v3(target_local[j]).dot(frame.strength_axis.truncate());
         let t = ((along - frame.strength.y) * frame.strength.z).clamp(0.0, 1.0);
-        let (a, b) = (frame.strength_values.x, frame.strength_values.y);
         s *= a + (b - a) * t;
+    } else if frame.strength_mode == STRENGTH_PAINT {
+        s *= a + (b - a) * target_local[j].w;
     }
     s
 }

@@ -16,7 +16,9 @@ use crate::error::{Result, WispError};
 use crate::gpu::{whole, GpuContext};
 use crate::grid::Grid;
 use crate::kernel::{kernel, Kernel};
-use crate::mesh::bvh::{nearest2, signed, winding, Bvh, BvhNode, MeshParams, BAND_CELLS, SDF_WORKGROUP};
+use crate::mesh::bvh::{
+    nearest, nearest2, signed, tri_bary, winding, Bvh, BvhNode, MeshParams, BAND_CELLS, SDF_WORKGROUP,
+};
 use crate::mesh::target::{TargetMesh, Tets};
 use crate::mesh::LocatorGpu;
 use crate::prims::WORKGROUP;
@@ -108,6 +110,33 @@ pub fn target_embed(
     }
 }
 
+/// Twin of `target_paint.wgsl`: each sample's painted value (the vertex reds
+/// at the nearest point of the mesh as `posed` holds it, the sampling pose),
+/// in the w of its local position.
+#[allow(clippy::too_many_arguments)]
+pub fn target_paint(
+    sim: &SimParams,
+    frame: &FrameParams,
+    posed: &[Vec4],
+    tris: &[[u32; 4]],
+    topo: &[[u32; 2]],
+    nodes: &[BvhNode],
+    reds: &[f32],
+    local_pos: &mut [Vec4],
+) {
+    for l in local_pos.iter_mut().take(sim.n_controls as usize) {
+        let q = frame.target.to_world(l.xyz());
+        let (_, t) = nearest(q, 3.0e38, posed, tris, topo, nodes);
+        let mut value = 0.0;
+        if t != u32::MAX {
+            let t = tris[t as usize];
+            let w = tri_bary(q, v3(posed[t[0] as usize]), v3(posed[t[1] as usize]), v3(posed[t[2] as usize]));
+            value = w.x * reds[t[0] as usize] + w.y * reds[t[1] as usize] + w.z * reds[t[2] as usize];
+        }
+        l.w = value;
+    }
+}
+
 /// Twin of `target_pose_mesh.wgsl`.
 pub fn target_pose_mesh(
     sim: &SimParams,
@@ -142,6 +171,8 @@ pub struct MeshCpu {
     pub tets: Option<Tets>,
     pub embed_tet: Vec<u32>,
     pub embed_bary: Vec<Vec4>,
+    /// The vertex reds of a `vertex_color` strength map (else none).
+    pub reds: Option<Vec<f32>>,
 }
 
 impl MeshCpu {
@@ -161,6 +192,7 @@ impl MeshCpu {
                 Vec::new()
             },
             tets,
+            reds: m.reds.clone(),
         })
     }
 
@@ -183,6 +215,14 @@ impl MeshCpu {
         mesh_pose(&mp, fp, &self.keys, &mut self.posed);
         crate::mesh::bvh::refit(&self.bvh, &self.posed, &mut self.nodes);
         mesh_sdf(sim, &mp, &self.posed, &self.bvh.tris, &self.bvh.topo, &self.nodes, sdf);
+    }
+
+    /// A `vertex_color` map: paint new samples from the posed rest mesh
+    /// (after [`MeshCpu::sdf`] with `rest`, which left it and its tree posed).
+    pub fn paint(&self, sim: &SimParams, fp: &FrameParams, local: &mut [Vec4]) {
+        if let Some(reds) = &self.reds {
+            target_paint(sim, fp, &self.posed, &self.bvh.tris, &self.bvh.topo, &self.nodes, reds, local);
+        }
     }
 
     /// Deforming meshes: embed new samples (rest-local positions).
@@ -244,6 +284,13 @@ kernel! {
 }
 
 kernel! {
+    /// `wgsl/mesh_targets/target_paint.wgsl`: one thread per target sample.
+    pub struct PaintBinds("mesh_targets/target_paint.wgsl", "wisp.target_paint", WORKGROUP) {
+        sim, frame, posed, tris, topo, nodes, reds, local_pos
+    }
+}
+
+kernel! {
     /// `wgsl/mesh_targets/target_pose_mesh.wgsl`: one thread per target sample.
     pub struct PoseMeshBinds("mesh_targets/target_pose_mesh.wgsl", "wisp.target_pose_mesh", WORKGROUP) {
         sim, tets, embed_tet, embed_bary, posed, world_pos
@@ -256,7 +303,18 @@ pub const KERNELS: &[Kernel] = &[
     SdfBinds::KERNEL,
     EmbedBinds::KERNEL,
     PoseMeshBinds::KERNEL,
+    PaintBinds::KERNEL,
 ];
+
+/// The paint kernel, built only for a mesh target with a `vertex_color` map.
+#[derive(Debug)]
+pub struct PaintPipeline(pub wgpu::ComputePipeline);
+
+impl PaintPipeline {
+    pub fn new(ctx: &GpuContext) -> Result<Self> {
+        Ok(PaintPipeline(PaintBinds::KERNEL.pipeline(ctx)?))
+    }
+}
 
 /// The mesh kernels, built once per device for scenes with a mesh target.
 #[derive(Debug)]
@@ -332,6 +390,8 @@ pub struct MeshGpu {
     refit: Vec<(u32, wgpu::BindGroup)>,
     sdf_bg: wgpu::BindGroup,
     deform: Option<Deform>,
+    /// A `vertex_color` map's paint kernel and bind group.
+    paint: Option<(std::sync::Arc<PaintPipeline>, wgpu::BindGroup)>,
 }
 
 impl MeshGpu {
@@ -444,7 +504,27 @@ impl MeshGpu {
         } else {
             None
         };
+        let paint = match &mesh.reds {
+            Some(reds) => {
+                let pipe = ctx.cached(PaintPipeline::new)?;
+                let rb = twin::upload(ctx, "mesh.reds", reds)?;
+                let bg = PaintBinds {
+                    sim: whole(sh.sim_uniform),
+                    frame: whole(sh.frame_uniform),
+                    posed: whole(&posed),
+                    tris: whole(&tris),
+                    topo: whole(&topo),
+                    nodes: whole(&nodes),
+                    reds: whole(&rb),
+                    local_pos: whole(sh.target_local),
+                }
+                .bind(ctx, &pipe.0);
+                Some((pipe, bg))
+            }
+            None => None,
+        };
         Ok(MeshGpu {
+            paint,
             n_verts,
             n_cells: sh.n_cells,
             n_controls,
@@ -475,6 +555,14 @@ impl MeshGpu {
             RefitBinds::KERNEL.dispatch(enc, &pipes.refit, bg, *count as usize);
         }
         SdfBinds::KERNEL.dispatch(enc, &pipes.sdf, &self.sdf_bg, self.n_cells as usize);
+    }
+
+    /// A `vertex_color` map: each new sample's painted value (after
+    /// [`MeshGpu::record_sdf`] with `rest`, which posed the rest mesh and its tree).
+    pub fn record_paint(&self, enc: &mut wgpu::CommandEncoder) {
+        if let Some((p, bg)) = &self.paint {
+            PaintBinds::KERNEL.dispatch(enc, &p.0, bg, self.n_controls as usize);
+        }
     }
 
     /// Deforming meshes: each new sample's tetrahedron and barycentric coordinates.

@@ -96,6 +96,7 @@ pub fn run_cpu_sampling(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
     radix_sort(&mut keys, Some(&mut tcells), 32);
     target_pick(&sim, fp, &tcells, &inside, &mut s.target_local);
     if let Some(m) = s.meshes[tid].as_mut() {
+        m.paint(&sim, fp, &mut s.target_local);
         m.embed(&sim, &s.target_local);
     }
 }
@@ -211,8 +212,8 @@ impl TargetsGpu {
     }
 
     /// Sampling: a mesh target's SDF first (rest shape, this frame's rigid
-    /// pose), then distances and keys, the sort, the samples, and a deforming
-    /// mesh's embedding of them.
+    /// pose), then distances and keys, the sort, the samples, a `vertex_color`
+    /// map's paint of them and a deforming mesh's embedding of them.
     pub fn record_sampling(&self, p: &Pipelines, pr: &Primitives, enc: &mut wgpu::CommandEncoder, mesh: MeshRef<'_>) {
         if let Some((mp, m)) = mesh {
             m.record_sdf(mp, enc, true);
@@ -222,6 +223,7 @@ impl TargetsGpu {
         self.sort.record(pr, enc);
         PickBinds::KERNEL.dispatch(enc, &p.pick, &self.pick_bg, self.n as usize);
         if let Some((mp, m)) = mesh {
+            m.record_paint(enc);
             m.record_embed(mp, enc);
         }
     }
