@@ -6,7 +6,7 @@
 //! wisp's compositor), submits once, and writes a PNG.
 //!
 //! ```sh
-//! cargo run --release --example embed -- out.png
+//! cargo run --example embed -- out.png
 //! ```
 
 use std::path::{Path, PathBuf};

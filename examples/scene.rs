@@ -6,8 +6,8 @@
 //! teapot, from its own orbiting camera, and writes one PNG per frame.
 //!
 //! ```sh
-//! cargo run --release --example scene -- OUT_DIR            # OUT_DIR/00000.png …
-//! cargo run --release --example scene -- OUT_DIR --frames 120 --linear
+//! cargo run --example scene -- OUT_DIR            # OUT_DIR/00000.png …
+//! cargo run --example scene -- OUT_DIR --frames 120 --linear
 //! ```
 //!
 //! `tests/scene_example.rs` runs this file's [`render`] headless and checks
