@@ -167,7 +167,7 @@ fn smoke_scene(o: &Options) -> Result<wisp::scene::Scene, Error> {
     scene.emitters = balls
         .iter()
         .map(|&(center, radius)| wisp::scene::Emitter {
-            center,
+            center: Some(center),
             radius: Some(radius),
             markers: o.markers / balls.len() as u64,
             ..one.clone()

@@ -50,6 +50,8 @@ sources!(
     "prims/tent_blur.wgsl",
     "advect/velocity_texture.wgsl",
     "emit/emit.wgsl",
+    "emit/emit_mesh.wgsl",
+    "emit/emit_velocity.wgsl",
     "color/emit_color.wgsl",
     "forces/control_forces.wgsl",
     "forces/noise_field.wgsl",

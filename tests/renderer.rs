@@ -388,7 +388,7 @@ fn other_cameras_depth_planes_and_several_simulations() {
     // aside, adds its pixels to the first's; a set of one draws one.
     let mut s2 = s.clone();
     s2.emitters[0].rate = 2000;
-    s2.emitters[0].center = [0.45, -0.5, 0.0];
+    s2.emitters[0].center = Some([0.45, -0.5, 0.0]);
     s2.recheck().unwrap();
     let mut b = Simulation::gpu(&s2, ctx).unwrap();
     for _ in 0..3 {
@@ -510,7 +510,7 @@ fn draws_coloured_smoke_as_the_compositor_does() {
     let mut blue = s.emitters[0].clone();
     s.emitters[0].markers = 10_000;
     s.emitters[0].color = Some([0.95, 0.1, 0.05]);
-    blue.center[0] += 0.35;
+    blue.center.as_mut().unwrap()[0] += 0.35;
     blue.markers = 10_000;
     blue.color = Some([0.05, 0.2, 0.95]);
     s.emitters.push(blue);

@@ -295,3 +295,209 @@ fn embedding_and_deformed_pose_match_twins() {
     let gw: Vec<Vec4> = twin::read(ctx, &world, n).unwrap();
     twin::assert_close_elements("deformed targets", &gw, &cw, 1.0, 1e-5);
 }
+
+// ---- mesh emitters (emit_mesh.wgsl, emit_velocity.wgsl) ----
+
+/// A scene whose one emitter is the deforming creature (two mesh keyframes,
+/// a rigid pose), emitting `rate` markers a frame from `from`.
+fn emitter_scene(from: &str, extra: &str, rate: u64) -> Scene {
+    let m = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/meshes");
+    let text = format!(
+        r#"
+seed = 5
+frames = 20
+[domain]
+min = [-1.2, -0.8, -0.8]
+max = [1.2, 0.8, 0.8]
+cells = 48
+[[emitter]]
+shape = "mesh"
+mesh = "{m}/creature.obj"
+from = "{from}"
+velocity = [0.25, 0.5, -0.1]
+{extra}
+markers = {}
+rate = {rate}
+[[emitter.mesh_keyframe]]
+frame = 0
+file = "{m}/creature_00.obj"
+[[emitter.mesh_keyframe]]
+frame = 10
+file = "{m}/creature_01.obj"
+[[emitter.keyframe]]
+frame = 0
+rotation = [0.0, 20.0, 0.0]
+scale = 0.9
+[[emitter.keyframe]]
+frame = 10
+position = [0.05, 0.02, 0.0]
+rotation = [0.0, 40.0, 10.0]
+scale = 0.95
+[control]
+count = 1000
+[[target]]
+shape = "sphere"
+radius = 0.3
+"#,
+        rate * 20
+    );
+    Scene::parse(&text, Path::new("emitter.toml")).unwrap()
+}
+
+/// emit_mesh against its twin at a frame between keyframes (the vertex
+/// blend and the slerped pose), the twin's buffers fed to both. Surface
+/// points are the same up to rounding; a volume point's acceptance is a
+/// winding-number test that rounding can flip within ~10⁻⁶ of the surface,
+/// so a few in 10⁴ may take another try.
+fn emit_mesh_twin(from: &str, extra: &str, rate: u64) -> Option<(Vec<Vec4>, Vec<Vec4>, Scene, FrameParams)> {
+    use wisp::sim::stages::emit::{emit_mesh, EmitMesh, EmitMeshBinds, MeshPipelines};
+    let g = common::gpu(&format!("emit_mesh_twin({from})"))?;
+    let ctx = &g.ctx;
+    let sc = emitter_scene(from, extra, rate);
+    let sim = SimParams::from_scene(&sc);
+    let fp = FrameParams::from_scene(&sc, 5);
+    assert!(fp.emitters[0].blend.x > 0.0 && fp.emitters[0].blend.y != fp.emitters[0].blend.z);
+    let m = EmitMesh::new(&sc, 0);
+    let n = sim.n_markers as usize;
+    let rp = RangeParams {
+        first: 0,
+        len: n as u32,
+        group_base: 0,
+    };
+    let pos = twin::upload(ctx, "pos", &vec![Vec4::splat(f32::NAN); n]).unwrap();
+    let vel = twin::upload(ctx, "vel", &vec![Vec4::splat(f32::NAN); n]).unwrap();
+    let pipes = MeshPipelines::new(ctx).unwrap();
+    EmitMeshBinds {
+        sim: w(&u(ctx, &sim)),
+        frame: w(&u(ctx, &fp)),
+        rp: w(&u(ctx, &rp)),
+        em: w(&u(ctx, &m.params)),
+        keys: w(&twin::upload(ctx, "keys", &m.keys).unwrap()),
+        tris: w(&twin::upload(ctx, "tris", &m.tris).unwrap()),
+        topo: w(&twin::upload(ctx, "topo", &m.topo).unwrap()),
+        nodes: w(&twin::upload(ctx, "nodes", &m.nodes).unwrap()),
+        cdf: w(&twin::upload(ctx, "cdf", &m.cdf).unwrap()),
+        positions: w(&pos),
+        velocities: w(&vel),
+    }
+    .run(ctx, &pipes.emit_mesh, fp.emit[0].y as usize)
+    .unwrap();
+    let (mut cp, mut cv) = (vec![Vec4::splat(f32::NAN); n], vec![Vec4::splat(f32::NAN); n]);
+    emit_mesh(
+        &sim, &fp, &rp, &m.params, &m.keys, &m.tris, &m.topo, &m.nodes, &m.cdf, &mut cp, &mut cv,
+    );
+    let gp: Vec<Vec4> = twin::read(ctx, &pos, n).unwrap();
+    let gv: Vec<Vec4> = twin::read(ctx, &vel, n).unwrap();
+    let r = fp.emit[0];
+    let live = r.x as usize..(r.x + r.y) as usize;
+    assert_eq!(live.len() as u64, rate);
+    // Only this frame's slots are written.
+    assert!(gp[..live.start].iter().chain(&gp[live.end..]).all(|p| p.x.is_nan()));
+    assert!(cp[live.clone()].iter().all(|p| p.is_finite()));
+    twin::assert_close_abs(
+        &format!("{from}: new markers' velocities"),
+        &gv[live.clone()],
+        &cv[live.clone()],
+        1e-5,
+    );
+    Some((gp[live.clone()].to_vec(), cp[live].to_vec(), sc, fp))
+}
+
+#[test]
+fn emit_mesh_surface_matches_twin_and_lies_on_the_blended_mesh() {
+    let Some((gp, cp, sc, fp)) = emit_mesh_twin("surface", "normal_speed = 0.5", 100_000) else {
+        return;
+    };
+    twin::assert_close_abs("surface emission", &gp, &cp, 1e-5);
+    // On the blended, posed mesh: within rounding of one of its triangles.
+    let m = sc.emitters[0].loaded.clone().unwrap();
+    let (a, b, wt) = m.blend(5);
+    let keys = m.slots();
+    let nv = m.mesh.positions.len();
+    let f = fp.emitters[0];
+    let world: Vec<Vec3> = (0..nv)
+        .map(|v| {
+            let (ka, kb) = (keys[a as usize * nv + v].xyz(), keys[b as usize * nv + v].xyz());
+            wisp::sim::stages::emit::emitter_to_world(&f, ka + (kb - ka) * wt)
+        })
+        .collect();
+    for p in cp.iter().step_by(997) {
+        let d2 = m
+            .mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                bvh::tri_dist2(
+                    p.xyz(),
+                    world[t[0] as usize],
+                    world[t[1] as usize],
+                    world[t[2] as usize],
+                )
+            })
+            .fold(f32::INFINITY, f32::min);
+        assert!(d2.sqrt() < 1e-5, "a surface marker {} from the mesh", d2.sqrt());
+    }
+}
+
+#[test]
+fn emit_mesh_volume_matches_twin() {
+    let Some((gp, cp, _, _)) = emit_mesh_twin("volume", "", 20_000) else {
+        return;
+    };
+    let differ = gp
+        .iter()
+        .zip(&cp)
+        .filter(|(a, b)| (a.xyz() - b.xyz()).abs().max_element() > 1e-5)
+        .count();
+    assert!(
+        differ <= gp.len() / 2000,
+        "{differ} of {} volume markers differ",
+        gp.len()
+    );
+}
+
+/// emit_velocity against its twin: integer sums, exact.
+#[test]
+fn emit_velocity_matches_twin_exactly() {
+    use wisp::sim::stages::emit::{emit_velocity, EmitVelBinds, EmitVelParams, VelPipelines};
+    let Some(g) = common::gpu("emit_velocity_matches_twin_exactly") else {
+        return;
+    };
+    let ctx = &g.ctx;
+    let sc = emitter_scene("surface", "normal_speed = 0.5", 50_000);
+    let sim = SimParams::from_scene(&sc);
+    let fp = FrameParams::from_scene(&sc, 3);
+    let ev = EmitVelParams::from_scene(&sc);
+    let n = sim.n_markers as usize;
+    let rp = RangeParams {
+        first: 0,
+        len: n as u32,
+        group_base: 0,
+    };
+    let positions = common::points(3, n, -1.3, 1.3);
+    let velocities = common::points(4, n, -0.75, 0.75);
+    let cells = sim.grid().n_cells();
+    let grid = twin::upload(ctx, "emit_vel", &vec![glam::IVec4::ZERO; cells]).unwrap();
+    EmitVelBinds {
+        sim: w(&u(ctx, &sim)),
+        frame: w(&u(ctx, &fp)),
+        rp: w(&u(ctx, &rp)),
+        ev: w(&u(ctx, &ev)),
+        positions: w(&twin::upload(ctx, "pos", &positions).unwrap()),
+        velocities: w(&twin::upload(ctx, "vel", &velocities).unwrap()),
+        emit_vel: w(&grid),
+    }
+    .run(
+        ctx,
+        &VelPipelines::new(ctx).unwrap().emit_velocity,
+        fp.emit_count() as usize,
+    )
+    .unwrap();
+    let mut c = vec![glam::IVec4::ZERO; cells];
+    emit_velocity(&sim, &fp, &rp, &ev, &positions, &velocities, &mut c);
+    let gv: Vec<glam::IVec4> = twin::read(ctx, &grid, cells).unwrap();
+    assert_eq!(gv, c);
+    // Points outside the grid are not counted; the rest are, once each.
+    let counted: i32 = c.iter().map(|e| e.w).sum();
+    assert!(counted > 0 && (counted as u32) < fp.emit_count(), "{counted}");
+}

@@ -186,6 +186,22 @@ fn dart_throwing_places_the_same_control_particles() {
     let cpos = twin::upload(ctx, "cpos", &vec![Vec4::splat(f32::NAN); n]).unwrap();
     let cvel = twin::upload(ctx, "cvel", &vec![Vec4::ONE; n]).unwrap();
     let scan = ScanPlan::new(&g.prims, &offsets, max as u64).unwrap();
+    // New smoke's velocity sums (a moving emitter's): a count in half the
+    // cells, so some placed particles start moving and some at rest.
+    let ev = wisp::sim::stages::emit::EmitVelParams {
+        scale: 4096.0,
+        inv_scale: 1.0 / 4096.0,
+        limit: 1 << 20,
+    };
+    let mut rs = wisp::rng::Stream::new(11, 0);
+    let c_ev: Vec<glam::IVec4> = (0..grid.n_cells())
+        .map(|_| {
+            let c = (rs.next_u32() % 4) as i32 - 1;
+            let mut v = || (rs.next_u32() % 20001) as i32 - 10000;
+            glam::IVec4::new(v(), v(), v(), c.max(0))
+        })
+        .collect();
+    let evg = twin::upload(ctx, "emit_vel", &c_ev).unwrap();
     PotentialBinds {
         sim: w(&u(ctx, &sim)),
         density: w(&cd),
@@ -236,6 +252,8 @@ fn dart_throwing_places_the_same_control_particles() {
             ctrl_pos: w(&cpos),
             ctrl_vel: w(&cvel),
             potential: w(&pot),
+            ev: w(&u(ctx, &ev)),
+            emit_vel: w(&evg),
         }
         .run(ctx, &pp.commit, bp.count as usize)
         .unwrap();
@@ -267,6 +285,8 @@ fn dart_throwing_places_the_same_control_particles() {
             &mut c_pos,
             &mut c_vel,
             &mut c_pot,
+            &ev,
+            &c_ev,
         );
         let before = c_counters[0];
         count_add(&cparams, &[total], &mut c_counters);
@@ -286,6 +306,17 @@ fn dart_throwing_places_the_same_control_particles() {
     let gp: Vec<Vec4> = twin::read(ctx, &cpos, n).unwrap();
     assert!(same_nan_pattern(&gp, &c_pos));
     twin::assert_close_abs("placed control particles", &gp, &c_pos, 1e-6);
+    let gv: Vec<Vec4> = twin::read(ctx, &cvel, n).unwrap();
+    twin::assert_close_abs("placed control velocities (new smoke's mean)", &gv, &c_vel, 1e-6);
+    let moving = c_vel[..c_counters[0] as usize]
+        .iter()
+        .filter(|v| **v != Vec4::ZERO)
+        .count();
+    assert!(
+        moving > 0 && moving < c_counters[0] as usize,
+        "{moving} of {} placed particles start moving",
+        c_counters[0]
+    );
     // The test covers both acceptance and the cap: the first batch accepts
     // darts, the count ends at N, and some batch accepted more than the room
     // left (so the cap, not the darts, stopped it).

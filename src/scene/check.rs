@@ -119,7 +119,7 @@ impl Scene {
         Ok(grid)
     }
 
-    fn check_emitters(&self, grid: &Grid) -> Result<()> {
+    fn check_emitters(&mut self, grid: &Grid) -> Result<()> {
         let g = Some(grid);
         let room = (grid.origin, grid.max_corner());
         let n = self.emitters.len();
@@ -132,54 +132,8 @@ impl Scene {
                 ),
             ));
         }
-        for (i, e) in self.emitters.iter().enumerate() {
-            let key = |k: &Key| k.at(&[i]);
-            self.vec3(&spec::EMITTER_CENTER, &[i], e.center, g)?;
-            self.int(&spec::EMITTER_MARKERS, &[i], e.markers, g)?;
-            if let Some(c) = e.color {
-                self.vec3(&spec::EMITTER_COLOR, &[i], c, g)?;
-            }
-            let half = match e.shape {
-                EmitterShape::Box => {
-                    let s = e
-                        .size
-                        .ok_or_else(|| self.err(key(&spec::EMITTER_SIZE), "a box emitter needs size = [x, y, z]"))?;
-                    self.vec3(&spec::EMITTER_SIZE, &[i], s, g)?;
-                    if e.radius.is_some() {
-                        return Err(self.err(key(&spec::EMITTER_RADIUS), "a box emitter takes size, not radius"));
-                    }
-                    Vec3::from_array(s) * 0.5
-                }
-                EmitterShape::Sphere => {
-                    let r = e
-                        .radius
-                        .ok_or_else(|| self.err(key(&spec::EMITTER_RADIUS), "a sphere emitter needs radius"))?;
-                    self.float(&spec::EMITTER_RADIUS, &[i], r, g)?;
-                    if e.size.is_some() {
-                        return Err(self.err(key(&spec::EMITTER_SIZE), "a sphere emitter takes radius, not size"));
-                    }
-                    Vec3::splat(r)
-                }
-            };
-            let c = Vec3::from_array(e.center);
-            if !inside((c - half, c + half), room) {
-                return Err(self.err(
-                    key(&spec::EMITTER_CENTER),
-                    format!(
-                        "the emitter reaches outside the domain (domain.min .. domain.max: {} .. {})",
-                        room.0, room.1
-                    ),
-                ));
-            }
-            if e.start_frame >= self.frames {
-                return Err(self.err(
-                    key(&spec::EMITTER_START_FRAME),
-                    format!(
-                        "{} is not before the last frame (frames = {})",
-                        e.start_frame, self.frames
-                    ),
-                ));
-            }
+        for i in 0..n {
+            self.check_emitter(i, grid, room)?;
         }
         let total = self.total_markers();
         if self.int(&spec::EMITTER_MARKERS, &[0], total, g).is_err() {
@@ -188,6 +142,221 @@ impl Scene {
                 format!("{total} markers in all: at most {}", spec::MAX_MARKERS),
             ));
         }
+        Ok(())
+    }
+
+    /// Emitter `i`: its shape's keys, its velocities, a mesh emitter's mesh
+    /// and keyframes, and that it lies in the domain.
+    fn check_emitter(&mut self, i: usize, grid: &Grid, room: (Vec3, Vec3)) -> Result<()> {
+        use spec::*;
+        let g = Some(grid);
+        let e = &self.emitters[i];
+        let key = |k: &Key| k.at(&[i]);
+        self.int(&EMITTER_MARKERS, &[i], e.markers, g)?;
+        if let Some(c) = e.color {
+            self.vec3(&EMITTER_COLOR, &[i], c, g)?;
+        }
+        if let Some(v) = e.velocity {
+            self.vec3(&EMITTER_VELOCITY, &[i], v, g)?;
+        }
+        let from = e.from_or_default();
+        if let Some(s) = e.normal_speed {
+            self.float(&EMITTER_NORMAL_SPEED, &[i], s, g)?;
+            if from != super::EmitFrom::Surface {
+                return Err(self.err(
+                    key(&EMITTER_NORMAL_SPEED),
+                    "only a surface emitter (shape = \"mesh\", from = \"surface\") has a normal to move along",
+                ));
+            }
+        }
+        let shape = e.shape.name();
+        // Keys of the mesh shape are a mistake on a box or sphere, and the reverse.
+        let mesh_keys: [(&Key, bool); 4] = [
+            (&EMITTER_MESH, e.mesh.is_some()),
+            (&EMITTER_MESH_KEYFRAME, !e.mesh_keyframes.is_empty()),
+            (&EMITTER_KEYFRAME, !e.keyframes.is_empty()),
+            (&EMITTER_FROM, e.from == Some(super::EmitFrom::Surface)),
+        ];
+        if e.shape != EmitterShape::Mesh {
+            if let Some((k, _)) = mesh_keys.iter().find(|(_, given)| *given) {
+                let why = if k.key == EMITTER_FROM.key {
+                    format!("\"surface\", but a {shape} emitter has no faces to emit from: surface emission is for mesh emitters (shape = \"mesh\"); a {shape} emits from its volume")
+                } else {
+                    format!(
+                        "a {shape} emitter has no {}: that key is for mesh emitters (shape = \"mesh\")",
+                        k.name()
+                    )
+                };
+                return Err(self.err(key(k), why));
+            }
+        }
+        let half = match e.shape {
+            EmitterShape::Box => {
+                let s = e
+                    .size
+                    .ok_or_else(|| self.err(key(&EMITTER_SIZE), "a box emitter needs size = [x, y, z]"))?;
+                self.vec3(&EMITTER_SIZE, &[i], s, g)?;
+                if e.radius.is_some() {
+                    return Err(self.err(key(&EMITTER_RADIUS), "a box emitter takes size, not radius"));
+                }
+                Some(Vec3::from_array(s) * 0.5)
+            }
+            EmitterShape::Sphere => {
+                let r = e
+                    .radius
+                    .ok_or_else(|| self.err(key(&EMITTER_RADIUS), "a sphere emitter needs radius"))?;
+                self.float(&EMITTER_RADIUS, &[i], r, g)?;
+                if e.size.is_some() {
+                    return Err(self.err(key(&EMITTER_SIZE), "a sphere emitter takes radius, not size"));
+                }
+                Some(Vec3::splat(r))
+            }
+            EmitterShape::Mesh => {
+                for (k, given) in [(&EMITTER_SIZE, e.size.is_some()), (&EMITTER_RADIUS, e.radius.is_some())] {
+                    if given {
+                        return Err(self.err(
+                            key(k),
+                            format!("a mesh emitter has no {}: its mesh's own size is used (scale it with [[emitter.keyframe]] scale)", k.name()),
+                        ));
+                    }
+                }
+                if e.center.is_some() {
+                    return Err(self.err(
+                        key(&EMITTER_CENTER),
+                        "a mesh emitter has no center: it sits at its OBJ's own coordinates; move it with [[emitter.keyframe]] position",
+                    ));
+                }
+                None
+            }
+        };
+        if let Some(half) = half {
+            let c = e.center.ok_or_else(|| {
+                self.err(
+                    key(&EMITTER_CENTER),
+                    format!("a {shape} emitter needs center = [x, y, z]"),
+                )
+            })?;
+            self.vec3(&EMITTER_CENTER, &[i], c, g)?;
+            let c = Vec3::from_array(c);
+            if !inside((c - half, c + half), room) {
+                return Err(self.err(
+                    key(&EMITTER_CENTER),
+                    format!(
+                        "the emitter reaches outside the domain (domain.min .. domain.max: {} .. {})",
+                        room.0, room.1
+                    ),
+                ));
+            }
+        }
+        if e.start_frame >= self.frames {
+            return Err(self.err(
+                key(&EMITTER_START_FRAME),
+                format!(
+                    "{} is not before the last frame (frames = {})",
+                    e.start_frame, self.frames
+                ),
+            ));
+        }
+        if e.shape == EmitterShape::Mesh {
+            self.check_mesh_emitter(i, grid, room)?;
+        }
+        Ok(())
+    }
+
+    /// Mesh emitter `i`: its keyframes, its mesh loaded (an inside for volume
+    /// emission), and its posed box inside the domain on every frame it emits.
+    fn check_mesh_emitter(&mut self, i: usize, grid: &Grid, room: (Vec3, Vec3)) -> Result<()> {
+        use spec::*;
+        let g = Some(grid);
+        let e = &self.emitters[i];
+        for (j, kf) in e.keyframes.iter().enumerate() {
+            if j > 0 && kf.frame <= e.keyframes[j - 1].frame {
+                return Err(self.err(
+                    EMITTER_KEYFRAME_FRAME.at(&[i, j]),
+                    "keyframes must be in increasing frame order",
+                ));
+            }
+            self.vec3(&EMITTER_KEYFRAME_POSITION, &[i, j], kf.position, g)?;
+            self.vec3(&EMITTER_KEYFRAME_ROTATION, &[i, j], kf.rotation, g)?;
+            self.float(&EMITTER_KEYFRAME_SCALE, &[i, j], kf.scale, g)?;
+        }
+        let Some(rel) = &e.mesh else {
+            return Err(self.err(
+                EMITTER_MESH.at(&[i]),
+                "a mesh emitter needs mesh = \"file.obj\" (relative to the scene file)",
+            ));
+        };
+        let mut keys = Vec::new();
+        for (j, k) in e.mesh_keyframes.iter().enumerate() {
+            if j > 0 && k.frame <= e.mesh_keyframes[j - 1].frame {
+                return Err(self.err(
+                    EMITTER_MESH_KEYFRAME_FRAME.at(&[i, j]),
+                    "mesh keyframes must be in increasing frame order",
+                ));
+            }
+            keys.push((k.frame, self.resolve(&k.file)));
+        }
+        let path = self.resolve(rel);
+        let as_scene = |k: String, e: WispError| match e {
+            WispError::Io { path, source } => self.err(k, format!("cannot read {}: {source}", path.display())),
+            other => self.err(k, other.to_string()),
+        };
+        let loaded = crate::mesh::target::TargetMesh::load(&path, &keys).map_err(|err| {
+            let bad = match &err {
+                WispError::Io { path: p, .. } | WispError::Mesh { file: p, .. } => {
+                    keys.iter().position(|(_, k)| k == p)
+                }
+                _ => None,
+            };
+            match bad {
+                Some(j) => as_scene(EMITTER_MESH_KEYFRAME_FILE.at(&[i, j]), err),
+                None => as_scene(EMITTER_MESH.at(&[i]), err),
+            }
+        })?;
+        if e.from_or_default() == super::EmitFrom::Volume {
+            let r = &loaded.mesh.report;
+            if let Some(slot) = crate::sim::stages::emit::without_inside(&loaded) {
+                let which = if slot == 0 {
+                    "the mesh".to_string()
+                } else {
+                    format!("mesh keyframe {} ({})", slot - 1, keys[slot - 1].1.display())
+                };
+                return Err(self.err(
+                    EMITTER_FROM.at(&[i]),
+                    format!(
+                        "\"volume\" (the default), but {which} is not closed enough to have an inside: its generalized \
+                         winding number is below 1/2 everywhere in its box ({} boundary edges in {} hole(s)); close it, \
+                         or emit from its faces with from = \"surface\"",
+                        r.boundary_edges, r.holes
+                    ),
+                ));
+            }
+        }
+        // The posed box of every keyframe's vertices (a blend stays within
+        // both ends' boxes) on every frame it emits.
+        let local = loaded.local_bounds();
+        let last = self.frames;
+        for f in e.start_frame..last {
+            if f > e.start_frame && self.emission(i, f).1 == 0 {
+                break;
+            }
+            let (wlo, whi) = super::pose::world_box(local, &e.pose(f));
+            if !inside((wlo, whi), room) {
+                let k = if e.keyframes.is_empty() {
+                    EMITTER_MESH.at(&[i])
+                } else {
+                    EMITTER_KEYFRAME.at(&[i])
+                };
+                return Err(self.err(
+                    k,
+                    format!(
+                        "at frame {f} the emitter's mesh reaches outside the domain (domain.min .. domain.max: {} .. {}; its box is {wlo} .. {whi})",
+                        room.0, room.1
+                    ),
+                ));
+            }
+        }
+        self.emitters[i].loaded = Some(std::sync::Arc::new(loaded));
         Ok(())
     }
 

@@ -108,17 +108,75 @@ pub enum EmitterShape {
     Box,
     /// `"sphere"`: a ball of `radius`.
     Sphere,
+    /// `"mesh"`: the triangle mesh `mesh`, inside it (by its generalized
+    /// winding number) or on its faces (`from`).
+    Mesh,
 }
 
-/// One `[[emitter]]` table: markers placed at random in a box or a ball.
+impl EmitterShape {
+    /// The value as a scene file writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            EmitterShape::Box => "box",
+            EmitterShape::Sphere => "sphere",
+            EmitterShape::Mesh => "mesh",
+        }
+    }
+}
+
+/// Where a mesh emitter places its markers (`emitter[].from`).
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum EmitFrom {
+    /// `"volume"`: uniformly inside (the default).
+    #[default]
+    Volume,
+    /// `"surface"`: on the faces, area-weighted.
+    Surface,
+}
+
+/// One `[[emitter.keyframe]]` table: a mesh emitter's rigid pose at a frame,
+/// interpolated between keyframes exactly as a target's.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EmitterKeyframe {
+    /// The frame this pose is reached (strictly increasing within an emitter).
+    pub frame: u32,
+    /// Where the mesh's own origin goes (finite).
+    #[serde(default = "d_position", deserialize_with = "de::vec3")]
+    pub position: [f32; 3],
+    /// Euler angles in degrees, applied x, then y, then z.
+    #[serde(default = "d_rotation", deserialize_with = "de::vec3")]
+    pub rotation: [f32; 3],
+    /// Uniform scale, greater than 0 and at most 100.
+    #[serde(default = "d_scale")]
+    pub scale: f32,
+}
+
+impl EmitterKeyframe {
+    /// As a target keyframe (strength 1), to share its interpolation.
+    pub fn as_target(&self) -> Keyframe {
+        Keyframe {
+            frame: self.frame,
+            position: self.position,
+            rotation: self.rotation,
+            scale: self.scale,
+            strength: d_strength(),
+        }
+    }
+}
+
+/// One `[[emitter]]` table: markers placed at random in a box, a ball, or a
+/// mesh's volume or faces.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Emitter {
     /// The volume markers are placed in.
     pub shape: EmitterShape,
-    /// Centre of the volume (finite).
-    #[serde(deserialize_with = "de::vec3")]
-    pub center: [f32; 3],
+    /// Centre of the volume (finite); box and sphere only (a mesh emitter
+    /// sits at its OBJ's own coordinates, moved by its keyframes).
+    #[serde(default, deserialize_with = "de::opt_vec3")]
+    pub center: Option<[f32; 3]>,
     /// Box: full extents (not half extents), each positive.
     #[serde(default, deserialize_with = "de::opt_vec3")]
     pub size: Option<[f32; 3]>,
@@ -140,6 +198,46 @@ pub struct Emitter {
     /// ([`Scene::colored`]).
     #[serde(default, deserialize_with = "de::opt_vec3")]
     pub color: Option<[f32; 3]>,
+    /// Initial velocity of its new smoke (domain units per second); absent: at rest.
+    #[serde(default, deserialize_with = "de::opt_vec3")]
+    pub velocity: Option<[f32; 3]>,
+    /// Surface emitters: initial speed along the outward normal (≥ 0).
+    #[serde(default)]
+    pub normal_speed: Option<f32>,
+    /// Mesh emitters: the OBJ file (relative to the scene file).
+    #[serde(default)]
+    pub mesh: Option<PathBuf>,
+    /// Mesh emitters: inside the mesh or on its faces.
+    #[serde(default)]
+    pub from: Option<EmitFrom>,
+    /// Mesh emitters: keyframed vertex positions (a deforming mesh).
+    #[serde(default, rename = "mesh_keyframe", deserialize_with = "de::tables")]
+    pub mesh_keyframes: Vec<MeshKeyframe>,
+    /// Mesh emitters: the rigid pose over time; none: the OBJ's own coordinates.
+    #[serde(default, rename = "keyframe", deserialize_with = "de::tables")]
+    pub keyframes: Vec<EmitterKeyframe>,
+    /// The loaded mesh (mesh emitters), filled in by the scene check.
+    #[serde(skip)]
+    pub loaded: Option<std::sync::Arc<crate::mesh::target::TargetMesh>>,
+}
+
+impl Emitter {
+    /// Where the mesh of a mesh emitter is at `frame` (its keyframes
+    /// interpolated as a target's are; none: the identity).
+    pub fn pose(&self, frame: u32) -> Pose {
+        let k: Vec<Keyframe> = self.keyframes.iter().map(EmitterKeyframe::as_target).collect();
+        pose::pose_at(&k, frame)
+    }
+
+    /// `from`, its default filled in.
+    pub fn from_or_default(&self) -> EmitFrom {
+        self.from.unwrap_or_default()
+    }
+
+    /// Whether its new smoke starts moving (`velocity` or `normal_speed` given non-zero).
+    pub fn moves(&self) -> bool {
+        self.velocity.is_some_and(|v| v != [0.0; 3]) || self.normal_speed.is_some_and(|s| s != 0.0)
+    }
 }
 
 /// The advection integrator (`integrator`): the paper's second-order
@@ -817,6 +915,11 @@ impl Scene {
             cell,
             dims: dims.min(UVec3::splat(crate::grid::MAX_DIM)),
         }
+    }
+
+    /// Whether some emitter is a mesh (`shape = "mesh"`).
+    pub fn has_mesh_emitter(&self) -> bool {
+        self.emitters.iter().any(|e| e.shape == EmitterShape::Mesh)
     }
 
     /// Whether the markers carry colours: some `[[emitter]]` has a `color`.

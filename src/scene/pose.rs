@@ -137,32 +137,38 @@ impl Target {
 
     /// The keyframed pose at `frame` (linear in position and scale, slerp in rotation).
     pub fn pose(&self, frame: u32) -> Pose {
-        let k = &self.keyframes;
-        let pose_of = Keyframe::pose;
-        if k.is_empty() {
-            return Pose {
-                position: Vec3::ZERO,
-                rotation: Quat::IDENTITY,
-                scale: 1.0,
-            };
-        }
-        // The first keyframe at or after `frame` (a binary search: the scene
-        // check poses every frame, and a scene may have many keyframes).
-        let j = k.partition_point(|kf| kf.frame < frame);
-        if j == 0 {
-            return pose_of(&k[0]);
-        }
-        if j == k.len() {
-            return pose_of(&k[j - 1]);
-        }
-        let (w0, w1) = (&k[j - 1], &k[j]);
-        let t = (frame - w0.frame) as f32 / (w1.frame - w0.frame) as f32;
-        let (a, b) = (pose_of(w0), pose_of(w1));
-        Pose {
-            position: a.position.lerp(b.position, t),
-            rotation: a.rotation.slerp(b.rotation, t),
-            scale: a.scale + (b.scale - a.scale) * t,
-        }
+        pose_at(&self.keyframes, frame)
+    }
+}
+
+/// The pose of keyframes `k` (increasing frames) at `frame`: position and
+/// scale linear, rotation by slerp, held before the first and after the last;
+/// none: the identity. Targets' and mesh emitters' poses.
+pub(super) fn pose_at(k: &[Keyframe], frame: u32) -> Pose {
+    let pose_of = Keyframe::pose;
+    if k.is_empty() {
+        return Pose {
+            position: Vec3::ZERO,
+            rotation: Quat::IDENTITY,
+            scale: 1.0,
+        };
+    }
+    // The first keyframe at or after `frame` (a binary search: the scene
+    // check poses every frame, and a scene may have many keyframes).
+    let j = k.partition_point(|kf| kf.frame < frame);
+    if j == 0 {
+        return pose_of(&k[0]);
+    }
+    if j == k.len() {
+        return pose_of(&k[j - 1]);
+    }
+    let (w0, w1) = (&k[j - 1], &k[j]);
+    let t = (frame - w0.frame) as f32 / (w1.frame - w0.frame) as f32;
+    let (a, b) = (pose_of(w0), pose_of(w1));
+    Pose {
+        position: a.position.lerp(b.position, t),
+        rotation: a.rotation.slerp(b.rotation, t),
+        scale: a.scale + (b.scale - a.scale) * t,
     }
 }
 

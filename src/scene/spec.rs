@@ -763,18 +763,22 @@ pub const DOMAIN_CELLS: Key = Key {
 
 // ---- [[emitter]] ----
 
-/// `emitter[].shape`: the volume markers are placed in, `"box"` or `"sphere"`;
-/// required.
+/// `emitter[].shape`: the volume markers are placed in, `"box"`, `"sphere"`
+/// or `"mesh"`; required.
 pub const EMITTER_SHAPE: Key = Key {
     key: "emitter[].shape",
-    ty: "`\"box\"` or `\"sphere\"`",
-    doc: "The volume markers are placed in.",
+    ty: "`\"box\"`, `\"sphere\"` or `\"mesh\"`",
+    doc: "The volume markers are placed in; a mesh emitter places them inside its `mesh` or on its faces (see [Mesh emitters](#mesh-emitters)).",
     ..K
 };
-/// `emitter[].center`: centre of the volume, finite; required.
+/// `emitter[].center`: centre of the volume, finite; required for a box or
+/// sphere, not allowed for a mesh.
 pub const EMITTER_CENTER: Key = Key {
     key: "emitter[].center",
     ty: "`[f, f, f]`",
+    default: Def::Text("none"),
+    when:
+        "box, sphere: *required*; mesh: not allowed (it sits at its OBJ's coordinates, moved by `[[emitter.keyframe]]`)",
     valid: FINITE,
     doc: "Centre of the volume.",
     ..K
@@ -841,6 +845,125 @@ pub const EMITTER_COLOR: Key = Key {
     valid: UNIT,
     part: "channel",
     doc: "RGB every marker of this emitter carries for the whole run (stored as 8 bits a channel). Any emitter with a `color` makes the scene coloured: frames draw each marker in its colour, the PLY gains `red`, `green`, `blue`, and `[export] vdb_color` may write a `color` grid (see [Colour](#colour)).",
+    ..K
+};
+
+/// Largest emitter speed (`velocity`'s length, `normal_speed`), domain units per second.
+pub const MAX_EMIT_SPEED: f64 = 1e4;
+
+/// `emitter[].velocity`: initial velocity of the new smoke; default at rest.
+pub const EMITTER_VELOCITY: Key = Key {
+    key: "emitter[].velocity",
+    ty: "`[f, f, f]`",
+    default: Def::Vec3([0.0; 3]),
+    valid: from_to(-MAX_EMIT_SPEED, MAX_EMIT_SPEED),
+    unit: "(domain units per second)",
+    doc: "Initial velocity of this emitter's new smoke: its markers' and the control particles placed among them (see [How an emitter's velocity enters](#how-an-emitters-velocity-enters)).",
+    ..K
+};
+/// `emitter[].normal_speed`: surface emitters' initial speed along the
+/// outward normal, 0 to 10⁴; default 0.
+pub const EMITTER_NORMAL_SPEED: Key = Key {
+    key: "emitter[].normal_speed",
+    ty: "float",
+    default: Def::Float(0.0),
+    when: "`from = \"surface\"` only",
+    valid: from_to(0.0, MAX_EMIT_SPEED),
+    unit: "(domain units per second)",
+    doc: "Initial speed of the new smoke along the face's outward normal, added to `velocity`.",
+    ..K
+};
+/// `emitter[].mesh`: the OBJ of a mesh emitter; required for a mesh.
+pub const EMITTER_MESH: Key = Key {
+    key: "emitter[].mesh",
+    ty: "string (path)",
+    default: Def::Text("none"),
+    when: "mesh: *required*; box, sphere: not allowed",
+    valid: Valid::Text("an OBJ file with at least one non-degenerate face, vertices finite and within ±10⁹; for `from = \"volume\"`, closed enough to have an inside"),
+    doc: "The mesh, relative to the scene file's directory (or absolute). Its coordinates are the domain's unless `[[emitter.keyframe]]` moves it.",
+    ..K
+};
+/// `emitter[].from`: `"volume"` (default) or `"surface"`; mesh emitters only.
+pub const EMITTER_FROM: Key = Key {
+    key: "emitter[].from",
+    ty: "`\"volume\"` or `\"surface\"`",
+    default: Def::Word("volume"),
+    when: "`\"surface\"`: mesh only (a box or sphere has no faces)",
+    doc: "`volume`: uniformly inside the mesh, by its generalized winding number; `surface`: on its faces, area-weighted.",
+    ..K
+};
+/// `[[emitter.mesh_keyframe]]`: a mesh emitter's vertex positions over time.
+pub const EMITTER_MESH_KEYFRAME: Key = Key {
+    key: "emitter[].mesh_keyframe",
+    ty: "array of tables",
+    default: Def::Text("none"),
+    when: "mesh only",
+    valid: Valid::Text("see [below](#emittermesh_keyframe)"),
+    doc: "Vertex positions over time: a deforming mesh, blended linearly between keyframes as a mesh target's.",
+    ..K
+};
+/// `[[emitter.keyframe]]`: a mesh emitter's rigid pose over time.
+pub const EMITTER_KEYFRAME: Key = Key {
+    key: "emitter[].keyframe",
+    ty: "array of tables",
+    default: Def::Text("none: the OBJ's own coordinates"),
+    when: "mesh only",
+    valid: Valid::Text("see [below](#emitterkeyframe)"),
+    doc: "The mesh's pose over time, interpolated as a target's.",
+    ..K
+};
+
+// ---- [[emitter.mesh_keyframe]], [[emitter.keyframe]] ----
+
+/// `emitter[].mesh_keyframe[].frame`: strictly increasing; required.
+pub const EMITTER_MESH_KEYFRAME_FRAME: Key = Key {
+    key: "emitter[].mesh_keyframe[].frame",
+    ty: "integer (u32)",
+    valid: Valid::Text("strictly increasing within an emitter"),
+    doc: "The frame these positions are reached.",
+    ..K
+};
+/// `emitter[].mesh_keyframe[].file`: the OBJ of the vertex positions at that frame.
+pub const EMITTER_MESH_KEYFRAME_FILE: Key = Key {
+    key: "emitter[].mesh_keyframe[].file",
+    ty: "string (path)",
+    valid: Valid::Text("an OBJ with the emitter mesh's vertices (as many `v` lines) and faces"),
+    doc: "The vertex positions at that frame (relative to the scene file). Only positions may differ from `mesh`.",
+    ..K
+};
+/// `emitter[].keyframe[].frame`: strictly increasing; required.
+pub const EMITTER_KEYFRAME_FRAME: Key = Key {
+    key: "emitter[].keyframe[].frame",
+    ty: "integer (u32)",
+    valid: Valid::Text("strictly increasing within an emitter"),
+    doc: "The frame this pose is reached.",
+    ..K
+};
+/// `emitter[].keyframe[].position`: where the mesh's origin goes; default the origin.
+pub const EMITTER_KEYFRAME_POSITION: Key = Key {
+    key: "emitter[].keyframe[].position",
+    ty: "`[f, f, f]`",
+    default: Def::Vec3([0.0; 3]),
+    valid: FINITE,
+    doc: "Where the mesh's own origin goes.",
+    ..K
+};
+/// `emitter[].keyframe[].rotation`: Euler angles in degrees; default unrotated.
+pub const EMITTER_KEYFRAME_ROTATION: Key = Key {
+    key: "emitter[].keyframe[].rotation",
+    ty: "`[f, f, f]`",
+    default: Def::Vec3([0.0; 3]),
+    valid: FINITE,
+    doc: "Euler angles in **degrees**, applied about x first, then y, then z, as a target keyframe's.",
+    ..K
+};
+/// `emitter[].keyframe[].scale`: uniform scale, above 0 and at most 100; default 1.
+pub const EMITTER_KEYFRAME_SCALE: Key = Key {
+    key: "emitter[].keyframe[].scale",
+    ty: "float",
+    default: Def::Float(1.0),
+    valid: above_to(0.0, 100.0),
+    doc: "Uniform scale of the mesh.",
     ..K
 };
 
@@ -1874,6 +1997,18 @@ pub static ALL: &[&Key] = &[
     &EMITTER_START_FRAME,
     &EMITTER_RATE,
     &EMITTER_COLOR,
+    &EMITTER_VELOCITY,
+    &EMITTER_NORMAL_SPEED,
+    &EMITTER_MESH,
+    &EMITTER_FROM,
+    &EMITTER_MESH_KEYFRAME,
+    &EMITTER_KEYFRAME,
+    &EMITTER_MESH_KEYFRAME_FRAME,
+    &EMITTER_MESH_KEYFRAME_FILE,
+    &EMITTER_KEYFRAME_FRAME,
+    &EMITTER_KEYFRAME_POSITION,
+    &EMITTER_KEYFRAME_ROTATION,
+    &EMITTER_KEYFRAME_SCALE,
     &CONTROL_COUNT,
     &CONTROL_MARKER_RADIUS,
     &CONTROL_CONTROL_RADIUS,

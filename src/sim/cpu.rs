@@ -34,6 +34,10 @@ pub struct CpuSim {
     pub batches: Vec<BatchParams>,
     pub swaps: Vec<correspondence::SwapParams>,
     pub emitters: Vec<emit::EmitterGpu>,
+    /// The mesh emitters' buffers (scenes with a mesh emitter).
+    pub emit_meshes: Vec<emit::EmitMesh>,
+    /// The new smoke's velocity sums (scenes whose emitters give it a velocity).
+    pub emit_vel: Option<emit::VelCpu>,
     pub marker_pos: Vec<Vec4>,
     pub marker_vel: Vec<Vec4>,
     /// Marker colours (coloured scenes only; see `stages::color`).
@@ -86,6 +90,8 @@ impl CpuSim {
             batches: place::scene_batches(scene, &sim),
             swaps: correspondence::swap_batches_for(sim.n_controls, scene.control.swaps, scene.control.swap_pairs),
             emitters: emit::EmitterGpu::from_scene(scene),
+            emit_meshes: emit::EmitMesh::of_scene(scene),
+            emit_vel: emit::VelCpu::of_scene(scene, grid.n_cells()),
             marker_pos: try_vec("markers.pos", m, nan)?,
             marker_vel: try_vec("markers.prev_vel", m, Vec4::ZERO)?,
             marker_color: color::ColorCpu::new(scene, m)?,
@@ -162,6 +168,9 @@ impl CpuSim {
     pub fn step(&mut self, plan: &FramePlan) -> Result<StageTimes> {
         // Redistribution misses are per frame (zero when it does not run).
         self.misses = 0;
+        if let Some(v) = &mut self.emit_vel {
+            v.sums.fill(glam::IVec4::ZERO);
+        }
         let mut times = Vec::with_capacity(plan.stages.len());
         for s in &plan.stages {
             let t0 = Instant::now();

@@ -60,6 +60,10 @@ pub struct SimPipelines {
     pub core: Arc<CorePipelines>,
     pub mesh: Option<Arc<mesh_targets::Pipelines>>,
     pub color: Option<Arc<color::Pipelines>>,
+    /// Mesh emitters' pipeline (scenes with a `shape = "mesh"` emitter).
+    pub emit_mesh: Option<Arc<emit::MeshPipelines>>,
+    /// The new smoke's velocity sums (scenes whose emitters give it a velocity).
+    pub emit_vel: Option<Arc<emit::VelPipelines>>,
     pub switch: Option<Arc<target_switch::Pipelines>>,
     pub vortices: Option<Arc<vortices::Pipelines>>,
     pub removal: Option<Arc<vortex_removal::Pipelines>>,
@@ -79,6 +83,14 @@ impl SimPipelines {
             },
             color: match scene.colored() {
                 true => Some(ctx.cached(color::Pipelines::new)?),
+                false => None,
+            },
+            emit_mesh: match scene.has_mesh_emitter() {
+                true => Some(ctx.cached(emit::MeshPipelines::new)?),
+                false => None,
+            },
+            emit_vel: match emit::moves(scene) {
+                true => Some(ctx.cached(emit::VelPipelines::new)?),
                 false => None,
             },
             switch: match Stage::TargetSwitch.in_scene(scene) {
@@ -169,7 +181,14 @@ impl GpuSim {
         let sim = core.sim;
         let grid = sim.grid();
         let (pr, cp) = (&*pipes.prims, &*pipes.core);
-        let emit = emit::EmitGpu::new(ctx, &cp.emit, &core, scene)?;
+        let emit = emit::EmitGpu::new(
+            ctx,
+            &cp.emit,
+            pipes.emit_mesh.as_deref(),
+            pipes.emit_vel.as_deref(),
+            &core,
+            scene,
+        )?;
         let color = match &pipes.color {
             Some(p) => color::ColorGpu::new(ctx, p, &core, scene)?,
             None => None,
@@ -191,7 +210,16 @@ impl GpuSim {
             sim.n_controls,
             sim.control_radius_cells,
         )?;
-        let place = place::PlaceGpu::new(ctx, &cp.place, pr, &core, scene, &markers.blurred, &controls.blurred)?;
+        let place = place::PlaceGpu::new(
+            ctx,
+            &cp.place,
+            pr,
+            &core,
+            scene,
+            &markers.blurred,
+            &controls.blurred,
+            emit.velocity.as_ref(),
+        )?;
         let targets = targets::TargetsGpu::new(ctx, &cp.targets, pr, &core)?;
         let meshes = scene
             .targets
@@ -311,6 +339,7 @@ impl GpuSim {
         }
         enc.copy_buffer_to_buffer(&staging, 0, &self.core.frame_u, 0, bytes.len() as u64);
         enc.clear_buffer(&self.core.misses, 0, None);
+        self.emit.begin_frame(enc);
         Ok(())
     }
 
@@ -318,7 +347,13 @@ impl GpuSim {
     pub fn record_stage(&mut self, stage: Stage, fp: &FrameParams, enc: &mut wgpu::CommandEncoder) {
         let (pr, cp) = (&*self.pipes.prims, &*self.pipes.core);
         match stage {
-            Stage::Emit => self.emit.record(&cp.emit, enc, fp),
+            Stage::Emit => self.emit.record(
+                &cp.emit,
+                self.pipes.emit_mesh.as_deref(),
+                self.pipes.emit_vel.as_deref(),
+                enc,
+                fp,
+            ),
             Stage::Color => {
                 if let (Some(c), Some(p)) = (&self.color, &self.pipes.color) {
                     c.record(p, enc, fp);

@@ -80,6 +80,40 @@ pub struct FrameParams {
     pub forces: [Vec4; 16],
     /// Per force (4 a vector): the curl-noise pattern k of this frame.
     pub force_slices: [UVec4; 4],
+    /// Per emitter: a mesh emitter's pose and vertex blend at this frame
+    /// (zero for a box or sphere); see `stages::emit`.
+    pub emitters: [EmitterFrame; 8],
+}
+
+/// Mirrors WGSL `struct EmitterFrame`: a mesh emitter on one frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq, encase::ShaderType, bytemuck::Zeroable)]
+pub struct EmitterFrame {
+    /// Rotation matrix columns (xyz).
+    pub rot_x: Vec4,
+    pub rot_y: Vec4,
+    pub rot_z: Vec4,
+    /// Position (xyz) and uniform scale (w).
+    pub pos_scale: Vec4,
+    /// (blend weight w, vertex slot a, slot b, 0): the mesh is a + (b − a)·w.
+    pub blend: Vec4,
+}
+
+impl EmitterFrame {
+    /// Emitter `e` of `scene` at `frame` (zero unless a mesh emitter).
+    pub fn from_scene(scene: &Scene, e: usize, frame: u32) -> Self {
+        let em = &scene.emitters[e];
+        let Some(m) = &em.loaded else { return EmitterFrame::default() };
+        let pose = em.pose(frame);
+        let r = Mat3::from_quat(pose.rotation);
+        let (a, b, w) = m.blend(frame);
+        EmitterFrame {
+            rot_x: r.x_axis.extend(0.0),
+            rot_y: r.y_axis.extend(0.0),
+            rot_z: r.z_axis.extend(0.0),
+            pos_scale: pose.position.extend(pose.scale),
+            blend: Vec4::new(w, a as f32, b as f32, 0.0),
+        }
+    }
 }
 
 /// `FrameParams::strength_mode`: the paper's attraction, untouched.
@@ -302,6 +336,10 @@ impl FrameParams {
             strength_values,
             forces,
             force_slices,
+            emitters: std::array::from_fn(|e| match e < scene.emitters.len() {
+                true => EmitterFrame::from_scene(scene, e, frame),
+                false => EmitterFrame::default(),
+            }),
         }
     }
 

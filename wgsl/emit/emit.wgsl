@@ -4,10 +4,12 @@
 #include "shared/sim.wgsl"
 
 struct EmitterGpu {
-    // xyz centre, w: 0 box, 1 sphere.
+    // xyz centre, w: 0 box, 1 sphere, 2 mesh (emitted by emit_mesh.wgsl).
     center_kind: vec4<f32>,
     // Box: half extents; sphere: radius in x.
     half: vec4<f32>,
+    // xyz the new markers' velocity, w the normal speed (surface emitters).
+    velocity: vec4<f32>,
 }
 
 @group(0) @binding(0) var<uniform> sim: SimParams;
@@ -31,6 +33,9 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         return;
     }
     let src = emitters[em.z];
+    if (src.center_kind.w > 1.5) {
+        return;
+    }
     let h = wisp_hash(sim.seed, 0u, 1u, g);
     var p: vec3<f32>;
     if (src.center_kind.w < 0.5) {
@@ -52,5 +57,5 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         p = src.center_kind.xyz + q * src.half.x;
     }
     positions[g - rp.first] = vec4<f32>(p, 0.0);
-    velocities[g - rp.first] = vec4<f32>(0.0);
+    velocities[g - rp.first] = vec4<f32>(src.velocity.xyz, 0.0);
 }

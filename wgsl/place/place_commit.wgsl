@@ -13,6 +13,15 @@
 @group(0) @binding(6) var<storage, read_write> ctrl_pos: array<vec4<f32>>;
 @group(0) @binding(7) var<storage, read_write> ctrl_vel: array<vec4<f32>>;
 @group(0) @binding(8) var<storage, read_write> potential: array<atomic<i32>>;
+// The new smoke's velocity sums (emit_velocity.wgsl), or a one-element
+// stand-in in scenes whose emitters do not move their smoke.
+struct EmitVelParams {
+    scale: f32,
+    inv_scale: f32,
+    limit: i32,
+}
+@group(0) @binding(9) var<uniform> ev: EmitVelParams;
+@group(0) @binding(10) var<storage, read> emit_vel: array<vec4<i32>>;
 
 @compute @workgroup_size(256)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -29,6 +38,13 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     ctrl_pos[slot] = vec4<f32>(d.xyz, 0.0);
     ctrl_vel[slot] = vec4<f32>(0.0);
     let g = sim.grid;
+    // Among new smoke of a moving emitter: its cell's mean velocity.
+    if (arrayLength(&emit_vel) >= g.n_cells) {
+        let e = emit_vel[bitcast<u32>(d.w)];
+        if (e.w > 0) {
+            ctrl_vel[slot] = vec4<f32>(vec3<f32>(e.xyz) / f32(e.w) * ev.inv_scale, 0.0);
+        }
+    }
     let c = vec3<i32>(grid_coord(g, bitcast<u32>(d.w)));
     let r = i32(sim.control_radius_cells);
     let r1 = u32(r + 1);

@@ -75,6 +75,19 @@ struct FrameParams {
     forces: array<vec4<f32>, 16>,
     // Per force: the curl-noise pattern k (4 forces a vector).
     force_slices: array<vec4<u32>, 4>,
+    // Per emitter: a mesh emitter's pose and vertex blend (emit/emit_mesh.wgsl).
+    emitters: array<EmitterFrame, 8>,
+}
+
+// A mesh emitter on one frame (twin: sim::params::EmitterFrame).
+struct EmitterFrame {
+    // Rotation matrix columns (xyz), and position (xyz) + uniform scale (w).
+    rot_x: vec4<f32>,
+    rot_y: vec4<f32>,
+    rot_z: vec4<f32>,
+    pos_scale: vec4<f32>,
+    // (blend weight w, vertex slot a, slot b, 0).
+    blend: vec4<f32>,
 }
 
 // Emission thread t of this frame: (the index into f.emit of its emitter's

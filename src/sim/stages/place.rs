@@ -22,7 +22,8 @@ use crate::scene::{Placement, Scene};
 use crate::sim::core::Core;
 use crate::sim::params::{FrameParams, SimParams};
 use crate::sim::shared::below;
-use glam::{IVec3, UVec3, Vec3, Vec4};
+use crate::sim::stages::emit::EmitVelParams;
+use glam::{IVec3, IVec4, UVec3, Vec3, Vec4};
 
 /// Mirrors WGSL `struct BatchParams` (place_darts, place_commit).
 #[derive(Clone, Copy, Debug, PartialEq, encase::ShaderType)]
@@ -152,6 +153,8 @@ pub fn place_commit(
     ctrl_pos: &mut [Vec4],
     ctrl_vel: &mut [Vec4],
     potential: &mut [i32],
+    ev: &EmitVelParams,
+    emit_vel: &[IVec4],
 ) {
     let g = sim.grid();
     let r = sim.control_radius_cells as i32;
@@ -169,6 +172,13 @@ pub fn place_commit(
         let d = darts[k];
         ctrl_pos[slot as usize] = d.truncate().extend(0.0);
         ctrl_vel[slot as usize] = Vec4::ZERO;
+        // Among new smoke of a moving emitter: its cell's mean velocity.
+        if emit_vel.len() >= g.n_cells() {
+            let e = emit_vel[d.w.to_bits() as usize];
+            if e.w > 0 {
+                ctrl_vel[slot as usize] = (e.truncate().as_vec3() / e.w as f32 * ev.inv_scale).extend(0.0);
+            }
+        }
         let c = g.coord(d.w.to_bits() as usize).as_ivec3();
         for dz in -r..=r {
             for dy in -r..=r {
@@ -194,6 +204,11 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
     let max = s.batches.iter().map(|b| b.count).max().unwrap_or(1) as usize;
     let mut flags = vec![0u32; max];
     let mut darts = vec![Vec4::ZERO; max];
+    let none = (EmitVelParams::default(), Vec::new());
+    let (ev, sums) = match &s.emit_vel {
+        Some(v) => (&v.params, &v.sums[..]),
+        None => (&none.0, &none.1[..]),
+    };
     for bp in &s.batches {
         flags.fill(0);
         place_darts(
@@ -218,6 +233,8 @@ pub fn run_cpu(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
             &mut s.control_pos,
             &mut s.control_vel,
             &mut potential,
+            ev,
+            sums,
         );
         count_add(&control_count(&sim), &[total], &mut s.counters);
     }
@@ -242,7 +259,7 @@ kernel! {
 kernel! {
     /// `wgsl/place/place_commit.wgsl`: one thread per dart of the batch.
     pub struct CommitBinds("place/place_commit.wgsl", "wisp.place_commit", WORKGROUP) {
-        sim, bp, flags, offsets, darts, counters, ctrl_pos, ctrl_vel, potential
+        sim, bp, flags, offsets, darts, counters, ctrl_pos, ctrl_vel, potential, ev, emit_vel
     }
 }
 
@@ -280,7 +297,9 @@ pub struct PlaceGpu {
 }
 
 impl PlaceGpu {
-    /// `marker_density` and `control_density` are the blurred grids.
+    /// `marker_density` and `control_density` are the blurred grids;
+    /// `emit_velocity` the new smoke's velocity sums (moving emitters only).
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: &GpuContext,
         p: &Pipelines,
@@ -289,8 +308,23 @@ impl PlaceGpu {
         scene: &Scene,
         marker_density: &wgpu::Buffer,
         control_density: &wgpu::Buffer,
+        emit_velocity: Option<&crate::sim::stages::emit::VelGpu>,
     ) -> Result<Self> {
         let sim = &core.sim;
+        // Without moving emitters, one-element stand-ins (the kernel reads
+        // the sums only when they cover the grid).
+        let stand_in = match emit_velocity {
+            Some(_) => None,
+            None => Some((
+                ctx.uniform("wisp.emit_velocity", &EmitVelParams::default()),
+                ctx.storage_buffer("place.emit_velocity", 16)?,
+            )),
+        };
+        let (ev_u, ev_grid) = match (emit_velocity, &stand_in) {
+            (Some(v), _) => (&v.params, &v.grid),
+            (None, Some((u, g))) => (u, g),
+            (None, None) => unreachable!(),
+        };
         let cells = sim.grid.n_cells as u64;
         let batches = scene_batches(scene, sim);
         let max_count = batches.iter().map(|b| b.count).max().unwrap_or(1).max(1) as u64;
@@ -331,6 +365,8 @@ impl PlaceGpu {
                     ctrl_pos: whole(&core.control_pos),
                     ctrl_vel: whole(&core.control_vel),
                     potential: whole(&potential),
+                    ev: whole(ev_u),
+                    emit_vel: whole(ev_grid),
                 }
                 .bind(ctx, &p.commit);
                 (b.count, darts_bg, commit_bg)
