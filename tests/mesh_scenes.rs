@@ -292,3 +292,263 @@ fn the_creatures_smoke_follows_its_walk() {
     let moved = last.x - first.unwrap().x;
     assert!(moved > 0.6, "the smoke moved only {moved} along the walk");
 }
+
+// ---- mesh emitters and emitter velocities, end to end through `wisp run` ----
+
+const TEAPOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/meshes/teapot.obj");
+
+/// A small scene with one emitter (`emitter` its body) that nothing moves
+/// (no attraction, no redistribution) unless `control` says otherwise.
+fn emitter_scene(emitter: &str, control: &str) -> String {
+    let control = if control.contains("count") {
+        control.to_string()
+    } else {
+        format!("count = 400\n{control}")
+    };
+    format!(
+        r#"
+seed = 4
+frames = 12
+[domain]
+min = [-1.0, -1.0, -1.0]
+max = [1.0, 1.0, 1.0]
+cells = 32
+[[emitter]]
+{emitter}
+[control]
+attraction = 0.0
+{control}
+[redistribute]
+enabled = false
+[[target]]
+shape = "sphere"
+radius = 0.3
+"#
+    )
+}
+
+/// The backends to run on: the GPU when there is one (lavapipe in CI), and the CPU path.
+fn backends(test: &str) -> Vec<&'static str> {
+    match common::gpu(test) {
+        Some(_) => vec!["gpu", "cpu"],
+        None => vec!["cpu"],
+    }
+}
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("wisp-emit-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// `wisp run` of scene `text` on `backend` for `frames` frames; each frame's markers (PLY).
+fn run_ply(text: &str, backend: &str, frames: u32, name: &str) -> (Scene, Vec<Vec<Vec3>>) {
+    let d = temp(&format!("{name}-{backend}"));
+    let file = d.join("scene.toml");
+    std::fs::write(&file, text).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_wisp"))
+        .args([
+            "run",
+            file.to_str().unwrap(),
+            "--backend",
+            backend,
+            "--no-render",
+            "--no-timing",
+        ])
+        .args(["--frames", &frames.to_string(), "--export", "ply", "--out"])
+        .arg(d.join("out"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let plys = (0..frames)
+        .map(|f| {
+            let b = std::fs::read(d.join(format!("out/markers/{f:05}.ply"))).unwrap();
+            let v = wisp::export::read_ply_vertices(&b).unwrap();
+            v.into_iter().map(Vec3::from_array).collect()
+        })
+        .collect();
+    (Scene::load(&file).unwrap(), plys)
+}
+
+/// The emitter's mesh posed at `frame` (world vertices) with its tree.
+fn posed_mesh(sc: &Scene, frame: u32) -> (Vec<glam::Vec4>, Bvh, Vec<bvh::BvhNode>) {
+    let e = &sc.emitters[0];
+    let m = e.loaded.as_ref().unwrap();
+    let pose = e.pose(frame);
+    let world: Vec<glam::Vec4> = m.mesh.positions.iter().map(|&p| pose.to_world(p).extend(0.0)).collect();
+    let b = Bvh::build(&m.mesh.positions, &m.mesh.triangles);
+    let nodes = bvh::refit_all(&b, &world);
+    (world, b, nodes)
+}
+
+fn mean(ps: &[Vec3]) -> Vec3 {
+    ps.iter().copied().sum::<Vec3>() / ps.len() as f32
+}
+
+fn distance(p: Vec3, (world, b, nodes): &(Vec<glam::Vec4>, Bvh, Vec<bvh::BvhNode>)) -> f32 {
+    bvh::nearest2(p, 1.0, world, &b.tris, &b.topo, nodes).sqrt()
+}
+
+/// Frame 0 of a surface emitter: every marker on the (posed) teapot; of a
+/// volume emitter: inside it (winding number above ½); a keyframed emitter's
+/// markers of frame 4 on the mesh at frame 4's pose, far from frame 0's.
+#[test]
+fn mesh_emitters_emit_on_and_inside_their_mesh_and_follow_their_pose() {
+    for backend in backends("mesh_emitters_emit_on_and_inside_their_mesh_and_follow_their_pose") {
+        let pose =
+            "[[emitter.keyframe]]\nframe = 0\nposition = [0.1, -0.2, 0.05]\nrotation = [20.0, 30.0, 0.0]\nscale = 0.03";
+        let surface = format!("shape = \"mesh\"\nmesh = \"{TEAPOT}\"\nfrom = \"surface\"\nmarkers = 6000\n{pose}");
+        let (sc, f) = run_ply(&emitter_scene(&surface, ""), backend, 1, "surface");
+        let mesh = posed_mesh(&sc, 0);
+        assert_eq!(f[0].len(), 6000);
+        let worst = f[0].iter().map(|&p| distance(p, &mesh)).fold(0.0, f32::max);
+        assert!(worst < 1e-4, "{backend}: a surface marker is {worst} from the teapot");
+
+        let volume = surface.replace("from = \"surface\"", "from = \"volume\"");
+        let (sc, f) = run_ply(&emitter_scene(&volume, ""), backend, 1, "volume");
+        let (world, b, nodes) = posed_mesh(&sc, 0);
+        let inside = f[0]
+            .iter()
+            .filter(|&&p| bvh::winding(p, &world, &b.tris, &b.topo, &nodes) > 0.5)
+            .count();
+        assert!(
+            inside * 1000 >= f[0].len() * 999,
+            "{backend}: {inside} of {} inside",
+            f[0].len()
+        );
+        // Not all near the surface: a volume fill.
+        let deep = f[0]
+            .iter()
+            .filter(|&&p| distance(p, &(world.clone(), b.clone(), nodes.clone())) > 0.02)
+            .count();
+        assert!(deep * 4 > f[0].len(), "{backend}: {deep} deep markers");
+
+        let moving = format!(
+            "shape = \"mesh\"\nmesh = \"{TEAPOT}\"\nfrom = \"surface\"\nmarkers = 6000\nrate = 500\n\
+             [[emitter.keyframe]]\nframe = 0\nposition = [-0.4, 0.0, 0.0]\nscale = 0.02\n\
+             [[emitter.keyframe]]\nframe = 8\nposition = [0.4, 0.2, 0.0]\nrotation = [0.0, 90.0, 0.0]\nscale = 0.025"
+        );
+        let (sc, f) = run_ply(&emitter_scene(&moving, ""), backend, 5, "moving");
+        let (at4, at0) = (posed_mesh(&sc, 4), posed_mesh(&sc, 0));
+        let new = &f[4][2000..2500];
+        let worst = new.iter().map(|&p| distance(p, &at4)).fold(0.0, f32::max);
+        assert!(
+            worst < 1e-4,
+            "{backend}: frame 4's markers are up to {worst} from the mesh at frame 4"
+        );
+        let off = new.iter().filter(|&&p| distance(p, &at0) > 0.02).count();
+        assert!(
+            off * 10 > new.len() * 9,
+            "{backend}: {off} of frame 4's markers off frame 0's pose"
+        );
+        let shift = mean(new) - mean(&f[0][..500]);
+        assert!(
+            (shift - Vec3::new(0.4, 0.1, 0.0)).length() < 0.05,
+            "{backend}: moved {shift}"
+        );
+    }
+}
+
+/// No damping, and control particles enough that the Shepard field covers the smoke.
+const CALM: &str = "damping = 0.0\ncount = 2000\nvelocity_radius = 0.1";
+
+/// `velocity` moves the new smoke as it says: with nothing else acting, the
+/// markers' mean moves by velocity · time; without it, not at all.
+#[test]
+fn emitter_velocity_moves_the_new_smoke() {
+    for backend in backends("emitter_velocity_moves_the_new_smoke") {
+        let e = "shape = \"box\"\ncenter = [-0.3, 0.0, 0.0]\nsize = [0.4, 0.4, 0.4]\nmarkers = 8000";
+        let (sc, f) = run_ply(
+            &emitter_scene(&format!("{e}\nvelocity = [0.6, 0.0, -0.3]"), CALM),
+            backend,
+            10,
+            "velocity",
+        );
+        let moved = mean(&f[9]) - mean(&f[0]);
+        let want = Vec3::new(0.6, 0.0, -0.3) * 9.0 * sc.dt;
+        // Along the velocity, and as far as it says but for the smoke within a
+        // cell of the cloud's edge, where the grid's field falls off.
+        let (along, ratio) = (moved.normalize().dot(want.normalize()), moved.length() / want.length());
+        assert!(
+            along > 0.999 && (0.8..1.02).contains(&ratio),
+            "{backend}: the smoke moved {moved}, velocity · time is {want}"
+        );
+        let (_, f) = run_ply(&emitter_scene(e, CALM), backend, 10, "still");
+        let still = mean(&f[9]) - mean(&f[0]);
+        assert!(
+            still.length() < 1e-3,
+            "{backend}: without velocity the smoke moved {still}"
+        );
+    }
+}
+
+/// Bad mesh-emitter and velocity input: exit 2, naming the key.
+#[test]
+fn bad_emitter_input_is_refused_naming_the_key() {
+    let d = temp("bad");
+    let open = d.join("quad.obj");
+    std::fs::write(&open, "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nf 1 2 3 4\n").unwrap();
+    let open = open.to_str().unwrap();
+    let mesh = |from: &str, extra: &str| {
+        format!("shape = \"mesh\"\nmesh = \"{TEAPOT}\"\nfrom = \"{from}\"\nmarkers = 1000\n{extra}\n[[emitter.keyframe]]\nframe = 0\nscale = 0.02")
+    };
+    let ball = "shape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 0.2\nmarkers = 1000";
+    let cases: Vec<(String, &str, &str)> = vec![
+        (format!("{ball}\nspeed = 1.0"), "emitter[0]", "speed"),
+        (mesh("edges", ""), "emitter[0].from", "edges"),
+        (format!("{ball}\nfrom = \"surface\""), "emitter[0].from", "no faces"),
+        (
+            format!(
+                "shape = \"mesh\"\nmesh = \"{open}\"\nmarkers = 1000\n[[emitter.keyframe]]\nframe = 0\nscale = 0.2"
+            ),
+            "emitter[0].from",
+            "inside",
+        ),
+        (mesh("surface", "normal_speed = -1.0"), "emitter[0].normal_speed", ""),
+        (mesh("surface", "normal_speed = nan"), "emitter[0].normal_speed", ""),
+        (
+            mesh("volume", "normal_speed = 1.0"),
+            "emitter[0].normal_speed",
+            "surface",
+        ),
+        (format!("{ball}\nvelocity = [nan, 0.0, 0.0]"), "emitter[0].velocity", ""),
+        (format!("{ball}\nvelocity = [1e9, 0.0, 0.0]"), "emitter[0].velocity", ""),
+        (mesh("surface", "center = [0.0, 0.0, 0.0]"), "emitter[0].center", "mesh"),
+        (format!("{ball}\nmesh = \"{TEAPOT}\""), "emitter[0].mesh", "sphere"),
+        (
+            mesh("surface", "").replace("scale = 0.02", "scale = 0.02\nstrength = 2.0"),
+            "emitter[0].keyframe[0]",
+            "strength",
+        ),
+        (
+            mesh("surface", "").replace("scale = 0.02", "scale = 0.2"),
+            "emitter[0]",
+            "outside the domain",
+        ),
+    ];
+    for (i, (emitter, key, word)) in cases.iter().enumerate() {
+        let file = d.join(format!("bad{i}.toml"));
+        std::fs::write(&file, emitter_scene(emitter, "")).unwrap();
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_wisp"))
+            .args([
+                "run",
+                file.to_str().unwrap(),
+                "--backend",
+                "cpu",
+                "--frames",
+                "1",
+                "--no-render",
+                "--out",
+            ])
+            .arg(d.join("out"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "case {i} ({emitter}): {err}");
+        assert!(
+            err.contains(key) && err.contains(word) && !err.contains("panicked"),
+            "case {i}: {err}"
+        );
+    }
+}

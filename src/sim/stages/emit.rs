@@ -302,8 +302,8 @@ impl EmitMesh {
 }
 
 /// The first vertex slot of `m` (0 the rest mesh, k + 1 keyframe k) with no
-/// inside: no point of a 16³ lattice over its box has a winding number above
-/// ½. None when every slot has one. Volume emitters need an inside.
+/// inside: no point of a 16³ lattice over its box (padded by 1% of its
+/// longest extent) has a winding number above ½. None when every slot has one. Volume emitters need an inside.
 pub fn without_inside(m: &TargetMesh) -> Option<usize> {
     let bvh = Bvh::build(&m.mesh.positions, &m.mesh.triangles);
     let keys = m.slots();
@@ -314,6 +314,9 @@ pub fn without_inside(m: &TargetMesh) -> Option<usize> {
         let nodes = refit_all(&bvh, pos);
         let (lo, hi) = (nodes[0].lo, nodes[0].hi);
         let (lo, hi) = (Vec3::new(lo[0], lo[1], lo[2]), Vec3::new(hi[0], hi[1], hi[2]));
+        // Padded, so a flat mesh's lattice is not on its plane (w = ½ there).
+        let pad = Vec3::splat((hi - lo).max_element() * 0.01);
+        let (lo, hi) = (lo - pad, hi + pad);
         !(0..SIDE * SIDE * SIDE).any(|i| {
             let c = Vec3::new((i % SIDE) as f32, ((i / SIDE) % SIDE) as f32, (i / (SIDE * SIDE)) as f32);
             let q = lo + (hi - lo) * (c + 0.5) / SIDE as f32;
