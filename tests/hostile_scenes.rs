@@ -51,7 +51,7 @@ fn base(path: &Path) -> String {
     let mut skip = false;
     let mut lines = Vec::new();
     for l in text.lines() {
-        if l.trim() == "[[target.mesh_keyframe]]" {
+        if l.trim() == "[[target.mesh_keyframe]]" || l.trim() == "[[emitter.mesh_keyframe]]" {
             kept += 1;
             skip = kept > 1;
         } else if l.trim_start().starts_with('[') {

@@ -693,13 +693,13 @@ fn refused() -> Vec<No> {
         no(build("", "", EMITTER, TARGET, ""), "domain", &["missing field"]),
         no(build("", "[domain]\nmin = [-1.0, -1.0, -1.0]\n", EMITTER, TARGET, ""), "max", &["missing field"]),
         no(with_emitter("markers = 20000\n", ""), "markers", &["missing field"]),
-        no(with_emitter("center = [0.0, 0.0, 0.0]\n", ""), "center", &["missing field"]),
+        no(with_emitter("center = [0.0, 0.0, 0.0]\n", ""), "emitter[0].center", &["needs center"]),
         no(build("", DOMAIN, "", TARGET, ""), "emitter", &["missing field"]),
         no(build("", DOMAIN, EMITTER, "", ""), "target", &["missing field"]),
         no(with_target("[[target]]\nradius = 0.5\n"), "shape", &["missing field"]),
         no(with_keyframes("[[target.keyframe]]\nposition = [0.0, 0.0, 0.0]\n"), "frame", &["missing field"]),
         // Unknown choices, with the choices (line 7: the scene starts with an empty line of top-level keys).
-        no_at("x.toml:7:9:", with_emitter("\"sphere\"", "\"cone\""), "emitter[0].shape", &["`box` or `sphere`"]),
+        no_at("x.toml:7:9:", with_emitter("\"sphere\"", "\"cone\""), "emitter[0].shape", &["`box`, `sphere`, `mesh`"]),
         no(with("", "[control]\nplacement = \"sometimes\"\n"), "control.placement", &["`once` or `every_frame`"]),
         // Wrong types, named by key.
         no(with("", "[control]\ncount = \"many\"\n"), "control.count", &["invalid type"]),
@@ -1045,6 +1045,15 @@ fn set_line(part: &str, name: &str, new: &str) -> String {
 
 /// The minimal scene with `key` (dotted, `[]` for index 0) set to `value`,
 /// in a table and target that have it.
+/// A teapot surface emitter, small, with one keyframe holding `keyframe_line`.
+fn mesh_emitter(keyframe_line: &str) -> String {
+    format!(
+        "[[emitter]]\nshape = \"mesh\"\nmesh = \"{}/scenes/meshes/teapot.obj\"\nfrom = \"surface\"\nmarkers = 20000\n\
+         [[emitter.keyframe]]\nframe = 0\nscale = 0.02\n{keyframe_line}\n",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
 fn set(key: &str, value: &str) -> String {
     let line = |k: &str| format!("{k} = {value}");
     let with_domain = |name: &str, new: &str| build("", &set_line(DOMAIN, name, new), EMITTER, TARGET, "");
@@ -1065,6 +1074,13 @@ fn set(key: &str, value: &str) -> String {
             "",
         ),
         "emitter[]" => with_emitter(name, &line(name)),
+        "emitter[].keyframe[]" => build(
+            "",
+            DOMAIN,
+            &mesh_emitter(&line(name)).replace("scale = 0.02\nscale", "scale"),
+            TARGET,
+            "",
+        ),
         "target[]" => {
             let shape = match name {
                 "size" => "shape = \"box\"",
@@ -1204,7 +1220,25 @@ fn defaults_come_from_the_key_table() {
     let t = s.turbulence.as_ref().unwrap();
     let r = s.render.as_ref().unwrap();
     let kf = &s.targets[0].keyframes[0];
+    let me = parse(&build("", DOMAIN, &mesh_emitter(""), TARGET, "")).unwrap();
+    let ekf = me.emitters[0].keyframes[0];
+    let e0 = &s.emitters[0];
     let have: Vec<(&spec::Key, String)> = vec![
+        (
+            &spec::EMITTER_VELOCITY,
+            format!("{:?}", e0.velocity.unwrap_or(spec::EMITTER_VELOCITY.vec3())),
+        ),
+        (
+            &spec::EMITTER_NORMAL_SPEED,
+            format!("{:?}", e0.normal_speed.unwrap_or(spec::EMITTER_NORMAL_SPEED.float())),
+        ),
+        (
+            &spec::EMITTER_FROM,
+            format!("{:?}", e0.from_or_default()).to_lowercase(),
+        ),
+        (&spec::EMITTER_KEYFRAME_POSITION, format!("{:?}", ekf.position)),
+        (&spec::EMITTER_KEYFRAME_ROTATION, format!("{:?}", ekf.rotation)),
+        (&spec::EMITTER_KEYFRAME_SCALE, "1.0".to_string()),
         (&spec::NAME, s.name.clone()),
         (&spec::SEED, s.seed.to_string()),
         (&spec::FRAMES, s.frames.to_string()),

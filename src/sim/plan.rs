@@ -223,7 +223,16 @@ impl Stage {
             .filter(|t| t.loaded.as_ref().is_some_and(|m| m.deforming()))
             .count();
         match self {
-            Stage::Emit => "frames that emit markers".into(),
+            Stage::Emit => {
+                let mut w = String::from("frames that emit markers");
+                if scene.has_mesh_emitter() {
+                    w += "; mesh emitters by emit/emit_mesh.wgsl (a tree and area table per vertex keyframe)";
+                }
+                if stages::emit::moves(scene) {
+                    w += "; the new smoke's velocity summed per cell (emit/emit_velocity.wgsl), placement starting control particles at its mean";
+                }
+                w
+            }
             Stage::Color => {
                 let mut w = String::from("frames that emit markers (some [[emitter]] has a color)");
                 if scene.render.is_some() {
