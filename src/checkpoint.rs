@@ -73,6 +73,13 @@ pub fn fingerprint(scene: &Scene) -> u64 {
             t.loaded = Some(std::sync::Arc::new(m));
         }
     }
+    for e in &mut s.emitters {
+        if let Some(m) = &e.loaded {
+            let mut m = (**m).clone();
+            m.mesh.path = PathBuf::new();
+            e.loaded = Some(std::sync::Arc::new(m));
+        }
+    }
     let mut h = Fnv::default();
     h.update(format!("{s:?}").as_bytes());
     h.value()

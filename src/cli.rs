@@ -551,6 +551,15 @@ fn load(path: &Path, seed: Option<u32>, set: &[String]) -> Result<crate::scene::
             say!("wisp: target[{i}] {}: {}{kf}", m.mesh.path.display(), m.mesh.report);
         }
     }
+    for (i, e) in scene.emitters.iter().enumerate() {
+        if let Some(m) = &e.loaded {
+            let kf = match m.keyframes.len() {
+                0 => String::new(),
+                k => format!("; {k} vertex keyframes"),
+            };
+            say!("wisp: emitter[{i}] {}: {}{kf}", m.mesh.path.display(), m.mesh.report);
+        }
+    }
     Ok(scene)
 }
 

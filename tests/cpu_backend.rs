@@ -67,8 +67,13 @@ fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
 
 #[test]
 fn the_parallel_cpu_path_is_the_twin_bit_for_bit_at_any_thread_count() {
-    // Rendering, turbulence, target switches, a mesh target.
-    for (name, frames) in [("sphere-turbulent.toml", 6), ("morph.toml", 8), ("teapot.toml", 4)] {
+    // Rendering, turbulence, target switches, a mesh target, a mesh emitter with velocities.
+    for (name, frames) in [
+        ("sphere-turbulent.toml", 6),
+        ("morph.toml", 8),
+        ("teapot.toml", 4),
+        ("spout.toml", 4),
+    ] {
         let sc = small(name, 60_000);
         let twin = run(Simulation::twin(&sc).unwrap(), frames);
         assert!(twin.stats.len() == frames as usize && !twin.markers.is_empty());

@@ -64,6 +64,12 @@ pub fn mesh_files(scene: &Scene) -> Vec<PathBuf> {
         }
         v.extend(t.mesh_keyframes.iter().map(|k| scene.resolve(&k.file)));
     }
+    for e in &scene.emitters {
+        if let Some(m) = &e.mesh {
+            v.push(scene.resolve(m));
+        }
+        v.extend(e.mesh_keyframes.iter().map(|k| scene.resolve(&k.file)));
+    }
     v
 }
 
