@@ -290,6 +290,22 @@ fn shared_struct_sizes_match() {
             uniform_size::<S::forces::ForceParams>(),
         ),
         ("emit/emit.wgsl", "EmitterGpu", storage_size::<S::emit::EmitterGpu>()),
+        ("emit/emit_mesh.wgsl", "EmitterFrame", uniform_size::<P::EmitterFrame>()),
+        (
+            "emit/emit_mesh.wgsl",
+            "EmitMeshParams",
+            uniform_size::<S::emit::EmitMeshParams>(),
+        ),
+        (
+            "emit/emit_velocity.wgsl",
+            "EmitVelParams",
+            uniform_size::<S::emit::EmitVelParams>(),
+        ),
+        (
+            "place/place_commit.wgsl",
+            "EmitVelParams",
+            uniform_size::<S::emit::EmitVelParams>(),
+        ),
         ("emit/emit.wgsl", "RangeParams", uniform_size::<P::RangeParams>()),
         ("advect/advect.wgsl", "RangeParams", uniform_size::<P::RangeParams>()),
         (

@@ -400,6 +400,36 @@ fn emit_mesh_twin(from: &str, extra: &str, rate: u64) -> Option<(Vec<Vec4>, Vec<
         &cv[live.clone()],
         1e-5,
     );
+    if from == "surface" {
+        // The normal speed along the outward normal: 0.5 more than `velocity`, and a
+        // step along it leaves the mesh (the winding number falls).
+        let f = fp.emitters[0];
+        let em = &m.params;
+        let (wt, a, b) = (f.blend.x, f.blend.y as usize, f.blend.z as usize);
+        let nv = em.n_verts as usize;
+        let world: Vec<Vec4> = (0..nv)
+            .map(|v| {
+                let (ka, kb) = (m.keys[a * nv + v].xyz(), m.keys[b * nv + v].xyz());
+                wisp::sim::stages::emit::emitter_to_world(&f, ka + (kb - ka) * wt).extend(0.0)
+            })
+            .collect();
+        // The emitter's tree (the same build as EmitMesh's), refitted to the posed blend.
+        let mesh = &sc.emitters[0].loaded.as_ref().unwrap().mesh;
+        let tree = Bvh::build(&mesh.positions, &mesh.triangles);
+        assert_eq!(tree.tris, m.tris);
+        let mut nodes = vec![BvhNode::default(); tree.topo.len()];
+        bvh::refit(&tree, &world, &mut nodes);
+        let (mut out, mut seen) = (0, 0);
+        for i in live.clone().step_by(101) {
+            let n = (cv[i].xyz() - Vec3::new(0.25, 0.5, -0.1)) / 0.5;
+            assert!((n.length() - 1.0).abs() < 1e-4, "normal of length {}", n.length());
+            let p = cp[i].xyz();
+            let w = |q: Vec3| bvh::winding(q, &world, &tree.tris, &tree.topo, &nodes);
+            seen += 1;
+            out += (w(p + 0.01 * n) < w(p - 0.01 * n)) as usize;
+        }
+        assert!(out * 20 >= seen * 19, "{out} of {seen} normals point out");
+    }
     Some((gp[live.clone()].to_vec(), cp[live].to_vec(), sc, fp))
 }
 
