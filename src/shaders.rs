@@ -23,6 +23,7 @@ macro_rules! sources {
 }
 
 sources!(
+    "shared/collider.wgsl",
     "shared/color.wgsl",
     "shared/common.wgsl",
     "shared/forces.wgsl",
@@ -53,6 +54,8 @@ sources!(
     "color/emit_color.wgsl",
     "forces/control_forces.wgsl",
     "forces/noise_field.wgsl",
+    "colliders/collider_flow.wgsl",
+    "colliders/collide.wgsl",
     "place/place_commit.wgsl",
     "place/place_darts.wgsl",
     "place/place_potential.wgsl",

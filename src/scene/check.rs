@@ -4,7 +4,7 @@
 
 use super::pose::{inside, world_box};
 use super::spec::{self, Ctx, Key, Refusal, Value};
-use super::{EmitterShape, ForceKind, Keyframe, RegionShape, Scene, StrengthMapKind, TargetShape};
+use super::{ColliderKeyframe, EmitterShape, ForceKind, Keyframe, RegionShape, Scene, StrengthMapKind, TargetShape};
 use crate::error::{Result, WispError};
 use crate::grid::Grid;
 use glam::Vec3;
@@ -20,6 +20,7 @@ impl Scene {
         self.check_redistribute(&grid)?;
         self.check_targets(&grid)?;
         self.check_forces(&grid)?;
+        self.check_colliders(&grid)?;
         self.check_export(&grid)
     }
 
@@ -568,6 +569,211 @@ impl Scene {
             }
         }
         Ok(())
+    }
+
+    /// The `[[collider]]` tables: shape keys as a target's, keyframes, slip;
+    /// then what a collider may not do: fill an emitter, cover a whole
+    /// target or the whole domain.
+    fn check_colliders(&mut self, grid: &Grid) -> Result<()> {
+        use spec::*;
+        let g = Some(grid);
+        let n = self.colliders.len();
+        if n > MAX_COLLIDERS {
+            return Err(self.err(
+                "collider",
+                format!("{n} colliders: a scene takes 0 to {MAX_COLLIDERS} [[collider]] tables"),
+            ));
+        }
+        for i in 0..n {
+            let c = self.colliders[i].clone();
+            let key = |k: &Key| k.at(&[i]);
+            let shape = format!("{:?}", c.shape).to_lowercase();
+            let needed = |k: &Key, v: Option<f32>| -> Result<()> {
+                match v {
+                    None => Err(self.err(key(k), format!("a {shape} collider needs {}", k.name()))),
+                    Some(x) => self.float(k, &[i], x, g),
+                }
+            };
+            match c.shape {
+                TargetShape::Sphere => needed(&COLLIDER_RADIUS, c.radius)?,
+                TargetShape::Box => {
+                    let s = c
+                        .size
+                        .ok_or_else(|| self.err(key(&COLLIDER_SIZE), "a box collider needs size = [x, y, z]"))?;
+                    self.vec3(&COLLIDER_SIZE, &[i], s, g)?;
+                }
+                TargetShape::Torus => {
+                    needed(&COLLIDER_MAJOR_RADIUS, c.major_radius)?;
+                    needed(&COLLIDER_MINOR_RADIUS, c.minor_radius)?;
+                    if c.minor_radius >= c.major_radius {
+                        return Err(self.err(key(&COLLIDER_MINOR_RADIUS), "must be smaller than major_radius"));
+                    }
+                }
+                TargetShape::Capsule => {
+                    needed(&COLLIDER_RADIUS, c.radius)?;
+                    needed(&COLLIDER_HALF_LENGTH, c.half_length)?;
+                }
+                TargetShape::Mesh => {
+                    return Err(self.err(
+                        key(&COLLIDER_SHAPE),
+                        "\"mesh\": mesh colliders are not built yet; use \"sphere\", \"box\", \"torus\" or \"capsule\" (several boxes make a wall with a gap)",
+                    ))
+                }
+            }
+            let own: &[&Key] = match c.shape {
+                TargetShape::Sphere => &[&COLLIDER_RADIUS],
+                TargetShape::Box => &[&COLLIDER_SIZE],
+                TargetShape::Torus => &[&COLLIDER_MAJOR_RADIUS, &COLLIDER_MINOR_RADIUS],
+                TargetShape::Capsule => &[&COLLIDER_RADIUS, &COLLIDER_HALF_LENGTH],
+                TargetShape::Mesh => &[&COLLIDER_MESH, &COLLIDER_MESH_KEYFRAME],
+            };
+            let given: [(&Key, bool); 7] = [
+                (&COLLIDER_RADIUS, c.radius.is_some()),
+                (&COLLIDER_SIZE, c.size.is_some()),
+                (&COLLIDER_MAJOR_RADIUS, c.major_radius.is_some()),
+                (&COLLIDER_MINOR_RADIUS, c.minor_radius.is_some()),
+                (&COLLIDER_HALF_LENGTH, c.half_length.is_some()),
+                (&COLLIDER_MESH, c.mesh.is_some()),
+                (&COLLIDER_MESH_KEYFRAME, !c.mesh_keyframes.is_empty()),
+            ];
+            if let Some((k, _)) = given.iter().find(|(k, g)| *g && !own.iter().any(|o| o.key == k.key)) {
+                let names: Vec<&str> = own.iter().map(|o| o.name()).collect();
+                return Err(self.err(
+                    key(k),
+                    format!(
+                        "a {shape} collider has no {}; its keys are {}",
+                        k.name(),
+                        names.join(", ")
+                    ),
+                ));
+            }
+            if c.keyframes.is_empty() {
+                self.colliders[i].keyframes.push(ColliderKeyframe::rest());
+            }
+            for (j, kf) in self.colliders[i].keyframes.iter().enumerate() {
+                if j > 0 && kf.frame <= self.colliders[i].keyframes[j - 1].frame {
+                    return Err(self.err(
+                        COLLIDER_KEYFRAME_FRAME.at(&[i, j]),
+                        "keyframes must be in increasing frame order",
+                    ));
+                }
+                self.vec3(&COLLIDER_KEYFRAME_POSITION, &[i, j], kf.position, g)?;
+                self.vec3(&COLLIDER_KEYFRAME_ROTATION, &[i, j], kf.rotation, g)?;
+                self.float(&COLLIDER_KEYFRAME_SCALE, &[i, j], kf.scale, g)?;
+            }
+        }
+        if n > 0 {
+            self.check_collider_coverage(grid)?;
+        }
+        Ok(())
+    }
+
+    /// A collider may not fill the whole domain, an emitter (at its first
+    /// frame) or a target (at its first frame): each is sampled on a
+    /// 12 × 12 × 12 lattice of points, and all of them inside the colliders
+    /// is an error naming the first collider that covers any.
+    fn check_collider_coverage(&self, grid: &Grid) -> Result<()> {
+        const N: usize = 12;
+        let lattice = |lo: Vec3, hi: Vec3| {
+            (0..N * N * N).map(move |k| {
+                let (x, y, z) = (k % N, (k / N) % N, k / (N * N));
+                let t = (Vec3::new(x as f32, y as f32, z as f32) + 0.5) / N as f32;
+                lo + (hi - lo) * t
+            })
+        };
+        let inside_any = |frame: u32, x: Vec3| self.colliders.iter().position(|c| c.sdf(frame, x) < 0.0);
+        // Every point inside some collider: the first one that holds any.
+        let covered = |frame: u32, pts: &[Vec3]| -> Option<usize> {
+            if pts.is_empty() {
+                return None;
+            }
+            let mut first = usize::MAX;
+            for &p in pts {
+                first = first.min(inside_any(frame, p)?);
+            }
+            Some(first)
+        };
+        let dom: Vec<Vec3> = lattice(grid.origin, grid.max_corner()).collect();
+        for f in [0, self.frames - 1] {
+            if let Some(c) = covered(f, &dom) {
+                return Err(self.err(
+                    format!("collider[{c}]"),
+                    format!("at frame {f} the colliders fill the whole domain: there is nowhere for the smoke to be"),
+                ));
+            }
+        }
+        for (k, e) in self.emitters.iter().enumerate() {
+            let c = Vec3::from_array(e.center);
+            let pts: Vec<Vec3> = if e.shape == EmitterShape::Box {
+                let h = Vec3::from_array(e.size.unwrap_or([1.0; 3])) * 0.5;
+                lattice(c - h, c + h).collect()
+            } else if e.shape == EmitterShape::Sphere {
+                let r = e.radius.unwrap_or(1.0);
+                lattice(c - r, c + r).filter(|p| (*p - c).length() < r).collect()
+            } else {
+                Vec::new()
+            };
+            if let Some(ci) = covered(e.start_frame, &pts) {
+                return Err(self.err(
+                    format!("collider[{ci}]"),
+                    format!(
+                        "fills emitter[{k}] at its start_frame {}: its markers would all be emitted inside a collider",
+                        e.start_frame
+                    ),
+                ));
+            }
+        }
+        for (k, t) in self.targets.iter().enumerate() {
+            if t.shape == TargetShape::Mesh {
+                continue;
+            }
+            let pose = t.pose(t.from_frame);
+            let (lo, hi) = world_box(t.local_box(), &pose);
+            let shape = t.shape();
+            let pts: Vec<Vec3> = lattice(lo, hi).filter(|p| shape.sdf(pose.to_local(*p)) < 0.0).collect();
+            if let Some(ci) = covered(t.from_frame, &pts) {
+                return Err(self.err(
+                    format!("collider[{ci}]"),
+                    format!(
+                        "covers the whole of target[{k}] at frame {}: no target particle could be sampled",
+                        t.from_frame
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// How much of each analytic target a collider covers at the target's
+    /// first frame (the fraction of lattice points inside the target that
+    /// are inside a collider): `wisp plan` warns above a quarter.
+    pub fn collider_cover(&self) -> Vec<(usize, f32)> {
+        const N: usize = 12;
+        let mut out = Vec::new();
+        if self.colliders.is_empty() {
+            return out;
+        }
+        for (k, t) in self.targets.iter().enumerate() {
+            if t.shape == TargetShape::Mesh {
+                continue;
+            }
+            let pose = t.pose(t.from_frame);
+            let (lo, hi) = world_box(t.local_box(), &pose);
+            let shape = t.shape();
+            let (mut all, mut hit) = (0usize, 0usize);
+            for i in 0..N * N * N {
+                let (x, y, z) = (i % N, (i / N) % N, i / (N * N));
+                let p = lo + (hi - lo) * ((Vec3::new(x as f32, y as f32, z as f32) + 0.5) / N as f32);
+                if shape.sdf(pose.to_local(p)) < 0.0 {
+                    all += 1;
+                    hit += self.colliders.iter().any(|c| c.sdf(t.from_frame, p) < 0.0) as usize;
+                }
+            }
+            if all > 0 {
+                out.push((k, hit as f32 / all as f32));
+            }
+        }
+        out
     }
 
     /// Target `i`'s keyframes, and its posed box at every frame it is active.

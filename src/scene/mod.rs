@@ -24,8 +24,8 @@ use std::path::{Path, PathBuf};
 pub use pose::{euler_deg, Pose, Shape};
 pub use set::{effective, Override};
 pub use spec::{
-    MAX_ATTRACT_SUBSTEPS, MAX_CONTROLS, MAX_EMITTERS, MAX_FORCES, MAX_MARKERS, MAX_TARGETS, MAX_VORTEX_RADIUS_CELLS,
-    MAX_VORTICES,
+    MAX_ATTRACT_SUBSTEPS, MAX_COLLIDERS, MAX_CONTROLS, MAX_EMITTERS, MAX_FORCES, MAX_MARKERS, MAX_TARGETS,
+    MAX_VORTEX_RADIUS_CELLS, MAX_VORTICES,
 };
 
 /// A scene: the domain, the emitters, the targets the smoke is steered into,
@@ -79,6 +79,10 @@ pub struct Scene {
     /// [`MAX_FORCES`]; none: no force stage runs and no force buffer exists.
     #[serde(default, rename = "force", deserialize_with = "de::tables")]
     pub forces: Vec<Force>,
+    /// `[[collider]]`: solids the smoke flows around, 0 to [`MAX_COLLIDERS`];
+    /// none: no collider stage runs and no collider buffer exists.
+    #[serde(default, rename = "collider", deserialize_with = "de::tables")]
+    pub colliders: Vec<Collider>,
     /// The file it was read from (for messages), not a key.
     #[serde(skip)]
     pub path: PathBuf,
@@ -694,6 +698,85 @@ pub struct ForceKeyframe {
     /// The multiplier (linear between keyframes, held before the first and after the last).
     #[serde(default = "d_strength")]
     pub strength: f32,
+}
+
+/// How a collider treats the smoke's velocity at its surface (`collider[].slip`).
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Slip {
+    /// `"free"`: the smoke slides along the surface (only the velocity into
+    /// it, relative to the collider's, is removed).
+    #[default]
+    Free,
+    /// `"stick"`: the smoke at the surface moves with the collider.
+    Stick,
+}
+
+/// One `[[collider]]` table: a solid the smoke flows around, its pose over
+/// time, and how the smoke slides along it. Its shape keys are a target's.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Collider {
+    /// The solid; it decides which of the size keys below are required.
+    pub shape: TargetShape,
+    /// Sphere and capsule radius.
+    #[serde(default)]
+    pub radius: Option<f32>,
+    /// Box full extents.
+    #[serde(default, deserialize_with = "de::opt_vec3")]
+    pub size: Option<[f32; 3]>,
+    /// Torus: ring radius.
+    #[serde(default)]
+    pub major_radius: Option<f32>,
+    /// Torus: tube radius, less than `major_radius`.
+    #[serde(default)]
+    pub minor_radius: Option<f32>,
+    /// Capsule: half length of the segment along local y.
+    #[serde(default)]
+    pub half_length: Option<f32>,
+    /// Mesh colliders: the OBJ file (relative to the scene file).
+    #[serde(default)]
+    pub mesh: Option<PathBuf>,
+    /// Mesh colliders: keyframed vertex positions.
+    #[serde(default, rename = "mesh_keyframe", deserialize_with = "de::tables")]
+    pub mesh_keyframes: Vec<MeshKeyframe>,
+    /// The collider's pose over time, in increasing frame order; one read
+    /// without any gets [`ColliderKeyframe::rest`] from the check.
+    #[serde(default, rename = "keyframe", deserialize_with = "de::tables")]
+    pub keyframes: Vec<ColliderKeyframe>,
+    /// Free slip (default) or stick.
+    #[serde(default)]
+    pub slip: Slip,
+}
+
+/// One `[[collider.keyframe]]` table: a collider's pose at a frame,
+/// interpolated between keyframes as a target's is.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ColliderKeyframe {
+    /// The frame this pose is reached (strictly increasing within a collider).
+    pub frame: u32,
+    /// Where the shape's local origin goes.
+    #[serde(default = "d_position", deserialize_with = "de::vec3")]
+    pub position: [f32; 3],
+    /// Euler angles in degrees, applied x, then y, then z.
+    #[serde(default = "d_rotation", deserialize_with = "de::vec3")]
+    pub rotation: [f32; 3],
+    /// Uniform scale, greater than 0 and at most 100.
+    #[serde(default = "d_scale")]
+    pub scale: f32,
+}
+
+impl ColliderKeyframe {
+    /// The keyframe a collider without any gets: frame 0 at the defaults.
+    pub fn rest() -> Self {
+        ColliderKeyframe {
+            frame: 0,
+            position: d_position(),
+            rotation: d_rotation(),
+            scale: d_scale(),
+        }
+    }
 }
 
 fn d_seed() -> u32 {

@@ -137,31 +137,87 @@ impl Target {
 
     /// The keyframed pose at `frame` (linear in position and scale, slerp in rotation).
     pub fn pose(&self, frame: u32) -> Pose {
-        let k = &self.keyframes;
-        let pose_of = Keyframe::pose;
-        if k.is_empty() {
-            return Pose {
-                position: Vec3::ZERO,
-                rotation: Quat::IDENTITY,
-                scale: 1.0,
-            };
+        pose_at(&self.keyframes, frame, |k| k.frame, Keyframe::pose)
+    }
+}
+
+/// The pose at `frame` of keyframes `k` in increasing frame order (linear in
+/// position and scale, slerp in rotation; held before the first and after the
+/// last; the rest pose without any): targets' and colliders' alike.
+fn pose_at<K>(k: &[K], frame: u32, frame_of: impl Fn(&K) -> u32, pose_of: impl Fn(&K) -> Pose) -> Pose {
+    if k.is_empty() {
+        return Pose {
+            position: Vec3::ZERO,
+            rotation: Quat::IDENTITY,
+            scale: 1.0,
+        };
+    }
+    // The first keyframe at or after `frame` (a binary search: the scene
+    // check poses every frame, and a scene may have many keyframes).
+    let j = k.partition_point(|kf| frame_of(kf) < frame);
+    if j == 0 {
+        return pose_of(&k[0]);
+    }
+    if j == k.len() {
+        return pose_of(&k[j - 1]);
+    }
+    let (w0, w1) = (&k[j - 1], &k[j]);
+    let t = (frame - frame_of(w0)) as f32 / (frame_of(w1) - frame_of(w0)) as f32;
+    let (a, b) = (pose_of(w0), pose_of(w1));
+    Pose {
+        position: a.position.lerp(b.position, t),
+        rotation: a.rotation.slerp(b.rotation, t),
+        scale: a.scale + (b.scale - a.scale) * t,
+    }
+}
+
+impl super::Collider {
+    /// The analytic shape in local coordinates (a mesh collider: its box).
+    pub fn shape(&self) -> Shape {
+        match self.shape {
+            TargetShape::Sphere => Shape::Sphere {
+                radius: self.radius.unwrap_or(0.5),
+            },
+            TargetShape::Box | TargetShape::Mesh => Shape::Box {
+                half: Vec3::from_array(self.size.unwrap_or([1.0; 3])) * 0.5,
+            },
+            TargetShape::Torus => Shape::Torus {
+                major: self.major_radius.unwrap_or(0.5),
+                minor: self.minor_radius.unwrap_or(0.2),
+            },
+            TargetShape::Capsule => Shape::Capsule {
+                half_length: self.half_length.unwrap_or(0.3),
+                radius: self.radius.unwrap_or(0.2),
+            },
         }
-        // The first keyframe at or after `frame` (a binary search: the scene
-        // check poses every frame, and a scene may have many keyframes).
-        let j = k.partition_point(|kf| kf.frame < frame);
-        if j == 0 {
-            return pose_of(&k[0]);
-        }
-        if j == k.len() {
-            return pose_of(&k[j - 1]);
-        }
-        let (w0, w1) = (&k[j - 1], &k[j]);
-        let t = (frame - w0.frame) as f32 / (w1.frame - w0.frame) as f32;
-        let (a, b) = (pose_of(w0), pose_of(w1));
+    }
+
+    /// The keyframed pose at `frame`, interpolated as a target's is.
+    pub fn pose(&self, frame: u32) -> Pose {
+        pose_at(&self.keyframes, frame, |k| k.frame, |k| k.pose())
+    }
+
+    /// The signed distance at world point `x` at `frame` (negative inside):
+    /// the shape's local distance times the pose's uniform scale (exact).
+    pub fn sdf(&self, frame: u32, x: Vec3) -> f32 {
+        let p = self.pose(frame);
+        self.shape().sdf(p.to_local(x)) * p.scale
+    }
+
+    /// The world box around the collider at `frame`.
+    pub fn world_box(&self, frame: u32) -> (Vec3, Vec3) {
+        let h = self.shape().half_extents();
+        world_box((-h, h), &self.pose(frame))
+    }
+}
+
+impl super::ColliderKeyframe {
+    /// The pose this keyframe reaches.
+    pub fn pose(&self) -> Pose {
         Pose {
-            position: a.position.lerp(b.position, t),
-            rotation: a.rotation.slerp(b.rotation, t),
-            scale: a.scale + (b.scale - a.scale) * t,
+            position: Vec3::from_array(self.position),
+            rotation: euler_deg(self.rotation),
+            scale: self.scale,
         }
     }
 }

@@ -568,6 +568,8 @@ pub const MAX_EMITTERS: usize = 8;
 pub const MAX_TARGETS: usize = 16;
 /// Most forces a scene may have (one uniform array of them).
 pub const MAX_FORCES: usize = 16;
+/// Most colliders a scene may have (one uniform array of them).
+pub const MAX_COLLIDERS: usize = 16;
 /// Largest target strength, keyframe strength or strength-map value.
 pub const MAX_STRENGTH: f64 = 100.0;
 /// Curl noise changes pattern `frames · dt · speed` times in a run: below
@@ -707,6 +709,15 @@ pub const FORCE: Key = Key {
     default: Def::Text("none"),
     valid: from_to(0.0, MAX_FORCES as f64),
     doc: "See [`[[force]]`](#force). Without any, no force stage runs and the scene's outputs are the paper's method alone.",
+    ..K
+};
+/// `[[collider]]`: solids the smoke flows around, 0 to [`MAX_COLLIDERS`].
+pub const COLLIDER: Key = Key {
+    key: "collider",
+    ty: "array of tables",
+    default: Def::Text("none"),
+    valid: from_to(0.0, MAX_COLLIDERS as f64),
+    doc: "See [`[[collider]]`](#collider). Without any, no collider stage runs and the scene's outputs are as if colliders did not exist.",
     ..K
 };
 /// `[render]`: rendering every frame to a PNG, only when the table is present.
@@ -1611,6 +1622,144 @@ pub const FORCE_KEYFRAME_STRENGTH: Key = Key {
     ..K
 };
 
+// ---- [[collider]] ----
+
+/// `collider[].shape`: the solid, as a target's; required.
+pub const COLLIDER_SHAPE: Key = Key {
+    key: "collider[].shape",
+    ty: "`\"sphere\"`, `\"box\"`, `\"torus\"`, `\"capsule\"` or `\"mesh\"`",
+    valid: Valid::Text("`\"mesh\"` is not built yet: it is refused"),
+    doc: "The solid, in the collider's local coordinates (as a target's).",
+    ..K
+};
+/// `collider[].radius`: sphere or capsule radius.
+pub const COLLIDER_RADIUS: Key = Key {
+    key: "collider[].radius",
+    ty: "float",
+    default: Def::Text("none"),
+    when: "sphere, capsule: *required*",
+    valid: POSITIVE,
+    doc: "Sphere radius; capsule radius.",
+    ..K
+};
+/// `collider[].size`: a box's full extents.
+pub const COLLIDER_SIZE: Key = Key {
+    key: "collider[].size",
+    ty: "`[f, f, f]`",
+    default: Def::Text("none"),
+    when: "box: *required*",
+    valid: POSITIVE,
+    part: "extent",
+    doc: "Box **full** extents (local x, y, z). A wall thinner than a cell still holds the smoke back.",
+    ..K
+};
+/// `collider[].major_radius`: torus ring radius.
+pub const COLLIDER_MAJOR_RADIUS: Key = Key {
+    key: "collider[].major_radius",
+    ty: "float",
+    default: Def::Text("none"),
+    when: "torus: *required*",
+    valid: POSITIVE,
+    doc: "Torus ring radius (centre of the tube).",
+    ..K
+};
+/// `collider[].minor_radius`: torus tube radius, less than `major_radius`.
+pub const COLLIDER_MINOR_RADIUS: Key = Key {
+    key: "collider[].minor_radius",
+    ty: "float",
+    default: Def::Text("none"),
+    when: "torus: *required*",
+    valid: POSITIVE,
+    also: ", less than `major_radius`",
+    doc: "Torus tube radius.",
+    ..K
+};
+/// `collider[].half_length`: half a capsule's segment.
+pub const COLLIDER_HALF_LENGTH: Key = Key {
+    key: "collider[].half_length",
+    ty: "float",
+    default: Def::Text("none"),
+    when: "capsule: *required*",
+    valid: POSITIVE,
+    doc: "Half the length of the capsule's segment (along local y).",
+    ..K
+};
+/// `collider[].mesh`: a mesh collider's OBJ (not built yet).
+pub const COLLIDER_MESH: Key = Key {
+    key: "collider[].mesh",
+    ty: "string (path)",
+    default: Def::Text("none"),
+    when: "mesh only",
+    valid: Valid::Text("mesh colliders are not built yet: refused"),
+    doc: "The OBJ of a mesh collider (reserved: refused with a clear error for now).",
+    ..K
+};
+/// `[[collider.mesh_keyframe]]`: a deforming mesh collider (not built yet).
+pub const COLLIDER_MESH_KEYFRAME: Key = Key {
+    key: "collider[].mesh_keyframe",
+    ty: "array of tables",
+    default: Def::Text("none"),
+    when: "mesh only",
+    valid: Valid::Text("mesh colliders are not built yet: refused"),
+    doc: "Vertex positions over time of a mesh collider (reserved, as `mesh`).",
+    ..K
+};
+/// `[[collider.keyframe]]`: the collider's pose over time.
+pub const COLLIDER_KEYFRAME: Key = Key {
+    key: "collider[].keyframe",
+    ty: "array of tables",
+    default: Def::Text("one keyframe at frame 0, at the origin, unrotated, scale 1"),
+    valid: Valid::Text("see [below](#colliderkeyframe)"),
+    doc: "The collider's pose over time (rigid motion and uniform scale); its velocity comes from the pose's change between frames.",
+    ..K
+};
+/// `collider[].slip`: `"free"` (default) or `"stick"`.
+pub const COLLIDER_SLIP: Key = Key {
+    key: "collider[].slip",
+    ty: "`\"free\"` or `\"stick\"`",
+    default: Def::Word("free"),
+    doc: "At the surface, relative to the collider's own velocity: `free` removes the velocity into the surface (the smoke slides along it), `stick` all of it (the smoke moves with the collider). See [How a collider enters the step](#how-a-collider-enters-the-step).",
+    ..K
+};
+
+// ---- [[collider.keyframe]] ----
+
+/// `collider[].keyframe[].frame`: strictly increasing; required.
+pub const COLLIDER_KEYFRAME_FRAME: Key = Key {
+    key: "collider[].keyframe[].frame",
+    ty: "integer (u32)",
+    valid: Valid::Text("strictly increasing within a collider"),
+    doc: "The frame this pose is reached.",
+    ..K
+};
+/// `collider[].keyframe[].position`: where the local origin goes.
+pub const COLLIDER_KEYFRAME_POSITION: Key = Key {
+    key: "collider[].keyframe[].position",
+    ty: "`[f, f, f]`",
+    default: Def::Vec3([0.0; 3]),
+    valid: Valid::Near(10.0),
+    doc: "Where the shape's local origin goes.",
+    ..K
+};
+/// `collider[].keyframe[].rotation`: Euler angles in degrees.
+pub const COLLIDER_KEYFRAME_ROTATION: Key = Key {
+    key: "collider[].keyframe[].rotation",
+    ty: "`[f, f, f]`",
+    default: Def::Vec3([0.0; 3]),
+    valid: FINITE,
+    doc: "Euler angles in **degrees**, about x first, then y, then z (as a target's).",
+    ..K
+};
+/// `collider[].keyframe[].scale`: uniform scale.
+pub const COLLIDER_KEYFRAME_SCALE: Key = Key {
+    key: "collider[].keyframe[].scale",
+    ty: "float",
+    default: Def::Float(1.0),
+    valid: above_to(0.0, 100.0),
+    doc: "Uniform scale of the shape.",
+    ..K
+};
+
 // ---- [render] ----
 
 const TEXTURE_LIMIT: &str = ", and at most the adapter's texture size limit";
@@ -1861,6 +2010,7 @@ pub static ALL: &[&Key] = &[
     &TURBULENCE,
     &TARGET,
     &FORCE,
+    &COLLIDER,
     &RENDER,
     &EXPORT,
     &DOMAIN_MIN,
@@ -1946,6 +2096,20 @@ pub static ALL: &[&Key] = &[
     &REGION_FALLOFF,
     &FORCE_KEYFRAME_FRAME,
     &FORCE_KEYFRAME_STRENGTH,
+    &COLLIDER_SHAPE,
+    &COLLIDER_RADIUS,
+    &COLLIDER_SIZE,
+    &COLLIDER_MAJOR_RADIUS,
+    &COLLIDER_MINOR_RADIUS,
+    &COLLIDER_HALF_LENGTH,
+    &COLLIDER_MESH,
+    &COLLIDER_MESH_KEYFRAME,
+    &COLLIDER_KEYFRAME,
+    &COLLIDER_SLIP,
+    &COLLIDER_KEYFRAME_FRAME,
+    &COLLIDER_KEYFRAME_POSITION,
+    &COLLIDER_KEYFRAME_ROTATION,
+    &COLLIDER_KEYFRAME_SCALE,
     &RENDER_WIDTH,
     &RENDER_HEIGHT,
     &RENDER_CAMERA_POSITION,

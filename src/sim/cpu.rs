@@ -8,7 +8,7 @@ use super::stages::place::BatchParams;
 use super::stages::render::{self, RenderCpu};
 use super::stages::vortices::{VortexCpu, VortexParams};
 use super::stages::{
-    advect, attraction, color, control_velocity, correspondence, density, emit, forces, place, redistribute, stats,
+    advect, attraction, colliders, color, control_velocity, correspondence, density, emit, forces, place, redistribute, stats,
     target_switch,
     targets, vortex_removal, vortices,
 };
@@ -53,6 +53,8 @@ pub struct CpuSim {
     pub vortex: Option<VortexCpu>,
     /// Wind, buoyancy and curl noise (scenes with `[[force]]`).
     pub forces: Option<forces::ForcesCpu>,
+    /// The colliders (scenes with `[[collider]]`).
+    pub colliders: Option<colliders::CollidersCpu>,
     pub render: Option<RenderCpu>,
     /// The current target's signed distance on the grid.
     pub sdf: Vec<f32>,
@@ -104,6 +106,10 @@ impl CpuSim {
                 .as_ref()
                 .map(|t| VortexCpu::new(&sim, VortexParams::from_scene(scene, t))),
             forces: (!scene.forces.is_empty()).then(|| forces::ForcesCpu::new(scene, &sim)),
+            colliders: match scene.colliders.is_empty() {
+                true => None,
+                false => Some(colliders::CollidersCpu::new(scene, &sim)?),
+            },
             render: scene.render.as_ref().map(|r| RenderCpu::new(scene, r)).transpose()?,
             sdf: vec![0.0; grid.n_cells()],
             meshes,
@@ -130,6 +136,15 @@ impl CpuSim {
         }
     }
 
+    /// [`CpuSim::advect_grid`], to change.
+    pub fn advect_grid_mut(&mut self) -> &mut [Vec4] {
+        match (&mut self.vortex, self.forces.as_mut().and_then(|f| f.flow.as_mut())) {
+            (Some(v), _) => &mut v.combined,
+            (None, Some(flow)) => flow,
+            (None, None) => &mut self.velocity,
+        }
+    }
+
     /// Run one stage of the frame `fp`.
     pub fn run_stage(&mut self, stage: Stage, fp: &FrameParams) -> Result<()> {
         match stage {
@@ -147,6 +162,8 @@ impl CpuSim {
             Stage::ControlVelocity => control_velocity::run_cpu(self),
             Stage::Vortices => vortices::run_cpu(self, fp),
             Stage::CurlNoise => forces::run_cpu_noise(self, fp),
+            Stage::ColliderFlow => colliders::run_cpu_flow(self),
+            Stage::Colliders => colliders::run_cpu_collide(self),
             Stage::Advect => advect::run_cpu(self),
             Stage::VortexRemoval => vortex_removal::run_cpu(self),
             Stage::Redistribute => redistribute::run_cpu(self, fp),
@@ -162,6 +179,7 @@ impl CpuSim {
     pub fn step(&mut self, plan: &FramePlan) -> Result<StageTimes> {
         // Redistribution misses are per frame (zero when it does not run).
         self.misses = 0;
+        colliders::run_cpu_begin(self, plan.frame());
         let mut times = Vec::with_capacity(plan.stages.len());
         for s in &plan.stages {
             let t0 = Instant::now();
@@ -200,6 +218,9 @@ impl CpuSim {
         let mut s = stats::summarise(fp, &mp, &cp, self.counters[0], self.misses);
         if let Some(v) = &self.vortex {
             stats::add_vortex_stats(&mut s, &self.counters, &v.omega, &v.energy_partials, sim.grid.cell);
+        }
+        if let Some(c) = &self.colliders {
+            stats::add_collider_stats(&mut s, &c.counts);
         }
         Ok(s)
     }

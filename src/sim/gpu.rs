@@ -5,7 +5,7 @@ use super::core::Core;
 use super::params::FrameParams;
 use super::plan::{FramePlan, Stage};
 use super::stages::{
-    advect, attraction, color, control_velocity, correspondence, density::DensityGpu, emit, forces, mesh_targets, place,
+    advect, attraction, colliders, color, control_velocity, correspondence, density::DensityGpu, emit, forces, mesh_targets, place,
     redistribute,
     render, stats, target_switch, targets, vortex_removal, vortices,
 };
@@ -64,6 +64,7 @@ pub struct SimPipelines {
     pub vortices: Option<Arc<vortices::Pipelines>>,
     pub removal: Option<Arc<vortex_removal::Pipelines>>,
     pub forces: Option<Arc<forces::Pipelines>>,
+    pub colliders: Option<Arc<colliders::Pipelines>>,
     pub render: Option<Arc<render::Pipelines>>,
 }
 
@@ -97,6 +98,10 @@ impl SimPipelines {
             },
             forces: match Stage::Forces.in_scene(scene) {
                 true => Some(ctx.cached(forces::Pipelines::new)?),
+                false => None,
+            },
+            colliders: match Stage::Colliders.in_scene(scene) {
+                true => Some(ctx.cached(colliders::Pipelines::new)?),
                 false => None,
             },
             render: match scene.render.is_some() {
@@ -136,6 +141,7 @@ pub struct GpuSim {
     switch: Option<target_switch::SwitchGpu>,
     correspondence: correspondence::CorrespondenceGpu,
     forces: Option<forces::ForcesGpu>,
+    pub colliders: Option<colliders::CollidersGpu>,
     attraction: attraction::AttractionGpu,
     pub controls: DensityGpu,
     control_velocity: control_velocity::ControlVelocityGpu,
@@ -234,6 +240,10 @@ impl GpuSim {
             _ => None,
         };
         let advect = advect::AdvectGpu::new(ctx, &cp.advect, &core, vortex.as_ref(), scene.integrator)?;
+        let colliders = match &pipes.colliders {
+            Some(p) => Some(colliders::CollidersGpu::new(ctx, p, &core, scene, vortex.as_ref())?),
+            None => None,
+        };
         let redistribute = match Stage::Redistribute.in_scene(scene) {
             true => Some(redistribute::RedistributeGpu::new(
                 ctx,
@@ -271,6 +281,7 @@ impl GpuSim {
             switch,
             correspondence,
             forces,
+            colliders,
             attraction,
             controls,
             control_velocity,
@@ -311,6 +322,9 @@ impl GpuSim {
         }
         enc.copy_buffer_to_buffer(&staging, 0, &self.core.frame_u, 0, bytes.len() as u64);
         enc.clear_buffer(&self.core.misses, 0, None);
+        if let Some(c) = &self.colliders {
+            c.begin_frame(&self.ctx, &self.core, fp.frame, enc)?;
+        }
         Ok(())
     }
 
@@ -357,6 +371,14 @@ impl GpuSim {
             Stage::Vortices => {
                 if let (Some(v), Some(p)) = (&self.vortex, &self.pipes.vortices) {
                     v.record(p, pr, &self.core.counters, enc);
+                }
+            }
+            Stage::ColliderFlow | Stage::Colliders => {
+                if let (Some(c), Some(p)) = (&self.colliders, &self.pipes.colliders) {
+                    match stage {
+                        Stage::ColliderFlow => c.record_flow(p, enc),
+                        _ => c.record_collide(p, enc),
+                    }
                 }
             }
             Stage::Advect => self.advect.record(&cp.advect, enc),
@@ -462,6 +484,10 @@ impl GpuSim {
             let (omega, energy) = v.read_stats(&ctx)?;
             stats::add_vortex_stats(&mut s, &counters, &omega, &energy, self.core.sim.grid.cell);
         }
+        if let Some(c) = &self.colliders {
+            let counts: Vec<u32> = twin::read(&ctx, &c.counts, 4)?;
+            stats::add_collider_stats(&mut s, &counts);
+        }
         Ok((s, times))
     }
 
@@ -497,6 +523,9 @@ impl GpuSim {
         if let Some(v) = &self.vortex {
             parts.extend(v.stats_buffers());
         }
+        if let Some(c) = &self.colliders {
+            parts.push((&c.counts, 16));
+        }
         let rb = Readback::buffers(&ctx, &mut enc, &parts)?;
         ctx.checked("stats", || ctx.queue.submit([enc.finish()]))?;
         Ok(rb.map())
@@ -504,7 +533,7 @@ impl GpuSim {
 
     /// The statistics from the parts of a [`GpuSim::request_stats`] readback.
     pub fn parse_stats(&self, fp: &FrameParams, parts: &[Vec<u8>]) -> Result<FrameStats> {
-        let want = 4 + 2 * self.vortex.is_some() as usize;
+        let want = 4 + 2 * self.vortex.is_some() as usize + self.colliders.is_some() as usize;
         if parts.len() != want {
             return Err(WispError::Map {
                 context: "stats readback".into(),
@@ -519,6 +548,10 @@ impl GpuSim {
         if self.vortex.is_some() {
             let energy = bytemuck::pod_collect_to_vec::<u8, f32>(&parts[5]);
             stats::add_vortex_stats(&mut s, &counters, &v4(&parts[4]), &energy, self.core.sim.grid.cell);
+        }
+        if self.colliders.is_some() {
+            let counts = bytemuck::pod_collect_to_vec::<u8, u32>(&parts[want - 1]);
+            stats::add_collider_stats(&mut s, &counts);
         }
         Ok(s)
     }

@@ -104,6 +104,17 @@ pub struct FrameStats {
     /// Vortices whose |ω| was clamped to `max_magnitude` this frame.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vortex_clamped: Option<u32>,
+    /// Markers inside a collider at the end of the frame, by each collider's
+    /// own distance at the frame's pose (0 in every scene). This and the two
+    /// fields below are `Some` only in scenes with `[[collider]]`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub inside_colliders: Option<u32>,
+    /// Markers stopped at a collider's surface or pushed out of one this frame.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub collider_pushed: Option<u32>,
+    /// Control particles stopped at a collider's surface or pushed out of one this frame.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub collider_pushed_controls: Option<u32>,
     /// Milliseconds per stage of the frame plan, in its order: GPU timestamps
     /// on hardware adapters; on a software adapter (lavapipe) the wall clock
     /// around a waited submit per stage; CPU wall clock on the CPU backend;

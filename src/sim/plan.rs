@@ -49,12 +49,16 @@ pub enum Stage {
     /// The curl-noise flow added to the grid the markers move on
     /// (`[[force]]` of kind `curl_noise` only).
     CurlNoise,
+    /// The grid the markers move on slipped along the colliders (`[[collider]]` only).
+    ColliderFlow,
     /// Markers (and vortices) moved through the velocity grid.
     Advect,
     /// Vortices that left the smoke or faded, dropped (`[turbulence]` only).
     VortexRemoval,
     /// Markers where the control density is below ε moved to where it is not.
     Redistribute,
+    /// Every particle stopped at or pushed out of the colliders (`[[collider]]` only).
+    Colliders,
     /// The markers' stochastic shadow map from the light (`[render]` only).
     ShadowMap,
     /// Each marker's shadow from the shadow map, smoothed over time.
@@ -67,7 +71,7 @@ pub enum Stage {
 
 impl Stage {
     /// Every stage in frame order: the one place the order is written.
-    pub const ALL: [Stage; 21] = [
+    pub const ALL: [Stage; 23] = [
         Stage::Emit,
         Stage::Color,
         Stage::MarkerDensity,
@@ -82,9 +86,11 @@ impl Stage {
         Stage::ControlVelocity,
         Stage::Vortices,
         Stage::CurlNoise,
+        Stage::ColliderFlow,
         Stage::Advect,
         Stage::VortexRemoval,
         Stage::Redistribute,
+        Stage::Colliders,
         Stage::ShadowMap,
         Stage::Occlusion,
         Stage::DepthSort,
@@ -108,9 +114,11 @@ impl Stage {
             Stage::ControlVelocity => "control velocity",
             Stage::Vortices => "vortices",
             Stage::CurlNoise => "curl noise",
+            Stage::ColliderFlow => "collider flow",
             Stage::Advect => "advect",
             Stage::VortexRemoval => "vortex removal",
             Stage::Redistribute => "redistribute",
+            Stage::Colliders => "colliders",
             Stage::ShadowMap => "shadow map",
             Stage::Occlusion => "occlusion",
             Stage::DepthSort => "depth sort",
@@ -137,6 +145,7 @@ impl Stage {
             Stage::Attraction => "src/sim/stages/attraction.rs",
             Stage::ControlVelocity => "src/sim/stages/control_velocity.rs",
             Stage::Vortices => "src/sim/stages/vortices.rs",
+            Stage::ColliderFlow | Stage::Colliders => "src/sim/stages/colliders.rs",
             Stage::Advect => "src/sim/stages/advect.rs",
             Stage::VortexRemoval => "src/sim/stages/vortex_removal.rs",
             Stage::Redistribute => "src/sim/stages/redistribute.rs",
@@ -164,6 +173,8 @@ impl Stage {
             Stage::Attraction => own(stages::attraction::KERNELS),
             Stage::ControlVelocity => own(stages::control_velocity::KERNELS),
             Stage::Vortices => own(stages::vortices::KERNELS),
+            Stage::ColliderFlow => own(&stages::colliders::KERNELS[..1]),
+            Stage::Colliders => own(&stages::colliders::KERNELS[1..]),
             Stage::Advect => own(stages::advect::KERNELS),
             Stage::VortexRemoval => own(stages::vortex_removal::KERNELS),
             Stage::Redistribute => own(stages::redistribute::KERNELS),
@@ -208,6 +219,7 @@ impl Stage {
                 .forces
                 .iter()
                 .any(|f| f.kind == crate::scene::ForceKind::CurlNoise),
+            Stage::ColliderFlow | Stage::Colliders => !scene.colliders.is_empty(),
             Stage::Redistribute => scene.redistribute.enabled && scene.redistribute.count > 0,
             Stage::ShadowMap | Stage::Occlusion | Stage::DepthSort | Stage::Composite => scene.render.is_some(),
             _ => true,
@@ -260,6 +272,12 @@ impl Stage {
                 format!("frames where a force's strength is not 0 ({})", names.join(", "))
             }
             Stage::CurlNoise => "every frame (the grid the markers move on is u_c + the noise)".into(),
+            Stage::ColliderFlow => format!(
+                "every frame: {} collider(s); the grid the markers move on, within {} cells of a surface, loses its velocity into it (free) or takes the collider's (stick)",
+                scene.colliders.len(),
+                stages::colliders::BAND_CELLS
+            ),
+            Stage::Colliders => "every frame, after the last move: each particle's step from the frame's start (positions kept then) marched against the colliders, stopped at a surface, pushed out if inside".into(),
             Stage::Attraction if scene.uses_strength() => {
                 "every frame, each particle pulled by its target's strength".into()
             }

@@ -967,6 +967,9 @@ mod tests {
             vortex_energy: None,
             splat_overflows: None,
             vortex_clamped: None,
+            inside_colliders: None,
+            collider_pushed: None,
+            collider_pushed_controls: None,
             stage_ms: Default::default(),
         };
         let t = title(&parts(

@@ -26,6 +26,7 @@
 
 pub mod advect;
 pub mod attraction;
+pub mod colliders;
 pub mod color;
 pub mod control_velocity;
 pub mod correspondence;

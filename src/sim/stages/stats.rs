@@ -140,6 +140,9 @@ pub fn summarise(
         vortex_energy: None,
         splat_overflows: None,
         vortex_clamped: None,
+        inside_colliders: None,
+        collider_pushed: None,
+        collider_pushed_controls: None,
         stage_ms: Default::default(),
     }
 }
@@ -152,6 +155,14 @@ pub fn add_vortex_stats(s: &mut FrameStats, counters: &[u32], omega: &[Vec4], en
     s.vortex_energy = Some(e);
     s.splat_overflows = Some(counters[2]);
     s.vortex_clamped = Some(counters[3]);
+}
+
+/// The collider counts of the frame ([markers stopped or pushed, markers
+/// inside, controls stopped or pushed, vortices]; see `colliders::collide`).
+pub fn add_collider_stats(s: &mut FrameStats, counts: &[u32]) {
+    s.inside_colliders = Some(counts[1]);
+    s.collider_pushed = Some(counts[0]);
+    s.collider_pushed_controls = Some(counts[2]);
 }
 
 // ---- GPU host ----
