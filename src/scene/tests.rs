@@ -1088,6 +1088,21 @@ fn set(key: &str, value: &str) -> String {
             };
             with("", &edit(&format!("[[force]]\n{force}\n"), name, &line(name)))
         }
+        // A small ball near a corner, clear of the emitter and the target.
+        "collider[]" | "collider[].keyframe[]" => {
+            let shape = match name {
+                "size" => "shape = \"box\"",
+                "major_radius" | "minor_radius" => "shape = \"torus\"\nmajor_radius = 0.1\nminor_radius = 0.05",
+                "half_length" => "shape = \"capsule\"\nradius = 0.05\nhalf_length = 0.1",
+                _ => "shape = \"sphere\"\nradius = 0.1",
+            };
+            let pose = "[[collider.keyframe]]\nframe = 0\nposition = [0.8, 0.8, 0.8]\n";
+            let text = match table {
+                "collider[]" => edit(&format!("[[collider]]\n{shape}\n"), name, &line(name)) + pose,
+                _ => format!("[[collider]]\n{shape}\n{}", edit(pose, name, &line(name))),
+            };
+            with("", &text)
+        }
         "force[].region" => {
             let region = match name {
                 "size" => "shape = \"box\"\ncenter = [0.0, 0.0, 0.0]",
@@ -1169,7 +1184,7 @@ fn every_range_in_the_key_table_is_checked() {
     let mut tried = 0;
     for k in spec::ALL {
         // Counts of tables are checked by the table counts above; the seed takes any u32.
-        if matches!(k.key, "emitter" | "target" | "force" | "seed") {
+        if matches!(k.key, "emitter" | "target" | "force" | "collider" | "seed") {
             continue;
         }
         for v in outside(k, &cx) {
@@ -1204,7 +1219,7 @@ fn defaults_come_from_the_key_table() {
     let t = s.turbulence.as_ref().unwrap();
     let r = s.render.as_ref().unwrap();
     let kf = &s.targets[0].keyframes[0];
-    let have: Vec<(&spec::Key, String)> = vec![
+    let mut have: Vec<(&spec::Key, String)> = vec![
         (&spec::NAME, s.name.clone()),
         (&spec::SEED, s.seed.to_string()),
         (&spec::FRAMES, s.frames.to_string()),
@@ -1301,6 +1316,15 @@ fn defaults_come_from_the_key_table() {
         (&spec::EXPORT_VDB_HALF, s.export.vdb_half.to_string()),
         (&spec::EXPORT_VDB_COLOR, s.export.vdb_color.to_string()),
     ];
+    // Colliders: a sphere without keyframes rests at the key table's pose.
+    let c = parse(&with("", "[[collider]]\nshape = \"sphere\"\nradius = 0.1\n")).unwrap();
+    let (col, kf) = (&c.colliders[0], c.colliders[0].keyframes[0]);
+    have.extend([
+        (&spec::COLLIDER_SLIP, format!("{:?}", col.slip).to_lowercase()),
+        (&spec::COLLIDER_KEYFRAME_POSITION, format!("{:?}", kf.position)),
+        (&spec::COLLIDER_KEYFRAME_ROTATION, format!("{:?}", kf.rotation)),
+        (&spec::COLLIDER_KEYFRAME_SCALE, format!("{:?}", kf.scale)),
+    ]);
     for (k, v) in &have {
         assert_eq!(&json(k), v, "{}", k.key);
     }
