@@ -973,6 +973,14 @@ fn plan(path: &Path, set: &[String]) -> Result<(), Failure> {
             .collect();
         out!("overrides (in order, the last of a key winning): {}", shown.join(" "));
     }
+    for (k, f) in scene.collider_cover() {
+        if f > 0.25 {
+            out!(
+                "warning: colliders cover {:.0}% of target[{k}] at its first frame: the smoke cannot fill that part of the shape while they are there",
+                f * 100.0
+            );
+        }
+    }
     out!("stages, in frame order (module; kernels under wgsl/; when):");
     for s in sim::schedule(&scene) {
         out!("  {:<17} {}", s.name, s.module);

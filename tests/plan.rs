@@ -72,7 +72,8 @@ fn check(sim: &mut Simulation, sc: &Scene, frames: u32, what: &str) -> Vec<Vec<&
 /// placement by its policy, sampling on frame 0 and each target change,
 /// swaps when the scene asks for some, forces on frames where one acts, curl
 /// noise with a curl-noise force, vortices with turbulence, the render stages
-/// with [render], the colour stage in coloured scenes.
+/// with [render], the colour stage in coloured scenes, the collider stages
+/// with [[collider]].
 fn expected(sc: &Scene, f: u32) -> Vec<&'static str> {
     let before = if f == 0 { 0 } else { sc.emitted_through(f - 1) };
     let emits = sc.emitted_through(f) > before;
@@ -103,6 +104,8 @@ fn expected(sc: &Scene, f: u32) -> Vec<&'static str> {
         sc.forces.iter().any(|x| x.kind == wisp::scene::ForceKind::CurlNoise),
         "curl noise",
     );
+    // Colliders: the flow before the advection, the particles after the last move.
+    push(!sc.colliders.is_empty(), "collider flow");
     push(true, "advect");
     push(sc.turbulence.is_some(), "vortex removal");
     let live = sc.emitted_through(f);
@@ -110,6 +113,7 @@ fn expected(sc: &Scene, f: u32) -> Vec<&'static str> {
         sc.redistribute.enabled && sc.redistribute.count > 0 && live > 0,
         "redistribute",
     );
+    push(!sc.colliders.is_empty(), "colliders");
     for r in ["shadow map", "occlusion", "depth sort", "composite"] {
         push(sc.render.is_some(), r);
     }

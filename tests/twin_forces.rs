@@ -155,3 +155,174 @@ fn noise_field_matches_twin() {
         );
     }
 }
+
+// ---- colliders (src/sim/stages/colliders.rs) ----
+
+mod colliders {
+    use super::common::{self, u, w};
+    use glam::{UVec4, Vec4};
+    use std::path::Path;
+    use wisp::scene::Scene;
+    use wisp::sim::params::SimParams;
+    use wisp::sim::stages::colliders::{
+        collide, collider_flow, CollideBinds, CollideRange, ColliderFlowBinds, ColliderParams,
+    };
+    use wisp::twin;
+
+    /// One of each shape, posed, turning and moving, free and stick.
+    const COLLIDERS: &str = r#"
+[[collider]]
+shape = "box"
+size = [0.05, 1.2, 1.6]
+[[collider.keyframe]]
+frame = 0
+position = [-0.4, 0.0, 0.0]
+rotation = [0.0, 20.0, 10.0]
+[[collider.keyframe]]
+frame = 40
+position = [-0.2, 0.1, 0.0]
+rotation = [0.0, 40.0, 10.0]
+[[collider]]
+shape = "sphere"
+radius = 0.2
+slip = "stick"
+[[collider.keyframe]]
+frame = 0
+position = [0.3, 0.3, 0.0]
+scale = 1.0
+[[collider.keyframe]]
+frame = 40
+position = [0.5, -0.2, 0.1]
+scale = 1.4
+[[collider]]
+shape = "torus"
+major_radius = 0.25
+minor_radius = 0.06
+[[collider.keyframe]]
+frame = 0
+position = [0.3, -0.4, 0.4]
+rotation = [70.0, 0.0, 0.0]
+[[collider]]
+shape = "capsule"
+radius = 0.08
+half_length = 0.3
+[[collider.keyframe]]
+frame = 0
+position = [0.5, 0.3, -0.5]
+rotation = [0.0, 0.0, 60.0]
+"#;
+
+    fn scene() -> Scene {
+        let text = format!(
+            "seed = 12\nframes = 60\n[domain]\nmin = [-1.0, -1.0, -1.0]\nmax = [1.0, 1.0, 1.0]\ncells = 64\n\
+             [[emitter]]\nshape = \"box\"\ncenter = [0.0, 0.0, -0.8]\nsize = [0.3, 0.3, 0.3]\nmarkers = 200000\n\
+             [control]\ncount = 1000\n[[target]]\nshape = \"sphere\"\nradius = 0.2\n[[target.keyframe]]\nframe = 0\n\
+             position = [-0.7, -0.7, 0.7]\n{COLLIDERS}"
+        );
+        Scene::parse(&text, Path::new("colliders.toml")).unwrap()
+    }
+
+    #[test]
+    fn collider_flow_matches_twin() {
+        let Some(g) = common::gpu("collider_flow_matches_twin") else {
+            return;
+        };
+        let ctx = &g.ctx;
+        let sc = scene();
+        let sim = SimParams::from_scene(&sc);
+        let cp = ColliderParams::at(&sc, 20);
+        let p = ColliderFlowBinds::KERNEL.pipeline(ctx).unwrap();
+        let cells = sim.grid.n_cells as usize;
+        let v0 = common::points(81, cells, -1.0, 1.0);
+        let vb = twin::upload(ctx, "v", &v0).unwrap();
+        ColliderFlowBinds {
+            sim: w(&u(ctx, &sim)),
+            cp: w(&u(ctx, &cp)),
+            velocity: w(&vb),
+        }
+        .run(ctx, &p, cells)
+        .unwrap();
+        let mut c = v0.clone();
+        collider_flow(&sim, &cp, &mut c);
+        let gv: Vec<Vec4> = twin::read(ctx, &vb, cells).unwrap();
+        twin::assert_close("the grid", &gv, &c, 1.0, 1e-5);
+        let changed = (0..cells).filter(|&i| c[i] != v0[i]).count();
+        assert!(changed > cells / 50, "only {changed} cells slipped");
+    }
+
+    #[test]
+    fn collide_matches_twin() {
+        let Some(g) = common::gpu("collide_matches_twin") else {
+            return;
+        };
+        let ctx = &g.ctx;
+        let sc = scene();
+        let p = CollideBinds::KERNEL.pipeline(ctx).unwrap();
+        let n = 100_000usize;
+        // Starts anywhere (some inside), steps up to 0.3 (several cells: some cross a wall).
+        let old = common::points(82, n, -0.95, 0.95);
+        let step = common::points(83, n, -0.3, 0.3);
+        let mut new: Vec<Vec4> = old.iter().zip(&step).map(|(a, b)| *a + *b).collect();
+        for q in new.iter_mut().step_by(97) {
+            *q = Vec4::NAN;
+        }
+        let vel = common::points(84, n, -1.0, 1.0);
+        // Markers marched on a moving frame, vortices only pushed out.
+        for (frame, kind, march) in [(20, 0u32, 1u32), (7, 2, 0)] {
+            let cp = ColliderParams::at(&sc, frame);
+            let cr = CollideRange {
+                r: UVec4::new(n as u32, kind, march, 0),
+            };
+            let (ob, pb, vb) = (
+                twin::upload(ctx, "old", &old).unwrap(),
+                twin::upload(ctx, "pos", &new).unwrap(),
+                twin::upload(ctx, "vel", &vel).unwrap(),
+            );
+            let cb = twin::upload(ctx, "counts", &[0u32; 4]).unwrap();
+            CollideBinds {
+                cp: w(&u(ctx, &cp)),
+                cr: w(&u(ctx, &cr)),
+                old: w(&ob),
+                positions: w(&pb),
+                velocities: w(&vb),
+                counts: w(&cb),
+            }
+            .run(ctx, &p, n)
+            .unwrap();
+            let (mut c_p, mut c_v, mut c_n) = (new.clone(), vel.clone(), [0u32; 4]);
+            collide(&cp, &cr, &old, &mut c_p, &mut c_v, &mut c_n);
+            let gp: Vec<Vec4> = twin::read(ctx, &pb, n).unwrap();
+            let gv: Vec<Vec4> = twin::read(ctx, &vb, n).unwrap();
+            let gn: Vec<u32> = twin::read(ctx, &cb, 4).unwrap();
+            // A discrete decision (stop or go on, which collider is nearest)
+            // may flip on a knife edge where a kernel fuses a multiply-add:
+            // allow a handful of particles in 10⁵ to differ.
+            let far = |a: &[Vec4], b: &[Vec4], tol: f32| {
+                (0..n)
+                    .filter(|&i| {
+                        let (x, y) = (a[i], b[i]);
+                        !(x.is_nan() && y.is_nan()) && !((x - y).abs().max_element() <= tol)
+                    })
+                    .count()
+            };
+            let (fp, fv) = (far(&gp, &c_p, 1e-4), far(&gv, &c_v, 1e-3));
+            assert!(
+                fp <= n / 20_000 && fv <= n / 20_000,
+                "frame {frame}, kind {kind}: {fp} positions, {fv} velocities differ"
+            );
+            let slot = [0, 2, 3][kind as usize];
+            assert!(c_n[slot] > n as u32 / 50, "kind {kind}: only {} contacts", c_n[slot]);
+            assert!(
+                gn[slot].abs_diff(c_n[slot]) <= (n / 20_000) as u32,
+                "counts {gn:?} vs {c_n:?}"
+            );
+            assert_eq!((gn[1], c_n[1]), (0, 0), "no marker left inside");
+            // Nothing the twin left is inside a collider.
+            for q in &c_p {
+                if q.is_finite() {
+                    assert!(wisp::sim::stages::colliders::union_sdf(&cp, q.truncate()).0 >= 0.0);
+                }
+            }
+        }
+    }
+}

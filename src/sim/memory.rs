@@ -45,6 +45,13 @@ pub fn device(scene: &Scene) -> Vec<PerMarker> {
     if scene.colored() {
         v.push(pm("markers.color", 4.0, "colour (RGBA8); kept"));
     }
+    if !scene.colliders.is_empty() {
+        v.push(pm(
+            "colliders.marker_start",
+            16.0,
+            "position at the frame's start (the colliders march each step from it); within a frame",
+        ));
+    }
     if scene.render.is_some() {
         v.extend([
             pm("render.shade", 4.0, "smoothed shadow; kept (the smoothing runs over frames)"),
@@ -85,6 +92,9 @@ pub fn host(scene: &Scene, parallel: bool) -> Vec<PerMarker> {
     ];
     if scene.colored() {
         v.push(pm("markers.color", 4.0, "colour (RGBA8)"));
+    }
+    if !scene.colliders.is_empty() {
+        v.push(pm("colliders.marker_start", 16.0, "position at the frame's start"));
     }
     if scene.render.is_some() {
         v.extend([

@@ -629,3 +629,55 @@ impl CollidersGpu {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{stage, Stream};
+
+    fn scene() -> Scene {
+        let text = "frames = 30\n[domain]\nmin = [-1.0, -1.0, -1.0]\nmax = [1.0, 1.0, 1.0]\ncells = 16\n\
+             [[emitter]]\nshape = \"box\"\ncenter = [-0.7, -0.7, -0.7]\nsize = [0.2, 0.2, 0.2]\nmarkers = 500\n\
+             [control]\ncount = 50\n[[target]]\nshape = \"sphere\"\nradius = 0.2\n[[target.keyframe]]\nframe = 0\nposition = [0.7, 0.7, 0.7]\n\
+             [[collider]]\nshape = \"box\"\nsize = [0.3, 0.5, 0.2]\n[[collider.keyframe]]\nframe = 0\nrotation = [10.0, 30.0, 0.0]\n\
+             [[collider.keyframe]]\nframe = 20\nposition = [0.1, 0.2, 0.0]\nrotation = [10.0, 60.0, 20.0]\nscale = 1.5\n\
+             [[collider]]\nshape = \"torus\"\nmajor_radius = 0.3\nminor_radius = 0.1\n[[collider.keyframe]]\nframe = 0\nrotation = [40.0, 0.0, 0.0]\nscale = 0.8\n\
+             [[collider]]\nshape = \"capsule\"\nradius = 0.1\nhalf_length = 0.2\n[[collider]]\nshape = \"sphere\"\nradius = 0.3\n";
+        Scene::parse(text, std::path::Path::new("c.toml")).unwrap()
+    }
+
+    /// The kernels' distance is the scene's exact one at the frame's pose,
+    /// its normal the distance's gradient, and the collider's velocity the
+    /// pose's change.
+    #[test]
+    fn distance_normal_and_velocity_are_exact() {
+        let sc = scene();
+        let mut s = Stream::new(4, stage::TEST);
+        for frame in [0, 7, 20] {
+            let cp = ColliderParams::at(&sc, frame);
+            for (k, c) in sc.colliders.iter().enumerate() {
+                let g = &cp.colliders[k];
+                for _ in 0..2000 {
+                    let x = Vec3::new(s.range(-1.0, 1.0), s.range(-1.0, 1.0), s.range(-1.0, 1.0));
+                    let (d, n) = collider_sdf(g, x);
+                    assert!((d - c.sdf(frame, x)).abs() < 1e-5, "{k}: {d} vs {}", c.sdf(frame, x));
+                    let h = 1e-3;
+                    let fd = Vec3::new(
+                        c.sdf(frame, x + Vec3::X * h) - c.sdf(frame, x - Vec3::X * h),
+                        c.sdf(frame, x + Vec3::Y * h) - c.sdf(frame, x - Vec3::Y * h),
+                        c.sdf(frame, x + Vec3::Z * h) - c.sdf(frame, x - Vec3::Z * h),
+                    ) / (2.0 * h);
+                    // Away from the box's medial planes, where ∇φ jumps.
+                    if fd.length() > 0.99 && fd.length() < 1.01 {
+                        assert!((fd - n).length() < 2e-2, "{k} at {x}: normal {n}, finite differences {fd}");
+                    }
+                    // A point of the collider now was at X_prev a frame ago.
+                    let (now, before) = (c.pose(frame), c.pose(frame.saturating_sub(1)));
+                    let xp = before.to_world(now.to_local(x));
+                    let v = collider_velocity(g, cp.tune.z, x);
+                    assert!((v - (x - xp) * cp.tune.z).length() < 1e-3, "{k}: velocity {v}");
+                }
+            }
+        }
+    }
+}
