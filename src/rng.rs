@@ -50,6 +50,8 @@ pub mod stage {
     /// Curl noise's lattice gradients: 8 + 3 × force index + component, so
     /// 8 to 55 (the next site takes 56).
     pub const CURL_NOISE: u32 = 8;
+    /// Colliders: which target particle stands in for one inside a collider.
+    pub const COLLIDER_TARGETS: u32 = 56;
 }
 
 /// A seeded stream for host-side test and scene inputs (same hash, sequential index).

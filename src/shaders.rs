@@ -56,6 +56,7 @@ sources!(
     "forces/noise_field.wgsl",
     "colliders/collider_flow.wgsl",
     "colliders/collide.wgsl",
+    "colliders/collider_targets.wgsl",
     "place/place_commit.wgsl",
     "place/place_darts.wgsl",
     "place/place_potential.wgsl",

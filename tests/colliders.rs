@@ -228,3 +228,23 @@ fn colliders_show_in_the_plan_only_when_the_scene_has_them() {
     let s = serde_json::to_string(&sim.stats().unwrap()).unwrap();
     assert!(!s.contains("collider"), "{s}");
 }
+
+#[test]
+fn target_particles_inside_a_collider_are_not_sampled() {
+    // A ball over the middle of the target at frame 0.
+    let emitter = "[[emitter]]\nshape = \"box\"\ncenter = [-0.55, 0.0, 0.0]\nsize = [0.6, 0.8, 0.8]\nmarkers = 3000\n";
+    let ball = "[[collider]]\nshape = \"sphere\"\nradius = 0.2\n[[collider.keyframe]]\nframe = 0\nposition = [0.5, 0.0, 0.0]\n";
+    let sc = Scene::parse(&scene(emitter, "[0.55, 0.0, 0.0]", ball), Path::new("t.toml")).unwrap();
+    let mut sims = vec![("cpu", wisp::Simulation::cpu(&sc).unwrap())];
+    if let Some(g) = common::gpu("target_particles_inside_a_collider_are_not_sampled") {
+        sims.push(("gpu", wisp::Simulation::gpu(&sc, &g.ctx).unwrap()));
+    }
+    for (b, mut sim) in sims {
+        sim.step().unwrap();
+        let (_, targets, _) = sim.controls().unwrap();
+        assert_eq!(targets.len(), 600);
+        let c = glam::Vec3::new(0.5, 0.0, 0.0);
+        let inside = targets.iter().filter(|t| (t.truncate() - c).length() < 0.2).count();
+        assert_eq!(inside, 0, "{b}: {inside} target particles inside the ball");
+    }
+}

@@ -92,6 +92,7 @@ fn expected(sc: &Scene, f: u32) -> Vec<&'static str> {
     push(emits || every_frame, "place");
     push(f == 0 || starts, "target sampling");
     push(true, "target pose");
+    push(!sc.colliders.is_empty() && (f == 0 || starts), "collider targets");
     push(starts, "target switch");
     push(sc.control.swaps > 0 && sc.control.count > 1, "correspondence");
     // Forces on frames where one of them has a non-zero strength.

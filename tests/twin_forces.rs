@@ -301,7 +301,9 @@ rotation = [0.0, 0.0, 60.0]
                 (0..n)
                     .filter(|&i| {
                         let (x, y) = (a[i], b[i]);
-                        !(x.is_nan() && y.is_nan()) && !((x - y).abs().max_element() <= tol)
+                        let both_nan = x.is_nan() && y.is_nan();
+                        let close = (x - y).abs().max_element() <= tol;
+                        !(both_nan || close)
                     })
                     .count()
             };

@@ -373,10 +373,11 @@ impl GpuSim {
                     v.record(p, pr, &self.core.counters, enc);
                 }
             }
-            Stage::ColliderFlow | Stage::Colliders => {
+            Stage::ColliderFlow | Stage::Colliders | Stage::ColliderTargets => {
                 if let (Some(c), Some(p)) = (&self.colliders, &self.pipes.colliders) {
                     match stage {
                         Stage::ColliderFlow => c.record_flow(p, enc),
+                        Stage::ColliderTargets => c.record_targets(p, enc),
                         _ => c.record_collide(p, enc),
                     }
                 }

@@ -30,6 +30,9 @@ pub enum Stage {
     TargetSampling,
     /// The target samples moved to the frame's pose.
     TargetPose,
+    /// Target particles inside a collider replaced by ones outside
+    /// (`[[collider]]` only; the frames that sample).
+    ColliderTargets,
     /// The correspondence restarted from the control particles' positions
     /// when a later target takes over.
     TargetSwitch,
@@ -71,13 +74,14 @@ pub enum Stage {
 
 impl Stage {
     /// Every stage in frame order: the one place the order is written.
-    pub const ALL: [Stage; 23] = [
+    pub const ALL: [Stage; 24] = [
         Stage::Emit,
         Stage::Color,
         Stage::MarkerDensity,
         Stage::Place,
         Stage::TargetSampling,
         Stage::TargetPose,
+        Stage::ColliderTargets,
         Stage::TargetSwitch,
         Stage::Correspondence,
         Stage::Forces,
@@ -106,6 +110,7 @@ impl Stage {
             Stage::Place => "place",
             Stage::TargetSampling => "target sampling",
             Stage::TargetPose => "target pose",
+            Stage::ColliderTargets => "collider targets",
             Stage::TargetSwitch => "target switch",
             Stage::Correspondence => "correspondence",
             Stage::Forces => "forces",
@@ -145,7 +150,7 @@ impl Stage {
             Stage::Attraction => "src/sim/stages/attraction.rs",
             Stage::ControlVelocity => "src/sim/stages/control_velocity.rs",
             Stage::Vortices => "src/sim/stages/vortices.rs",
-            Stage::ColliderFlow | Stage::Colliders => "src/sim/stages/colliders.rs",
+            Stage::ColliderFlow | Stage::Colliders | Stage::ColliderTargets => "src/sim/stages/colliders.rs",
             Stage::Advect => "src/sim/stages/advect.rs",
             Stage::VortexRemoval => "src/sim/stages/vortex_removal.rs",
             Stage::Redistribute => "src/sim/stages/redistribute.rs",
@@ -174,7 +179,8 @@ impl Stage {
             Stage::ControlVelocity => own(stages::control_velocity::KERNELS),
             Stage::Vortices => own(stages::vortices::KERNELS),
             Stage::ColliderFlow => own(&stages::colliders::KERNELS[..1]),
-            Stage::Colliders => own(&stages::colliders::KERNELS[1..]),
+            Stage::Colliders => own(&stages::colliders::KERNELS[1..2]),
+            Stage::ColliderTargets => own(&stages::colliders::KERNELS[2..]),
             Stage::Advect => own(stages::advect::KERNELS),
             Stage::VortexRemoval => own(stages::vortex_removal::KERNELS),
             Stage::Redistribute => own(stages::redistribute::KERNELS),
@@ -219,7 +225,7 @@ impl Stage {
                 .forces
                 .iter()
                 .any(|f| f.kind == crate::scene::ForceKind::CurlNoise),
-            Stage::ColliderFlow | Stage::Colliders => !scene.colliders.is_empty(),
+            Stage::ColliderFlow | Stage::Colliders | Stage::ColliderTargets => !scene.colliders.is_empty(),
             Stage::Redistribute => scene.redistribute.enabled && scene.redistribute.count > 0,
             Stage::ShadowMap | Stage::Occlusion | Stage::DepthSort | Stage::Composite => scene.render.is_some(),
             _ => true,
@@ -277,6 +283,7 @@ impl Stage {
                 scene.colliders.len(),
                 stages::colliders::BAND_CELLS
             ),
+            Stage::ColliderTargets => "frame 0 and each target change: target particles inside a collider at that frame take the place of ones outside (not for deforming mesh targets, whose samples follow their tetrahedra)".into(),
             Stage::Colliders => "every frame, after the last move: each particle's step from the frame's start (positions kept then) marched against the colliders, stopped at a surface, pushed out if inside".into(),
             Stage::Attraction if scene.uses_strength() => {
                 "every frame, each particle pulled by its target's strength".into()
@@ -302,7 +309,7 @@ impl Stage {
                 Placement::Once => "policy once: this frame emits".to_string(),
                 Placement::EveryFrame => "policy every_frame".to_string(),
             }),
-            Stage::TargetSampling => {
+            Stage::TargetSampling | Stage::ColliderTargets => {
                 if fp.frame == 0 {
                     Some("frame 0".into())
                 } else {

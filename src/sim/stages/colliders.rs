@@ -44,7 +44,8 @@ use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
 use crate::scene::{Scene, Slip, MAX_COLLIDERS};
 use crate::sim::core::Core;
-use crate::sim::params::SimParams;
+use crate::rng::{hash, stage};
+use crate::sim::params::{FrameParams, SimParams};
 use crate::sim::shared::v3;
 use crate::split::SplitBuffer;
 use glam::{Mat3, UVec4, Vec3, Vec4};
@@ -391,6 +392,43 @@ fn collide_par(cp: &ColliderParams, cr: &CollideRange, old: &[Vec4], pos: &mut [
     }
 }
 
+/// WGSL `COLLIDER_TARGET_TRIES`: target particles tried for a stand-in.
+pub const TARGET_TRIES: u32 = 32;
+
+/// Twin of `collider_targets.wgsl`: each target particle inside a collider
+/// takes the place of the first of [`TARGET_TRIES`] hash-chosen ones outside.
+pub fn collider_targets(
+    sim: &SimParams,
+    frame: &FrameParams,
+    cp: &ColliderParams,
+    target_local: &mut [Vec4],
+    target_world: &mut [Vec4],
+) {
+    let n = sim.n_controls;
+    for i in 0..n as usize {
+        if union_sdf(cp, v3(target_world[i])).0 >= 0.0 {
+            continue;
+        }
+        for t in 0..TARGET_TRIES {
+            let j = (hash(sim.seed, frame.frame, stage::COLLIDER_TARGETS, i as u32 * TARGET_TRIES + t) % n) as usize;
+            let w = target_world[j];
+            if union_sdf(cp, v3(w)).0 >= 0.0 {
+                target_local[i] = target_local[j];
+                target_world[i] = w;
+                break;
+            }
+        }
+    }
+}
+
+/// The CPU executor's collider targets.
+pub fn run_cpu_targets(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
+    let Some(c) = s.colliders.as_ref() else { return };
+    let cp = c.params;
+    let sim = s.sim;
+    collider_targets(&sim, fp, &cp, &mut s.target_local, &mut s.target_world);
+}
+
 /// The colliders' state on the CPU (scenes with `[[collider]]` only).
 #[derive(Debug)]
 pub struct CollidersCpu {
@@ -474,12 +512,20 @@ kernel! {
     }
 }
 
-pub const KERNELS: &[Kernel] = &[ColliderFlowBinds::KERNEL, CollideBinds::KERNEL];
+kernel! {
+    /// `wgsl/colliders/collider_targets.wgsl`: one thread per target particle.
+    pub struct ColliderTargetsBinds("colliders/collider_targets.wgsl", "wisp.collider_targets", WORKGROUP) {
+        sim, frame, cp, target_local, target_world
+    }
+}
+
+pub const KERNELS: &[Kernel] = &[ColliderFlowBinds::KERNEL, CollideBinds::KERNEL, ColliderTargetsBinds::KERNEL];
 
 #[derive(Debug)]
 pub struct Pipelines {
     pub flow: wgpu::ComputePipeline,
     pub collide: wgpu::ComputePipeline,
+    pub targets: wgpu::ComputePipeline,
 }
 
 impl Pipelines {
@@ -487,6 +533,7 @@ impl Pipelines {
         Ok(Pipelines {
             flow: ColliderFlowBinds::KERNEL.pipeline(ctx)?,
             collide: CollideBinds::KERNEL.pipeline(ctx)?,
+            targets: ColliderTargetsBinds::KERNEL.pipeline(ctx)?,
         })
     }
 }
@@ -501,6 +548,8 @@ pub struct CollidersGpu {
     /// [markers stopped or pushed, markers inside, controls, vortices] this frame.
     pub counts: wgpu::Buffer,
     flow: wgpu::BindGroup,
+    targets: wgpu::BindGroup,
+    n_targets: u32,
     /// (threads, bind group): vortices, control particles, then each marker range.
     collide: Vec<(u32, wgpu::BindGroup)>,
     cells: u32,
@@ -526,6 +575,14 @@ impl CollidersGpu {
             velocity: whole(&core.advect_velocity),
         }
         .bind(ctx, &p.flow);
+        let targets = ColliderTargetsBinds {
+            sim: whole(&core.sim_u),
+            frame: whole(&core.frame_u),
+            cp: whole(&params_u),
+            target_local: whole(&core.target_local),
+            target_world: whole(&core.target_world),
+        }
+        .bind(ctx, &p.targets);
         let mut ranges = Vec::new();
         let mut collide = Vec::new();
         let mut add = |len: u32, kind: u32, march: u32, old: wgpu::BufferBinding, pos, vel| {
@@ -581,6 +638,8 @@ impl CollidersGpu {
             control_start,
             counts,
             flow,
+            targets,
+            n_targets: core.sim.n_controls,
             collide,
             cells: core.sim.grid.n_cells,
             _ranges: ranges,
@@ -622,6 +681,11 @@ impl CollidersGpu {
         ColliderFlowBinds::KERNEL.dispatch(enc, &p.flow, &self.flow, self.cells as usize);
     }
 
+    /// Target particles inside a collider replaced.
+    pub fn record_targets(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder) {
+        ColliderTargetsBinds::KERNEL.dispatch(enc, &p.targets, &self.targets, self.n_targets as usize);
+    }
+
     /// Every particle against the colliders.
     pub fn record_collide(&self, p: &Pipelines, enc: &mut wgpu::CommandEncoder) {
         for (len, bg) in &self.collide {
@@ -633,7 +697,7 @@ impl CollidersGpu {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::{stage, Stream};
+    use crate::rng::Stream;
 
     fn scene() -> Scene {
         let text = "frames = 30\n[domain]\nmin = [-1.0, -1.0, -1.0]\nmax = [1.0, 1.0, 1.0]\ncells = 16\n\
