@@ -163,9 +163,11 @@ mod colliders {
     use glam::{UVec4, Vec4};
     use std::path::Path;
     use wisp::scene::Scene;
+    use wisp::sim::params::FrameParams;
     use wisp::sim::params::SimParams;
     use wisp::sim::stages::colliders::{
-        collide, collider_flow, CollideBinds, CollideRange, ColliderFlowBinds, ColliderParams,
+        collide, collider_flow, collider_targets, CollideBinds, CollideRange, ColliderFlowBinds, ColliderParams,
+        ColliderTargetsBinds,
     };
     use wisp::twin;
 
@@ -326,5 +328,47 @@ rotation = [0.0, 0.0, 60.0]
                 }
             }
         }
+    }
+
+    #[test]
+    fn collider_targets_match_twin() {
+        let Some(g) = common::gpu("collider_targets_match_twin") else {
+            return;
+        };
+        let ctx = &g.ctx;
+        let sc = scene();
+        let sim = SimParams::from_scene(&sc);
+        let fp = FrameParams::from_scene(&sc, 0);
+        let cp = ColliderParams::at(&sc, 0);
+        let p = ColliderTargetsBinds::KERNEL.pipeline(ctx).unwrap();
+        let n = sim.n_controls as usize;
+        let local = common::points(85, n, -1.0, 1.0);
+        let world = common::points(86, n, -0.95, 0.95);
+        let (lb, wb) = (
+            twin::upload(ctx, "local", &local).unwrap(),
+            twin::upload(ctx, "world", &world).unwrap(),
+        );
+        ColliderTargetsBinds {
+            sim: w(&u(ctx, &sim)),
+            frame: w(&u(ctx, &fp)),
+            cp: w(&u(ctx, &cp)),
+            target_local: w(&lb),
+            target_world: w(&wb),
+        }
+        .run(ctx, &p, n)
+        .unwrap();
+        let (mut c_l, mut c_w) = (local.clone(), world.clone());
+        collider_targets(&sim, &fp, &cp, &mut c_l, &mut c_w);
+        let (gl, gw): (Vec<Vec4>, Vec<Vec4>) = (twin::read(ctx, &lb, n).unwrap(), twin::read(ctx, &wb, n).unwrap());
+        // The same picks (the hash is exact; a knife-edge inside test may flip a few).
+        let differ = (0..n).filter(|&i| gl[i] != c_l[i] || gw[i] != c_w[i]).count();
+        assert!(differ <= 2, "{differ} of {n} target particles differ");
+        let moved = (0..n).filter(|&i| c_w[i] != world[i]).count();
+        assert!(moved > n / 50, "only {moved} replaced");
+        let inside = c_w
+            .iter()
+            .filter(|q| wisp::sim::stages::colliders::union_sdf(&cp, q.truncate()).0 < 0.0)
+            .count();
+        assert_eq!(inside, 0);
     }
 }
