@@ -238,14 +238,14 @@ rotation = [0.0, 0.0, 60.0]
         let v0 = common::points(81, cells, -1.0, 1.0);
         let vb = twin::upload(ctx, "v", &v0).unwrap();
         ColliderFlowBinds {
-            sim: w(&u(ctx, &sim)),
             cp: w(&u(ctx, &cp)),
+            sim: w(&u(ctx, &sim)),
             velocity: w(&vb),
         }
         .run(ctx, &p, cells)
         .unwrap();
         let mut c = v0.clone();
-        collider_flow(&sim, &cp, &mut c);
+        collider_flow(&cp, &sim, &mut c);
         let gv: Vec<Vec4> = twin::read(ctx, &vb, cells).unwrap();
         twin::assert_close("the grid", &gv, &c, 1.0, 1e-5);
         let changed = (0..cells).filter(|&i| c[i] != v0[i]).count();
@@ -349,16 +349,16 @@ rotation = [0.0, 0.0, 60.0]
             twin::upload(ctx, "world", &world).unwrap(),
         );
         ColliderTargetsBinds {
+            cp: w(&u(ctx, &cp)),
             sim: w(&u(ctx, &sim)),
             frame: w(&u(ctx, &fp)),
-            cp: w(&u(ctx, &cp)),
             target_local: w(&lb),
             target_world: w(&wb),
         }
         .run(ctx, &p, n)
         .unwrap();
         let (mut c_l, mut c_w) = (local.clone(), world.clone());
-        collider_targets(&sim, &fp, &cp, &mut c_l, &mut c_w);
+        collider_targets(&cp, &sim, &fp, &mut c_l, &mut c_w);
         let (gl, gw): (Vec<Vec4>, Vec<Vec4>) = (twin::read(ctx, &lb, n).unwrap(), twin::read(ctx, &wb, n).unwrap());
         // The same picks (the hash is exact; a knife-edge inside test may flip a few).
         let differ = (0..n).filter(|&i| gl[i] != c_l[i] || gw[i] != c_w[i]).count();

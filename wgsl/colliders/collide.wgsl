@@ -21,7 +21,7 @@ struct CollideRange {
     r: vec4<u32>,
 }
 
-@group(0) @binding(0) var<uniform> cp: ColliderParams;
+// Binding 0: cp (shared/collider.wgsl).
 @group(0) @binding(1) var<uniform> cr: CollideRange;
 @group(0) @binding(2) var<storage, read> old: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read_write> positions: array<vec4<f32>>;
@@ -46,7 +46,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     var which = 0u;
     if (cr.r.z == 1u) {
         let x0 = old[i].xyz;
-        if (wisp_is_finite3(x0) && union_sdf(cp, x0, &which).x > 0.25 * eps) {
+        if (wisp_is_finite3(x0) && union_sdf(x0, &which).x > 0.25 * eps) {
             let seg = x1 - x0;
             let len = length(seg);
             if (len > 0.0) {
@@ -54,7 +54,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
                 var t = 0.0;
                 for (var k = 0u; k < COLLIDER_MARCH; k++) {
                     let q = x0 + dir * t;
-                    let d = union_sdf(cp, q, &which).x;
+                    let d = union_sdf(q, &which).x;
                     if (d <= 0.25 * eps) {
                         x = q;
                         contact = true;
@@ -74,20 +74,20 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             }
         }
     }
-    var d = union_sdf(cp, x, &which);
+    var d = union_sdf(x, &which);
     for (var k = 0u; k < COLLIDER_PUSH; k++) {
         if (d.x >= 0.5 * eps) {
             break;
         }
         x = x + d.yzw * (eps - d.x);
         contact = true;
-        d = union_sdf(cp, x, &which);
+        d = union_sdf(x, &which);
     }
     if (d.x < 0.0 && cr.r.z == 1u) {
         let x0 = old[i].xyz;
         if (wisp_is_finite3(x0)) {
             var w0 = 0u;
-            let d0 = union_sdf(cp, x0, &w0);
+            let d0 = union_sdf(x0, &w0);
             if (d0.x >= 0.0) {
                 x = x0;
                 d = d0;
@@ -98,7 +98,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     if (contact) {
         positions[i] = vec4<f32>(x, p.w);
         let v = velocities[i];
-        velocities[i] = vec4<f32>(collider_slip(cp.colliders[which], cp.tune.z, x, d.yzw, v.xyz), v.w);
+        velocities[i] = vec4<f32>(collider_slip(which, x, d.yzw, v.xyz), v.w);
         atomicAdd(&counts[select(select(3u, 2u, cr.r.y == 1u), 0u, cr.r.y == 0u)], 1u);
     }
     if (cr.r.y == 0u && d.x < 0.0) {

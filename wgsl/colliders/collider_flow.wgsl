@@ -5,8 +5,8 @@
 // Twin: sim::stages::colliders::collider_flow.
 #include "shared/collider.wgsl"
 
-@group(0) @binding(0) var<uniform> sim: SimParams;
-@group(0) @binding(1) var<uniform> cp: ColliderParams;
+// Binding 0: cp (shared/collider.wgsl).
+@group(0) @binding(1) var<uniform> sim: SimParams;
 @group(0) @binding(2) var<storage, read_write> velocity: array<vec4<f32>>;
 
 @compute @workgroup_size(256)
@@ -20,10 +20,9 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let x = grid_cell_centre(g, grid_coord(g, i));
     var u = velocity[i].xyz;
     for (var k = 0u; k < cp.count.x; k++) {
-        let c = cp.colliders[k];
-        let d = collider_sdf(c, x);
+        let d = collider_sdf(k, x);
         if (d.x < cp.tune.x) {
-            u = collider_slip(c, cp.tune.z, x, d.yzw, u);
+            u = collider_slip(k, x, d.yzw, u);
         }
     }
     velocity[i] = vec4<f32>(u, velocity[i].w);

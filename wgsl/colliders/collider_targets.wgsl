@@ -5,9 +5,9 @@
 // particle. Twin: sim::stages::colliders::collider_targets.
 #include "shared/collider.wgsl"
 
-@group(0) @binding(0) var<uniform> sim: SimParams;
-@group(0) @binding(1) var<uniform> frame: FrameParams;
-@group(0) @binding(2) var<uniform> cp: ColliderParams;
+// Binding 0: cp (shared/collider.wgsl).
+@group(0) @binding(1) var<uniform> sim: SimParams;
+@group(0) @binding(2) var<uniform> frame: FrameParams;
 @group(0) @binding(3) var<storage, read_write> target_local: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> target_world: array<vec4<f32>>;
 
@@ -24,13 +24,13 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         return;
     }
     var which = 0u;
-    if (union_sdf(cp, target_world[i].xyz, &which).x >= 0.0) {
+    if (union_sdf(target_world[i].xyz, &which).x >= 0.0) {
         return;
     }
     for (var t = 0u; t < COLLIDER_TARGET_TRIES; t++) {
         let j = wisp_hash(sim.seed, frame.frame, STAGE_COLLIDER_TARGETS, i * COLLIDER_TARGET_TRIES + t) % n;
         let w = target_world[j];
-        if (union_sdf(cp, w.xyz, &which).x >= 0.0) {
+        if (union_sdf(w.xyz, &which).x >= 0.0) {
             target_local[i] = target_local[j];
             target_world[i] = w;
             return;

@@ -35,6 +35,12 @@ struct ColliderParams {
     colliders: array<Collider, 16>,
 }
 
+// Every collider kernel binds the colliders here (binding 0), and the
+// functions below read them in place: passing the 2 KiB uniform (or one
+// collider) by value copies it per call, which made the kernel 50x slower on
+// lavapipe.
+@group(0) @binding(0) var<uniform> cp: ColliderParams;
+
 // (signed distance, gradient) of the local shape at p.
 fn collider_local(kind: u32, s: vec4<f32>, p: vec3<f32>) -> vec4<f32> {
     if (kind == 0u) {
@@ -89,37 +95,42 @@ fn collider_local(kind: u32, s: vec4<f32>, p: vec3<f32>) -> vec4<f32> {
     return vec4<f32>(l - s.y, g);
 }
 
-fn collider_to_local(c: Collider, x: vec3<f32>) -> vec3<f32> {
-    return vec3<f32>(dot(c.inv0.xyz, x) + c.inv0.w, dot(c.inv1.xyz, x) + c.inv1.w, dot(c.inv2.xyz, x) + c.inv2.w);
+fn collider_to_local(k: u32, x: vec3<f32>) -> vec3<f32> {
+    return vec3<f32>(dot(cp.colliders[k].inv0.xyz, x) + cp.colliders[k].inv0.w,
+                     dot(cp.colliders[k].inv1.xyz, x) + cp.colliders[k].inv1.w,
+                     dot(cp.colliders[k].inv2.xyz, x) + cp.colliders[k].inv2.w);
 }
 
-// (world signed distance, unit outward normal) of collider c at x.
-fn collider_sdf(c: Collider, x: vec3<f32>) -> vec4<f32> {
-    let l = collider_to_local(c, x);
-    let d = collider_local(c.kind.x, c.shape, l);
+// (world signed distance, unit outward normal) of collider k at x.
+fn collider_sdf(k: u32, x: vec3<f32>) -> vec4<f32> {
+    let l = collider_to_local(k, x);
+    let d = collider_local(cp.colliders[k].kind.x, cp.colliders[k].shape, l);
     // The gradient in world axes: R g = s M^T g (M the world-to-local rows).
-    let gw = (c.inv0.xyz * d.y + c.inv1.xyz * d.z + c.inv2.xyz * d.w) * c.scale.x;
+    let s = cp.colliders[k].scale.x;
+    let gw = (cp.colliders[k].inv0.xyz * d.y + cp.colliders[k].inv1.xyz * d.z + cp.colliders[k].inv2.xyz * d.w) * s;
     let gl = length(gw);
     var n = vec3<f32>(0.0, 1.0, 0.0);
     if (gl > 0.0) {
         n = gw / gl;
     }
-    return vec4<f32>(d.x * c.scale.x, n);
+    return vec4<f32>(d.x * s, n);
 }
 
-// The collider's velocity at x: where x was a frame ago, moved with the collider.
-fn collider_velocity(c: Collider, inv_dt: f32, x: vec3<f32>) -> vec3<f32> {
-    let l = collider_to_local(c, x);
-    let xp = vec3<f32>(dot(c.prev0.xyz, l) + c.prev0.w, dot(c.prev1.xyz, l) + c.prev1.w, dot(c.prev2.xyz, l) + c.prev2.w);
-    return (x - xp) * inv_dt;
+// Collider k's velocity at x: where x was a frame ago, moved with the collider.
+fn collider_velocity(k: u32, x: vec3<f32>) -> vec3<f32> {
+    let l = collider_to_local(k, x);
+    let xp = vec3<f32>(dot(cp.colliders[k].prev0.xyz, l) + cp.colliders[k].prev0.w,
+                       dot(cp.colliders[k].prev1.xyz, l) + cp.colliders[k].prev1.w,
+                       dot(cp.colliders[k].prev2.xyz, l) + cp.colliders[k].prev2.w);
+    return (x - xp) * cp.tune.z;
 }
 
 // The nearest collider's (distance, normal) and its index in `which`.
-fn union_sdf(cp: ColliderParams, x: vec3<f32>, which: ptr<function, u32>) -> vec4<f32> {
+fn union_sdf(x: vec3<f32>, which: ptr<function, u32>) -> vec4<f32> {
     var best = vec4<f32>(3.0e38, 0.0, 1.0, 0.0);
     *which = 0u;
     for (var k = 0u; k < cp.count.x; k++) {
-        let d = collider_sdf(cp.colliders[k], x);
+        let d = collider_sdf(k, x);
         if (d.x < best.x) {
             best = d;
             *which = k;
@@ -128,11 +139,11 @@ fn union_sdf(cp: ColliderParams, x: vec3<f32>, which: ptr<function, u32>) -> vec
     return best;
 }
 
-// Velocity v at x against collider c with normal n: relative to the
+// Velocity v at x against collider k with normal n: relative to the
 // collider's velocity, free slip removes the part into the surface, stick all of it.
-fn collider_slip(c: Collider, inv_dt: f32, x: vec3<f32>, n: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
-    let uc = collider_velocity(c, inv_dt, x);
-    if (c.kind.y == 1u) {
+fn collider_slip(k: u32, x: vec3<f32>, n: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
+    let uc = collider_velocity(k, x);
+    if (cp.colliders[k].kind.y == 1u) {
         return uc;
     }
     let vn = dot(v - uc, n);

@@ -272,7 +272,7 @@ fn flow_one(sim: &SimParams, cp: &ColliderParams, i: usize, v: &mut Vec4) {
 
 /// Twin of `collider_flow.wgsl`: the grid the markers move on, slipped near
 /// the colliders.
-pub fn collider_flow(sim: &SimParams, cp: &ColliderParams, velocity: &mut [Vec4]) {
+pub fn collider_flow(cp: &ColliderParams, sim: &SimParams, velocity: &mut [Vec4]) {
     for (i, v) in velocity[..sim.grid.n_cells as usize].iter_mut().enumerate() {
         flow_one(sim, cp, i, v);
     }
@@ -398,9 +398,9 @@ pub const TARGET_TRIES: u32 = 32;
 /// Twin of `collider_targets.wgsl`: each target particle inside a collider
 /// takes the place of the first of [`TARGET_TRIES`] hash-chosen ones outside.
 pub fn collider_targets(
+    cp: &ColliderParams,
     sim: &SimParams,
     frame: &FrameParams,
-    cp: &ColliderParams,
     target_local: &mut [Vec4],
     target_world: &mut [Vec4],
 ) {
@@ -426,7 +426,7 @@ pub fn run_cpu_targets(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
     let Some(c) = s.colliders.as_ref() else { return };
     let cp = c.params;
     let sim = s.sim;
-    collider_targets(&sim, fp, &cp, &mut s.target_local, &mut s.target_world);
+    collider_targets(&cp, &sim, fp, &mut s.target_local, &mut s.target_world);
 }
 
 /// The colliders' state on the CPU (scenes with `[[collider]]` only).
@@ -473,7 +473,7 @@ pub fn run_cpu_flow(s: &mut crate::sim::cpu::CpuSim) {
     if parallel {
         grid.par_iter_mut().enumerate().for_each(|(i, v)| flow_one(&sim, &cp, i, v));
     } else {
-        collider_flow(&sim, &cp, grid);
+        collider_flow(&cp, &sim, grid);
     }
 }
 
@@ -501,7 +501,7 @@ pub fn run_cpu_collide(s: &mut crate::sim::cpu::CpuSim) {
 kernel! {
     /// `wgsl/colliders/collider_flow.wgsl`: one thread per grid cell.
     pub struct ColliderFlowBinds("colliders/collider_flow.wgsl", "wisp.collider_flow", WORKGROUP) {
-        sim, cp, velocity
+        cp, sim, velocity
     }
 }
 
@@ -515,7 +515,7 @@ kernel! {
 kernel! {
     /// `wgsl/colliders/collider_targets.wgsl`: one thread per target particle.
     pub struct ColliderTargetsBinds("colliders/collider_targets.wgsl", "wisp.collider_targets", WORKGROUP) {
-        sim, frame, cp, target_local, target_world
+        cp, sim, frame, target_local, target_world
     }
 }
 
@@ -570,15 +570,15 @@ impl CollidersGpu {
         let control_start = ctx.storage_buffer("colliders.control_start", core.sim.n_controls as u64 * 16)?;
         let counts = ctx.storage_buffer("colliders.counts", 16)?;
         let flow = ColliderFlowBinds {
-            sim: whole(&core.sim_u),
             cp: whole(&params_u),
+            sim: whole(&core.sim_u),
             velocity: whole(&core.advect_velocity),
         }
         .bind(ctx, &p.flow);
         let targets = ColliderTargetsBinds {
+            cp: whole(&params_u),
             sim: whole(&core.sim_u),
             frame: whole(&core.frame_u),
-            cp: whole(&params_u),
             target_local: whole(&core.target_local),
             target_world: whole(&core.target_world),
         }

@@ -56,6 +56,7 @@ pub fn kernels() -> Vec<Kernel> {
         target_switch::KERNELS,
         correspondence::KERNELS,
         forces::KERNELS,
+        colliders::KERNELS,
         attraction::KERNELS,
         control_velocity::KERNELS,
         vortices::KERNELS,
