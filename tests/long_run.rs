@@ -1,8 +1,10 @@
 //! The turbulent sphere over many frames: finite, bounded, no splat overflow.
-//! 2 000 frames on the path `--backend auto` takes (a hardware GPU, else the
-//! parallel CPU path), and 300 frames of the GPU executor on whatever adapter
-//! there is, lavapipe included (2 000 of them there took 17 minutes of a
-//! 2-core machine's CI; the 10 000-frame soak is `cargo bench --bench soak`).
+//! 1 000 frames on the path `--backend auto` takes (a hardware GPU, else the
+//! parallel CPU path), and 150 frames of the GPU executor on whatever adapter
+//! there is, lavapipe included. These were 2 000 and 300 until the whole CI run
+//! neared its 45 minutes (this file alone took 7 of them on a 2-core machine);
+//! the 10 000-frame soak is `cargo bench --bench soak`, with its figures in
+//! docs/performance.md.
 
 mod common;
 use std::path::Path;
@@ -50,20 +52,20 @@ fn run_checked(mut sim: Simulation, frames: u32, what: &str) {
 }
 
 #[test]
-fn two_thousand_turbulent_frames_stay_finite_and_bounded() {
+fn a_thousand_turbulent_frames_stay_finite_and_bounded() {
     let scene = scene();
-    let hardware = common::gpu("two_thousand_turbulent_frames_stay_finite_and_bounded")
+    let hardware = common::gpu("a_thousand_turbulent_frames_stay_finite_and_bounded")
         .filter(|g| !wisp::backend::is_software(&g.ctx.info));
     match hardware {
-        Some(g) => run_checked(Simulation::gpu(&scene, &g.ctx).unwrap(), 2000, "gpu"),
-        None => run_checked(Simulation::cpu(&scene).unwrap(), 2000, "cpu (no hardware GPU)"),
+        Some(g) => run_checked(Simulation::gpu(&scene, &g.ctx).unwrap(), 1000, "gpu"),
+        None => run_checked(Simulation::cpu(&scene).unwrap(), 1000, "cpu (no hardware GPU)"),
     }
 }
 
 #[test]
-fn three_hundred_turbulent_frames_on_the_gpu_executor_stay_bounded() {
-    let Some(g) = common::gpu("three_hundred_turbulent_frames_on_the_gpu_executor_stay_bounded") else {
+fn a_hundred_and_fifty_turbulent_frames_on_the_gpu_executor_stay_bounded() {
+    let Some(g) = common::gpu("a_hundred_and_fifty_turbulent_frames_on_the_gpu_executor_stay_bounded") else {
         return;
     };
-    run_checked(Simulation::gpu(&scene(), &g.ctx).unwrap(), 300, "gpu executor");
+    run_checked(Simulation::gpu(&scene(), &g.ctx).unwrap(), 150, "gpu executor");
 }

@@ -137,15 +137,14 @@ impl Target {
 
     /// The keyframed pose at `frame` (linear in position and scale, slerp in rotation).
     pub fn pose(&self, frame: u32) -> Pose {
-        pose_at(&self.keyframes, frame)
+        pose_at(&self.keyframes, frame, |k| k.frame, Keyframe::pose)
     }
 }
 
-/// The pose of keyframes `k` (increasing frames) at `frame`: position and
-/// scale linear, rotation by slerp, held before the first and after the last;
-/// none: the identity. Targets' and mesh emitters' poses.
-pub(super) fn pose_at(k: &[Keyframe], frame: u32) -> Pose {
-    let pose_of = Keyframe::pose;
+/// The pose at `frame` of keyframes `k` in increasing frame order (linear in
+/// position and scale, slerp in rotation; held before the first and after the
+/// last; the rest pose without any): targets', mesh emitters' and colliders' alike.
+pub(super) fn pose_at<K>(k: &[K], frame: u32, frame_of: impl Fn(&K) -> u32, pose_of: impl Fn(&K) -> Pose) -> Pose {
     if k.is_empty() {
         return Pose {
             position: Vec3::ZERO,
@@ -155,7 +154,7 @@ pub(super) fn pose_at(k: &[Keyframe], frame: u32) -> Pose {
     }
     // The first keyframe at or after `frame` (a binary search: the scene
     // check poses every frame, and a scene may have many keyframes).
-    let j = k.partition_point(|kf| kf.frame < frame);
+    let j = k.partition_point(|kf| frame_of(kf) < frame);
     if j == 0 {
         return pose_of(&k[0]);
     }
@@ -163,12 +162,63 @@ pub(super) fn pose_at(k: &[Keyframe], frame: u32) -> Pose {
         return pose_of(&k[j - 1]);
     }
     let (w0, w1) = (&k[j - 1], &k[j]);
-    let t = (frame - w0.frame) as f32 / (w1.frame - w0.frame) as f32;
+    let t = (frame - frame_of(w0)) as f32 / (frame_of(w1) - frame_of(w0)) as f32;
     let (a, b) = (pose_of(w0), pose_of(w1));
     Pose {
         position: a.position.lerp(b.position, t),
         rotation: a.rotation.slerp(b.rotation, t),
         scale: a.scale + (b.scale - a.scale) * t,
+    }
+}
+
+impl super::Collider {
+    /// The analytic shape in local coordinates (a mesh collider: its box).
+    pub fn shape(&self) -> Shape {
+        match self.shape {
+            TargetShape::Sphere => Shape::Sphere {
+                radius: self.radius.unwrap_or(0.5),
+            },
+            TargetShape::Box | TargetShape::Mesh => Shape::Box {
+                half: Vec3::from_array(self.size.unwrap_or([1.0; 3])) * 0.5,
+            },
+            TargetShape::Torus => Shape::Torus {
+                major: self.major_radius.unwrap_or(0.5),
+                minor: self.minor_radius.unwrap_or(0.2),
+            },
+            TargetShape::Capsule => Shape::Capsule {
+                half_length: self.half_length.unwrap_or(0.3),
+                radius: self.radius.unwrap_or(0.2),
+            },
+        }
+    }
+
+    /// The keyframed pose at `frame`, interpolated as a target's is.
+    pub fn pose(&self, frame: u32) -> Pose {
+        pose_at(&self.keyframes, frame, |k| k.frame, |k| k.pose())
+    }
+
+    /// The signed distance at world point `x` at `frame` (negative inside):
+    /// the shape's local distance times the pose's uniform scale (exact).
+    pub fn sdf(&self, frame: u32, x: Vec3) -> f32 {
+        let p = self.pose(frame);
+        self.shape().sdf(p.to_local(x)) * p.scale
+    }
+
+    /// The world box around the collider at `frame`.
+    pub fn world_box(&self, frame: u32) -> (Vec3, Vec3) {
+        let h = self.shape().half_extents();
+        world_box((-h, h), &self.pose(frame))
+    }
+}
+
+impl super::ColliderKeyframe {
+    /// The pose this keyframe reaches.
+    pub fn pose(&self) -> Pose {
+        Pose {
+            position: Vec3::from_array(self.position),
+            rotation: euler_deg(self.rotation),
+            scale: self.scale,
+        }
     }
 }
 

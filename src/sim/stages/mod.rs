@@ -26,6 +26,7 @@
 
 pub mod advect;
 pub mod attraction;
+pub mod colliders;
 pub mod color;
 pub mod control_velocity;
 pub mod correspondence;
@@ -55,6 +56,7 @@ pub fn kernels() -> Vec<Kernel> {
         target_switch::KERNELS,
         correspondence::KERNELS,
         forces::KERNELS,
+        colliders::KERNELS,
         attraction::KERNELS,
         control_velocity::KERNELS,
         vortices::KERNELS,
