@@ -910,7 +910,12 @@ impl Scene {
                 // A mesh emitter: its vertices where it starts (up to 4096 of them).
                 let pose = e.pose(e.start_frame);
                 let step = m.mesh.positions.len().div_ceil(4096).max(1);
-                m.mesh.positions.iter().step_by(step).map(|&p| pose.to_world(p)).collect()
+                m.mesh
+                    .positions
+                    .iter()
+                    .step_by(step)
+                    .map(|&p| pose.to_world(p))
+                    .collect()
             } else if e.shape == EmitterShape::Box {
                 let h = Vec3::from_array(e.size.unwrap_or([1.0; 3])) * 0.5;
                 lattice(c - h, c + h).collect()
