@@ -239,22 +239,35 @@ fn v3(a: [f32; 4]) -> Vec3 {
     Vec3::new(a[0], a[1], a[2])
 }
 
-/// Generalized winding number at q through the tree (WGSL `mesh_winding`).
+/// Generalized winding number at q through the tree (WGSL `winding` in
+/// shared/mesh_tree.wgsl).
 pub fn winding(q: Vec3, posed: &[Vec4], tris: &[[u32; 4]], topo: &[[u32; 2]], nodes: &[BvhNode]) -> f32 {
+    winding_by(q, tris, topo, |n| nodes[n as usize], |v| posed[v as usize].xyz())
+}
+
+/// [`winding`] with the tree's nodes and vertices read through `node` and
+/// `vertex` (a mesh emitter's twin blends two keyframes' on the fly).
+pub fn winding_by(
+    q: Vec3,
+    tris: &[[u32; 4]],
+    topo: &[[u32; 2]],
+    node: impl Fn(u32) -> BvhNode,
+    vertex: impl Fn(u32) -> Vec3,
+) -> f32 {
     let mut stack = [0u32; STACK];
     let mut top = 1usize;
     let mut w = 0.0f32;
     while top > 0 {
         top -= 1;
-        let n = stack[top] as usize;
-        let node = nodes[n];
-        let d = v3(node.centre) - q;
+        let n = stack[top];
+        let nd = node(n);
+        let d = v3(nd.centre) - q;
         let dist = d.length();
-        if dist > BETA * node.hi[3] {
-            w += v3(node.dipole).dot(d) / (4.0 * std::f32::consts::PI * dist * dist * dist);
+        if dist > BETA * nd.hi[3] {
+            w += v3(nd.dipole).dot(d) / (4.0 * std::f32::consts::PI * dist * dist * dist);
             continue;
         }
-        let [first, count] = topo[n];
+        let [first, count] = topo[n as usize];
         if count == 0 {
             if top + 2 <= STACK {
                 stack[top] = first + 1;
@@ -264,11 +277,7 @@ pub fn winding(q: Vec3, posed: &[Vec4], tris: &[[u32; 4]], topo: &[[u32; 2]], no
         } else {
             for t in first..first + count {
                 let tri = tris[t as usize];
-                w += tri_winding(
-                    posed[tri[0] as usize].xyz() - q,
-                    posed[tri[1] as usize].xyz() - q,
-                    posed[tri[2] as usize].xyz() - q,
-                );
+                w += tri_winding(vertex(tri[0]) - q, vertex(tri[1]) - q, vertex(tri[2]) - q);
             }
         }
     }

@@ -27,7 +27,7 @@ use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
 use crate::rng::{hash, next, u01};
-use crate::mesh::bvh::{refit_all, tri_winding, Bvh, BvhNode, BETA, STACK};
+use crate::mesh::bvh::{refit_all, winding_by, Bvh, BvhNode};
 use crate::mesh::target::TargetMesh;
 use crate::scene::{EmitFrom, EmitterShape, Scene};
 use crate::sim::core::Core;
@@ -375,35 +375,13 @@ fn emit_winding(
     w: f32,
     q: Vec3,
 ) -> f32 {
-    let mut stack = [0u32; STACK];
-    let mut top = 1usize;
-    let mut wn = 0.0f32;
-    while top > 0 {
-        top -= 1;
-        let n = stack[top];
-        let node = blend_node(mp, nodes, a, b, w, n);
-        let d = Vec4::from_array(node.centre).truncate() - q;
-        let dist = d.length();
-        if dist > BETA * node.hi[3] {
-            wn += Vec4::from_array(node.dipole).truncate().dot(d) / (4.0 * std::f32::consts::PI * dist * dist * dist);
-            continue;
-        }
-        let [first, count] = topo[n as usize];
-        if count == 0 {
-            if top + 2 <= STACK {
-                stack[top] = first + 1;
-                stack[top + 1] = first;
-                top += 2;
-            }
-        } else {
-            for t in first..first + count {
-                let tri = tris[t as usize];
-                let v = |k: usize| blend_vertex(mp, keys, a, b, w, tri[k]) - q;
-                wn += tri_winding(v(0), v(1), v(2));
-            }
-        }
-    }
-    wn
+    winding_by(
+        q,
+        tris,
+        topo,
+        |n| blend_node(mp, nodes, a, b, w, n),
+        |v| blend_vertex(mp, keys, a, b, w, v),
+    )
 }
 
 /// WGSL `pick_triangle`: the first triangle of slot `slot` whose cumulative
