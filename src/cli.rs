@@ -560,6 +560,19 @@ fn load(path: &Path, seed: Option<u32>, set: &[String]) -> Result<crate::scene::
             say!("wisp: emitter[{i}] {}: {}{kf}", m.mesh.path.display(), m.mesh.report);
         }
     }
+    for (i, c) in scene.colliders.iter().enumerate() {
+        if let Some(m) = &c.loaded {
+            let kf = match m.mesh.keyframes.len() {
+                0 => String::new(),
+                k => format!("; {k} vertex keyframes"),
+            };
+            say!(
+                "wisp: collider[{i}] {}: {}{kf}",
+                m.mesh.mesh.path.display(),
+                m.mesh.mesh.report
+            );
+        }
+    }
     Ok(scene)
 }
 

@@ -409,6 +409,37 @@ impl GpuContext {
         buf
     }
 
+    /// Record into `enc` a copy of `value` ([`uniform_bytes`]) into uniform
+    /// `dst`, from a small buffer of its own, so any number of frames may be
+    /// recorded before one submit (`what` names it in errors). Not wgpu's
+    /// create_buffer_init, which panics when the device is lost.
+    pub fn copy_uniform<T: ShaderParams>(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        dst: &wgpu::Buffer,
+        value: &T,
+        what: &str,
+    ) -> Result<()> {
+        let bytes = uniform_bytes(value);
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(what),
+            size: bytes.len() as u64,
+            usage: wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: true,
+        });
+        let mapped = staging.get_mapped_range_mut(..).map(|mut m| m.copy_from_slice(&bytes));
+        staging.unmap();
+        if let Err(e) = mapped {
+            self.take_error(what)?;
+            return Err(WispError::Device {
+                context: what.into(),
+                message: e.to_string(),
+            });
+        }
+        enc.copy_buffer_to_buffer(&staging, 0, dst, 0, bytes.len() as u64);
+        Ok(())
+    }
+
     /// Bind buffers (whole, or as given ranges) to group 0 of `pipeline` in binding order.
     pub fn bind(
         &self,

@@ -160,7 +160,9 @@ const BAD: &[(&str, &str)] = &[
     ("[[collider]]\nshape = \"sphere\"\nradius = 0.1\nsize = [1.0, 1.0, 1.0]\n", "collider[0].size"),
     ("[[collider]]\nshape = \"box\"\n", "collider[0].size"),
     ("[[collider]]\nshape = \"torus\"\nmajor_radius = 0.2\nminor_radius = 0.3\n", "collider[0].minor_radius"),
-    ("[[collider]]\nshape = \"mesh\"\nmesh = \"x.obj\"\n", "collider[0].shape"),
+    ("[[collider]]\nshape = \"mesh\"\nmesh = \"x.obj\"\n", "collider[0].mesh"),
+    ("[[collider]]\nshape = \"mesh\"\n", "collider[0].mesh"),
+    ("[[collider]]\nshape = \"sphere\"\nradius = 0.1\nsdf_cells = 32\n", "collider[0].sdf_cells"),
     ("[[collider]]\nshape = \"cone\"\n", "collider"),
     ("[[collider]]\nshape = \"sphere\"\nradius = 0.1\nslip = \"glue\"\n", "slip"),
     (
@@ -246,5 +248,241 @@ fn target_particles_inside_a_collider_are_not_sampled() {
         let c = glam::Vec3::new(0.5, 0.0, 0.0);
         let inside = targets.iter().filter(|t| (t.truncate() - c).length() < 0.2).count();
         assert_eq!(inside, 0, "{b}: {inside} target particles inside the ball");
+    }
+}
+
+// ---- mesh colliders ----
+
+/// A convex mesh as OBJ text, each face turned to face away from `centre`,
+/// and its face planes (unit normal, offset): the exact signed distance of a
+/// point inside is the largest n·x − d (negative inside).
+struct Convex {
+    obj: String,
+    planes: Vec<(glam::DVec3, f64)>,
+}
+
+fn convex(verts: &[glam::DVec3], tris: &[[usize; 3]], centre: glam::DVec3) -> Convex {
+    let mut obj = String::new();
+    for v in verts {
+        obj += &format!("v {} {} {}\n", v.x, v.y, v.z);
+    }
+    let mut planes = Vec::new();
+    for &[a, b, c] in tris {
+        let (pa, pb, pc) = (verts[a], verts[b], verts[c]);
+        let mut n = (pb - pa).cross(pc - pa);
+        let (b, c) = if n.dot((pa + pb + pc) / 3.0 - centre) < 0.0 {
+            n = -n;
+            (c, b)
+        } else {
+            (b, c)
+        };
+        let n = n.normalize();
+        planes.push((n, n.dot(pa)));
+        obj += &format!("f {} {} {}\n", a + 1, b + 1, c + 1);
+    }
+    Convex { obj, planes }
+}
+
+/// A UV sphere of radius `r` about `c` (`n` rings).
+fn ball(c: glam::DVec3, r: f64, n: usize) -> Convex {
+    use std::f64::consts::PI;
+    let mut v = vec![c + glam::DVec3::Y * r, c - glam::DVec3::Y * r];
+    let seg = 2 * n;
+    for i in 1..n {
+        let t = PI * i as f64 / n as f64;
+        for j in 0..seg {
+            let p = 2.0 * PI * j as f64 / seg as f64;
+            v.push(c + glam::DVec3::new(t.sin() * p.cos(), t.cos(), t.sin() * p.sin()) * r);
+        }
+    }
+    let at = |i: usize, j: usize| 2 + (i - 1) * seg + j % seg;
+    let mut f = Vec::new();
+    for j in 0..seg {
+        f.push([0, at(1, j), at(1, j + 1)]);
+        f.push([1, at(n - 1, j + 1), at(n - 1, j)]);
+        for i in 1..n - 1 {
+            f.push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
+            f.push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
+        }
+    }
+    convex(&v, &f, c)
+}
+
+/// A box about `c` with full extents `s`.
+fn cuboid(c: glam::DVec3, s: glam::DVec3) -> Convex {
+    let v: Vec<glam::DVec3> = (0..8)
+        .map(|k| c + (glam::DVec3::new((k & 1) as f64, ((k >> 1) & 1) as f64, ((k >> 2) & 1) as f64) - 0.5) * s)
+        .collect();
+    let quads = [
+        [0, 1, 3, 2],
+        [4, 6, 7, 5],
+        [0, 4, 5, 1],
+        [2, 3, 7, 6],
+        [0, 2, 6, 4],
+        [1, 5, 7, 3],
+    ];
+    let f: Vec<[usize; 3]> = quads
+        .iter()
+        .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+        .collect();
+    convex(&v, &f, c)
+}
+
+impl Convex {
+    /// The exact signed distance inside (the largest plane distance; a
+    /// positive value is outside, and a lower bound of the distance there).
+    fn depth(&self, p: [f32; 3]) -> f64 {
+        let x = glam::DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        self.planes.iter().map(|(n, d)| n.dot(x) - d).fold(f64::MIN, f64::max)
+    }
+}
+
+/// `text` with its mesh files written beside it, run on `backend`.
+fn run_with(files: &[(&str, &str)], text: &str, backend: &str, tag: &str, every: u32) -> PathBuf {
+    let d = tmp(&format!("{tag}-files"));
+    for (name, body) in files {
+        std::fs::write(d.join(name), body).unwrap();
+    }
+    let text = text.replace("MESHDIR", d.to_str().unwrap());
+    run(&text, backend, tag, every)
+}
+
+#[test]
+fn a_mesh_wall_without_a_gap_holds_every_marker_back() {
+    // The wall as an OBJ box, thinner than a grid cell (0.1) at x = 0; its
+    // lattice resolves the thickness (two lattice cells across it).
+    let wall = cuboid(glam::DVec3::ZERO, glam::DVec3::new(0.03, 2.0, 2.0));
+    let col = "[[collider]]\nshape = \"mesh\"\nmesh = \"MESHDIR/wall.obj\"\nsdf_cells = 128\n";
+    let emitter = "[[emitter]]\nshape = \"box\"\ncenter = [-0.55, 0.0, 0.0]\nsize = [0.6, 0.8, 0.8]\nmarkers = 6000\n";
+    let text = scene(emitter, "[0.55, 0.0, 0.0]", col);
+    for b in backends("a_mesh_wall_without_a_gap_holds_every_marker_back") {
+        let out = run_with(&[("wall.obj", &wall.obj)], &text, b, &format!("mwall-{b}"), 4);
+        for f in (0..40).step_by(4).chain([39]) {
+            let m = read_ply(&out.join(format!("markers/{f:05}.ply")));
+            let c = read_ply(&out.join(format!("controls/{f:05}.ply")));
+            let controls = c.iter().filter(|p| p.1 == 0);
+            let through = m.iter().chain(controls).filter(|p| p.0[0] >= -0.015).count();
+            assert_eq!(
+                through, 0,
+                "{b}: frame {f}: {through} particles on or through the mesh wall"
+            );
+        }
+        let s = stats(&out);
+        assert!(s.iter().all(|l| l["inside_colliders"] == 0), "{b}");
+        let pushed: u64 = s.iter().map(|l| l["collider_pushed_controls"].as_u64().unwrap()).sum();
+        assert!(pushed > 0, "{b}: nothing reached the wall");
+    }
+}
+
+/// A mesh ball keyframed through a formed cloud, and a deforming one that
+/// grows in the middle of it: at every exported frame no marker is inside
+/// the exact mesh at that frame (its pose, and its vertex blend) by more
+/// than a hundredth of the markers' push-out distance, and the stats agree.
+#[test]
+fn mesh_colliders_moving_and_deforming_leave_no_marker_inside() {
+    let eps = 0.1 / 20.0;
+    let emitter = "[[emitter]]\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 0.45\nmarkers = 8000\n";
+    let o = glam::DVec3::ZERO;
+    let moving = "[[collider]]\nshape = \"mesh\"\nmesh = \"MESHDIR/ball.obj\"\nsdf_cells = 32\n[[collider.keyframe]]\nframe = 4\n\
+                  position = [-0.7, 0.05, 0.0]\n[[collider.keyframe]]\nframe = 28\nposition = [0.7, -0.05, 0.1]\n";
+    // A coarse lattice for the growing ball: it is rebuilt on 22 frames,
+    // and on lavapipe a rebuild of this one costs about 80 µs a node.
+    let growing =
+        "[[collider]]\nshape = \"mesh\"\nmesh = \"MESHDIR/small.obj\"\nsdf_cells = 16\n[[collider.mesh_keyframe]]\nframe = 5\n\
+                   file = \"MESHDIR/small.obj\"\n[[collider.mesh_keyframe]]\nframe = 25\nfile = \"MESHDIR/big.obj\"\n";
+    let (b25, small, big) = (ball(o, 0.25, 10), ball(o, 0.05, 10), ball(o, 0.3, 10));
+    let files = [
+        ("ball.obj", b25.obj.as_str()),
+        ("small.obj", &small.obj),
+        ("big.obj", &big.obj),
+    ];
+    for (tag, col) in [("moving", moving), ("growing", growing)] {
+        let text = scene(emitter, "[0.0, 0.0, 0.0]", col);
+        for b in backends("mesh_colliders_moving_and_deforming_leave_no_marker_inside") {
+            let out = run_with(&files, &text, b, &format!("m{tag}-{b}"), 1);
+            let (mut near, mut worst) = (0usize, f64::MIN);
+            for f in 0..40u32 {
+                // The exact mesh at f: the ball moved, or the blend of the two balls' radii.
+                let depth = |p: [f32; 3]| -> f64 {
+                    if tag == "moving" {
+                        let sc_pose = |k: u32| {
+                            let t = ((k as f64 - 4.0) / 24.0).clamp(0.0, 1.0);
+                            glam::DVec3::new(-0.7, 0.05, 0.0).lerp(glam::DVec3::new(0.7, -0.05, 0.1), t)
+                        };
+                        let c = sc_pose(f);
+                        b25.depth([p[0] - c.x as f32, p[1] - c.y as f32, p[2] - c.z as f32])
+                    } else {
+                        let t = ((f as f64 - 5.0) / 20.0).clamp(0.0, 1.0);
+                        // Blending two UV spheres of the same topology: a UV sphere of the blended radius.
+                        let r = 0.05 + (0.3 - 0.05) * t;
+                        big.depth([
+                            p[0] * (0.3 / r) as f32,
+                            p[1] * (0.3 / r) as f32,
+                            p[2] * (0.3 / r) as f32,
+                        ]) * (r / 0.3)
+                    }
+                };
+                for (p, _) in read_ply(&out.join(format!("markers/{f:05}.ply"))) {
+                    let d = depth(p);
+                    worst = worst.max(-d);
+                    near += (d.abs() < 0.05) as usize;
+                }
+            }
+            assert!(near > 0, "{tag} {b}: the collider never met the smoke");
+            eprintln!("{tag} {b}: deepest marker {worst} inside the exact mesh");
+            assert!(worst <= 0.01 * eps, "{tag} {b}: a marker {worst} inside the exact mesh");
+            let s = stats(&out);
+            assert!(s.iter().all(|l| l["inside_colliders"] == 0), "{tag} {b}");
+            let pushed: u64 = s.iter().map(|l| l["collider_pushed"].as_u64().unwrap()).sum();
+            assert!(pushed > 0, "{tag} {b}: the collider pushed nothing");
+        }
+    }
+}
+
+#[test]
+fn bad_mesh_colliders_exit_2_naming_the_key() {
+    let emitter = "[[emitter]]\nshape = \"box\"\ncenter = [-0.55, 0.0, 0.0]\nsize = [0.6, 0.8, 0.8]\nmarkers = 600\n";
+    let d = tmp("badmesh");
+    let o = glam::DVec3::ZERO;
+    let cube = cuboid(o, glam::DVec3::splat(0.2));
+    std::fs::write(d.join("cube.obj"), &cube.obj).unwrap();
+    std::fs::write(d.join("ball.obj"), ball(o, 0.1, 6).obj).unwrap();
+    // A flat square: no inside.
+    std::fs::write(
+        d.join("flat.obj"),
+        "v 0 0 0\nv 0.2 0 0\nv 0.2 0.2 0\nv 0 0.2 0\nf 1 2 3\nf 1 3 4\n",
+    )
+    .unwrap();
+    // The emitter's box as a mesh: it fills the emitter.
+    let over = cuboid(glam::DVec3::new(-0.55, 0.0, 0.0), glam::DVec3::splat(0.95));
+    std::fs::write(d.join("over.obj"), &over.obj).unwrap();
+    let col = |rest: &str| format!("[[collider]]\nshape = \"mesh\"\n{rest}");
+    let mut huge = String::new();
+    for _ in 0..3 {
+        huge += &col("mesh = \"cube.obj\"\nsdf_cells = 192\n");
+    }
+    let cases: Vec<(String, &str)> = vec![
+        (col("mesh = \"missing.obj\"\n"), "collider[0].mesh"),
+        (col("mesh = \"flat.obj\"\n"), "collider[0].mesh"),
+        (col("mesh = \"cube.obj\"\nsdf_cells = 4\n"), "collider[0].sdf_cells"),
+        (col("mesh = \"cube.obj\"\nsdf_cells = 100000\n"), "collider[0].sdf_cells"),
+        (col("mesh = \"cube.obj\"\nradius = 0.2\n"), "collider[0].radius"),
+        (col("mesh = \"cube.obj\"\n[[collider.mesh_keyframe]]\nframe = 0\nfile = \"ball.obj\"\n"), "collider[0].mesh_keyframe[0].file"),
+        (col("mesh = \"cube.obj\"\n[[collider.mesh_keyframe]]\nframe = 3\nfile = \"cube.obj\"\n[[collider.mesh_keyframe]]\nframe = 3\nfile = \"cube.obj\"\n"), "collider[0].mesh_keyframe[1].frame"),
+        (col("mesh = \"cube.obj\"\n[[collider.mesh_keyframe]]\nframe = 3\n"), "file"),
+        (huge, "collider[1].sdf_cells"),
+        (col("mesh = \"over.obj\"\n"), "emitter[0]"),
+    ];
+    for (i, (extra, key)) in cases.iter().enumerate() {
+        let path = d.join(format!("bad{i}.toml"));
+        std::fs::write(&path, scene(emitter, "[0.55, 0.0, 0.0]", extra)).unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_wisp"))
+            .args(["plan", path.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{extra}: {err}");
+        assert!(err.contains(key), "{extra}: the error does not name {key}: {err}");
+        assert!(!err.contains("panick"), "{err}");
     }
 }

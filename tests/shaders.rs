@@ -67,10 +67,12 @@ fn wgsl_folders_mirror_the_stage_modules() {
             if folder != "prims" {
                 folders.insert(folder.to_string());
                 // A stage's own kernels sit in the folder named after its module
-                // (render stages under wgsl/render/ beside src/sim/stages/render/).
+                // (render stages under wgsl/render/ beside src/sim/stages/render/;
+                // the collider sdf refits its tree with the mesh targets' refit).
                 let module = s.module().trim_start_matches("src/sim/stages/");
+                let mesh = matches!(module, "targets.rs" | "colliders.rs");
                 assert!(
-                    module.starts_with(folder) || (folder == "mesh_targets" && module == "targets.rs"),
+                    module.starts_with(folder) || (folder == "mesh_targets" && mesh),
                     "{s}: kernel {k} is not in the folder of {module}"
                 );
             }

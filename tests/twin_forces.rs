@@ -160,19 +160,47 @@ fn noise_field_matches_twin() {
 
 mod colliders {
     use super::common::{self, u, w};
-    use glam::{UVec4, Vec4};
+    use glam::{UVec4, Vec3, Vec4};
     use std::path::Path;
     use wisp::scene::Scene;
     use wisp::sim::params::FrameParams;
     use wisp::sim::params::SimParams;
     use wisp::sim::stages::colliders::{
-        collide, collider_flow, collider_targets, CollideBinds, CollideRange, ColliderFlowBinds, ColliderParams,
-        ColliderTargetsBinds,
+        collide, collider_flow, collider_targets, union_sdf, CollideBinds, CollideRange, ColliderFlowBinds,
+        ColliderMeshPoseBinds, ColliderMeshSdfBinds, ColliderParams, ColliderScene, ColliderTargetsBinds, SolidCpu,
     };
     use wisp::twin;
 
-    /// One of each shape, posed, turning and moving, free and stick.
+    /// One of each shape, posed, turning and moving, free and stick, and a
+    /// deforming mesh (the walking creature lying along x above the others,
+    /// its vertex keyframes every 10 frames) carried along.
     const COLLIDERS: &str = r#"
+[[collider]]
+shape = "mesh"
+mesh = "scenes/meshes/creature.obj"
+sdf_cells = 40
+[[collider.mesh_keyframe]]
+frame = 0
+file = "scenes/meshes/creature_00.obj"
+[[collider.mesh_keyframe]]
+frame = 10
+file = "scenes/meshes/creature_01.obj"
+[[collider.mesh_keyframe]]
+frame = 20
+file = "scenes/meshes/creature_02.obj"
+[[collider.mesh_keyframe]]
+frame = 30
+file = "scenes/meshes/creature_03.obj"
+[[collider.keyframe]]
+frame = 0
+position = [-0.3, 0.8, 0.4]
+rotation = [0.0, 0.0, 90.0]
+scale = 0.9
+[[collider.keyframe]]
+frame = 40
+position = [0.1, 0.8, 0.4]
+rotation = [0.0, 30.0, 90.0]
+scale = 0.9
 [[collider]]
 shape = "box"
 size = [0.05, 1.2, 1.6]
@@ -224,6 +252,85 @@ rotation = [0.0, 0.0, 60.0]
         Scene::parse(&text, Path::new("colliders.toml")).unwrap()
     }
 
+    /// The colliders at `frame` and the mesh lattices built for it by the twin.
+    fn colliders_at(sc: &Scene, frame: u32) -> (ColliderParams, Vec<Vec4>) {
+        let cs = ColliderScene::of(sc);
+        let mut csdf = vec![Vec4::ZERO; cs.lattice_nodes().max(1)];
+        for (j, s) in cs.solids.iter().enumerate() {
+            SolidCpu::new(s).rebuild(&cs.solid_params(j, frame), &mut csdf);
+        }
+        (cs.at(frame), csdf)
+    }
+
+    /// The deforming mesh's lattice between two keyframes (its distances,
+    /// and the surface's displacement over the frame): kernels (pose, the
+    /// tree's refit, the lattice) against the twin.
+    #[test]
+    fn collider_mesh_lattice_matches_twin() {
+        let Some(g) = common::gpu("collider_mesh_lattice_matches_twin") else {
+            return;
+        };
+        let ctx = &g.ctx;
+        let sc = scene();
+        let cs = ColliderScene::of(&sc);
+        let s = &cs.solids[0];
+        let sp = cs.solid_params(0, 14);
+        let mut cpu = SolidCpu::new(s);
+        let mut c_sdf = vec![Vec4::ZERO; cs.lattice_nodes()];
+        cpu.rebuild(&sp, &mut c_sdf);
+        let n_verts = sp.counts.x as usize;
+        let spu = u(ctx, &sp);
+        let keys = twin::upload(ctx, "keys", &cpu.keys).unwrap();
+        let posed = twin::upload(ctx, "posed", &vec![Vec4::ZERO; n_verts]).unwrap();
+        let prev = twin::upload(ctx, "prev", &vec![Vec4::ZERO; n_verts]).unwrap();
+        let pose = ColliderMeshPoseBinds::KERNEL.pipeline(ctx).unwrap();
+        ColliderMeshPoseBinds {
+            sp: w(&spu),
+            keys: w(&keys),
+            posed: w(&posed),
+            prev: w(&prev),
+        }
+        .run(ctx, &pose, n_verts)
+        .unwrap();
+        let gp: Vec<Vec4> = twin::read(ctx, &posed, n_verts).unwrap();
+        twin::assert_close("posed vertices", &gp, &cpu.posed, 1.0, 1e-6);
+        // The tree's nodes from the twin's refit (mesh_refit has its own twin test).
+        let tris = twin::upload(ctx, "tris", &cpu.tris).unwrap();
+        let topo = twin::upload(ctx, "topo", &cpu.topo).unwrap();
+        let nodes = twin::upload(ctx, "nodes", &cpu.nodes).unwrap();
+        let posed = twin::upload(ctx, "posed", &cpu.posed).unwrap();
+        let nodes_n = cs.lattice_nodes();
+        let out = twin::upload(ctx, "csdf", &vec![Vec4::NAN; nodes_n]).unwrap();
+        let sdf = ColliderMeshSdfBinds::KERNEL.pipeline(ctx).unwrap();
+        ColliderMeshSdfBinds {
+            sp: w(&spu),
+            prev: w(&prev),
+            posed: w(&posed),
+            tris: w(&tris),
+            topo: w(&topo),
+            nodes: w(&nodes),
+            csdf: w(&out),
+        }
+        .run(ctx, &sdf, nodes_n)
+        .unwrap();
+        let gs: Vec<Vec4> = twin::read(ctx, &out, nodes_n).unwrap();
+        // A node within rounding of two triangles, or of the winding
+        // number's ½, may take the other: at most 1 in 10⁴ differs.
+        let far = (0..nodes_n)
+            .filter(|&i| (gs[i] - c_sdf[i]).abs().max_element() > 1e-4)
+            .count();
+        assert!(far * 10_000 <= nodes_n, "{far} of {nodes_n} lattice nodes differ");
+        let inside = c_sdf.iter().filter(|v| v.x < 0.0).count();
+        let moving = c_sdf
+            .iter()
+            .filter(|v| v.x.abs() < 0.05 && Vec3::new(v.y, v.z, v.w).length() > 0.0)
+            .count();
+        assert!(
+            inside > nodes_n / 100 && moving > nodes_n / 100,
+            "{inside} inside, {moving} moving"
+        );
+    }
+
     #[test]
     fn collider_flow_matches_twin() {
         let Some(g) = common::gpu("collider_flow_matches_twin") else {
@@ -232,20 +339,22 @@ rotation = [0.0, 0.0, 60.0]
         let ctx = &g.ctx;
         let sc = scene();
         let sim = SimParams::from_scene(&sc);
-        let cp = ColliderParams::at(&sc, 20);
+        let (cp, csdf) = colliders_at(&sc, 14);
         let p = ColliderFlowBinds::KERNEL.pipeline(ctx).unwrap();
         let cells = sim.grid.n_cells as usize;
         let v0 = common::points(81, cells, -1.0, 1.0);
         let vb = twin::upload(ctx, "v", &v0).unwrap();
+        let cb = twin::upload(ctx, "csdf", &csdf).unwrap();
         ColliderFlowBinds {
             cp: w(&u(ctx, &cp)),
+            csdf: w(&cb),
             sim: w(&u(ctx, &sim)),
             velocity: w(&vb),
         }
         .run(ctx, &p, cells)
         .unwrap();
         let mut c = v0.clone();
-        collider_flow(&cp, &sim, &mut c);
+        collider_flow(&cp, &csdf, &sim, &mut c);
         let gv: Vec<Vec4> = twin::read(ctx, &vb, cells).unwrap();
         twin::assert_close("the grid", &gv, &c, 1.0, 1e-5);
         let changed = (0..cells).filter(|&i| c[i] != v0[i]).count();
@@ -270,8 +379,9 @@ rotation = [0.0, 0.0, 60.0]
         }
         let vel = common::points(84, n, -1.0, 1.0);
         // Markers marched on a moving frame, vortices only pushed out.
-        for (frame, kind, march) in [(20, 0u32, 1u32), (7, 2, 0)] {
-            let cp = ColliderParams::at(&sc, frame);
+        for (frame, kind, march) in [(16, 0u32, 1u32), (7, 2, 0)] {
+            let (cp, csdf) = colliders_at(&sc, frame);
+            let sb = twin::upload(ctx, "csdf", &csdf).unwrap();
             let cr = CollideRange {
                 r: UVec4::new(n as u32, kind, march, 0),
             };
@@ -283,6 +393,7 @@ rotation = [0.0, 0.0, 60.0]
             let cb = twin::upload(ctx, "counts", &[0u32; 4]).unwrap();
             CollideBinds {
                 cp: w(&u(ctx, &cp)),
+                csdf: w(&sb),
                 cr: w(&u(ctx, &cr)),
                 old: w(&ob),
                 positions: w(&pb),
@@ -292,7 +403,7 @@ rotation = [0.0, 0.0, 60.0]
             .run(ctx, &p, n)
             .unwrap();
             let (mut c_p, mut c_v, mut c_n) = (new.clone(), vel.clone(), [0u32; 4]);
-            collide(&cp, &cr, &old, &mut c_p, &mut c_v, &mut c_n);
+            collide(&cp, &csdf, &cr, &old, &mut c_p, &mut c_v, &mut c_n);
             let gp: Vec<Vec4> = twin::read(ctx, &pb, n).unwrap();
             let gv: Vec<Vec4> = twin::read(ctx, &vb, n).unwrap();
             let gn: Vec<u32> = twin::read(ctx, &cb, 4).unwrap();
@@ -324,7 +435,7 @@ rotation = [0.0, 0.0, 60.0]
             // Nothing the twin left is inside a collider.
             for q in &c_p {
                 if q.is_finite() {
-                    assert!(wisp::sim::stages::colliders::union_sdf(&cp, q.truncate()).0 >= 0.0);
+                    assert!(union_sdf(&cp, &csdf, q.truncate()).0 >= 0.0);
                 }
             }
         }
@@ -339,7 +450,8 @@ rotation = [0.0, 0.0, 60.0]
         let sc = scene();
         let sim = SimParams::from_scene(&sc);
         let fp = FrameParams::from_scene(&sc, 0);
-        let cp = ColliderParams::at(&sc, 0);
+        let (cp, csdf) = colliders_at(&sc, 0);
+        let sb = twin::upload(ctx, "csdf", &csdf).unwrap();
         let p = ColliderTargetsBinds::KERNEL.pipeline(ctx).unwrap();
         let n = sim.n_controls as usize;
         let local = common::points(85, n, -1.0, 1.0);
@@ -350,6 +462,7 @@ rotation = [0.0, 0.0, 60.0]
         );
         ColliderTargetsBinds {
             cp: w(&u(ctx, &cp)),
+            csdf: w(&sb),
             sim: w(&u(ctx, &sim)),
             frame: w(&u(ctx, &fp)),
             target_local: w(&lb),
@@ -358,7 +471,7 @@ rotation = [0.0, 0.0, 60.0]
         .run(ctx, &p, n)
         .unwrap();
         let (mut c_l, mut c_w) = (local.clone(), world.clone());
-        collider_targets(&cp, &sim, &fp, &mut c_l, &mut c_w);
+        collider_targets(&cp, &csdf, &sim, &fp, &mut c_l, &mut c_w);
         let (gl, gw): (Vec<Vec4>, Vec<Vec4>) = (twin::read(ctx, &lb, n).unwrap(), twin::read(ctx, &wb, n).unwrap());
         // The same picks (the hash is exact; a knife-edge inside test may flip a few).
         let differ = (0..n).filter(|&i| gl[i] != c_l[i] || gw[i] != c_w[i]).count();
@@ -367,7 +480,7 @@ rotation = [0.0, 0.0, 60.0]
         assert!(moved > n / 50, "only {moved} replaced");
         let inside = c_w
             .iter()
-            .filter(|q| wisp::sim::stages::colliders::union_sdf(&cp, q.truncate()).0 < 0.0)
+            .filter(|q| union_sdf(&cp, &csdf, q.truncate()).0 < 0.0)
             .count();
         assert_eq!(inside, 0);
     }

@@ -297,6 +297,8 @@ pub fn nearest2(q: Vec3, limit2: f32, posed: &[Vec4], tris: &[[u32; 4]], topo: &
 
 /// The nearest triangle to q: (squared distance, index into `tris`), or
 /// (`limit2`, `u32::MAX`) when none is nearer (WGSL `mesh_nearest`).
+/// Triangles whose w is not 0 are passed over (a mesh collider's faces
+/// inside its own solid; a mesh target's w are all 0).
 pub fn nearest(
     q: Vec3,
     limit2: f32,
@@ -332,6 +334,9 @@ pub fn nearest(
         } else {
             for t in first..first + count {
                 let tri = tris[t as usize];
+                if tri[3] != 0 {
+                    continue;
+                }
                 let d = tri_dist2(
                     q,
                     posed[tri[0] as usize].xyz(),

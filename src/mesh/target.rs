@@ -155,3 +155,80 @@ impl Tets {
         }
     }
 }
+
+/// A mesh used as a solid (a mesh collider): the loaded mesh and its tree,
+/// with the rest shape's nodes kept (a rigid collider never refits).
+#[derive(Clone, Debug)]
+pub struct SolidMesh {
+    pub mesh: TargetMesh,
+    pub bvh: super::bvh::Bvh,
+    /// The rest vertices (w 0) and the tree's nodes over them.
+    pub rest: Vec<Vec4>,
+    pub rest_nodes: Vec<super::bvh::BvhNode>,
+}
+
+impl SolidMesh {
+    /// The tree, with each face inside the solid itself (the generalized
+    /// winding number above ½ on both of its sides at the rest shape: a
+    /// limb modelled into a body) marked in its w, so distances are to the
+    /// solid's outer surface only (a push out of the solid then never stops
+    /// at a face buried in it).
+    pub fn new(mesh: TargetMesh) -> SolidMesh {
+        use super::bvh::{refit_all, winding};
+        let mut bvh = super::bvh::Bvh::build(&mesh.mesh.positions, &mesh.mesh.triangles);
+        let rest: Vec<Vec4> = mesh.mesh.positions.iter().map(|p| p.extend(0.0)).collect();
+        let rest_nodes = refit_all(&bvh, &rest);
+        let (lo, hi) = mesh.mesh.bounds();
+        let step = (hi - lo).max_element() * 1e-4;
+        let buried: Vec<bool> = bvh
+            .tris
+            .iter()
+            .map(|t| {
+                let [a, b, c] = [0, 1, 2].map(|k| mesh.mesh.positions[t[k] as usize]);
+                let n = (b - a).cross(c - a).normalize_or_zero();
+                let m = (a + b + c) / 3.0;
+                let w = |q: Vec3| winding(q, &rest, &bvh.tris, &bvh.topo, &rest_nodes);
+                n != Vec3::ZERO && w(m + n * step) > 0.5 && w(m - n * step) > 0.5
+            })
+            .collect();
+        for (t, b) in bvh.tris.iter_mut().zip(buried) {
+            t[3] = b as u32;
+        }
+        SolidMesh {
+            mesh,
+            bvh,
+            rest,
+            rest_nodes,
+        }
+    }
+
+    /// The local vertices at `frame`: the rest shape, or the blend of two
+    /// vertex keyframes ([`TargetMesh::blend`]), as the kernels blend them.
+    pub fn posed(&self, frame: u32) -> Vec<Vec4> {
+        let (a, b, w) = self.mesh.blend(frame);
+        let n = self.mesh.mesh.positions.len();
+        let slot = |s: u32| -> &[Vec3] {
+            match s {
+                0 => &self.mesh.mesh.positions,
+                k => &self.mesh.keyframes[k as usize - 1].1,
+            }
+        };
+        let (pa, pb) = (slot(a), slot(b));
+        (0..n).map(|v| (pa[v] * (1.0 - w) + pb[v] * w).extend(0.0)).collect()
+    }
+
+    /// The exact signed distance at local point `p` at `frame` (negative
+    /// where the generalized winding number exceeds ½), by the tree; a
+    /// deforming mesh is posed and refitted for the call.
+    pub fn sdf(&self, frame: u32, p: Vec3) -> f32 {
+        use super::bvh::{nearest2, refit_all, signed, winding};
+        let (tris, topo) = (&self.bvh.tris, &self.bvh.topo);
+        if !self.mesh.deforming() {
+            let (rest, nodes) = (&self.rest, &self.rest_nodes);
+            return signed(winding(p, rest, tris, topo, nodes), nearest2(p, f32::INFINITY, rest, tris, topo, nodes));
+        }
+        let posed = self.posed(frame);
+        let nodes = refit_all(&self.bvh, &posed);
+        signed(winding(p, &posed, tris, topo, &nodes), nearest2(p, f32::INFINITY, &posed, tris, topo, &nodes))
+    }
+}

@@ -8,6 +8,7 @@ use super::{ColliderKeyframe, EmitterShape, ForceKind, Keyframe, RegionShape, Sc
 use crate::error::{Result, WispError};
 use crate::grid::Grid;
 use glam::Vec3;
+use std::path::Path;
 
 impl Scene {
     pub(super) fn check(&mut self) -> Result<()> {
@@ -287,48 +288,18 @@ impl Scene {
                 "a mesh emitter needs mesh = \"file.obj\" (relative to the scene file)",
             ));
         };
-        let mut keys = Vec::new();
-        for (j, k) in e.mesh_keyframes.iter().enumerate() {
-            if j > 0 && k.frame <= e.mesh_keyframes[j - 1].frame {
-                return Err(self.err(
-                    EMITTER_MESH_KEYFRAME_FRAME.at(&[i, j]),
-                    "mesh keyframes must be in increasing frame order",
-                ));
-            }
-            keys.push((k.frame, self.resolve(&k.file)));
-        }
-        let path = self.resolve(rel);
-        let as_scene = |k: String, e: WispError| match e {
-            WispError::Io { path, source } => self.err(k, format!("cannot read {}: {source}", path.display())),
-            other => self.err(k, other.to_string()),
-        };
-        let loaded = crate::mesh::target::TargetMesh::load(&path, &keys).map_err(|err| {
-            let bad = match &err {
-                WispError::Io { path: p, .. } | WispError::Mesh { file: p, .. } => {
-                    keys.iter().position(|(_, k)| k == p)
-                }
-                _ => None,
-            };
-            match bad {
-                Some(j) => as_scene(EMITTER_MESH_KEYFRAME_FILE.at(&[i, j]), err),
-                None => as_scene(EMITTER_MESH.at(&[i]), err),
-            }
-        })?;
+        let loaded = self.load_keyed(
+            rel,
+            &e.mesh_keyframes,
+            [&EMITTER_MESH, &EMITTER_MESH_KEYFRAME_FRAME, &EMITTER_MESH_KEYFRAME_FILE],
+            i,
+        )?;
         if e.from_or_default() == super::EmitFrom::Volume {
-            let r = &loaded.mesh.report;
-            if let Some(slot) = crate::sim::stages::emit::without_inside(&loaded) {
-                let which = if slot == 0 {
-                    "the mesh".to_string()
-                } else {
-                    format!("mesh keyframe {} ({})", slot - 1, keys[slot - 1].1.display())
-                };
+            if let Some(why) = self.no_inside(&loaded, &e.mesh_keyframes) {
                 return Err(self.err(
                     EMITTER_FROM.at(&[i]),
                     format!(
-                        "\"volume\" (the default), but {which} is not closed enough to have an inside: its generalized \
-                         winding number is below 1/2 everywhere in its box ({} boundary edges in {} hole(s)); close it, \
-                         or emit from its faces with from = \"surface\"",
-                        r.boundary_edges, r.holes
+                        "\"volume\" (the default), but {why}; close it, or emit from its faces with from = \"surface\""
                     ),
                 ));
             }
@@ -815,21 +786,16 @@ impl Scene {
                     needed(&COLLIDER_RADIUS, c.radius)?;
                     needed(&COLLIDER_HALF_LENGTH, c.half_length)?;
                 }
-                TargetShape::Mesh => {
-                    return Err(self.err(
-                        key(&COLLIDER_SHAPE),
-                        "\"mesh\": mesh colliders are not built yet; use \"sphere\", \"box\", \"torus\" or \"capsule\" (several boxes make a wall with a gap)",
-                    ))
-                }
+                TargetShape::Mesh => self.check_mesh_collider(i)?,
             }
             let own: &[&Key] = match c.shape {
                 TargetShape::Sphere => &[&COLLIDER_RADIUS],
                 TargetShape::Box => &[&COLLIDER_SIZE],
                 TargetShape::Torus => &[&COLLIDER_MAJOR_RADIUS, &COLLIDER_MINOR_RADIUS],
                 TargetShape::Capsule => &[&COLLIDER_RADIUS, &COLLIDER_HALF_LENGTH],
-                TargetShape::Mesh => &[&COLLIDER_MESH, &COLLIDER_MESH_KEYFRAME],
+                TargetShape::Mesh => &[&COLLIDER_MESH, &COLLIDER_MESH_KEYFRAME, &COLLIDER_SDF_CELLS],
             };
-            let given: [(&Key, bool); 7] = [
+            let given: [(&Key, bool); 8] = [
                 (&COLLIDER_RADIUS, c.radius.is_some()),
                 (&COLLIDER_SIZE, c.size.is_some()),
                 (&COLLIDER_MAJOR_RADIUS, c.major_radius.is_some()),
@@ -837,6 +803,7 @@ impl Scene {
                 (&COLLIDER_HALF_LENGTH, c.half_length.is_some()),
                 (&COLLIDER_MESH, c.mesh.is_some()),
                 (&COLLIDER_MESH_KEYFRAME, !c.mesh_keyframes.is_empty()),
+                (&COLLIDER_SDF_CELLS, c.sdf_cells.is_some()),
             ];
             if let Some((k, _)) = given.iter().find(|(k, g)| *g && !own.iter().any(|o| o.key == k.key)) {
                 let names: Vec<&str> = own.iter().map(|o| o.name()).collect();
@@ -864,8 +831,71 @@ impl Scene {
                 self.float(&COLLIDER_KEYFRAME_SCALE, &[i, j], kf.scale, g)?;
             }
         }
+        self.check_lattices()?;
         if n > 0 {
             self.check_collider_coverage(grid)?;
+        }
+        Ok(())
+    }
+
+    /// Mesh collider `i`: its mesh and vertex keyframes loaded, an inside,
+    /// its lattice resolution.
+    fn check_mesh_collider(&mut self, i: usize) -> Result<()> {
+        use spec::*;
+        let c = &self.colliders[i];
+        let Some(rel) = &c.mesh else {
+            return Err(self.err(
+                COLLIDER_MESH.at(&[i]),
+                "a mesh collider needs mesh = \"file.obj\" (relative to the scene file)",
+            ));
+        };
+        let loaded = self.load_keyed(
+            rel,
+            &c.mesh_keyframes,
+            [
+                &COLLIDER_MESH,
+                &COLLIDER_MESH_KEYFRAME_FRAME,
+                &COLLIDER_MESH_KEYFRAME_FILE,
+            ],
+            i,
+        )?;
+        if let Some(why) = self.no_inside(&loaded, &c.mesh_keyframes) {
+            let key = match c.mesh_keyframes.is_empty() {
+                true => COLLIDER_MESH.at(&[i]),
+                false => COLLIDER_MESH_KEYFRAME.at(&[i]),
+            };
+            return Err(self.err(
+                key,
+                format!("{why}; a collider needs an inside to keep the smoke out: close it"),
+            ));
+        }
+        self.int(&COLLIDER_SDF_CELLS, &[i], c.sdf_cells_or_default() as u64, None)?;
+        self.colliders[i].loaded = Some(std::sync::Arc::new(crate::mesh::target::SolidMesh::new(loaded)));
+        Ok(())
+    }
+
+    /// Every mesh collider's lattice together fits one storage binding of
+    /// the portable size (the kernels read them from one buffer).
+    fn check_lattices(&self) -> Result<()> {
+        let mut total = 0u64;
+        for (i, c) in self.colliders.iter().enumerate() {
+            let Some(l) = crate::sim::stages::colliders::Lattice::of(c) else {
+                continue;
+            };
+            total += l.nodes() as u64 * 16;
+            if total > crate::sim::stages::colliders::MAX_LATTICE_BYTES {
+                return Err(self.err(
+                    spec::COLLIDER_SDF_CELLS.at(&[i]),
+                    format!(
+                        "the mesh colliders' signed-distance lattices up to collider[{i}] take {} MiB ({} x {} x {} nodes here, 16 bytes each); together they may take at most {} MiB: lower sdf_cells",
+                        total >> 20,
+                        l.dims.x,
+                        l.dims.y,
+                        l.dims.z,
+                        crate::sim::stages::colliders::MAX_LATTICE_BYTES >> 20
+                    ),
+                ));
+            }
         }
         Ok(())
     }
@@ -1085,11 +1115,45 @@ impl Scene {
                 "a mesh target needs mesh = \"file.obj\" (relative to the scene file)",
             ));
         };
+        self.load_keyed(
+            rel,
+            &t.mesh_keyframes,
+            [&TARGET_MESH, &MESH_KEYFRAME_FRAME, &MESH_KEYFRAME_FILE],
+            i,
+        )
+    }
+
+    /// Why a mesh (or one of its vertex keyframes `kfs`) has no inside, if
+    /// it has none: its generalized winding number is below ½ everywhere in its box.
+    pub(super) fn no_inside(&self, m: &crate::mesh::target::TargetMesh, kfs: &[super::MeshKeyframe]) -> Option<String> {
+        let slot = crate::sim::stages::emit::without_inside(m)?;
+        let r = &m.mesh.report;
+        let which = match slot {
+            0 => "the mesh".to_string(),
+            k => format!("mesh keyframe {} ({})", k - 1, self.resolve(&kfs[k - 1].file).display()),
+        };
+        Some(format!(
+            "{which} is not closed enough to have an inside: its generalized winding number is below 1/2 \
+             everywhere in its box ({} boundary edges in {} hole(s))",
+            r.boundary_edges, r.holes
+        ))
+    }
+
+    /// A mesh and its vertex keyframes (a target's, an emitter's or a
+    /// collider's: `keys` are its mesh, keyframe frame and keyframe file keys),
+    /// an error naming the keyframe whose file failed, else the mesh key.
+    pub(super) fn load_keyed(
+        &self,
+        rel: &Path,
+        kfs: &[super::MeshKeyframe],
+        [mesh_key, frame_key, file_key]: [&Key; 3],
+        i: usize,
+    ) -> Result<crate::mesh::target::TargetMesh> {
         let mut keys = Vec::new();
-        for (j, k) in t.mesh_keyframes.iter().enumerate() {
-            if j > 0 && k.frame <= t.mesh_keyframes[j - 1].frame {
+        for (j, k) in kfs.iter().enumerate() {
+            if j > 0 && k.frame <= kfs[j - 1].frame {
                 return Err(self.err(
-                    MESH_KEYFRAME_FRAME.at(&[i, j]),
+                    frame_key.at(&[i, j]),
                     "mesh keyframes must be in increasing frame order",
                 ));
             }
@@ -1100,7 +1164,6 @@ impl Scene {
             other => self.err(k, other.to_string()),
         };
         let path = self.resolve(rel);
-        // Name the keyframe whose file failed, else the mesh key.
         crate::mesh::target::TargetMesh::load(&path, &keys).map_err(|e| {
             let bad = match &e {
                 WispError::Io { path: p, .. } | WispError::Mesh { file: p, .. } => {
@@ -1109,8 +1172,8 @@ impl Scene {
                 _ => None,
             };
             match bad {
-                Some(j) => as_scene(MESH_KEYFRAME_FILE.at(&[i, j]), e),
-                None => as_scene(TARGET_MESH.at(&[i]), e),
+                Some(j) => as_scene(file_key.at(&[i, j]), e),
+                None => as_scene(mesh_key.at(&[i]), e),
             }
         })
     }

@@ -848,6 +848,13 @@ pub struct Collider {
     /// Free slip (default) or stick.
     #[serde(default)]
     pub slip: Slip,
+    /// Mesh colliders: nodes of the signed-distance lattice along the mesh
+    /// box's longest side (none: [`spec::COLLIDER_SDF_CELLS`]'s default).
+    #[serde(default)]
+    pub sdf_cells: Option<u32>,
+    /// The loaded mesh and its tree (mesh colliders), filled in by the scene check.
+    #[serde(skip)]
+    pub loaded: Option<std::sync::Arc<crate::mesh::target::SolidMesh>>,
 }
 
 /// One `[[collider.keyframe]]` table: a collider's pose at a frame,
@@ -866,6 +873,13 @@ pub struct ColliderKeyframe {
     /// Uniform scale, greater than 0 and at most 100.
     #[serde(default = "d_scale")]
     pub scale: f32,
+}
+
+impl Collider {
+    /// `sdf_cells`, its default filled in.
+    pub fn sdf_cells_or_default(&self) -> u32 {
+        self.sdf_cells.unwrap_or(const { spec::COLLIDER_SDF_CELLS.u32() })
+    }
 }
 
 impl ColliderKeyframe {
@@ -1001,6 +1015,11 @@ impl Scene {
             cell,
             dims: dims.min(UVec3::splat(crate::grid::MAX_DIM)),
         }
+    }
+
+    /// Whether some `[[collider]]` is a mesh.
+    pub fn has_mesh_collider(&self) -> bool {
+        self.colliders.iter().any(|c| c.shape == TargetShape::Mesh)
     }
 
     /// Whether some emitter is a mesh (`shape = "mesh"`).

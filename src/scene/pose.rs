@@ -199,15 +199,30 @@ impl super::Collider {
 
     /// The signed distance at world point `x` at `frame` (negative inside):
     /// the shape's local distance times the pose's uniform scale (exact).
+    /// A mesh collider's is its mesh's exact distance (by the tree, at that
+    /// frame's vertex blend), not the lattice the kernels sample.
     pub fn sdf(&self, frame: u32, x: Vec3) -> f32 {
         let p = self.pose(frame);
-        self.shape().sdf(p.to_local(x)) * p.scale
+        match (&self.shape, &self.loaded) {
+            (TargetShape::Mesh, Some(m)) => m.sdf(frame, p.to_local(x)) * p.scale,
+            _ => self.shape().sdf(p.to_local(x)) * p.scale,
+        }
+    }
+
+    /// The local bounding box (a mesh's over its rest shape and keyframes).
+    pub fn local_box(&self) -> (Vec3, Vec3) {
+        match (&self.shape, &self.loaded) {
+            (TargetShape::Mesh, Some(m)) => m.mesh.local_bounds(),
+            _ => {
+                let h = self.shape().half_extents();
+                (-h, h)
+            }
+        }
     }
 
     /// The world box around the collider at `frame`.
     pub fn world_box(&self, frame: u32) -> (Vec3, Vec3) {
-        let h = self.shape().half_extents();
-        world_box((-h, h), &self.pose(frame))
+        world_box(self.local_box(), &self.pose(frame))
     }
 }
 

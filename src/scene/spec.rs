@@ -1759,8 +1759,7 @@ pub const FORCE_KEYFRAME_STRENGTH: Key = Key {
 pub const COLLIDER_SHAPE: Key = Key {
     key: "collider[].shape",
     ty: "`\"sphere\"`, `\"box\"`, `\"torus\"`, `\"capsule\"` or `\"mesh\"`",
-    valid: Valid::Text("`\"mesh\"` is not built yet: it is refused"),
-    doc: "The solid, in the collider's local coordinates (as a target's).",
+    doc: "The solid, in the collider's local coordinates (as a target's; a mesh's are its OBJ's).",
     ..K
 };
 /// `collider[].radius`: sphere or capsule radius.
@@ -1815,24 +1814,36 @@ pub const COLLIDER_HALF_LENGTH: Key = Key {
     doc: "Half the length of the capsule's segment (along local y).",
     ..K
 };
-/// `collider[].mesh`: a mesh collider's OBJ (not built yet).
+/// `collider[].mesh`: a mesh collider's OBJ.
 pub const COLLIDER_MESH: Key = Key {
     key: "collider[].mesh",
     ty: "string (path)",
     default: Def::Text("none"),
-    when: "mesh only",
-    valid: Valid::Text("mesh colliders are not built yet: refused"),
-    doc: "The OBJ of a mesh collider (reserved: refused with a clear error for now).",
+    when: "mesh: *required*; other shapes: not allowed",
+    valid: Valid::Text("an OBJ file with at least one non-degenerate face, vertices finite and within ±10⁹, closed enough to have an inside"),
+    doc: "The mesh, relative to the scene file's directory (or absolute), read and repaired as a mesh target's. See [Mesh colliders](#mesh-colliders).",
     ..K
 };
-/// `[[collider.mesh_keyframe]]`: a deforming mesh collider (not built yet).
+/// `[[collider.mesh_keyframe]]`: a deforming mesh collider.
 pub const COLLIDER_MESH_KEYFRAME: Key = Key {
     key: "collider[].mesh_keyframe",
     ty: "array of tables",
     default: Def::Text("none"),
     when: "mesh only",
-    valid: Valid::Text("mesh colliders are not built yet: refused"),
-    doc: "Vertex positions over time of a mesh collider (reserved, as `mesh`).",
+    valid: Valid::Text("see [below](#collidermesh_keyframe)"),
+    doc: "Vertex positions over time: a deforming mesh, blended linearly between keyframes as a mesh target's; the smoke moves with its surface.",
+    ..K
+};
+/// `collider[].sdf_cells`: the mesh's signed-distance lattice resolution.
+pub const COLLIDER_SDF_CELLS: Key = Key {
+    key: "collider[].sdf_cells",
+    ty: "integer (u32)",
+    default: Def::Int(64),
+    when: "mesh only",
+    valid: from_to(8.0, 192.0),
+    unit: "lattice cells along the mesh box's longest side",
+    also: "; every mesh collider's lattice together at most 128 MiB (16 bytes a node)",
+    doc: "How finely the mesh's signed distance is sampled: the kernels interpolate it trilinearly, so particles can end up to about the interpolation error inside the exact surface. `wisp accuracy` measures it (knob `collider_sdf`).",
     ..K
 };
 /// `[[collider.keyframe]]`: the collider's pose over time.
@@ -1850,6 +1861,25 @@ pub const COLLIDER_SLIP: Key = Key {
     ty: "`\"free\"` or `\"stick\"`",
     default: Def::Word("free"),
     doc: "At the surface, relative to the collider's own velocity: `free` removes the velocity into the surface (the smoke slides along it), `stick` all of it (the smoke moves with the collider). See [How a collider enters the step](#how-a-collider-enters-the-step).",
+    ..K
+};
+
+// ---- [[collider.mesh_keyframe]] ----
+
+/// `collider[].mesh_keyframe[].frame`: strictly increasing; required.
+pub const COLLIDER_MESH_KEYFRAME_FRAME: Key = Key {
+    key: "collider[].mesh_keyframe[].frame",
+    ty: "integer (u32)",
+    valid: Valid::Text("strictly increasing within a collider"),
+    doc: "The frame these positions are reached.",
+    ..K
+};
+/// `collider[].mesh_keyframe[].file`: the OBJ of the vertex positions at that frame.
+pub const COLLIDER_MESH_KEYFRAME_FILE: Key = Key {
+    key: "collider[].mesh_keyframe[].file",
+    ty: "string (path)",
+    valid: Valid::Text("an OBJ with the collider mesh's vertices (as many `v` lines) and faces"),
+    doc: "The vertex positions at that frame (relative to the scene file). Only positions may differ from `mesh`.",
     ..K
 };
 
@@ -2247,8 +2277,11 @@ pub static ALL: &[&Key] = &[
     &COLLIDER_HALF_LENGTH,
     &COLLIDER_MESH,
     &COLLIDER_MESH_KEYFRAME,
+    &COLLIDER_SDF_CELLS,
     &COLLIDER_KEYFRAME,
     &COLLIDER_SLIP,
+    &COLLIDER_MESH_KEYFRAME_FRAME,
+    &COLLIDER_MESH_KEYFRAME_FILE,
     &COLLIDER_KEYFRAME_FRAME,
     &COLLIDER_KEYFRAME_POSITION,
     &COLLIDER_KEYFRAME_ROTATION,

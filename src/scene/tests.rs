@@ -1111,9 +1111,17 @@ fn set(key: &str, value: &str) -> String {
                 "size" => "shape = \"box\"",
                 "major_radius" | "minor_radius" => "shape = \"torus\"\nmajor_radius = 0.1\nminor_radius = 0.05",
                 "half_length" => "shape = \"capsule\"\nradius = 0.05\nhalf_length = 0.1",
+                "sdf_cells" => &format!(
+                    "shape = \"mesh\"\nmesh = \"{}/scenes/meshes/teapot.obj\"",
+                    env!("CARGO_MANIFEST_DIR")
+                ),
                 _ => "shape = \"sphere\"\nradius = 0.1",
             };
-            let pose = "[[collider.keyframe]]\nframe = 0\nposition = [0.8, 0.8, 0.8]\n";
+            // (A teapot is 32 units wide: scaled to a small one.)
+            let pose = match name {
+                "sdf_cells" => "[[collider.keyframe]]\nframe = 0\nposition = [0.8, 0.8, 0.8]\nscale = 0.005\n",
+                _ => "[[collider.keyframe]]\nframe = 0\nposition = [0.8, 0.8, 0.8]\n",
+            };
             let text = match table {
                 "collider[]" => edit(&format!("[[collider]]\n{shape}\n"), name, &line(name)) + pose,
                 _ => format!("[[collider]]\n{shape}\n{}", edit(pose, name, &line(name))),
@@ -1356,6 +1364,7 @@ fn defaults_come_from_the_key_table() {
     let (col, kf) = (&c.colliders[0], c.colliders[0].keyframes[0]);
     have.extend([
         (&spec::COLLIDER_SLIP, format!("{:?}", col.slip).to_lowercase()),
+        (&spec::COLLIDER_SDF_CELLS, col.sdf_cells_or_default().to_string()),
         (&spec::COLLIDER_KEYFRAME_POSITION, format!("{:?}", kf.position)),
         (&spec::COLLIDER_KEYFRAME_ROTATION, format!("{:?}", kf.rotation)),
         (&spec::COLLIDER_KEYFRAME_SCALE, format!("{:?}", kf.scale)),

@@ -171,6 +171,7 @@ impl CpuSim {
             Stage::ColliderFlow => colliders::run_cpu_flow(self),
             Stage::Colliders => colliders::run_cpu_collide(self),
             Stage::ColliderTargets => colliders::run_cpu_targets(self, fp),
+            Stage::ColliderSdf => colliders::run_cpu_sdf(self, fp.frame),
             Stage::Advect => advect::run_cpu(self),
             Stage::VortexRemoval => vortex_removal::run_cpu(self),
             Stage::Redistribute => redistribute::run_cpu(self, fp),

@@ -69,6 +69,8 @@ pub struct SimPipelines {
     pub removal: Option<Arc<vortex_removal::Pipelines>>,
     pub forces: Option<Arc<forces::Pipelines>>,
     pub colliders: Option<Arc<colliders::Pipelines>>,
+    /// The collider sdf's (mesh colliders only).
+    pub collider_meshes: Option<Arc<colliders::MeshPipelines>>,
     pub render: Option<Arc<render::Pipelines>>,
 }
 
@@ -110,6 +112,10 @@ impl SimPipelines {
             },
             forces: match Stage::Forces.in_scene(scene) {
                 true => Some(ctx.cached(forces::Pipelines::new)?),
+                false => None,
+            },
+            collider_meshes: match Stage::ColliderSdf.in_scene(scene) {
+                true => Some(ctx.cached(colliders::MeshPipelines::new)?),
                 false => None,
             },
             colliders: match Stage::Colliders.in_scene(scene) {
@@ -269,7 +275,14 @@ impl GpuSim {
         };
         let advect = advect::AdvectGpu::new(ctx, &cp.advect, &core, vortex.as_ref(), scene.integrator)?;
         let colliders = match &pipes.colliders {
-            Some(p) => Some(colliders::CollidersGpu::new(ctx, p, &core, scene, vortex.as_ref())?),
+            Some(p) => Some(colliders::CollidersGpu::new(
+                ctx,
+                p,
+                &core,
+                scene,
+                vortex.as_ref(),
+                pipes.collider_meshes.as_deref(),
+            )?),
             None => None,
         };
         let redistribute = match Stage::Redistribute.in_scene(scene) {
@@ -331,24 +344,7 @@ impl GpuSim {
     /// buffer of its own, so any number of frames may be recorded before one
     /// submit), and the per-frame counts cleared.
     pub fn begin_frame(&self, fp: &FrameParams, enc: &mut wgpu::CommandEncoder) -> Result<()> {
-        let bytes = &crate::gpu::uniform_bytes(fp)[..];
-        let staging = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("wisp.frame_params"),
-            size: bytes.len() as u64,
-            usage: wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: true,
-        });
-        // Not wgpu's create_buffer_init, which panics when the device is lost.
-        let mapped = staging.get_mapped_range_mut(..).map(|mut m| m.copy_from_slice(bytes));
-        staging.unmap();
-        if let Err(e) = mapped {
-            self.ctx.take_error("frame parameters")?;
-            return Err(crate::error::WispError::Device {
-                context: "frame parameters".into(),
-                message: e.to_string(),
-            });
-        }
-        enc.copy_buffer_to_buffer(&staging, 0, &self.core.frame_u, 0, bytes.len() as u64);
+        self.ctx.copy_uniform(enc, &self.core.frame_u, fp, "frame parameters")?;
         enc.clear_buffer(&self.core.misses, 0, None);
         self.emit.begin_frame(enc);
         if let Some(c) = &self.colliders {
@@ -406,6 +402,11 @@ impl GpuSim {
             Stage::Vortices => {
                 if let (Some(v), Some(p)) = (&self.vortex, &self.pipes.vortices) {
                     v.record(p, pr, &self.core.counters, enc);
+                }
+            }
+            Stage::ColliderSdf => {
+                if let (Some(c), Some(p)) = (&self.colliders, &self.pipes.collider_meshes) {
+                    c.record_sdf(p, enc);
                 }
             }
             Stage::ColliderFlow | Stage::Colliders | Stage::ColliderTargets => {

@@ -30,6 +30,9 @@ pub enum Stage {
     TargetSampling,
     /// The target samples moved to the frame's pose.
     TargetPose,
+    /// Mesh colliders' signed-distance lattices built (first frame run) and
+    /// rebuilt where a deforming mesh changed shape (mesh colliders only).
+    ColliderSdf,
     /// Target particles inside a collider replaced by ones outside
     /// (`[[collider]]` only; the frames that sample).
     ColliderTargets,
@@ -74,13 +77,14 @@ pub enum Stage {
 
 impl Stage {
     /// Every stage in frame order: the one place the order is written.
-    pub const ALL: [Stage; 24] = [
+    pub const ALL: [Stage; 25] = [
         Stage::Emit,
         Stage::Color,
         Stage::MarkerDensity,
         Stage::Place,
         Stage::TargetSampling,
         Stage::TargetPose,
+        Stage::ColliderSdf,
         Stage::ColliderTargets,
         Stage::TargetSwitch,
         Stage::Correspondence,
@@ -110,6 +114,7 @@ impl Stage {
             Stage::Place => "place",
             Stage::TargetSampling => "target sampling",
             Stage::TargetPose => "target pose",
+            Stage::ColliderSdf => "collider sdf",
             Stage::ColliderTargets => "collider targets",
             Stage::TargetSwitch => "target switch",
             Stage::Correspondence => "correspondence",
@@ -150,7 +155,9 @@ impl Stage {
             Stage::Attraction => "src/sim/stages/attraction.rs",
             Stage::ControlVelocity => "src/sim/stages/control_velocity.rs",
             Stage::Vortices => "src/sim/stages/vortices.rs",
-            Stage::ColliderFlow | Stage::Colliders | Stage::ColliderTargets => "src/sim/stages/colliders.rs",
+            Stage::ColliderFlow | Stage::Colliders | Stage::ColliderTargets | Stage::ColliderSdf => {
+                "src/sim/stages/colliders.rs"
+            }
             Stage::Advect => "src/sim/stages/advect.rs",
             Stage::VortexRemoval => "src/sim/stages/vortex_removal.rs",
             Stage::Redistribute => "src/sim/stages/redistribute.rs",
@@ -180,7 +187,12 @@ impl Stage {
             Stage::Vortices => own(stages::vortices::KERNELS),
             Stage::ColliderFlow => own(&stages::colliders::KERNELS[..1]),
             Stage::Colliders => own(&stages::colliders::KERNELS[1..2]),
-            Stage::ColliderTargets => own(&stages::colliders::KERNELS[2..]),
+            Stage::ColliderTargets => own(&stages::colliders::KERNELS[2..3]),
+            Stage::ColliderSdf => {
+                let mut v = own(&stages::colliders::KERNELS[3..]);
+                v.insert(1, stages::mesh_targets::RefitBinds::KERNEL.file);
+                v
+            }
             Stage::Advect => own(stages::advect::KERNELS),
             Stage::VortexRemoval => own(stages::vortex_removal::KERNELS),
             Stage::Redistribute => own(stages::redistribute::KERNELS),
@@ -226,6 +238,7 @@ impl Stage {
                 .iter()
                 .any(|f| f.kind == crate::scene::ForceKind::CurlNoise),
             Stage::ColliderFlow | Stage::Colliders | Stage::ColliderTargets => !scene.colliders.is_empty(),
+            Stage::ColliderSdf => scene.has_mesh_collider(),
             Stage::Redistribute => scene.redistribute.enabled && scene.redistribute.count > 0,
             Stage::ShadowMap | Stage::Occlusion | Stage::DepthSort | Stage::Composite => scene.render.is_some(),
             _ => true,
@@ -299,6 +312,16 @@ impl Stage {
                 scene.colliders.len(),
                 stages::colliders::BAND_CELLS
             ),
+            Stage::ColliderSdf => {
+                let deforming = scene
+                    .colliders
+                    .iter()
+                    .filter(|c| c.loaded.as_ref().is_some_and(|m| m.mesh.deforming()))
+                    .count();
+                format!(
+                    "every frame: a mesh collider's signed-distance lattice is built on the first frame a run records and again only when its vertex blend changes ({deforming} deforming); otherwise the stage records nothing"
+                )
+            }
             Stage::ColliderTargets => "frame 0 and each target change: target particles inside a collider at that frame take the place of ones outside (not for deforming mesh targets, whose samples follow their tetrahedra)".into(),
             Stage::Colliders => "every frame, after the last move: each particle's step from the frame's start (positions kept then) marched against the colliders, stopped at a surface, pushed out if inside".into(),
             Stage::Attraction if scene.uses_strength() => {

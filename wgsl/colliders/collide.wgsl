@@ -6,7 +6,7 @@
 //    starts outside (distance above eps / 4); where the distance falls to
 //    eps / 4 the particle stops there;
 // 2. inside (distance < eps / 2): pushed out along the nearest collider's
-//    normal to distance eps, up to COLLIDER_PUSH times (a union of colliders);
+//    normal to distance eps (a Newton step on a mesh's lattice), up to COLLIDER_PUSH times (a union of colliders);
 //    still inside after that, it goes back to its start if that is outside;
 // 3. a particle stopped or pushed has its velocity slipped (free or stick,
 //    relative to the collider's velocity).
@@ -21,12 +21,12 @@ struct CollideRange {
     r: vec4<u32>,
 }
 
-// Binding 0: cp (shared/collider.wgsl).
-@group(0) @binding(1) var<uniform> cr: CollideRange;
-@group(0) @binding(2) var<storage, read> old: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read_write> positions: array<vec4<f32>>;
-@group(0) @binding(4) var<storage, read_write> velocities: array<vec4<f32>>;
-@group(0) @binding(5) var<storage, read_write> counts: array<atomic<u32>>;
+// Bindings 0, 1: cp, csdf (shared/collider.wgsl).
+@group(0) @binding(2) var<uniform> cr: CollideRange;
+@group(0) @binding(3) var<storage, read> old: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> positions: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read_write> velocities: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read_write> counts: array<atomic<u32>>;
 
 @compute @workgroup_size(256)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -79,7 +79,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         if (d.x >= 0.5 * eps) {
             break;
         }
-        x = x + d.yzw * (eps - d.x);
+        x = x + d.yzw * ((eps - d.x) / collider_gain(which, x));
         contact = true;
         d = union_sdf(x, &which);
     }

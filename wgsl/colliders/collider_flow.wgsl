@@ -5,9 +5,9 @@
 // Twin: sim::stages::colliders::collider_flow.
 #include "shared/collider.wgsl"
 
-// Binding 0: cp (shared/collider.wgsl).
-@group(0) @binding(1) var<uniform> sim: SimParams;
-@group(0) @binding(2) var<storage, read_write> velocity: array<vec4<f32>>;
+// Bindings 0, 1: cp, csdf (shared/collider.wgsl).
+@group(0) @binding(2) var<uniform> sim: SimParams;
+@group(0) @binding(3) var<storage, read_write> velocity: array<vec4<f32>>;
 
 @compute @workgroup_size(256)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,

@@ -5,11 +5,11 @@
 // particle. Twin: sim::stages::colliders::collider_targets.
 #include "shared/collider.wgsl"
 
-// Binding 0: cp (shared/collider.wgsl).
-@group(0) @binding(1) var<uniform> sim: SimParams;
-@group(0) @binding(2) var<uniform> frame: FrameParams;
-@group(0) @binding(3) var<storage, read_write> target_local: array<vec4<f32>>;
-@group(0) @binding(4) var<storage, read_write> target_world: array<vec4<f32>>;
+// Bindings 0, 1: cp, csdf (shared/collider.wgsl).
+@group(0) @binding(2) var<uniform> sim: SimParams;
+@group(0) @binding(3) var<uniform> frame: FrameParams;
+@group(0) @binding(4) var<storage, read_write> target_local: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read_write> target_world: array<vec4<f32>>;
 
 const COLLIDER_TARGET_TRIES: u32 = 32u;
 // rng stage of the picks (src/rng.rs `stage::COLLIDER_TARGETS`).

@@ -1,5 +1,7 @@
-// Colliders: each one's exact analytic signed distance and its gradient at
-// this frame's pose, and its velocity from the pose of the frame before.
+// Colliders: each one's signed distance and its gradient at this frame's
+// pose (an analytic shape's exact one; a mesh's sampled trilinearly from its
+// lattice in csdf), and its velocity from the pose of the frame before (and a
+// deforming mesh's surface motion over the frame).
 // Twin: sim::stages::colliders (collider_sdf, collider_velocity, union_sdf).
 #include "shared/sim.wgsl"
 
@@ -7,12 +9,17 @@ const MAX_COLLIDERS: u32 = 16u;
 // Conservative-advancement steps a particle's segment may take.
 const COLLIDER_MARCH: u32 = 64u;
 // Push-out iterations (a union of colliders may push a particle from one into another).
-const COLLIDER_PUSH: u32 = 8u;
+const COLLIDER_PUSH: u32 = 16u;
+// Shape kind of a mesh collider (analytic ones are scene::Shape::gpu's 0 to 3).
+const COLLIDER_MESH: u32 = 4u;
+// Lattice nodes between a mesh's box and its lattice's edge.
+const LATTICE_PAD: f32 = 3.0;
 
 struct Collider {
-    // (shape kind as scene::Shape::gpu, slip: 0 free / 1 stick, 0, 0).
+    // (shape kind as scene::Shape::gpu or COLLIDER_MESH, slip: 0 free / 1 stick, 0, 0).
     kind: vec4<u32>,
-    // The shape's parameters (scene::Shape::gpu).
+    // The shape's parameters (scene::Shape::gpu); a mesh's lattice: (local
+    // origin, node spacing).
     shape: vec4<f32>,
     // World to local at this frame: local = (dot(inv_k.xyz, x) + inv_k.w)_k.
     inv0: vec4<f32>,
@@ -24,6 +31,8 @@ struct Collider {
     prev2: vec4<f32>,
     // (uniform scale at this frame, 0, 0, 0).
     scale: vec4<f32>,
+    // A mesh's lattice: (nodes along x, y, z, its first node in csdf).
+    lat: vec4<u32>,
 }
 
 struct ColliderParams {
@@ -40,6 +49,9 @@ struct ColliderParams {
 // collider) by value copies it per call, which made the kernel 50x slower on
 // lavapipe.
 @group(0) @binding(0) var<uniform> cp: ColliderParams;
+// The mesh colliders' lattices, one after another, x fastest: (signed
+// distance, the surface's local displacement over the frame) per node.
+@group(0) @binding(1) var<storage, read> csdf: array<vec4<f32>>;
 
 // (signed distance, gradient) of the local shape at p.
 fn collider_local(kind: u32, s: vec4<f32>, p: vec3<f32>) -> vec4<f32> {
@@ -95,6 +107,65 @@ fn collider_local(kind: u32, s: vec4<f32>, p: vec3<f32>) -> vec4<f32> {
     return vec4<f32>(l - s.y, g);
 }
 
+fn lattice_node(k: u32, i: vec3<u32>) -> vec4<f32> {
+    let d = cp.colliders[k].lat;
+    return csdf[d.w + i.x + d.x * (i.y + d.y * i.z)];
+}
+
+struct MeshSample {
+    // (signed distance, gradient) in local units.
+    d: vec4<f32>,
+    // The surface's local displacement over the frame (deforming meshes).
+    delta: vec3<f32>,
+}
+
+// Mesh collider k at local p: the lattice interpolated trilinearly (the
+// gradient is the interpolant's own). Outside the lattice, the distance to the
+// box the mesh lies in (LATTICE_PAD nodes inside the lattice's edge), which
+// never exceeds the true one.
+fn collider_mesh(k: u32, p: vec3<f32>) -> MeshSample {
+    let o = cp.colliders[k].shape.xyz;
+    let h = cp.colliders[k].shape.w;
+    let dims = cp.colliders[k].lat.xyz;
+    let u = (p - o) / h;
+    let top = vec3<f32>(dims - vec3<u32>(1u));
+    if (any(u < vec3<f32>(0.0)) || any(u > top)) {
+        let lo = o + LATTICE_PAD * h;
+        let hi = o + (top - LATTICE_PAD) * h;
+        let b = collider_local(1u, vec4<f32>((hi - lo) * 0.5, 0.0), p - (lo + hi) * 0.5);
+        return MeshSample(b, vec3<f32>(0.0));
+    }
+    let i = min(vec3<u32>(floor(u)), dims - vec3<u32>(2u));
+    let f = u - vec3<f32>(i);
+    let c000 = lattice_node(k, i);
+    let c100 = lattice_node(k, i + vec3<u32>(1u, 0u, 0u));
+    let c010 = lattice_node(k, i + vec3<u32>(0u, 1u, 0u));
+    let c110 = lattice_node(k, i + vec3<u32>(1u, 1u, 0u));
+    let c001 = lattice_node(k, i + vec3<u32>(0u, 0u, 1u));
+    let c101 = lattice_node(k, i + vec3<u32>(1u, 0u, 1u));
+    let c011 = lattice_node(k, i + vec3<u32>(0u, 1u, 1u));
+    let c111 = lattice_node(k, i + vec3<u32>(1u, 1u, 1u));
+    let x00 = mix(c000, c100, f.x);
+    let x10 = mix(c010, c110, f.x);
+    let x01 = mix(c001, c101, f.x);
+    let x11 = mix(c011, c111, f.x);
+    let y0 = mix(x00, x10, f.y);
+    let y1 = mix(x01, x11, f.y);
+    let v = mix(y0, y1, f.z);
+    let gx = mix(mix(c100.x - c000.x, c110.x - c010.x, f.y), mix(c101.x - c001.x, c111.x - c011.x, f.y), f.z);
+    let gy = mix(x10.x - x00.x, x11.x - x01.x, f.z);
+    let gz = y1.x - y0.x;
+    return MeshSample(vec4<f32>(v.x, vec3<f32>(gx, gy, gz) / h), v.yzw);
+}
+
+// (signed distance, gradient) of collider k at local p.
+fn collider_local_k(k: u32, p: vec3<f32>) -> vec4<f32> {
+    if (cp.colliders[k].kind.x == COLLIDER_MESH) {
+        return collider_mesh(k, p).d;
+    }
+    return collider_local(cp.colliders[k].kind.x, cp.colliders[k].shape, p);
+}
+
 fn collider_to_local(k: u32, x: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(dot(cp.colliders[k].inv0.xyz, x) + cp.colliders[k].inv0.w,
                      dot(cp.colliders[k].inv1.xyz, x) + cp.colliders[k].inv1.w,
@@ -104,7 +175,7 @@ fn collider_to_local(k: u32, x: vec3<f32>) -> vec3<f32> {
 // (world signed distance, unit outward normal) of collider k at x.
 fn collider_sdf(k: u32, x: vec3<f32>) -> vec4<f32> {
     let l = collider_to_local(k, x);
-    let d = collider_local(cp.colliders[k].kind.x, cp.colliders[k].shape, l);
+    let d = collider_local_k(k, l);
     // The gradient in world axes: R g = s M^T g (M the world-to-local rows).
     let s = cp.colliders[k].scale.x;
     let gw = (cp.colliders[k].inv0.xyz * d.y + cp.colliders[k].inv1.xyz * d.z + cp.colliders[k].inv2.xyz * d.w) * s;
@@ -116,9 +187,24 @@ fn collider_sdf(k: u32, x: vec3<f32>) -> vec4<f32> {
     return vec4<f32>(d.x * s, n);
 }
 
-// Collider k's velocity at x: where x was a frame ago, moved with the collider.
+// How fast collider k's distance changes along its normal at x: 1 for an
+// analytic shape (an exact distance), the interpolant's gradient length for
+// a mesh (at least 1/4), so a push of (eps - d) / gain lands at eps (a
+// Newton step) where the lattice's field is flatter than a distance.
+fn collider_gain(k: u32, x: vec3<f32>) -> f32 {
+    if (cp.colliders[k].kind.x != COLLIDER_MESH) {
+        return 1.0;
+    }
+    return max(length(collider_mesh(k, collider_to_local(k, x)).d.yzw), 0.25);
+}
+
+// Collider k's velocity at x: where x was a frame ago, moved with the
+// collider (a deforming mesh's surface also moved by its displacement).
 fn collider_velocity(k: u32, x: vec3<f32>) -> vec3<f32> {
-    let l = collider_to_local(k, x);
+    var l = collider_to_local(k, x);
+    if (cp.colliders[k].kind.x == COLLIDER_MESH) {
+        l -= collider_mesh(k, l).delta;
+    }
     let xp = vec3<f32>(dot(cp.colliders[k].prev0.xyz, l) + cp.colliders[k].prev0.w,
                        dot(cp.colliders[k].prev1.xyz, l) + cp.colliders[k].prev1.w,
                        dot(cp.colliders[k].prev2.xyz, l) + cp.colliders[k].prev2.w);

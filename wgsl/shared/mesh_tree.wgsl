@@ -49,7 +49,9 @@ struct MeshHit {
     tri: u32,
 }
 
-// The nearest triangle to q (branch and bound, nearer child first):
+// The nearest triangle to q (branch and bound, nearer child first; a
+// triangle whose w is not 0, a mesh collider's face inside its own solid,
+// is passed over):
 // (squared distance, index into tris), or (limit2, MESH_NONE) when none is
 // nearer than limit2.
 fn mesh_nearest(q: vec3<f32>, limit2: f32) -> MeshHit {
@@ -81,6 +83,9 @@ fn mesh_nearest(q: vec3<f32>, limit2: f32) -> MeshHit {
         } else {
             for (var t = tp.x; t < tp.x + tp.y; t++) {
                 let tri = tris[t];
+                if (tri.w != 0u) {
+                    continue;
+                }
                 let d = tri_dist2(q, posed[tri.x].xyz, posed[tri.y].xyz, posed[tri.z].xyz);
                 if (d < best.d2) {
                     best = MeshHit(d, t);

@@ -1,10 +1,24 @@
-//! Stages **collider flow** and **colliders** (`[[collider]]` only): solids
-//! the smoke flows around, each an exact analytic signed distance φ (a
-//! sphere, box, torus or capsule under the collider's keyframed pose) with
-//! its unit normal n = ∇φ, and the collider's velocity
+//! Stages **collider sdf**, **collider flow** and **colliders**
+//! (`[[collider]]` only): solids the smoke flows around, each a signed
+//! distance φ under the collider's keyframed pose (a sphere, box, torus or
+//! capsule's exact one; a mesh's sampled on a lattice, below) with its unit
+//! normal n = ∇φ/|∇φ|, and the collider's velocity
 //! u_col(x) = (x − X_prev(x)) / dt, X_prev the point of the collider that is
 //! at x now, where it was on the frame before (exact for rigid motion and
 //! uniform scale; zero on frame 0).
+//!
+//! *Collider sdf* (mesh colliders only): each mesh's signed distance on a
+//! lattice in its own coordinates ([`Lattice`]: `sdf_cells` cells along its
+//! box's longest side, [`LATTICE_PAD`] nodes beyond it), by the generalized
+//! winding number and the nearest triangle through its tree (the mesh
+//! targets' search, `shared/mesh_tree.wgsl`): exact inside, and outside up
+//! to [`LATTICE_BAND`] nodes and clamped there. A deforming mesh (`[[collider.mesh_keyframe]]`)
+//! also stores at each node the local displacement over the frame of its
+//! nearest surface point, so X_prev follows the surface as well as the pose.
+//! The lattice is built on the first frame a simulation runs and again only
+//! when the vertex blend (this frame's or the frame before's) changes. The
+//! kernels interpolate it trilinearly; outside it they take the distance to
+//! the mesh's box, which never exceeds the true one.
 //!
 //! *Collider flow* (before the advection, one thread per cell): on the grid
 //! the markers move on, at each cell centre with φ < `band` (two cells),
@@ -34,30 +48,94 @@
 //! slide [`MARCH`] · eps, three cells, a frame): at the frame's end every particle has
 //! φ ≥ eps/2 > 0 by the collider's own distance at that frame's pose.
 //!
-//! Kernels `wgsl/colliders/{collider_flow,collide}.wgsl` (shared code in
-//! `wgsl/shared/collider.wgsl`); twins [`collider_flow`], [`collide`]; host
-//! [`CollidersGpu`].
+//! Kernels `wgsl/colliders/{collider_flow,collide,collider_targets,collider_mesh_pose,collider_mesh_sdf}.wgsl`
+//! (shared code in `wgsl/shared/collider.wgsl`) and the mesh targets'
+//! `mesh_refit`; twins [`collider_flow`], [`collide`], [`collider_targets`],
+//! [`collider_mesh_pose`], [`collider_mesh_sdf`]; host [`CollidersGpu`].
 
 use crate::error::{Result, WispError};
 use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
-use crate::scene::{Scene, Slip, MAX_COLLIDERS};
+use crate::mesh::bvh::{mesh_refit, nearest, tri_bary, winding, BvhNode, MeshParams, SDF_WORKGROUP};
+use crate::mesh::target::SolidMesh;
+use crate::scene::{Collider, Scene, Slip, TargetShape, MAX_COLLIDERS};
 use crate::sim::core::Core;
 use crate::rng::{hash, stage};
 use crate::sim::params::{FrameParams, SimParams};
 use crate::sim::shared::v3;
 use crate::split::SplitBuffer;
-use glam::{Mat3, UVec4, Vec3, Vec4};
+use glam::{Mat3, UVec3, UVec4, Vec3, Vec4};
+use std::sync::Arc;
 
 /// WGSL `COLLIDER_MARCH`: conservative-advancement steps per particle.
 pub const MARCH: u32 = 64;
 /// WGSL `COLLIDER_PUSH`: push-out iterations per particle.
-pub const PUSH: u32 = 8;
+pub const PUSH: u32 = 16;
 /// The flow is corrected within this many cells of a surface.
 pub const BAND_CELLS: f32 = 2.0;
 /// Particles are put this many cells outside a surface.
 pub const EPS_CELLS: f32 = 0.05;
+/// WGSL `COLLIDER_MESH`: a mesh collider's shape kind.
+pub const MESH_KIND: u32 = 4;
+/// WGSL `LATTICE_PAD`: lattice nodes beyond the mesh's box on each side.
+pub const LATTICE_PAD: u32 = 3;
+/// A mesh lattice's distances are exact up to this many nodes from the
+/// surface and clamp there (marching steps are at most that long).
+pub const LATTICE_BAND: f32 = 8.0;
+/// Every mesh collider's lattice together (one storage binding: the
+/// portable binding size).
+pub const MAX_LATTICE_BYTES: u64 = 128 << 20;
+
+/// Where a mesh collider's signed distance is sampled: nodes
+/// `origin + h · (i, j, k)` in the mesh's own coordinates, `dims` of them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lattice {
+    pub origin: Vec3,
+    pub h: f32,
+    pub dims: UVec3,
+}
+
+impl Lattice {
+    /// A mesh collider's lattice (None for an analytic one, or a mesh not loaded).
+    pub fn of(c: &Collider) -> Option<Lattice> {
+        let m = c.loaded.as_ref().filter(|_| c.shape == TargetShape::Mesh)?;
+        let (lo, hi) = m.mesh.local_bounds();
+        Some(Lattice::around(lo, hi, c.sdf_cells_or_default()))
+    }
+
+    /// `cells` cells along the box's longest side, [`LATTICE_PAD`] nodes beyond it.
+    pub fn around(lo: Vec3, hi: Vec3, cells: u32) -> Lattice {
+        let ext = hi - lo;
+        let h = ext.max_element().max(1e-6) / cells.max(1) as f32;
+        let inner = (ext / h).ceil().as_uvec3().min(UVec3::splat(cells + 1));
+        Lattice {
+            origin: lo - Vec3::splat(LATTICE_PAD as f32 * h),
+            h,
+            dims: inner + UVec3::splat(1 + 2 * LATTICE_PAD),
+        }
+    }
+
+    pub fn nodes(&self) -> usize {
+        self.dims.x as usize * self.dims.y as usize * self.dims.z as usize
+    }
+}
+
+/// Mirrors WGSL `struct SolidParams` (wgsl/shared/solid.wgsl): one mesh
+/// collider's lattice and this frame's vertex blends.
+#[derive(Clone, Copy, Debug, Default, PartialEq, encase::ShaderType)]
+pub struct SolidParams {
+    /// The lattice's local origin and node spacing.
+    pub lattice: Vec4,
+    /// (nodes along x, y, z, the lattice's first node in csdf).
+    pub dims: UVec4,
+    /// (vertices, deforming 0 / 1, 0, 0).
+    pub counts: UVec4,
+    /// This frame's blend (weight, slot a, slot b, band).
+    pub now: Vec4,
+    /// The frame before's blend (weight, slot a, slot b, 0).
+    pub before: Vec4,
+}
 
 /// Mirrors WGSL `struct Collider` (wgsl/shared/collider.wgsl).
 #[derive(Clone, Copy, Debug, Default, PartialEq, encase::ShaderType)]
@@ -75,6 +153,8 @@ pub struct ColliderGpu {
     pub prev2: Vec4,
     /// (uniform scale now, 0, 0, 0).
     pub scale: Vec4,
+    /// A mesh's lattice: (nodes along x, y, z, its first node in csdf).
+    pub lat: UVec4,
 }
 
 /// Mirrors WGSL `struct ColliderParams`: the colliders at one frame.
@@ -101,20 +181,72 @@ impl ColliderParams {
     }
 }
 
+/// One mesh collider: which collider, its lattice and where the lattice
+/// starts in csdf, and its mesh.
+#[derive(Clone, Debug)]
+pub struct Solid {
+    pub k: usize,
+    pub lattice: Lattice,
+    pub offset: u32,
+    pub mesh: Arc<SolidMesh>,
+}
+
 /// What the colliders' parameters are made from, kept by both executors.
 #[derive(Clone, Debug)]
 pub struct ColliderScene {
     pub colliders: Vec<crate::scene::Collider>,
     pub cell: f32,
     pub dt: f32,
+    /// The mesh colliders, their lattices one after another in csdf.
+    pub solids: Vec<Solid>,
 }
 
 impl ColliderScene {
     pub fn of(scene: &Scene) -> Self {
+        let mut solids = Vec::new();
+        let mut offset = 0u32;
+        for (k, c) in scene.colliders.iter().enumerate() {
+            if let (Some(lattice), Some(mesh)) = (Lattice::of(c), c.loaded.clone()) {
+                solids.push(Solid {
+                    k,
+                    lattice,
+                    offset,
+                    mesh,
+                });
+                offset += lattice.nodes() as u32;
+            }
+        }
         ColliderScene {
             colliders: scene.colliders.clone(),
             cell: scene.grid().cell,
             dt: scene.dt,
+            solids,
+        }
+    }
+
+    /// Nodes of every lattice together (csdf's length).
+    pub fn lattice_nodes(&self) -> usize {
+        self.solids.iter().map(|s| s.lattice.nodes()).sum()
+    }
+
+    /// Mesh collider `j`'s parameters at `frame`: its lattice, the vertex
+    /// blend there and the frame before.
+    pub fn solid_params(&self, j: usize, frame: u32) -> SolidParams {
+        let s = &self.solids[j];
+        let m = &s.mesh.mesh;
+        // A blend at its second slot's end is that slot alone (so the frame
+        // after a keyframe, the same shape, rebuilds nothing).
+        let blend = |f: u32| match m.blend(f) {
+            (_, b, w) if w >= 1.0 => Vec4::new(0.0, b as f32, b as f32, 0.0),
+            (a, b, w) => Vec4::new(w, a as f32, b as f32, 0.0),
+        };
+        let l = &s.lattice;
+        SolidParams {
+            lattice: l.origin.extend(l.h),
+            dims: l.dims.extend(s.offset),
+            counts: UVec4::new(m.mesh.positions.len() as u32, m.deforming() as u32, 0, 0),
+            now: blend(frame).with_w(LATTICE_BAND * l.h),
+            before: blend(frame.saturating_sub(1)),
         }
     }
 
@@ -122,10 +254,16 @@ impl ColliderScene {
     pub fn at(&self, frame: u32) -> ColliderParams {
         let cell = self.cell;
         let mut colliders = [ColliderGpu::default(); MAX_COLLIDERS];
-        for (c, g) in self.colliders.iter().zip(colliders.iter_mut()) {
+        for (k, (c, g)) in self.colliders.iter().zip(colliders.iter_mut()).enumerate() {
             let now = c.pose(frame);
             let before = c.pose(frame.saturating_sub(1));
-            let (kind, shape) = c.shape().gpu();
+            let (mut kind, mut shape) = c.shape().gpu();
+            let mut lat = UVec4::ZERO;
+            if let Some(s) = self.solids.iter().find(|s| s.k == k) {
+                kind = MESH_KIND;
+                shape = s.lattice.origin.extend(s.lattice.h).to_array();
+                lat = s.lattice.dims.extend(s.offset);
+            }
             // local = R^T (x − p) / s, rows of R^T / s.
             let m = Mat3::from_quat(now.rotation).transpose() * (1.0 / now.scale);
             let t = -(m * now.position);
@@ -143,6 +281,7 @@ impl ColliderScene {
                 prev1: prow(1),
                 prev2: prow(2),
                 scale: Vec4::new(now.scale, 0.0, 0.0, 0.0),
+                lat,
             };
         }
         ColliderParams {
@@ -203,6 +342,60 @@ pub fn collider_local(kind: u32, s: Vec4, p: Vec3) -> (f32, Vec3) {
     }
 }
 
+fn lattice_node(c: &ColliderGpu, csdf: &[Vec4], i: UVec3) -> Vec4 {
+    let d = c.lat;
+    csdf[(d.w + i.x + d.x * (i.y + d.y * i.z)) as usize]
+}
+
+/// WGSL `mix`: a (1 − t) + b t.
+fn mix<T: std::ops::Mul<f32, Output = T> + std::ops::Add<Output = T>>(a: T, b: T, t: f32) -> T {
+    a * (1.0 - t) + b * t
+}
+
+/// WGSL `collider_mesh`: mesh collider `c` at local `p`: (distance,
+/// gradient, the surface's local displacement over the frame), from its
+/// lattice in `csdf` (outside it, the distance to the mesh's box).
+pub fn collider_mesh(c: &ColliderGpu, csdf: &[Vec4], p: Vec3) -> (f32, Vec3, Vec3) {
+    let o = c.shape.truncate();
+    let h = c.shape.w;
+    let dims = c.lat.truncate();
+    let u = (p - o) / h;
+    let top = (dims - UVec3::ONE).as_vec3();
+    let pad = LATTICE_PAD as f32;
+    if u.cmplt(Vec3::ZERO).any() || u.cmpgt(top).any() {
+        let lo = o + pad * h;
+        let hi = o + (top - pad) * h;
+        let (d, g) = collider_local(1, ((hi - lo) * 0.5).extend(0.0), p - (lo + hi) * 0.5);
+        return (d, g, Vec3::ZERO);
+    }
+    let i = u.floor().as_uvec3().min(dims - UVec3::splat(2));
+    let f = u - i.as_vec3();
+    let n = |x: u32, y: u32, z: u32| lattice_node(c, csdf, i + UVec3::new(x, y, z));
+    let (c000, c100, c010, c110) = (n(0, 0, 0), n(1, 0, 0), n(0, 1, 0), n(1, 1, 0));
+    let (c001, c101, c011, c111) = (n(0, 0, 1), n(1, 0, 1), n(0, 1, 1), n(1, 1, 1));
+    let (x00, x10) = (mix(c000, c100, f.x), mix(c010, c110, f.x));
+    let (x01, x11) = (mix(c001, c101, f.x), mix(c011, c111, f.x));
+    let (y0, y1) = (mix(x00, x10, f.y), mix(x01, x11, f.y));
+    let v = mix(y0, y1, f.z);
+    let gx = mix(
+        mix(c100.x - c000.x, c110.x - c010.x, f.y),
+        mix(c101.x - c001.x, c111.x - c011.x, f.y),
+        f.z,
+    );
+    let gy = mix(x10.x - x00.x, x11.x - x01.x, f.z);
+    let gz = y1.x - y0.x;
+    (v.x, Vec3::new(gx, gy, gz) / h, Vec3::new(v.y, v.z, v.w))
+}
+
+/// WGSL `collider_local_k`: (distance, gradient) of `c` at local `p`.
+fn collider_local_k(c: &ColliderGpu, csdf: &[Vec4], p: Vec3) -> (f32, Vec3) {
+    if c.kind.x == MESH_KIND {
+        let (d, g, _) = collider_mesh(c, csdf, p);
+        return (d, g);
+    }
+    collider_local(c.kind.x, c.shape, p)
+}
+
 fn to_local(c: &ColliderGpu, x: Vec3) -> Vec3 {
     Vec3::new(
         c.inv0.truncate().dot(x) + c.inv0.w,
@@ -212,16 +405,28 @@ fn to_local(c: &ColliderGpu, x: Vec3) -> Vec3 {
 }
 
 /// WGSL `collider_sdf`: (world distance, unit outward normal) of `c` at `x`.
-pub fn collider_sdf(c: &ColliderGpu, x: Vec3) -> (f32, Vec3) {
-    let (d, g) = collider_local(c.kind.x, c.shape, to_local(c, x));
+pub fn collider_sdf(c: &ColliderGpu, csdf: &[Vec4], x: Vec3) -> (f32, Vec3) {
+    let (d, g) = collider_local_k(c, csdf, to_local(c, x));
     let gw = (c.inv0.truncate() * g.x + c.inv1.truncate() * g.y + c.inv2.truncate() * g.z) * c.scale.x;
     let gl = gw.length();
     (d * c.scale.x, if gl > 0.0 { gw / gl } else { Vec3::Y })
 }
 
+/// WGSL `collider_gain`: 1 for an analytic collider; a mesh's lattice
+/// gradient length at `x` (at least ¼), the push-out's Newton divisor.
+pub fn collider_gain(c: &ColliderGpu, csdf: &[Vec4], x: Vec3) -> f32 {
+    if c.kind.x != MESH_KIND {
+        return 1.0;
+    }
+    collider_mesh(c, csdf, to_local(c, x)).1.length().max(0.25)
+}
+
 /// WGSL `collider_velocity`: the collider's velocity at `x`.
-pub fn collider_velocity(c: &ColliderGpu, inv_dt: f32, x: Vec3) -> Vec3 {
-    let l = to_local(c, x);
+pub fn collider_velocity(c: &ColliderGpu, csdf: &[Vec4], inv_dt: f32, x: Vec3) -> Vec3 {
+    let mut l = to_local(c, x);
+    if c.kind.x == MESH_KIND {
+        l -= collider_mesh(c, csdf, l).2;
+    }
     let xp = Vec3::new(
         c.prev0.truncate().dot(l) + c.prev0.w,
         c.prev1.truncate().dot(l) + c.prev1.w,
@@ -231,10 +436,10 @@ pub fn collider_velocity(c: &ColliderGpu, inv_dt: f32, x: Vec3) -> Vec3 {
 }
 
 /// WGSL `union_sdf`: the nearest collider's (distance, normal) and its index.
-pub fn union_sdf(cp: &ColliderParams, x: Vec3) -> (f32, Vec3, usize) {
+pub fn union_sdf(cp: &ColliderParams, csdf: &[Vec4], x: Vec3) -> (f32, Vec3, usize) {
     let mut best = (3.0e38f32, Vec3::Y, 0usize);
     for k in 0..cp.count.x as usize {
-        let (d, n) = collider_sdf(&cp.colliders[k], x);
+        let (d, n) = collider_sdf(&cp.colliders[k], csdf, x);
         if d < best.0 {
             best = (d, n, k);
         }
@@ -243,8 +448,8 @@ pub fn union_sdf(cp: &ColliderParams, x: Vec3) -> (f32, Vec3, usize) {
 }
 
 /// WGSL `collider_slip`: velocity `v` at `x` against `c` (normal `n`).
-pub fn collider_slip(c: &ColliderGpu, inv_dt: f32, x: Vec3, n: Vec3, v: Vec3) -> Vec3 {
-    let uc = collider_velocity(c, inv_dt, x);
+pub fn collider_slip(c: &ColliderGpu, csdf: &[Vec4], inv_dt: f32, x: Vec3, n: Vec3, v: Vec3) -> Vec3 {
+    let uc = collider_velocity(c, csdf, inv_dt, x);
     if c.kind.y == 1 {
         return uc;
     }
@@ -257,14 +462,14 @@ pub fn collider_slip(c: &ColliderGpu, inv_dt: f32, x: Vec3, n: Vec3, v: Vec3) ->
 }
 
 /// One cell of [`collider_flow`]: the kernel's thread.
-fn flow_one(sim: &SimParams, cp: &ColliderParams, i: usize, v: &mut Vec4) {
+fn flow_one(cp: &ColliderParams, csdf: &[Vec4], sim: &SimParams, i: usize, v: &mut Vec4) {
     let g = sim.grid();
     let x = g.cell_centre(g.coord(i));
     let mut u = v3(*v);
     for c in &cp.colliders[..cp.count.x as usize] {
-        let (d, n) = collider_sdf(c, x);
+        let (d, n) = collider_sdf(c, csdf, x);
         if d < cp.tune.x {
-            u = collider_slip(c, cp.tune.z, x, n, u);
+            u = collider_slip(c, csdf, cp.tune.z, x, n, u);
         }
     }
     *v = u.extend(v.w);
@@ -272,14 +477,21 @@ fn flow_one(sim: &SimParams, cp: &ColliderParams, i: usize, v: &mut Vec4) {
 
 /// Twin of `collider_flow.wgsl`: the grid the markers move on, slipped near
 /// the colliders.
-pub fn collider_flow(cp: &ColliderParams, sim: &SimParams, velocity: &mut [Vec4]) {
+pub fn collider_flow(cp: &ColliderParams, csdf: &[Vec4], sim: &SimParams, velocity: &mut [Vec4]) {
     for (i, v) in velocity[..sim.grid.n_cells as usize].iter_mut().enumerate() {
-        flow_one(sim, cp, i, v);
+        flow_one(cp, csdf, sim, i, v);
     }
 }
 
 /// One particle of [`collide`]: the kernel's thread; returns (contact, inside).
-fn collide_one(cp: &ColliderParams, cr: &CollideRange, old: Vec4, pos: &mut Vec4, vel: &mut Vec4) -> (bool, bool) {
+fn collide_one(
+    cp: &ColliderParams,
+    csdf: &[Vec4],
+    cr: &CollideRange,
+    old: Vec4,
+    pos: &mut Vec4,
+    vel: &mut Vec4,
+) -> (bool, bool) {
     let p = *pos;
     let x1 = v3(p);
     if !x1.is_finite() {
@@ -289,7 +501,7 @@ fn collide_one(cp: &ColliderParams, cr: &CollideRange, old: Vec4, pos: &mut Vec4
     let mut x = x1;
     let mut contact = false;
     let x0 = v3(old);
-    if cr.r.z == 1 && x0.is_finite() && union_sdf(cp, x0).0 > 0.25 * eps {
+    if cr.r.z == 1 && x0.is_finite() && union_sdf(cp, csdf, x0).0 > 0.25 * eps {
         let seg = x1 - x0;
         let len = seg.length();
         if len > 0.0 {
@@ -297,7 +509,7 @@ fn collide_one(cp: &ColliderParams, cr: &CollideRange, old: Vec4, pos: &mut Vec4
             let mut t = 0.0f32;
             for k in 0..MARCH {
                 let q = x0 + dir * t;
-                let d = union_sdf(cp, q).0;
+                let d = union_sdf(cp, csdf, q).0;
                 if d <= 0.25 * eps {
                     x = q;
                     contact = true;
@@ -314,17 +526,17 @@ fn collide_one(cp: &ColliderParams, cr: &CollideRange, old: Vec4, pos: &mut Vec4
             }
         }
     }
-    let mut d = union_sdf(cp, x);
+    let mut d = union_sdf(cp, csdf, x);
     for _ in 0..PUSH {
         if d.0 >= 0.5 * eps {
             break;
         }
-        x += d.1 * (eps - d.0);
+        x += d.1 * ((eps - d.0) / collider_gain(&cp.colliders[d.2], csdf, x));
         contact = true;
-        d = union_sdf(cp, x);
+        d = union_sdf(cp, csdf, x);
     }
     if d.0 < 0.0 && cr.r.z == 1 && x0.is_finite() {
-        let d0 = union_sdf(cp, x0);
+        let d0 = union_sdf(cp, csdf, x0);
         if d0.0 >= 0.0 {
             x = x0;
             d = d0;
@@ -333,7 +545,7 @@ fn collide_one(cp: &ColliderParams, cr: &CollideRange, old: Vec4, pos: &mut Vec4
     if contact {
         *pos = x.extend(p.w);
         let v = *vel;
-        *vel = collider_slip(&cp.colliders[d.2], cp.tune.z, x, d.1, v3(v)).extend(v.w);
+        *vel = collider_slip(&cp.colliders[d.2], csdf, cp.tune.z, x, d.1, v3(v)).extend(v.w);
     }
     (contact, d.0 < 0.0)
 }
@@ -352,6 +564,7 @@ fn contact_slot(kind: u32) -> usize {
 /// control particles stopped or pushed, vortices stopped or pushed].
 pub fn collide(
     cp: &ColliderParams,
+    csdf: &[Vec4],
     cr: &CollideRange,
     old: &[Vec4],
     positions: &mut [Vec4],
@@ -360,7 +573,7 @@ pub fn collide(
 ) {
     for i in 0..cr.r.x as usize {
         let o = old.get(i).copied().unwrap_or(Vec4::NAN);
-        let (c, inside) = collide_one(cp, cr, o, &mut positions[i], &mut velocities[i]);
+        let (c, inside) = collide_one(cp, csdf, cr, o, &mut positions[i], &mut velocities[i]);
         counts[contact_slot(cr.r.y)] += c as u32;
         counts[1] += (cr.r.y == 0 && inside) as u32;
     }
@@ -368,7 +581,15 @@ pub fn collide(
 
 /// [`collide`] on every core (the same bits: particles are independent; the
 /// counts are integer sums).
-fn collide_par(cp: &ColliderParams, cr: &CollideRange, old: &[Vec4], pos: &mut [Vec4], vel: &mut [Vec4], counts: &mut [u32]) {
+fn collide_par(
+    cp: &ColliderParams,
+    csdf: &[Vec4],
+    cr: &CollideRange,
+    old: &[Vec4],
+    pos: &mut [Vec4],
+    vel: &mut [Vec4],
+    counts: &mut [u32],
+) {
     use rayon::prelude::*;
     let n = cr.r.x as usize;
     let (c, inside) = pos[..n]
@@ -379,7 +600,7 @@ fn collide_par(cp: &ColliderParams, cr: &CollideRange, old: &[Vec4], pos: &mut [
             let mut acc = (0u32, 0u32);
             for (j, (p, v)) in p.iter_mut().zip(v).enumerate() {
                 let o = old.get(k * 8192 + j).copied().unwrap_or(Vec4::NAN);
-                let (c, i) = collide_one(cp, cr, o, p, v);
+                let (c, i) = collide_one(cp, csdf, cr, o, p, v);
                 acc.0 += c as u32;
                 acc.1 += i as u32;
             }
@@ -392,6 +613,116 @@ fn collide_par(cp: &ColliderParams, cr: &CollideRange, old: &[Vec4], pos: &mut [
     }
 }
 
+/// Twin of `collider_mesh_pose.wgsl`: a mesh collider's local vertices at
+/// this frame (`posed`) and the frame before (`prev`), each the blend of two
+/// slots of `keys` (slot 0 the rest shape).
+pub fn collider_mesh_pose(sp: &SolidParams, keys: &[Vec4], posed: &mut [Vec4], prev: &mut [Vec4]) {
+    let n = sp.counts.x as usize;
+    let blend = |b: Vec4, v: usize| {
+        let ka = v3(keys[b.y as usize * n + v]);
+        let kb = v3(keys[b.z as usize * n + v]);
+        (ka * (1.0 - b.x) + kb * b.x).extend(0.0)
+    };
+    for v in 0..n {
+        posed[v] = blend(sp.now, v);
+        prev[v] = blend(sp.before, v);
+    }
+}
+
+/// Twin of `collider_mesh_sdf.wgsl`: a mesh collider's lattice nodes
+/// (distance, and for a deforming mesh the nearest surface point's local
+/// displacement over the frame) into `csdf` from its first node on. Nodes
+/// in parallel; each is computed exactly as the kernel's thread does.
+#[allow(clippy::too_many_arguments)]
+pub fn collider_mesh_sdf(
+    sp: &SolidParams,
+    prev: &[Vec4],
+    posed: &[Vec4],
+    tris: &[[u32; 4]],
+    topo: &[[u32; 2]],
+    nodes: &[BvhNode],
+    csdf: &mut [Vec4],
+) {
+    use rayon::prelude::*;
+    let d = sp.dims;
+    let n = (d.x * d.y * d.z) as usize;
+    let band = sp.now.w;
+    let out = &mut csdf[d.w as usize..d.w as usize + n];
+    out.par_iter_mut().enumerate().for_each(|(i, o)| {
+        let i = i as u32;
+        let c = UVec3::new(i % d.x, (i / d.x) % d.y, i / (d.x * d.y));
+        let q = sp.lattice.truncate() + c.as_vec3() * sp.lattice.w;
+        let w = winding(q, posed, tris, topo, nodes);
+        let limit2 = if w > 0.5 { 3.0e38 } else { band * band };
+        let (d2, tri) = nearest(q, limit2, posed, tris, topo, nodes);
+        let dist = d2.sqrt();
+        let mut delta = Vec3::ZERO;
+        if sp.counts.y == 1 && tri != u32::MAX {
+            let t = tris[tri as usize].map(|v| v as usize);
+            let b = tri_bary(q, v3(posed[t[0]]), v3(posed[t[1]]), v3(posed[t[2]]));
+            delta = v3(posed[t[0]] - prev[t[0]]) * b.x + v3(posed[t[1]] - prev[t[1]]) * b.y + v3(posed[t[2]] - prev[t[2]]) * b.z;
+        }
+        *o = Vec4::new(if w > 0.5 { -dist } else { dist }, delta.x, delta.y, delta.z);
+    });
+}
+
+/// One mesh collider's tree and vertices, on either executor: what its
+/// lattice is rebuilt from, and the blend it was last built for.
+#[derive(Debug)]
+pub struct SolidCpu {
+    pub keys: Vec<Vec4>,
+    pub posed: Vec<Vec4>,
+    pub prev: Vec<Vec4>,
+    pub tris: Vec<[u32; 4]>,
+    pub topo: Vec<[u32; 2]>,
+    /// (first node, count) per tree level, root first.
+    pub levels: Vec<(u32, u32)>,
+    pub nodes: Vec<BvhNode>,
+    /// (this frame's blend, the frame before's) the lattice holds.
+    pub built: Option<(Vec4, Vec4)>,
+}
+
+impl SolidCpu {
+    pub fn new(s: &Solid) -> Self {
+        let n = s.mesh.mesh.mesh.positions.len();
+        SolidCpu {
+            keys: s.mesh.mesh.slots(),
+            posed: vec![Vec4::ZERO; n],
+            prev: vec![Vec4::ZERO; n],
+            tris: s.mesh.bvh.tris.clone(),
+            topo: s.mesh.bvh.topo.clone(),
+            levels: s.mesh.bvh.levels.clone(),
+            nodes: vec![BvhNode::default(); s.mesh.bvh.topo.len()],
+            built: None,
+        }
+    }
+
+    /// The lattice for `sp` into `csdf`, unless it already holds that blend.
+    pub fn rebuild(&mut self, sp: &SolidParams, csdf: &mut [Vec4]) {
+        if self.built == Some((sp.now, sp.before)) {
+            return;
+        }
+        collider_mesh_pose(sp, &self.keys, &mut self.posed, &mut self.prev);
+        let base = refit_params(sp, self.tris.len(), self.topo.len());
+        for &(first, count) in self.levels.iter().rev() {
+            let mp = MeshParams { first, count, ..base };
+            mesh_refit(&mp, &self.posed, &self.tris, &self.topo, &mut self.nodes);
+        }
+        collider_mesh_sdf(sp, &self.prev, &self.posed, &self.tris, &self.topo, &self.nodes, csdf);
+        self.built = Some((sp.now, sp.before));
+    }
+}
+
+/// The refit's parameters for a mesh collider (its levels set per dispatch).
+fn refit_params(sp: &SolidParams, tris: usize, nodes: usize) -> MeshParams {
+    MeshParams {
+        n_verts: sp.counts.x,
+        n_tris: tris as u32,
+        n_nodes: nodes as u32,
+        ..Default::default()
+    }
+}
+
 /// WGSL `COLLIDER_TARGET_TRIES`: target particles tried for a stand-in.
 pub const TARGET_TRIES: u32 = 32;
 
@@ -399,6 +730,7 @@ pub const TARGET_TRIES: u32 = 32;
 /// takes the place of the first of [`TARGET_TRIES`] hash-chosen ones outside.
 pub fn collider_targets(
     cp: &ColliderParams,
+    csdf: &[Vec4],
     sim: &SimParams,
     frame: &FrameParams,
     target_local: &mut [Vec4],
@@ -406,13 +738,13 @@ pub fn collider_targets(
 ) {
     let n = sim.n_controls;
     for i in 0..n as usize {
-        if union_sdf(cp, v3(target_world[i])).0 >= 0.0 {
+        if union_sdf(cp, csdf, v3(target_world[i])).0 >= 0.0 {
             continue;
         }
         for t in 0..TARGET_TRIES {
             let j = (hash(sim.seed, frame.frame, stage::COLLIDER_TARGETS, i as u32 * TARGET_TRIES + t) % n) as usize;
             let w = target_world[j];
-            if union_sdf(cp, v3(w)).0 >= 0.0 {
+            if union_sdf(cp, csdf, v3(w)).0 >= 0.0 {
                 target_local[i] = target_local[j];
                 target_world[i] = w;
                 break;
@@ -424,9 +756,8 @@ pub fn collider_targets(
 /// The CPU executor's collider targets.
 pub fn run_cpu_targets(s: &mut crate::sim::cpu::CpuSim, fp: &FrameParams) {
     let Some(c) = s.colliders.as_ref() else { return };
-    let cp = c.params;
     let sim = s.sim;
-    collider_targets(&cp, &sim, fp, &mut s.target_local, &mut s.target_world);
+    collider_targets(&c.params, &c.csdf, &sim, fp, &mut s.target_local, &mut s.target_world);
 }
 
 /// The colliders' state on the CPU (scenes with `[[collider]]` only).
@@ -438,18 +769,33 @@ pub struct CollidersCpu {
     /// This frame's counts (see [`collide`]).
     pub counts: [u32; 4],
     pub params: ColliderParams,
+    /// The mesh colliders' lattices (one placeholder node without any).
+    pub csdf: Vec<Vec4>,
+    pub solids: Vec<SolidCpu>,
     pub scene: ColliderScene,
 }
 
 impl CollidersCpu {
     pub fn new(scene: &Scene, sim: &SimParams) -> Result<Self> {
+        let cs = ColliderScene::of(scene);
         Ok(CollidersCpu {
             marker_start: crate::host::try_vec("colliders.marker_start", sim.n_markers as usize, Vec4::NAN)?,
             control_start: vec![Vec4::NAN; sim.n_controls as usize],
             counts: [0; 4],
-            params: ColliderParams::at(scene, 0),
-            scene: ColliderScene::of(scene),
+            params: cs.at(0),
+            csdf: crate::host::try_vec("colliders.sdf", cs.lattice_nodes().max(1), Vec4::ZERO)?,
+            solids: cs.solids.iter().map(SolidCpu::new).collect(),
+            scene: cs,
         })
+    }
+}
+
+/// The CPU executor's collider sdf: each mesh collider's lattice rebuilt
+/// where its vertex blend changed (every one on the first frame run).
+pub fn run_cpu_sdf(s: &mut crate::sim::cpu::CpuSim, frame: u32) {
+    let Some(c) = s.colliders.as_mut() else { return };
+    for (j, solid) in c.solids.iter_mut().enumerate() {
+        solid.rebuild(&c.scene.solid_params(j, frame), &mut c.csdf);
     }
 }
 
@@ -466,25 +812,26 @@ pub fn run_cpu_begin(s: &mut crate::sim::cpu::CpuSim, frame: u32) {
 /// The CPU executor's collider flow.
 pub fn run_cpu_flow(s: &mut crate::sim::cpu::CpuSim) {
     use rayon::prelude::*;
-    let Some(cp) = s.colliders.as_ref().map(|c| c.params) else { return };
+    let Some(c) = s.colliders.take() else { return };
     let sim = s.sim;
     let parallel = s.parallel;
     let grid = s.advect_grid_mut();
     if parallel {
-        grid.par_iter_mut().enumerate().for_each(|(i, v)| flow_one(&sim, &cp, i, v));
+        grid.par_iter_mut().enumerate().for_each(|(i, v)| flow_one(&c.params, &c.csdf, &sim, i, v));
     } else {
-        collider_flow(&cp, &sim, grid);
+        collider_flow(&c.params, &c.csdf, &sim, grid);
     }
+    s.colliders = Some(c);
 }
 
 /// The CPU executor's colliders: vortices, control particles, then markers.
 pub fn run_cpu_collide(s: &mut crate::sim::cpu::CpuSim) {
     let parallel = s.parallel;
     let Some(c) = s.colliders.as_mut() else { return };
-    let cp = c.params;
+    let (cp, csdf) = (&c.params, &c.csdf);
     let run = |cr: CollideRange, o: &[Vec4], p: &mut [Vec4], v: &mut [Vec4], n: &mut [u32; 4]| match parallel {
-        true => collide_par(&cp, &cr, o, p, v, n),
-        false => collide(&cp, &cr, o, p, v, n),
+        true => collide_par(cp, csdf, &cr, o, p, v, n),
+        false => collide(cp, csdf, &cr, o, p, v, n),
     };
     if let Some(v) = s.vortex.as_mut() {
         let r = UVec4::new(v.pos.len() as u32, 2, 0, 0);
@@ -501,25 +848,165 @@ pub fn run_cpu_collide(s: &mut crate::sim::cpu::CpuSim) {
 kernel! {
     /// `wgsl/colliders/collider_flow.wgsl`: one thread per grid cell.
     pub struct ColliderFlowBinds("colliders/collider_flow.wgsl", "wisp.collider_flow", WORKGROUP) {
-        cp, sim, velocity
+        cp, csdf, sim, velocity
     }
 }
 
 kernel! {
     /// `wgsl/colliders/collide.wgsl`: one thread per particle.
     pub struct CollideBinds("colliders/collide.wgsl", "wisp.collide", WORKGROUP) {
-        cp, cr, old, positions, velocities, counts
+        cp, csdf, cr, old, positions, velocities, counts
     }
 }
 
 kernel! {
     /// `wgsl/colliders/collider_targets.wgsl`: one thread per target particle.
     pub struct ColliderTargetsBinds("colliders/collider_targets.wgsl", "wisp.collider_targets", WORKGROUP) {
-        cp, sim, frame, target_local, target_world
+        cp, csdf, sim, frame, target_local, target_world
     }
 }
 
-pub const KERNELS: &[Kernel] = &[ColliderFlowBinds::KERNEL, CollideBinds::KERNEL, ColliderTargetsBinds::KERNEL];
+kernel! {
+    /// `wgsl/colliders/collider_mesh_pose.wgsl`: one thread per vertex.
+    pub struct ColliderMeshPoseBinds("colliders/collider_mesh_pose.wgsl", "wisp.collider_mesh_pose", WORKGROUP) {
+        sp, keys, posed, prev
+    }
+}
+
+kernel! {
+    /// `wgsl/colliders/collider_mesh_sdf.wgsl`: one thread per lattice node (two tree walks).
+    pub struct ColliderMeshSdfBinds("colliders/collider_mesh_sdf.wgsl", "wisp.collider_mesh_sdf", SDF_WORKGROUP) {
+        sp, prev, posed, tris, topo, nodes, csdf
+    }
+}
+
+/// Flow, collide, targets, then the collider sdf's own two (its refit is
+/// the mesh targets' `mesh_refit`).
+pub const KERNELS: &[Kernel] = &[
+    ColliderFlowBinds::KERNEL,
+    CollideBinds::KERNEL,
+    ColliderTargetsBinds::KERNEL,
+    ColliderMeshPoseBinds::KERNEL,
+    ColliderMeshSdfBinds::KERNEL,
+];
+
+/// The collider sdf's pipelines, built only for scenes with a mesh collider.
+#[derive(Debug)]
+pub struct MeshPipelines {
+    pub pose: wgpu::ComputePipeline,
+    pub refit: wgpu::ComputePipeline,
+    pub sdf: wgpu::ComputePipeline,
+}
+
+impl MeshPipelines {
+    pub fn new(ctx: &GpuContext) -> Result<Self> {
+        Ok(MeshPipelines {
+            pose: ColliderMeshPoseBinds::KERNEL.pipeline(ctx)?,
+            refit: super::mesh_targets::RefitBinds::KERNEL.pipeline(ctx)?,
+            sdf: ColliderMeshSdfBinds::KERNEL.pipeline(ctx)?,
+        })
+    }
+}
+
+/// One mesh collider's buffers and bind groups on the GPU.
+#[derive(Debug)]
+struct SolidGpu {
+    sp_u: wgpu::Buffer,
+    n_verts: u32,
+    nodes: u32,
+    pose: wgpu::BindGroup,
+    /// (nodes in the level, bind group), deepest level first.
+    refit: Vec<(u32, wgpu::BindGroup)>,
+    sdf: wgpu::BindGroup,
+    /// (the blends its parameters hold, whether the lattice still has to be
+    /// rebuilt for them): set at the frame's start, cleared by the stage.
+    state: std::sync::Mutex<(Option<(Vec4, Vec4)>, bool)>,
+    _buffers: Vec<wgpu::Buffer>,
+}
+
+impl SolidGpu {
+    fn new(ctx: &GpuContext, p: &MeshPipelines, cs: &ColliderScene, j: usize, csdf: &wgpu::Buffer) -> Result<Self> {
+        let s = &cs.solids[j];
+        let sp = cs.solid_params(j, 0);
+        let m = &s.mesh;
+        let slots = m.mesh.slots();
+        let limit = ctx.limits().max_storage_buffer_binding_size;
+        if slots.len() as u64 * 16 > limit {
+            return Err(WispError::TooLarge {
+                what: format!(
+                    "the vertex keyframes of collider[{}]'s mesh {} ({} vertices x {} slots)",
+                    s.k,
+                    m.mesh.mesh.path.display(),
+                    m.mesh.mesh.positions.len(),
+                    m.mesh.keyframes.len() + 1
+                ),
+                needed: slots.len() as u64 * 16,
+                limit,
+            });
+        }
+        let n_verts = sp.counts.x;
+        let sp_u = ctx.uniform("wisp.collider_mesh", &sp);
+        let keys = crate::twin::upload(ctx, "colliders.mesh.keys", &slots)?;
+        let posed = ctx.storage_buffer("colliders.mesh.posed", n_verts as u64 * 16)?;
+        let prev = ctx.storage_buffer("colliders.mesh.prev", n_verts as u64 * 16)?;
+        let tris = crate::twin::upload(ctx, "colliders.mesh.tris", &m.bvh.tris)?;
+        let topo = crate::twin::upload(ctx, "colliders.mesh.topo", &m.bvh.topo)?;
+        let nodes = ctx.storage_buffer(
+            "colliders.mesh.nodes",
+            (m.bvh.topo.len() * std::mem::size_of::<BvhNode>()) as u64,
+        )?;
+        let pose = ColliderMeshPoseBinds {
+            sp: whole(&sp_u),
+            keys: whole(&keys),
+            posed: whole(&posed),
+            prev: whole(&prev),
+        }
+        .bind(ctx, &p.pose);
+        let base = refit_params(&sp, m.bvh.tris.len(), m.bvh.topo.len());
+        let mut levels = Vec::new();
+        let refit = m
+            .bvh
+            .levels
+            .iter()
+            .rev()
+            .map(|&(first, count)| {
+                let u = ctx.uniform("wisp.collider_mesh.level", &MeshParams { first, count, ..base });
+                let bg = super::mesh_targets::RefitBinds {
+                    mp: whole(&u),
+                    posed: whole(&posed),
+                    tris: whole(&tris),
+                    topo: whole(&topo),
+                    nodes: whole(&nodes),
+                }
+                .bind(ctx, &p.refit);
+                levels.push(u);
+                (count, bg)
+            })
+            .collect();
+        let sdf = ColliderMeshSdfBinds {
+            sp: whole(&sp_u),
+            prev: whole(&prev),
+            posed: whole(&posed),
+            tris: whole(&tris),
+            topo: whole(&topo),
+            nodes: whole(&nodes),
+            csdf: whole(csdf),
+        }
+        .bind(ctx, &p.sdf);
+        let mut buffers = vec![keys, posed, prev, tris, topo, nodes];
+        buffers.extend(levels);
+        Ok(SolidGpu {
+            sp_u,
+            n_verts,
+            nodes: s.lattice.nodes() as u32,
+            pose,
+            refit,
+            sdf,
+            state: std::sync::Mutex::new((None, false)),
+            _buffers: buffers,
+        })
+    }
+}
 
 #[derive(Debug)]
 pub struct Pipelines {
@@ -554,6 +1041,9 @@ pub struct CollidersGpu {
     collide: Vec<(u32, wgpu::BindGroup)>,
     cells: u32,
     _ranges: Vec<wgpu::Buffer>,
+    /// The mesh colliders' lattices (one placeholder node without any).
+    pub csdf: wgpu::Buffer,
+    solids: Vec<SolidGpu>,
     scene: ColliderScene,
 }
 
@@ -564,19 +1054,30 @@ impl CollidersGpu {
         core: &Core,
         scene: &Scene,
         vortex: Option<&super::vortices::VortexGpu>,
+        meshes: Option<&MeshPipelines>,
     ) -> Result<Self> {
-        let params_u = ctx.uniform("wisp.colliders", &ColliderParams::at(scene, 0));
+        let cs = ColliderScene::of(scene);
+        let params_u = ctx.uniform("wisp.colliders", &cs.at(0));
+        let csdf = ctx.storage_buffer("colliders.sdf", cs.lattice_nodes().max(1) as u64 * 16)?;
+        let solids = match meshes {
+            Some(mp) => (0..cs.solids.len())
+                .map(|j| SolidGpu::new(ctx, mp, &cs, j, &csdf))
+                .collect::<Result<Vec<_>>>()?,
+            None => Vec::new(),
+        };
         let marker_start = core.layout.buffer(ctx, "colliders.marker_start", 16)?;
         let control_start = ctx.storage_buffer("colliders.control_start", core.sim.n_controls as u64 * 16)?;
         let counts = ctx.storage_buffer("colliders.counts", 16)?;
         let flow = ColliderFlowBinds {
             cp: whole(&params_u),
+            csdf: whole(&csdf),
             sim: whole(&core.sim_u),
             velocity: whole(&core.advect_velocity),
         }
         .bind(ctx, &p.flow);
         let targets = ColliderTargetsBinds {
             cp: whole(&params_u),
+            csdf: whole(&csdf),
             sim: whole(&core.sim_u),
             frame: whole(&core.frame_u),
             target_local: whole(&core.target_local),
@@ -594,6 +1095,7 @@ impl CollidersGpu {
             );
             let bg = CollideBinds {
                 cp: whole(&params_u),
+                csdf: whole(&csdf),
                 cr: whole(&u),
                 old,
                 positions: pos,
@@ -643,30 +1145,24 @@ impl CollidersGpu {
             collide,
             cells: core.sim.grid.n_cells,
             _ranges: ranges,
-            scene: ColliderScene::of(scene),
+            csdf,
+            solids,
+            scene: cs,
         })
     }
 
     /// The frame's start: the colliders' poses for `frame`, the positions
     /// kept, the counts cleared.
     pub fn begin_frame(&self, ctx: &GpuContext, core: &Core, frame: u32, enc: &mut wgpu::CommandEncoder) -> Result<()> {
-        let bytes = crate::gpu::uniform_bytes(&self.scene.at(frame));
-        let staging = ctx.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("wisp.collider_params"),
-            size: bytes.len() as u64,
-            usage: wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: true,
-        });
-        let mapped = staging.get_mapped_range_mut(..).map(|mut m| m.copy_from_slice(&bytes));
-        staging.unmap();
-        if let Err(e) = mapped {
-            ctx.take_error("collider parameters")?;
-            return Err(WispError::Device {
-                context: "collider parameters".into(),
-                message: e.to_string(),
-            });
+        ctx.copy_uniform(enc, &self.params_u, &self.scene.at(frame), "collider parameters")?;
+        for (j, s) in self.solids.iter().enumerate() {
+            let sp = self.scene.solid_params(j, frame);
+            let mut st = s.state.lock().unwrap_or_else(|e| e.into_inner());
+            if st.0 != Some((sp.now, sp.before)) {
+                ctx.copy_uniform(enc, &s.sp_u, &sp, "collider mesh parameters")?;
+                *st = (Some((sp.now, sp.before)), true);
+            }
         }
-        enc.copy_buffer_to_buffer(&staging, 0, &self.params_u, 0, bytes.len() as u64);
         for (src, dst) in core.marker_pos.buffers().iter().zip(self.marker_start.buffers()) {
             enc.copy_buffer_to_buffer(src, 0, dst, 0, src.size().min(dst.size()));
         }
@@ -674,6 +1170,24 @@ impl CollidersGpu {
         enc.copy_buffer_to_buffer(&core.control_pos, 0, &self.control_start, 0, n);
         enc.clear_buffer(&self.counts, 0, None);
         Ok(())
+    }
+
+    /// The collider sdf: each mesh collider's lattice rebuilt (vertices
+    /// posed, tree refitted, nodes) where the frame's start found its vertex
+    /// blend changed since it was last built (every one on the first frame).
+    pub fn record_sdf(&self, p: &MeshPipelines, enc: &mut wgpu::CommandEncoder) {
+        for s in &self.solids {
+            let mut st = s.state.lock().unwrap_or_else(|e| e.into_inner());
+            if !st.1 {
+                continue;
+            }
+            ColliderMeshPoseBinds::KERNEL.dispatch(enc, &p.pose, &s.pose, s.n_verts as usize);
+            for (count, bg) in &s.refit {
+                super::mesh_targets::RefitBinds::KERNEL.dispatch(enc, &p.refit, bg, *count as usize);
+            }
+            ColliderMeshSdfBinds::KERNEL.dispatch(enc, &p.sdf, &s.sdf, s.nodes as usize);
+            st.1 = false;
+        }
     }
 
     /// The collider flow onto the grid the markers move on.
@@ -723,7 +1237,7 @@ mod tests {
                 let g = &cp.colliders[k];
                 for _ in 0..2000 {
                     let x = Vec3::new(s.range(-1.0, 1.0), s.range(-1.0, 1.0), s.range(-1.0, 1.0));
-                    let (d, n) = collider_sdf(g, x);
+                    let (d, n) = collider_sdf(g, &[], x);
                     assert!((d - c.sdf(frame, x)).abs() < 1e-5, "{k}: {d} vs {}", c.sdf(frame, x));
                     let h = 1e-3;
                     let fd = Vec3::new(
@@ -738,7 +1252,7 @@ mod tests {
                     // A point of the collider now was at X_prev a frame ago.
                     let (now, before) = (c.pose(frame), c.pose(frame.saturating_sub(1)));
                     let xp = before.to_world(now.to_local(x));
-                    let v = collider_velocity(g, cp.tune.z, x);
+                    let v = collider_velocity(g, &[], cp.tune.z, x);
                     assert!((v - (x - xp) * cp.tune.z).length() < 1e-3, "{k}: velocity {v}");
                 }
             }
