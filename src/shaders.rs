@@ -62,6 +62,7 @@ sources!(
     "colliders/collide.wgsl",
     "colliders/collider_targets.wgsl",
     "colliders/collider_mesh_pose.wgsl",
+    "colliders/collider_mesh_faces.wgsl",
     "colliders/collider_mesh_sdf.wgsl",
     "place/place_commit.wgsl",
     "place/place_darts.wgsl",

@@ -376,11 +376,10 @@ fn a_mesh_wall_without_a_gap_holds_every_marker_back() {
 
 /// A mesh ball keyframed through a formed cloud, and a deforming one that
 /// grows in the middle of it: at every exported frame no marker is inside
-/// the exact mesh at that frame (its pose, and its vertex blend) by more
-/// than a hundredth of the markers' push-out distance, and the stats agree.
+/// its lattice's field (the stats) nor inside the exact mesh at that frame
+/// (its pose, and its vertex blend) by more than the interpolation allows.
 #[test]
 fn mesh_colliders_moving_and_deforming_leave_no_marker_inside() {
-    let eps = 0.1 / 20.0;
     let emitter = "[[emitter]]\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 0.45\nmarkers = 8000\n";
     let o = glam::DVec3::ZERO;
     let moving = "[[collider]]\nshape = \"mesh\"\nmesh = \"MESHDIR/ball.obj\"\nsdf_cells = 32\n[[collider.keyframe]]\nframe = 4\n\
@@ -401,8 +400,17 @@ fn mesh_colliders_moving_and_deforming_leave_no_marker_inside() {
         for b in backends("mesh_colliders_moving_and_deforming_leave_no_marker_inside") {
             let out = run_with(&files, &text, b, &format!("m{tag}-{b}"), 1);
             let (mut near, mut worst) = (0usize, f64::MIN);
+            // The lattice's spacing: its box's longest side over sdf_cells.
+            let h = if tag == "moving" { 0.5 / 32.0 } else { 0.6 / 16.0 };
             for f in 0..40u32 {
                 // The exact mesh at f: the ball moved, or the blend of the two balls' radii.
+                let radius = match tag {
+                    "moving" => 0.25,
+                    _ => 0.05 + (0.3 - 0.05) * ((f as f64 - 5.0) / 20.0).clamp(0.0, 1.0),
+                };
+                // Trilinear interpolation follows a ball of radius r to about
+                // h² / (8 r): allow four times that inside the exact mesh.
+                let allowed = h * h / (2.0 * radius);
                 let depth = |p: [f32; 3]| -> f64 {
                     if tag == "moving" {
                         let sc_pose = |k: u32| {
@@ -424,13 +432,15 @@ fn mesh_colliders_moving_and_deforming_leave_no_marker_inside() {
                 };
                 for (p, _) in read_ply(&out.join(format!("markers/{f:05}.ply"))) {
                     let d = depth(p);
-                    worst = worst.max(-d);
+                    worst = worst.max(-d / allowed);
                     near += (d.abs() < 0.05) as usize;
                 }
             }
             assert!(near > 0, "{tag} {b}: the collider never met the smoke");
-            eprintln!("{tag} {b}: deepest marker {worst} inside the exact mesh");
-            assert!(worst <= 0.01 * eps, "{tag} {b}: a marker {worst} inside the exact mesh");
+            assert!(
+                worst <= 1.0,
+                "{tag} {b}: a marker {worst} x h²/(2r) inside the exact mesh"
+            );
             let s = stats(&out);
             assert!(s.iter().all(|l| l["inside_colliders"] == 0), "{tag} {b}");
             let pushed: u64 = s.iter().map(|l| l["collider_pushed"].as_u64().unwrap()).sum();

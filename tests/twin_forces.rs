@@ -167,7 +167,8 @@ mod colliders {
     use wisp::sim::params::SimParams;
     use wisp::sim::stages::colliders::{
         collide, collider_flow, collider_targets, union_sdf, CollideBinds, CollideRange, ColliderFlowBinds,
-        ColliderMeshPoseBinds, ColliderMeshSdfBinds, ColliderParams, ColliderScene, ColliderTargetsBinds, SolidCpu,
+        ColliderMeshFacesBinds, ColliderMeshPoseBinds, ColliderMeshSdfBinds, ColliderParams, ColliderScene,
+        ColliderTargetsBinds, SolidCpu,
     };
     use wisp::twin;
 
@@ -264,7 +265,7 @@ rotation = [0.0, 0.0, 60.0]
 
     /// The deforming mesh's lattice between two keyframes (its distances,
     /// and the surface's displacement over the frame): kernels (pose, the
-    /// tree's refit, the lattice) against the twin.
+    /// buried faces, the lattice) against the twin.
     #[test]
     fn collider_mesh_lattice_matches_twin() {
         let Some(g) = common::gpu("collider_mesh_lattice_matches_twin") else {
@@ -299,6 +300,29 @@ rotation = [0.0, 0.0, 60.0]
         let topo = twin::upload(ctx, "topo", &cpu.topo).unwrap();
         let nodes = twin::upload(ctx, "nodes", &cpu.nodes).unwrap();
         let posed = twin::upload(ctx, "posed", &cpu.posed).unwrap();
+        let n_tris = cpu.tris.len();
+        let faces = twin::upload(ctx, "faces", &vec![[7u32; 4]; n_tris]).unwrap();
+        let fp = ColliderMeshFacesBinds::KERNEL.pipeline(ctx).unwrap();
+        ColliderMeshFacesBinds {
+            sp: w(&spu),
+            faces: w(&faces),
+            posed: w(&posed),
+            tris: w(&tris),
+            topo: w(&topo),
+            nodes: w(&nodes),
+        }
+        .run(ctx, &fp, n_tris)
+        .unwrap();
+        let gf: Vec<[u32; 4]> = twin::read(ctx, &faces, n_tris).unwrap();
+        // A face whose side is within rounding of a winding number of ½ may flip.
+        let flips = (0..n_tris).filter(|&t| gf[t] != cpu.faces[t]).count();
+        let buried = cpu.faces.iter().filter(|f| f[3] == 1).count();
+        assert!(flips * 1000 <= n_tris, "{flips} of {n_tris} faces marked differently");
+        assert!(
+            buried > n_tris / 50,
+            "only {buried} of {n_tris} faces buried (the creature's limbs enter its body)"
+        );
+        let faces = twin::upload(ctx, "faces", &cpu.faces).unwrap();
         let nodes_n = cs.lattice_nodes();
         let out = twin::upload(ctx, "csdf", &vec![Vec4::NAN; nodes_n]).unwrap();
         let sdf = ColliderMeshSdfBinds::KERNEL.pipeline(ctx).unwrap();
@@ -306,7 +330,7 @@ rotation = [0.0, 0.0, 60.0]
             sp: w(&spu),
             prev: w(&prev),
             posed: w(&posed),
-            tris: w(&tris),
+            tris: w(&faces),
             topo: w(&topo),
             nodes: w(&nodes),
             csdf: w(&out),

@@ -352,6 +352,21 @@ pub fn nearest(
     best
 }
 
+/// Whether triangle `t` lies buried inside the solid (WGSL
+/// `collider_mesh_faces`): the winding number above ½ at `step` off its
+/// centroid on both sides (a degenerate face counts as not buried).
+pub fn buried(t: [u32; 4], step: f32, posed: &[Vec4], tris: &[[u32; 4]], topo: &[[u32; 2]], nodes: &[BvhNode]) -> bool {
+    let [a, b, c] = [0, 1, 2].map(|k| posed[t[k] as usize].xyz());
+    let cr = (b - a).cross(c - a);
+    let l = cr.length();
+    if l <= 0.0 {
+        return false;
+    }
+    let (n, m) = (cr / l, (a + b + c) / 3.0);
+    let w = |q: Vec3| winding(q, posed, tris, topo, nodes);
+    w(m + n * step) > 0.5 && w(m - n * step) > 0.5
+}
+
 /// Barycentric weights of the point of triangle (a, b, c) nearest p, by the
 /// regions of [`tri_dist2`] (WGSL `tri_bary`).
 pub fn tri_bary(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {

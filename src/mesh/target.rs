@@ -156,49 +156,77 @@ impl Tets {
     }
 }
 
-/// A mesh used as a solid (a mesh collider): the loaded mesh and its tree,
-/// with the rest shape's nodes kept (a rigid collider never refits).
+/// A mesh used as a solid (a mesh collider): the loaded mesh, its tree,
+/// and the rest shape posed once (a rigid collider never poses again).
 #[derive(Clone, Debug)]
 pub struct SolidMesh {
     pub mesh: TargetMesh,
+    /// The tree; its triangles' w are 0 (the refit and winding read them).
     pub bvh: super::bvh::Bvh,
-    /// The rest vertices (w 0) and the tree's nodes over them.
-    pub rest: Vec<Vec4>,
-    pub rest_nodes: Vec<super::bvh::BvhNode>,
+    pub rest: PosedSolid,
+}
+
+/// A solid mesh at one vertex blend: its vertices (w 0), the tree's nodes
+/// over them, and its triangles with each face buried inside the solid
+/// itself marked in w ([`super::bvh::buried`]: a limb modelled into a body),
+/// so distances are to the solid's outer surface only (a push out of the
+/// solid then never stops at a face buried in it).
+#[derive(Clone, Debug)]
+pub struct PosedSolid {
+    pub posed: Vec<Vec4>,
+    pub nodes: Vec<super::bvh::BvhNode>,
+    pub tris: Vec<[u32; 4]>,
 }
 
 impl SolidMesh {
-    /// The tree, with each face inside the solid itself (the generalized
-    /// winding number above ½ on both of its sides at the rest shape: a
-    /// limb modelled into a body) marked in its w, so distances are to the
-    /// solid's outer surface only (a push out of the solid then never stops
-    /// at a face buried in it).
     pub fn new(mesh: TargetMesh) -> SolidMesh {
-        use super::bvh::{refit_all, winding};
-        let mut bvh = super::bvh::Bvh::build(&mesh.mesh.positions, &mesh.mesh.triangles);
+        let bvh = super::bvh::Bvh::build(&mesh.mesh.positions, &mesh.mesh.triangles);
         let rest: Vec<Vec4> = mesh.mesh.positions.iter().map(|p| p.extend(0.0)).collect();
-        let rest_nodes = refit_all(&bvh, &rest);
-        let (lo, hi) = mesh.mesh.bounds();
-        let step = (hi - lo).max_element() * 1e-4;
-        let buried: Vec<bool> = bvh
-            .tris
-            .iter()
-            .map(|t| {
-                let [a, b, c] = [0, 1, 2].map(|k| mesh.mesh.positions[t[k] as usize]);
-                let n = (b - a).cross(c - a).normalize_or_zero();
-                let m = (a + b + c) / 3.0;
-                let w = |q: Vec3| winding(q, &rest, &bvh.tris, &bvh.topo, &rest_nodes);
-                n != Vec3::ZERO && w(m + n * step) > 0.5 && w(m - n * step) > 0.5
-            })
-            .collect();
-        for (t, b) in bvh.tris.iter_mut().zip(buried) {
-            t[3] = b as u32;
-        }
-        SolidMesh {
+        let mut s = SolidMesh {
             mesh,
             bvh,
-            rest,
-            rest_nodes,
+            rest: PosedSolid {
+                posed: Vec::new(),
+                nodes: Vec::new(),
+                tris: Vec::new(),
+            },
+        };
+        s.rest = s.pose(rest);
+        s
+    }
+
+    /// How far from a face its sides are tested for being buried: a
+    /// ten-thousandth of the rest mesh's box.
+    pub fn bury_step(&self) -> f32 {
+        let (lo, hi) = self.mesh.mesh.bounds();
+        (hi - lo).max_element() * 1e-4
+    }
+
+    /// The solid at vertices `posed`: its tree refitted, its buried faces marked.
+    pub fn pose(&self, posed: Vec<Vec4>) -> PosedSolid {
+        use super::bvh::{buried, refit_all};
+        let nodes = refit_all(&self.bvh, &posed);
+        let step = self.bury_step();
+        let (tris, topo) = (&self.bvh.tris, &self.bvh.topo);
+        let flagged = tris
+            .iter()
+            .map(|&t| {
+                let b = buried(t, step, &posed, tris, topo, &nodes);
+                [t[0], t[1], t[2], b as u32]
+            })
+            .collect();
+        PosedSolid {
+            posed,
+            nodes,
+            tris: flagged,
+        }
+    }
+
+    /// The solid at `frame`'s vertex blend (the rest one kept for a rigid mesh).
+    pub fn at(&self, frame: u32) -> std::borrow::Cow<'_, PosedSolid> {
+        match self.mesh.deforming() {
+            false => std::borrow::Cow::Borrowed(&self.rest),
+            true => std::borrow::Cow::Owned(self.pose(self.posed(frame))),
         }
     }
 
@@ -218,17 +246,19 @@ impl SolidMesh {
     }
 
     /// The exact signed distance at local point `p` at `frame` (negative
-    /// where the generalized winding number exceeds ½), by the tree; a
-    /// deforming mesh is posed and refitted for the call.
+    /// where the generalized winding number exceeds ½; the distance to the
+    /// outer surface), by the tree; a deforming mesh is posed for the call
+    /// (pose it once with [`SolidMesh::at`] for many points).
     pub fn sdf(&self, frame: u32, p: Vec3) -> f32 {
-        use super::bvh::{nearest2, refit_all, signed, winding};
-        let (tris, topo) = (&self.bvh.tris, &self.bvh.topo);
-        if !self.mesh.deforming() {
-            let (rest, nodes) = (&self.rest, &self.rest_nodes);
-            return signed(winding(p, rest, tris, topo, nodes), nearest2(p, f32::INFINITY, rest, tris, topo, nodes));
-        }
-        let posed = self.posed(frame);
-        let nodes = refit_all(&self.bvh, &posed);
-        signed(winding(p, &posed, tris, topo, &nodes), nearest2(p, f32::INFINITY, &posed, tris, topo, &nodes))
+        self.at(frame).sdf(&self.bvh, p)
+    }
+}
+
+impl PosedSolid {
+    /// The exact signed distance at local point `p` (see [`SolidMesh::sdf`]).
+    pub fn sdf(&self, bvh: &super::bvh::Bvh, p: Vec3) -> f32 {
+        use super::bvh::{nearest2, signed, winding};
+        let w = winding(p, &self.posed, &bvh.tris, &bvh.topo, &self.nodes);
+        signed(w, nearest2(p, f32::INFINITY, &self.posed, &self.tris, &bvh.topo, &self.nodes))
     }
 }

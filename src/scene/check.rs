@@ -913,15 +913,15 @@ impl Scene {
                 lo + (hi - lo) * t
             })
         };
-        let inside_any = |frame: u32, x: Vec3| self.colliders.iter().position(|c| c.sdf(frame, x) < 0.0);
         // Every point inside some collider: the first one that holds any.
         let covered = |frame: u32, pts: &[Vec3]| -> Option<usize> {
             if pts.is_empty() {
                 return None;
             }
+            let fields: Vec<_> = self.colliders.iter().map(|c| c.field(frame)).collect();
             let mut first = usize::MAX;
             for &p in pts {
-                first = first.min(inside_any(frame, p)?);
+                first = first.min(fields.iter().position(|f| f.sdf(p) < 0.0)?);
             }
             Some(first)
         };
@@ -1003,12 +1003,13 @@ impl Scene {
             let (lo, hi) = world_box(t.local_box(), &pose);
             let shape = t.shape();
             let (mut all, mut hit) = (0usize, 0usize);
+            let fields: Vec<_> = self.colliders.iter().map(|c| c.field(t.from_frame)).collect();
             for i in 0..N * N * N {
                 let (x, y, z) = (i % N, (i / N) % N, i / (N * N));
                 let p = lo + (hi - lo) * ((Vec3::new(x as f32, y as f32, z as f32) + 0.5) / N as f32);
                 if shape.sdf(pose.to_local(p)) < 0.0 {
                     all += 1;
-                    hit += self.colliders.iter().any(|c| c.sdf(t.from_frame, p) < 0.0) as usize;
+                    hit += fields.iter().any(|f| f.sdf(p) < 0.0) as usize;
                 }
             }
             if all > 0 {

@@ -21,7 +21,7 @@ use glam::{UVec3, Vec3};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
-pub use pose::{euler_deg, Pose, Shape};
+pub use pose::{euler_deg, ColliderField, Pose, Shape};
 pub use set::{effective, Override};
 pub use spec::{
     MAX_ATTRACT_SUBSTEPS, MAX_COLLIDERS, MAX_CONTROLS, MAX_EMITTERS, MAX_FORCES, MAX_MARKERS, MAX_TARGETS,

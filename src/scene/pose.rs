@@ -200,12 +200,18 @@ impl super::Collider {
     /// The signed distance at world point `x` at `frame` (negative inside):
     /// the shape's local distance times the pose's uniform scale (exact).
     /// A mesh collider's is its mesh's exact distance (by the tree, at that
-    /// frame's vertex blend), not the lattice the kernels sample.
+    /// frame's vertex blend), not the lattice the kernels sample. For many
+    /// points at one frame, [`super::Collider::field`] poses a mesh once.
     pub fn sdf(&self, frame: u32, x: Vec3) -> f32 {
-        let p = self.pose(frame);
+        self.field(frame).sdf(x)
+    }
+
+    /// The collider at `frame`, its signed distance ready for many points.
+    pub fn field(&self, frame: u32) -> ColliderField<'_> {
+        let pose = self.pose(frame);
         match (&self.shape, &self.loaded) {
-            (TargetShape::Mesh, Some(m)) => m.sdf(frame, p.to_local(x)) * p.scale,
-            _ => self.shape().sdf(p.to_local(x)) * p.scale,
+            (TargetShape::Mesh, Some(m)) => ColliderField::Mesh(pose, m, m.at(frame)),
+            _ => ColliderField::Analytic(pose, self.shape()),
         }
     }
 
@@ -344,5 +350,28 @@ impl super::Force {
     /// Curl noise: `speed`, or its default.
     pub fn speed_or_default(&self) -> f32 {
         self.speed.unwrap_or(const { super::spec::FORCE_SPEED.float() })
+    }
+}
+
+/// A collider posed at one frame ([`super::Collider::field`]).
+pub enum ColliderField<'a> {
+    /// An analytic shape at its pose.
+    Analytic(Pose, Shape),
+    /// A mesh at its pose and vertex blend.
+    Mesh(
+        Pose,
+        &'a crate::mesh::target::SolidMesh,
+        std::borrow::Cow<'a, crate::mesh::target::PosedSolid>,
+    ),
+}
+
+impl ColliderField<'_> {
+    /// The signed distance at world point `x` (negative inside): the local
+    /// distance times the pose's uniform scale (exact).
+    pub fn sdf(&self, x: Vec3) -> f32 {
+        match self {
+            ColliderField::Analytic(p, s) => s.sdf(p.to_local(x)) * p.scale,
+            ColliderField::Mesh(p, m, at) => at.sdf(&m.bvh, p.to_local(x)) * p.scale,
+        }
     }
 }

@@ -6,8 +6,10 @@
 //    starts outside (distance above eps / 4); where the distance falls to
 //    eps / 4 the particle stops there;
 // 2. inside (distance < eps / 2): pushed out along the nearest collider's
-//    normal to distance eps (a Newton step on a mesh's lattice), up to COLLIDER_PUSH times (a union of colliders);
-//    still inside after that, it goes back to its start if that is outside;
+//    normal to distance eps (a Newton step on a mesh's lattice), up to
+//    COLLIDER_PUSH times (a union of colliders); still inside a mesh, it goes
+//    to the nearest lattice node outside within LATTICE_ESCAPE nodes; still
+//    inside after that, it goes back to its start if that is outside;
 // 3. a particle stopped or pushed has its velocity slipped (free or stick,
 //    relative to the collider's velocity).
 // Counts (atomic): [markers stopped or pushed, markers inside after,
@@ -81,6 +83,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         }
         x = x + d.yzw * ((eps - d.x) / collider_gain(which, x));
         contact = true;
+        d = union_sdf(x, &which);
+    }
+    if (d.x < 0.5 * eps && cp.colliders[which].kind.x == COLLIDER_MESH) {
+        x = collider_escape(which, x, eps);
         d = union_sdf(x, &which);
     }
     if (d.x < 0.0 && cr.r.z == 1u) {

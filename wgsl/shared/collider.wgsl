@@ -187,6 +187,51 @@ fn collider_sdf(k: u32, x: vec3<f32>) -> vec4<f32> {
     return vec4<f32>(d.x * s, n);
 }
 
+// How far a particle stuck inside a mesh collider may jump (nodes, each axis).
+const LATTICE_ESCAPE: i32 = 3;
+
+// The nearest node of mesh collider k's lattice within LATTICE_ESCAPE nodes
+// of x whose distance is at least eps, in world coordinates (x itself when
+// there is none): where a particle goes that the pushes could not get out,
+// as in a gap between two parts narrower than the lattice resolves, where the
+// field has a ridge below 0.
+fn collider_escape(k: u32, x: vec3<f32>, eps: f32) -> vec3<f32> {
+    let l = collider_to_local(k, x);
+    let o = cp.colliders[k].shape.xyz;
+    let h = cp.colliders[k].shape.w;
+    let dims = vec3<i32>(cp.colliders[k].lat.xyz);
+    let at = vec3<i32>(round((l - o) / h));
+    let s = cp.colliders[k].scale.x;
+    let need = eps / s;
+    var best = 3.0e38;
+    var found = l;
+    for (var dz = -LATTICE_ESCAPE; dz <= LATTICE_ESCAPE; dz++) {
+        for (var dy = -LATTICE_ESCAPE; dy <= LATTICE_ESCAPE; dy++) {
+            for (var dx = -LATTICE_ESCAPE; dx <= LATTICE_ESCAPE; dx++) {
+                let i = at + vec3<i32>(dx, dy, dz);
+                if (any(i < vec3<i32>(0)) || any(i >= dims)) {
+                    continue;
+                }
+                if (lattice_node(k, vec3<u32>(i)).x < need) {
+                    continue;
+                }
+                let q = o + vec3<f32>(i) * h;
+                let e = dot(q - l, q - l);
+                if (e < best) {
+                    best = e;
+                    found = q;
+                }
+            }
+        }
+    }
+    if (best == 3.0e38) {
+        return x;
+    }
+    // Local to world at this frame: s^2 M^T (l - t), M the world-to-local rows.
+    let v = found - vec3<f32>(cp.colliders[k].inv0.w, cp.colliders[k].inv1.w, cp.colliders[k].inv2.w);
+    return (cp.colliders[k].inv0.xyz * v.x + cp.colliders[k].inv1.xyz * v.y + cp.colliders[k].inv2.xyz * v.z) * (s * s);
+}
+
 // How fast collider k's distance changes along its normal at x: 1 for an
 // analytic shape (an exact distance), the interpolant's gradient length for
 // a mesh (at least 1/4), so a push of (eps - d) / gain lands at eps (a

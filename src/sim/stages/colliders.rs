@@ -38,9 +38,13 @@
 //!    particle faster than one, lets nothing through. Vortices (which the
 //!    removal compacts, so their start is not kept) are only pushed out.
 //! 2. inside (φ < eps/2, e.g. a moving collider came onto it): pushed along
-//!    the nearest collider's normal to φ = eps, up to [`PUSH`] times (a union
-//!    of colliders can push a particle from one into another); still inside,
-//!    it goes back to its start if that is outside now.
+//!    the nearest collider's normal to φ = eps (on a mesh's lattice a Newton
+//!    step, φ's gradient being shorter than 1 there), up to [`PUSH`] times (a
+//!    union of colliders can push a particle from one into another); still
+//!    inside a mesh (a gap between two parts narrower than its lattice
+//!    resolves leaves a ridge of φ below 0), it goes to the nearest lattice
+//!    node with φ ≥ eps within [`LATTICE_ESCAPE`] nodes; still inside, it
+//!    goes back to its start if that is outside now.
 //! 3. a particle stopped or pushed has its velocity (a control particle's
 //!    own, a marker's or vortex's previous one) slipped as the grid is.
 //!
@@ -57,7 +61,7 @@ use crate::error::{Result, WispError};
 use crate::gpu::{whole, GpuContext};
 use crate::kernel::{kernel, Kernel};
 use crate::prims::WORKGROUP;
-use crate::mesh::bvh::{mesh_refit, nearest, tri_bary, winding, BvhNode, MeshParams, SDF_WORKGROUP};
+use crate::mesh::bvh::{buried, mesh_refit, nearest, tri_bary, winding, BvhNode, MeshParams, SDF_WORKGROUP};
 use crate::mesh::target::SolidMesh;
 use crate::scene::{Collider, Scene, Slip, TargetShape, MAX_COLLIDERS};
 use crate::sim::core::Core;
@@ -129,11 +133,12 @@ pub struct SolidParams {
     pub lattice: Vec4,
     /// (nodes along x, y, z, the lattice's first node in csdf).
     pub dims: UVec4,
-    /// (vertices, deforming 0 / 1, 0, 0).
+    /// (vertices, deforming 0 / 1, triangles, 0).
     pub counts: UVec4,
     /// This frame's blend (weight, slot a, slot b, band).
     pub now: Vec4,
-    /// The frame before's blend (weight, slot a, slot b, 0).
+    /// The frame before's blend (weight, slot a, slot b, how far off a face
+    /// its sides are tested for being buried).
     pub before: Vec4,
 }
 
@@ -244,9 +249,14 @@ impl ColliderScene {
         SolidParams {
             lattice: l.origin.extend(l.h),
             dims: l.dims.extend(s.offset),
-            counts: UVec4::new(m.mesh.positions.len() as u32, m.deforming() as u32, 0, 0),
+            counts: UVec4::new(
+                m.mesh.positions.len() as u32,
+                m.deforming() as u32,
+                s.mesh.bvh.tris.len() as u32,
+                0,
+            ),
             now: blend(frame).with_w(LATTICE_BAND * l.h),
-            before: blend(frame.saturating_sub(1)),
+            before: blend(frame.saturating_sub(1)).with_w(s.mesh.bury_step()),
         }
     }
 
@@ -412,6 +422,46 @@ pub fn collider_sdf(c: &ColliderGpu, csdf: &[Vec4], x: Vec3) -> (f32, Vec3) {
     (d * c.scale.x, if gl > 0.0 { gw / gl } else { Vec3::Y })
 }
 
+/// WGSL `LATTICE_ESCAPE`: how far (nodes, each axis) a particle stuck
+/// inside a mesh collider may jump.
+pub const LATTICE_ESCAPE: i32 = 3;
+
+/// WGSL `collider_escape`: the nearest node of mesh collider `c`'s lattice
+/// within [`LATTICE_ESCAPE`] nodes of `x` whose distance is at least `eps`,
+/// in world coordinates (`x` when there is none).
+pub fn collider_escape(c: &ColliderGpu, csdf: &[Vec4], x: Vec3, eps: f32) -> Vec3 {
+    let l = to_local(c, x);
+    let (o, h) = (c.shape.truncate(), c.shape.w);
+    let dims = c.lat.truncate().as_ivec3();
+    let at = ((l - o) / h).round().as_ivec3();
+    let need = eps / c.scale.x;
+    let r = LATTICE_ESCAPE;
+    let mut best = (3.0e38f32, l);
+    for dz in -r..=r {
+        for dy in -r..=r {
+            for dx in -r..=r {
+                let i = at + glam::IVec3::new(dx, dy, dz);
+                if i.cmplt(glam::IVec3::ZERO).any() || i.cmpge(dims).any() {
+                    continue;
+                }
+                if lattice_node(c, csdf, i.as_uvec3()).x < need {
+                    continue;
+                }
+                let q = o + i.as_vec3() * h;
+                let e = (q - l).dot(q - l);
+                if e < best.0 {
+                    best = (e, q);
+                }
+            }
+        }
+    }
+    if best.0 == 3.0e38 {
+        return x;
+    }
+    let v = best.1 - Vec3::new(c.inv0.w, c.inv1.w, c.inv2.w);
+    (c.inv0.truncate() * v.x + c.inv1.truncate() * v.y + c.inv2.truncate() * v.z) * (c.scale.x * c.scale.x)
+}
+
 /// WGSL `collider_gain`: 1 for an analytic collider; a mesh's lattice
 /// gradient length at `x` (at least ¼), the push-out's Newton divisor.
 pub fn collider_gain(c: &ColliderGpu, csdf: &[Vec4], x: Vec3) -> f32 {
@@ -535,6 +585,10 @@ fn collide_one(
         contact = true;
         d = union_sdf(cp, csdf, x);
     }
+    if d.0 < 0.5 * eps && cp.colliders[d.2].kind.x == MESH_KIND {
+        x = collider_escape(&cp.colliders[d.2], csdf, x, eps);
+        d = union_sdf(cp, csdf, x);
+    }
     if d.0 < 0.0 && cr.r.z == 1 && x0.is_finite() {
         let d0 = union_sdf(cp, csdf, x0);
         if d0.0 >= 0.0 {
@@ -629,6 +683,23 @@ pub fn collider_mesh_pose(sp: &SolidParams, keys: &[Vec4], posed: &mut [Vec4], p
     }
 }
 
+/// Twin of `collider_mesh_faces.wgsl`: the triangles with each one buried
+/// inside the solid at the posed vertices marked in w ([`buried`]).
+pub fn collider_mesh_faces(
+    sp: &SolidParams,
+    faces: &mut [[u32; 4]],
+    posed: &[Vec4],
+    tris: &[[u32; 4]],
+    topo: &[[u32; 2]],
+    nodes: &[BvhNode],
+) {
+    use rayon::prelude::*;
+    let n = sp.counts.z as usize;
+    faces[..n].par_iter_mut().zip(&tris[..n]).for_each(|(f, &t)| {
+        *f = [t[0], t[1], t[2], buried(t, sp.before.w, posed, tris, topo, nodes) as u32];
+    });
+}
+
 /// Twin of `collider_mesh_sdf.wgsl`: a mesh collider's lattice nodes
 /// (distance, and for a deforming mesh the nearest surface point's local
 /// displacement over the frame) into `csdf` from its first node on. Nodes
@@ -674,6 +745,8 @@ pub struct SolidCpu {
     pub posed: Vec<Vec4>,
     pub prev: Vec<Vec4>,
     pub tris: Vec<[u32; 4]>,
+    /// The triangles with their buried faces marked (what the lattice reads).
+    pub faces: Vec<[u32; 4]>,
     pub topo: Vec<[u32; 2]>,
     /// (first node, count) per tree level, root first.
     pub levels: Vec<(u32, u32)>,
@@ -690,6 +763,7 @@ impl SolidCpu {
             posed: vec![Vec4::ZERO; n],
             prev: vec![Vec4::ZERO; n],
             tris: s.mesh.bvh.tris.clone(),
+            faces: s.mesh.bvh.tris.clone(),
             topo: s.mesh.bvh.topo.clone(),
             levels: s.mesh.bvh.levels.clone(),
             nodes: vec![BvhNode::default(); s.mesh.bvh.topo.len()],
@@ -708,7 +782,8 @@ impl SolidCpu {
             let mp = MeshParams { first, count, ..base };
             mesh_refit(&mp, &self.posed, &self.tris, &self.topo, &mut self.nodes);
         }
-        collider_mesh_sdf(sp, &self.prev, &self.posed, &self.tris, &self.topo, &self.nodes, csdf);
+        collider_mesh_faces(sp, &mut self.faces, &self.posed, &self.tris, &self.topo, &self.nodes);
+        collider_mesh_sdf(sp, &self.prev, &self.posed, &self.faces, &self.topo, &self.nodes, csdf);
         self.built = Some((sp.now, sp.before));
     }
 }
@@ -874,6 +949,13 @@ kernel! {
 }
 
 kernel! {
+    /// `wgsl/colliders/collider_mesh_faces.wgsl`: one thread per triangle (two winding numbers).
+    pub struct ColliderMeshFacesBinds("colliders/collider_mesh_faces.wgsl", "wisp.collider_mesh_faces", SDF_WORKGROUP) {
+        sp, faces, posed, tris, topo, nodes
+    }
+}
+
+kernel! {
     /// `wgsl/colliders/collider_mesh_sdf.wgsl`: one thread per lattice node (two tree walks).
     pub struct ColliderMeshSdfBinds("colliders/collider_mesh_sdf.wgsl", "wisp.collider_mesh_sdf", SDF_WORKGROUP) {
         sp, prev, posed, tris, topo, nodes, csdf
@@ -887,6 +969,7 @@ pub const KERNELS: &[Kernel] = &[
     CollideBinds::KERNEL,
     ColliderTargetsBinds::KERNEL,
     ColliderMeshPoseBinds::KERNEL,
+    ColliderMeshFacesBinds::KERNEL,
     ColliderMeshSdfBinds::KERNEL,
 ];
 
@@ -895,6 +978,7 @@ pub const KERNELS: &[Kernel] = &[
 pub struct MeshPipelines {
     pub pose: wgpu::ComputePipeline,
     pub refit: wgpu::ComputePipeline,
+    pub faces: wgpu::ComputePipeline,
     pub sdf: wgpu::ComputePipeline,
 }
 
@@ -903,6 +987,7 @@ impl MeshPipelines {
         Ok(MeshPipelines {
             pose: ColliderMeshPoseBinds::KERNEL.pipeline(ctx)?,
             refit: super::mesh_targets::RefitBinds::KERNEL.pipeline(ctx)?,
+            faces: ColliderMeshFacesBinds::KERNEL.pipeline(ctx)?,
             sdf: ColliderMeshSdfBinds::KERNEL.pipeline(ctx)?,
         })
     }
@@ -917,6 +1002,8 @@ struct SolidGpu {
     pose: wgpu::BindGroup,
     /// (nodes in the level, bind group), deepest level first.
     refit: Vec<(u32, wgpu::BindGroup)>,
+    n_tris: u32,
+    faces: wgpu::BindGroup,
     sdf: wgpu::BindGroup,
     /// (the blends its parameters hold, whether the lattice still has to be
     /// rebuilt for them): set at the frame's start, cleared by the stage.
@@ -983,17 +1070,27 @@ impl SolidGpu {
                 (count, bg)
             })
             .collect();
+        let faces_b = crate::twin::upload(ctx, "colliders.mesh.faces", &m.bvh.tris)?;
+        let faces = ColliderMeshFacesBinds {
+            sp: whole(&sp_u),
+            faces: whole(&faces_b),
+            posed: whole(&posed),
+            tris: whole(&tris),
+            topo: whole(&topo),
+            nodes: whole(&nodes),
+        }
+        .bind(ctx, &p.faces);
         let sdf = ColliderMeshSdfBinds {
             sp: whole(&sp_u),
             prev: whole(&prev),
             posed: whole(&posed),
-            tris: whole(&tris),
+            tris: whole(&faces_b),
             topo: whole(&topo),
             nodes: whole(&nodes),
             csdf: whole(csdf),
         }
         .bind(ctx, &p.sdf);
-        let mut buffers = vec![keys, posed, prev, tris, topo, nodes];
+        let mut buffers = vec![keys, posed, prev, tris, faces_b, topo, nodes];
         buffers.extend(levels);
         Ok(SolidGpu {
             sp_u,
@@ -1001,6 +1098,8 @@ impl SolidGpu {
             nodes: s.lattice.nodes() as u32,
             pose,
             refit,
+            n_tris: m.bvh.tris.len() as u32,
+            faces,
             sdf,
             state: std::sync::Mutex::new((None, false)),
             _buffers: buffers,
@@ -1185,6 +1284,7 @@ impl CollidersGpu {
             for (count, bg) in &s.refit {
                 super::mesh_targets::RefitBinds::KERNEL.dispatch(enc, &p.refit, bg, *count as usize);
             }
+            ColliderMeshFacesBinds::KERNEL.dispatch(enc, &p.faces, &s.faces, s.n_tris as usize);
             ColliderMeshSdfBinds::KERNEL.dispatch(enc, &p.sdf, &s.sdf, s.nodes as usize);
             st.1 = false;
         }
