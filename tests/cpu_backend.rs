@@ -67,12 +67,14 @@ fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
 
 #[test]
 fn the_parallel_cpu_path_is_the_twin_bit_for_bit_at_any_thread_count() {
-    // Rendering, turbulence, target switches, a mesh target, a mesh emitter with velocities.
+    // Rendering, turbulence, target switches, a mesh target, a mesh emitter
+    // with velocities, a deforming mesh collider (its lattice built).
     for (name, frames) in [
         ("sphere-turbulent.toml", 6),
         ("morph.toml", 8),
         ("teapot.toml", 4),
         ("spout.toml", 4),
+        ("walker.toml", 3),
     ] {
         let sc = small(name, 60_000);
         let twin = run(Simulation::twin(&sc).unwrap(), frames);

@@ -73,7 +73,7 @@ fn check(sim: &mut Simulation, sc: &Scene, frames: u32, what: &str) -> Vec<Vec<&
 /// swaps when the scene asks for some, forces on frames where one acts, curl
 /// noise with a curl-noise force, vortices with turbulence, the render stages
 /// with [render], the colour stage in coloured scenes, the collider stages
-/// with [[collider]].
+/// with [[collider]] (the collider sdf with a mesh collider).
 fn expected(sc: &Scene, f: u32) -> Vec<&'static str> {
     let before = if f == 0 { 0 } else { sc.emitted_through(f - 1) };
     let emits = sc.emitted_through(f) > before;
@@ -92,6 +92,8 @@ fn expected(sc: &Scene, f: u32) -> Vec<&'static str> {
     push(emits || every_frame, "place");
     push(f == 0 || starts, "target sampling");
     push(true, "target pose");
+    // A mesh collider's lattice: the stage every frame (it records only when the shape changed).
+    push(sc.has_mesh_collider(), "collider sdf");
     push(!sc.colliders.is_empty() && (f == 0 || starts), "collider targets");
     push(starts, "target switch");
     push(sc.control.swaps > 0 && sc.control.count > 1, "correspondence");
