@@ -11,8 +11,9 @@
 //! continuous kernel), `velocity` (the Shepard grid against an unbinned sum),
 //! `vortex` (the fixed-point splat against a direct sum), `advect`
 //! (trajectories against RK4), `noise` (the curl-noise grid against the
-//! analytic curl), `render` (images against a finer render) and `quality`
-//! (the scene's own statistics at the end).
+//! analytic curl), `render` (images against a finer render), `quality`
+//! (the scene's own statistics at the end) and `collider` (a mesh
+//! collider's lattice against its exact mesh).
 
 /// The methods every knob that varies `domain.cells` shares (the density,
 /// velocity and quality families each measure the grid against their own
@@ -48,6 +49,7 @@ macro_rules! measure_each {
 }
 
 mod advect;
+mod collider;
 mod correspondence;
 mod density;
 mod noise;
@@ -223,6 +225,7 @@ pub fn knobs() -> Vec<Box<dyn Knob>> {
     v.extend(noise::knobs());
     v.extend(render::knobs());
     v.extend(quality::knobs());
+    v.extend(collider::knobs());
     v
 }
 

@@ -138,7 +138,7 @@ impl Probe {
         match &mut self.imp {
             Imp::Cpu(c) => {
                 if begin {
-                    c.misses = 0;
+                    c.begin_frame(fp.frame);
                 }
                 for &s in stages {
                     let t0 = Instant::now();

@@ -183,14 +183,20 @@ impl CpuSim {
         Ok(())
     }
 
-    /// One frame, the plan's stages in order; returns per-stage wall-clock ms.
-    pub fn step(&mut self, plan: &FramePlan) -> Result<StageTimes> {
+    /// The frame's start: the per-frame counts cleared, the colliders posed
+    /// for `frame` and the positions they march from kept.
+    pub fn begin_frame(&mut self, frame: u32) {
         // Redistribution misses are per frame (zero when it does not run).
         self.misses = 0;
         if let Some(v) = &mut self.emit_vel {
             v.sums.fill(glam::IVec4::ZERO);
         }
-        colliders::run_cpu_begin(self, plan.frame());
+        colliders::run_cpu_begin(self, frame);
+    }
+
+    /// One frame, the plan's stages in order; returns per-stage wall-clock ms.
+    pub fn step(&mut self, plan: &FramePlan) -> Result<StageTimes> {
+        self.begin_frame(plan.frame());
         let mut times = Vec::with_capacity(plan.stages.len());
         for s in &plan.stages {
             let t0 = Instant::now();
