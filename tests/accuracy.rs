@@ -146,18 +146,23 @@ fn bad_knob_names_and_values_exit_2_listing_the_knobs() {
 /// analytic flow more closely and is closer to divergence-free.
 #[test]
 fn curl_noise_knob_orders_error_and_divergence_by_cells() {
-    let dir = std::env::temp_dir().join(format!("wisp-accuracy-noise-{}", std::process::id()));
+    let (j, rows) = knob_rows("noise", "scenes/trail.toml", "curl_noise_cells", "16:32");
+    let rows: Vec<&serde_json::Value> = rows.iter().collect();
+    let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+    let (coarse, fine) = (rows[0], rows[1]);
+    assert!(f(fine, "error") < f(coarse, "error") && f(fine, "error") > 0.0, "{j}");
+    let div = |r: &serde_json::Value| r["extra"]["divergence"].as_f64().unwrap_or(f64::NAN);
+    assert!(div(fine) < div(coarse) && div(fine) < 0.2, "{j}");
+}
+
+/// `wisp accuracy SCENE --quick --knobs KNOB=VALUES` on the test backend:
+/// the whole report and the knob's rows.
+fn knob_rows(tag: &str, scene: &str, knob: &str, values: &str) -> (serde_json::Value, Vec<serde_json::Value>) {
+    let dir = std::env::temp_dir().join(format!("wisp-accuracy-{tag}-{}", std::process::id()));
     let out = wisp()
-        .args([
-            "accuracy",
-            "scenes/trail.toml",
-            "--quick",
-            "--knobs",
-            "curl_noise_cells=16:32",
-            "--backend",
-            backend(),
-            "--out",
-        ])
+        .args(["accuracy", scene, "--quick", "--knobs"])
+        .arg(format!("{knob}={values}"))
+        .args(["--backend", backend(), "--out"])
         .arg(&dir)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
@@ -165,55 +170,26 @@ fn curl_noise_knob_orders_error_and_divergence_by_cells() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("accuracy.json")).unwrap()).unwrap();
-    let rows: Vec<&serde_json::Value> = j["rows"]
+    let _ = std::fs::remove_dir_all(&dir);
+    let rows: Vec<serde_json::Value> = j["rows"]
         .as_array()
         .unwrap()
         .iter()
-        .filter(|r| r["knob"] == "curl_noise_cells")
+        .filter(|r| r["knob"] == knob)
+        .cloned()
         .collect();
-    assert_eq!(rows.len(), 2, "{j}");
-    let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap_or(f64::NAN);
-    let (coarse, fine) = (rows[0], rows[1]);
-    assert!(f(fine, "error") < f(coarse, "error") && f(fine, "error") > 0.0, "{j}");
-    let div = |r: &serde_json::Value| r["extra"]["divergence"].as_f64().unwrap_or(f64::NAN);
-    assert!(div(fine) < div(coarse) && div(fine) < 0.2, "{j}");
-    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(rows.len(), values.split(':').count(), "{j}");
+    (j, rows)
 }
 
 /// The mesh collider knob on the walker: a finer lattice leaves fewer
 /// markers, and none deeper, inside the exact mesh after the push-out.
 #[test]
 fn collider_sdf_knob_orders_depth_by_cells() {
-    let dir = std::env::temp_dir().join(format!("wisp-accuracy-collider-{}", std::process::id()));
-    let out = wisp()
-        .args([
-            "accuracy",
-            "scenes/walker.toml",
-            "--quick",
-            "--knobs",
-            "collider_sdf=20:40",
-            "--backend",
-            backend(),
-            "--out",
-        ])
-        .arg(&dir)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let j: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("accuracy.json")).unwrap()).unwrap();
-    let rows: Vec<&serde_json::Value> = j["rows"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|r| r["knob"] == "collider_sdf")
-        .collect();
-    assert_eq!(rows.len(), 2, "{j}");
+    let (j, rows) = knob_rows("collider", "scenes/walker.toml", "collider_sdf", "20:40");
     let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap_or(f64::NAN);
     let inside = |r: &serde_json::Value| r["extra"]["inside"].as_f64().unwrap_or(f64::NAN);
-    let (coarse, fine) = (rows[0], rows[1]);
+    let (coarse, fine) = (&rows[0], &rows[1]);
     assert!(f(coarse, "error") > 0.0 && f(fine, "error") < f(coarse, "error"), "{j}");
     assert!(inside(fine) < inside(coarse) && inside(coarse) < 0.5, "{j}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

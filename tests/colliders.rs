@@ -104,13 +104,15 @@ fn backends(test: &str) -> Vec<&'static str> {
 
 const WALL: &str = "[[collider]]\nshape = \"box\"\nsize = [0.03, 2.0, 2.0]\n";
 
-#[test]
-fn a_wall_without_a_gap_holds_every_marker_back() {
-    // Smoke at x < 0, its target beyond a wall thinner than a cell (0.1) at x = 0.
+/// Smoke at x < 0, its target beyond a wall thinner than a cell (0.1) at
+/// x = 0 (`wall`, with its mesh `files`): no marker or control particle on
+/// or through the wall at any exported frame, none inside, and the control
+/// particles held at it.
+fn wall_holds_every_marker_back(wall: &str, files: &[(&str, &str)], test: &str) {
     let emitter = "[[emitter]]\nshape = \"box\"\ncenter = [-0.55, 0.0, 0.0]\nsize = [0.6, 0.8, 0.8]\nmarkers = 6000\n";
-    let text = scene(emitter, "[0.55, 0.0, 0.0]", WALL);
-    for b in backends("a_wall_without_a_gap_holds_every_marker_back") {
-        let out = run(&text, b, &format!("wall-{b}"), 4);
+    let text = scene(emitter, "[0.55, 0.0, 0.0]", wall);
+    for b in backends(test) {
+        let out = run_with(files, &text, b, &format!("{test}-{b}"), 4);
         for f in (0..40).step_by(4).chain([39]) {
             let m = read_ply(&out.join(format!("markers/{f:05}.ply")));
             let c = read_ply(&out.join(format!("controls/{f:05}.ply")));
@@ -118,12 +120,26 @@ fn a_wall_without_a_gap_holds_every_marker_back() {
             let through = m.iter().chain(controls).filter(|p| p.0[0] >= -0.015).count();
             assert_eq!(through, 0, "{b}: frame {f}: {through} particles on or through the wall");
         }
-        let s = stats(&out);
-        assert!(s.iter().all(|l| l["inside_colliders"] == 0), "{b}");
-        // The control particles were held at the wall: the wall did something.
-        let pushed: u64 = s.iter().map(|l| l["collider_pushed_controls"].as_u64().unwrap()).sum();
-        assert!(pushed > 0, "{b}: nothing reached the wall");
+        assert_none_inside(
+            &out,
+            "collider_pushed_controls",
+            &format!("{b}: nothing reached the wall"),
+        );
     }
+}
+
+/// `inside_colliders` 0 on every frame of `out`'s stats, and the counter
+/// `pushed` above 0 over the run (else `why`).
+fn assert_none_inside(out: &Path, pushed: &str, why: &str) {
+    let s = stats(out);
+    assert!(s.iter().all(|l| l["inside_colliders"] == 0), "{why}: inside a collider");
+    let n: u64 = s.iter().map(|l| l[pushed].as_u64().unwrap()).sum();
+    assert!(n > 0, "{why}");
+}
+
+#[test]
+fn a_wall_without_a_gap_holds_every_marker_back() {
+    wall_holds_every_marker_back(WALL, &[], "wall");
 }
 
 #[test]
@@ -145,10 +161,7 @@ fn a_sphere_through_a_cloud_has_no_marker_inside_at_any_frame() {
             }
         }
         assert!(near > 0, "{b}: the ball never met the smoke");
-        let s = stats(&out);
-        assert!(s.iter().all(|l| l["inside_colliders"] == 0), "{b}");
-        let pushed: u64 = s.iter().map(|l| l["collider_pushed"].as_u64().unwrap()).sum();
-        assert!(pushed > 0, "{b}: the moving ball pushed nothing");
+        assert_none_inside(&out, "collider_pushed", &format!("{b}: the moving ball pushed nothing"));
     }
 }
 
@@ -198,7 +211,13 @@ fn bad_colliders_exit_2_naming_the_key() {
         many += "[[collider]]\nshape = \"sphere\"\nradius = 0.05\n";
     }
     let cases = BAD.iter().map(|(a, k)| (a.to_string(), *k)).chain([(many, "collider")]);
-    for (i, (extra, key)) in cases.enumerate() {
+    refused(&d, emitter, cases);
+}
+
+/// Each (what is added to a valid scene written in `d`, the key the error
+/// must name): `wisp plan` exits 2 naming the key, without a panic.
+fn refused<'a>(d: &Path, emitter: &str, cases: impl IntoIterator<Item = (String, &'a str)>) {
+    for (i, (extra, key)) in cases.into_iter().enumerate() {
         let path = d.join(format!("bad{i}.toml"));
         std::fs::write(&path, scene(emitter, "[0.55, 0.0, 0.0]", &extra)).unwrap();
         let o = Command::new(env!("CARGO_BIN_EXE_wisp"))
@@ -353,25 +372,7 @@ fn a_mesh_wall_without_a_gap_holds_every_marker_back() {
     // lattice resolves the thickness (two lattice cells across it).
     let wall = cuboid(glam::DVec3::ZERO, glam::DVec3::new(0.03, 2.0, 2.0));
     let col = "[[collider]]\nshape = \"mesh\"\nmesh = \"MESHDIR/wall.obj\"\nsdf_cells = 128\n";
-    let emitter = "[[emitter]]\nshape = \"box\"\ncenter = [-0.55, 0.0, 0.0]\nsize = [0.6, 0.8, 0.8]\nmarkers = 6000\n";
-    let text = scene(emitter, "[0.55, 0.0, 0.0]", col);
-    for b in backends("a_mesh_wall_without_a_gap_holds_every_marker_back") {
-        let out = run_with(&[("wall.obj", &wall.obj)], &text, b, &format!("mwall-{b}"), 4);
-        for f in (0..40).step_by(4).chain([39]) {
-            let m = read_ply(&out.join(format!("markers/{f:05}.ply")));
-            let c = read_ply(&out.join(format!("controls/{f:05}.ply")));
-            let controls = c.iter().filter(|p| p.1 == 0);
-            let through = m.iter().chain(controls).filter(|p| p.0[0] >= -0.015).count();
-            assert_eq!(
-                through, 0,
-                "{b}: frame {f}: {through} particles on or through the mesh wall"
-            );
-        }
-        let s = stats(&out);
-        assert!(s.iter().all(|l| l["inside_colliders"] == 0), "{b}");
-        let pushed: u64 = s.iter().map(|l| l["collider_pushed_controls"].as_u64().unwrap()).sum();
-        assert!(pushed > 0, "{b}: nothing reached the wall");
-    }
+    wall_holds_every_marker_back(col, &[("wall.obj", &wall.obj)], "mwall");
 }
 
 /// A mesh ball keyframed through a formed cloud, and a deforming one that
@@ -441,10 +442,11 @@ fn mesh_colliders_moving_and_deforming_leave_no_marker_inside() {
                 worst <= 1.0,
                 "{tag} {b}: a marker {worst} x h²/(2r) inside the exact mesh"
             );
-            let s = stats(&out);
-            assert!(s.iter().all(|l| l["inside_colliders"] == 0), "{tag} {b}");
-            let pushed: u64 = s.iter().map(|l| l["collider_pushed"].as_u64().unwrap()).sum();
-            assert!(pushed > 0, "{tag} {b}: the collider pushed nothing");
+            assert_none_inside(
+                &out,
+                "collider_pushed",
+                &format!("{tag} {b}: the collider pushed nothing"),
+            );
         }
     }
 }
@@ -467,9 +469,11 @@ fn bad_mesh_colliders_exit_2_naming_the_key() {
     let over = cuboid(glam::DVec3::new(-0.55, 0.0, 0.0), glam::DVec3::splat(0.95));
     std::fs::write(d.join("over.obj"), &over.obj).unwrap();
     let col = |rest: &str| format!("[[collider]]\nshape = \"mesh\"\n{rest}");
+    // Three 160-cell lattices of a small cube: (160 + 1 + 2 × 8)³ nodes, 89 MiB
+    // each, so the second is over the 128 MiB all of them may take.
     let mut huge = String::new();
     for _ in 0..3 {
-        huge += &col("mesh = \"cube.obj\"\nsdf_cells = 192\n");
+        huge += &col("mesh = \"cube.obj\"\nsdf_cells = 160\n");
     }
     let cases: Vec<(String, &str)> = vec![
         (col("mesh = \"missing.obj\"\n"), "collider[0].mesh"),
@@ -483,16 +487,5 @@ fn bad_mesh_colliders_exit_2_naming_the_key() {
         (huge, "collider[1].sdf_cells"),
         (col("mesh = \"over.obj\"\n"), "emitter[0]"),
     ];
-    for (i, (extra, key)) in cases.iter().enumerate() {
-        let path = d.join(format!("bad{i}.toml"));
-        std::fs::write(&path, scene(emitter, "[0.55, 0.0, 0.0]", extra)).unwrap();
-        let o = Command::new(env!("CARGO_BIN_EXE_wisp"))
-            .args(["plan", path.to_str().unwrap()])
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{extra}: {err}");
-        assert!(err.contains(key), "{extra}: the error does not name {key}: {err}");
-        assert!(!err.contains("panick"), "{err}");
-    }
+    refused(&d, emitter, cases);
 }

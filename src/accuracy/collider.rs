@@ -6,7 +6,7 @@
 //! curvature, an edge rounded, a part thinner than about two lattice cells).
 //! The measurement poses the scene at the middle frame, puts markers at
 //! random points within two grid cells of each mesh collider's exact surface
-//! (half of them inside it), runs the collider sdf and the colliders stages
+//! (on both sides of it), runs the collider sdf and the colliders stages
 //! on them once (pushed out of the field), and measures each marker's exact
 //! signed distance (the mesh's own, by its tree at that frame's pose and
 //! vertex blend). The error is the deepest marker inside the exact mesh, in

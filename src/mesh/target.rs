@@ -196,10 +196,13 @@ impl SolidMesh {
     }
 
     /// How far from a face its sides are tested for being buried: a
-    /// ten-thousandth of the rest mesh's box.
+    /// ten-thousandth of the rest mesh's box, and at least 16 units in the
+    /// last place of its largest coordinate (a small mesh far from the
+    /// origin: the step must still move the point).
     pub fn bury_step(&self) -> f32 {
-        let (lo, hi) = self.mesh.mesh.bounds();
-        (hi - lo).max_element() * 1e-4
+        let (lo, hi) = self.mesh.local_bounds();
+        let far = lo.abs().max(hi.abs()).max_element();
+        ((hi - lo).max_element() * 1e-4).max(16.0 * f32::EPSILON * far)
     }
 
     /// The solid at vertices `posed`: its tree refitted, its buried faces marked.

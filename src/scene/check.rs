@@ -831,7 +831,7 @@ impl Scene {
                 self.float(&COLLIDER_KEYFRAME_SCALE, &[i, j], kf.scale, g)?;
             }
         }
-        self.check_lattices()?;
+        self.check_lattices(grid.cell)?;
         if n > 0 {
             self.check_collider_coverage(grid)?;
         }
@@ -876,10 +876,10 @@ impl Scene {
 
     /// Every mesh collider's lattice together fits one storage binding of
     /// the portable size (the kernels read them from one buffer).
-    fn check_lattices(&self) -> Result<()> {
+    fn check_lattices(&self, cell: f32) -> Result<()> {
         let mut total = 0u64;
         for (i, c) in self.colliders.iter().enumerate() {
-            let Some(l) = crate::sim::stages::colliders::Lattice::of(c) else {
+            let Some(l) = crate::sim::stages::colliders::Lattice::of(c, cell) else {
                 continue;
             };
             total += l.nodes() as u64 * 16;

@@ -848,7 +848,7 @@ pub struct Collider {
     /// Free slip (default) or stick.
     #[serde(default)]
     pub slip: Slip,
-    /// Mesh colliders: nodes of the signed-distance lattice along the mesh
+    /// Mesh colliders: cells of the signed-distance lattice along the mesh
     /// box's longest side (none: [`spec::COLLIDER_SDF_CELLS`]'s default).
     #[serde(default)]
     pub sdf_cells: Option<u32>,

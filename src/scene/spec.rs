@@ -1842,7 +1842,7 @@ pub const COLLIDER_SDF_CELLS: Key = Key {
     when: "mesh only",
     valid: from_to(8.0, 192.0),
     unit: "lattice cells along the mesh box's longest side",
-    also: "; every mesh collider's lattice together at most 128 MiB (16 bytes a node)",
+    also: "; every mesh collider's lattice together at most 128 MiB (16 bytes a node; a lattice has `sdf_cells` + 1 + 2 × 3 to 8 nodes along the box's longest side)",
     doc: "How finely the mesh's signed distance is sampled: the kernels interpolate it trilinearly, so particles can end up to about the interpolation error inside the exact surface. `wisp accuracy` measures it (knob `collider_sdf`).",
     ..K
 };

@@ -81,7 +81,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         if (d.x >= 0.5 * eps) {
             break;
         }
-        x = x + d.yzw * ((eps - d.x) / collider_gain(which, x));
+        x = x + d.yzw * collider_push(which, x, d.x, eps);
         contact = true;
         d = union_sdf(x, &which);
     }

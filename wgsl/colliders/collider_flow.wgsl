@@ -1,5 +1,5 @@
 // The grid the markers move on, near the colliders: at each cell centre
-// within `band` of a collider (or inside it), relative to the collider's
+// within `band` of a collider (or inside it; a mesh: within its lattice), relative to the collider's
 // velocity, free slip removes the velocity into the surface, stick all of it;
 // colliders in the order listed. One thread per cell.
 // Twin: sim::stages::colliders::collider_flow.
@@ -21,7 +21,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     var u = velocity[i].xyz;
     for (var k = 0u; k < cp.count.x; k++) {
         let d = collider_sdf(k, x);
-        if (d.x < cp.tune.x) {
+        if (d.x < cp.tune.x && collider_in_reach(k, x)) {
             u = collider_slip(k, x, d.yzw, u);
         }
     }

@@ -12,8 +12,6 @@ const COLLIDER_MARCH: u32 = 64u;
 const COLLIDER_PUSH: u32 = 16u;
 // Shape kind of a mesh collider (analytic ones are scene::Shape::gpu's 0 to 3).
 const COLLIDER_MESH: u32 = 4u;
-// Lattice nodes between a mesh's box and its lattice's edge.
-const LATTICE_PAD: f32 = 3.0;
 
 struct Collider {
     // (shape kind as scene::Shape::gpu or COLLIDER_MESH, slip: 0 free / 1 stick, 0, 0).
@@ -29,7 +27,8 @@ struct Collider {
     prev0: vec4<f32>,
     prev1: vec4<f32>,
     prev2: vec4<f32>,
-    // (uniform scale at this frame, 0, 0, 0).
+    // (uniform scale at this frame, a mesh lattice's pad: nodes between the
+    // mesh's box and the lattice's edge, 0, 0).
     scale: vec4<f32>,
     // A mesh's lattice: (nodes along x, y, z, its first node in csdf).
     lat: vec4<u32>,
@@ -121,7 +120,7 @@ struct MeshSample {
 
 // Mesh collider k at local p: the lattice interpolated trilinearly (the
 // gradient is the interpolant's own). Outside the lattice, the distance to the
-// box the mesh lies in (LATTICE_PAD nodes inside the lattice's edge), which
+// box the mesh lies in (the pad's nodes inside the lattice's edge), which
 // never exceeds the true one.
 fn collider_mesh(k: u32, p: vec3<f32>) -> MeshSample {
     let o = cp.colliders[k].shape.xyz;
@@ -130,8 +129,9 @@ fn collider_mesh(k: u32, p: vec3<f32>) -> MeshSample {
     let u = (p - o) / h;
     let top = vec3<f32>(dims - vec3<u32>(1u));
     if (any(u < vec3<f32>(0.0)) || any(u > top)) {
-        let lo = o + LATTICE_PAD * h;
-        let hi = o + (top - LATTICE_PAD) * h;
+        let pad = cp.colliders[k].scale.y;
+        let lo = o + pad * h;
+        let hi = o + (top - pad) * h;
         let b = collider_local(1u, vec4<f32>((hi - lo) * 0.5, 0.0), p - (lo + hi) * 0.5);
         return MeshSample(b, vec3<f32>(0.0));
     }
@@ -200,7 +200,7 @@ fn collider_escape(k: u32, x: vec3<f32>, eps: f32) -> vec3<f32> {
     let o = cp.colliders[k].shape.xyz;
     let h = cp.colliders[k].shape.w;
     let dims = vec3<i32>(cp.colliders[k].lat.xyz);
-    let at = vec3<i32>(round((l - o) / h));
+    let at = vec3<i32>(floor((l - o) / h + 0.5));
     let s = cp.colliders[k].scale.x;
     let need = eps / s;
     var best = 3.0e38;
@@ -230,6 +230,27 @@ fn collider_escape(k: u32, x: vec3<f32>, eps: f32) -> vec3<f32> {
     // Local to world at this frame: s^2 M^T (l - t), M the world-to-local rows.
     let v = found - vec3<f32>(cp.colliders[k].inv0.w, cp.colliders[k].inv1.w, cp.colliders[k].inv2.w);
     return (cp.colliders[k].inv0.xyz * v.x + cp.colliders[k].inv1.xyz * v.y + cp.colliders[k].inv2.xyz * v.z) * (s * s);
+}
+
+// Whether the flow is corrected against collider k at x: a mesh only within
+// its lattice, where its distance is its own and not its box's.
+fn collider_in_reach(k: u32, x: vec3<f32>) -> bool {
+    if (cp.colliders[k].kind.x != COLLIDER_MESH) {
+        return true;
+    }
+    let u = (collider_to_local(k, x) - cp.colliders[k].shape.xyz) / cp.colliders[k].shape.w;
+    let top = vec3<f32>(cp.colliders[k].lat.xyz - vec3<u32>(1u));
+    return !(any(u < vec3<f32>(0.0)) || any(u > top));
+}
+
+// How far a push moves a particle at x, d from collider k: eps - d for an
+// analytic collider (onto distance eps); on a mesh's lattice a Newton step
+// (eps - d) / gain, at most a lattice cell more than eps - d.
+fn collider_push(k: u32, x: vec3<f32>, d: f32, eps: f32) -> f32 {
+    if (cp.colliders[k].kind.x != COLLIDER_MESH) {
+        return eps - d;
+    }
+    return min((eps - d) / collider_gain(k, x), eps - d + cp.colliders[k].shape.w * cp.colliders[k].scale.x);
 }
 
 // How fast collider k's distance changes along its normal at x: 1 for an

@@ -9,10 +9,12 @@
 //!
 //! *Collider sdf* (mesh colliders only): each mesh's signed distance on a
 //! lattice in its own coordinates ([`Lattice`]: `sdf_cells` cells along its
-//! box's longest side, [`LATTICE_PAD`] nodes beyond it), by the generalized
+//! box's longest side, and beyond it enough nodes (3 to [`LATTICE_PAD_MAX`])
+//! to cover the collider flow's band), by the generalized
 //! winding number and the nearest triangle through its tree (the mesh
-//! targets' search, `shared/mesh_tree.wgsl`): exact inside, and outside up
-//! to [`LATTICE_BAND`] nodes and clamped there. A deforming mesh (`[[collider.mesh_keyframe]]`)
+//! targets' search, `shared/mesh_tree.wgsl`; faces buried inside the solid
+//! left out, `collider_mesh_faces`): exact inside, and outside up to
+//! [`LATTICE_BAND`] nodes (or the pad and one, if more) and clamped there. A deforming mesh (`[[collider.mesh_keyframe]]`)
 //! also stores at each node the local displacement over the frame of its
 //! nearest surface point, so X_prev follows the surface as well as the pose.
 //! The lattice is built on the first frame a simulation runs and again only
@@ -82,8 +84,10 @@ pub const BAND_CELLS: f32 = 2.0;
 pub const EPS_CELLS: f32 = 0.05;
 /// WGSL `COLLIDER_MESH`: a mesh collider's shape kind.
 pub const MESH_KIND: u32 = 4;
-/// WGSL `LATTICE_PAD`: lattice nodes beyond the mesh's box on each side.
-pub const LATTICE_PAD: u32 = 3;
+/// Lattice nodes beyond the mesh's box on each side: at least 3, more to
+/// reach the collider flow's band at the collider's smallest scale, at most
+/// this many (beyond the lattice the flow is left as it is).
+pub const LATTICE_PAD_MAX: u32 = 8;
 /// A mesh lattice's distances are exact up to this many nodes from the
 /// surface and clamp there (marching steps are at most that long).
 pub const LATTICE_BAND: f32 = 8.0;
@@ -92,32 +96,47 @@ pub const LATTICE_BAND: f32 = 8.0;
 pub const MAX_LATTICE_BYTES: u64 = 128 << 20;
 
 /// Where a mesh collider's signed distance is sampled: nodes
-/// `origin + h · (i, j, k)` in the mesh's own coordinates, `dims` of them.
+/// `origin + h · (i, j, k)` in the mesh's own coordinates, `dims` of them,
+/// `pad` of them beyond the mesh's box on every side.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Lattice {
     pub origin: Vec3,
     pub h: f32,
     pub dims: UVec3,
+    pub pad: u32,
 }
 
 impl Lattice {
-    /// A mesh collider's lattice (None for an analytic one, or a mesh not loaded).
-    pub fn of(c: &Collider) -> Option<Lattice> {
+    /// A mesh collider's lattice on a grid of cells `cell` (None for an
+    /// analytic one, or a mesh not loaded).
+    pub fn of(c: &Collider, cell: f32) -> Option<Lattice> {
         let m = c.loaded.as_ref().filter(|_| c.shape == TargetShape::Mesh)?;
         let (lo, hi) = m.mesh.local_bounds();
-        Some(Lattice::around(lo, hi, c.sdf_cells_or_default()))
+        let s_min = c.keyframes.iter().map(|k| k.scale).fold(f32::MAX, f32::min);
+        let s_min = if s_min.is_finite() && s_min > 0.0 { s_min } else { 1.0 };
+        Some(Lattice::around(lo, hi, c.sdf_cells_or_default(), BAND_CELLS * cell / s_min))
     }
 
-    /// `cells` cells along the box's longest side, [`LATTICE_PAD`] nodes beyond it.
-    pub fn around(lo: Vec3, hi: Vec3, cells: u32) -> Lattice {
+    /// `cells` cells along the box's longest side, and beyond it enough nodes
+    /// to reach `reach` (local units; 3 to [`LATTICE_PAD_MAX`]).
+    pub fn around(lo: Vec3, hi: Vec3, cells: u32, reach: f32) -> Lattice {
         let ext = hi - lo;
         let h = ext.max_element().max(1e-6) / cells.max(1) as f32;
         let inner = (ext / h).ceil().as_uvec3().min(UVec3::splat(cells + 1));
+        let need = (reach / h).ceil() + 1.0;
+        let pad = if need.is_finite() { (need as u32).clamp(3, LATTICE_PAD_MAX) } else { LATTICE_PAD_MAX };
         Lattice {
-            origin: lo - Vec3::splat(LATTICE_PAD as f32 * h),
+            origin: lo - Vec3::splat(pad as f32 * h),
             h,
-            dims: inner + UVec3::splat(1 + 2 * LATTICE_PAD),
+            dims: inner + UVec3::splat(1 + 2 * pad),
+            pad,
         }
+    }
+
+    /// Where distances clamp (local units): [`LATTICE_BAND`] nodes, or the
+    /// pad and one if more, so the flow's band is inside the exact part.
+    pub fn band(&self) -> f32 {
+        LATTICE_BAND.max(self.pad as f32 + 1.0) * self.h
     }
 
     pub fn nodes(&self) -> usize {
@@ -156,7 +175,7 @@ pub struct ColliderGpu {
     pub prev0: Vec4,
     pub prev1: Vec4,
     pub prev2: Vec4,
-    /// (uniform scale now, 0, 0, 0).
+    /// (uniform scale now, a mesh lattice's pad (nodes), 0, 0).
     pub scale: Vec4,
     /// A mesh's lattice: (nodes along x, y, z, its first node in csdf).
     pub lat: UVec4,
@@ -211,7 +230,7 @@ impl ColliderScene {
         let mut solids = Vec::new();
         let mut offset = 0u32;
         for (k, c) in scene.colliders.iter().enumerate() {
-            if let (Some(lattice), Some(mesh)) = (Lattice::of(c), c.loaded.clone()) {
+            if let (Some(lattice), Some(mesh)) = (Lattice::of(c, scene.grid().cell), c.loaded.clone()) {
                 solids.push(Solid {
                     k,
                     lattice,
@@ -255,7 +274,7 @@ impl ColliderScene {
                 s.mesh.bvh.tris.len() as u32,
                 0,
             ),
-            now: blend(frame).with_w(LATTICE_BAND * l.h),
+            now: blend(frame).with_w(l.band()),
             before: blend(frame.saturating_sub(1)).with_w(s.mesh.bury_step()),
         }
     }
@@ -269,7 +288,9 @@ impl ColliderScene {
             let before = c.pose(frame.saturating_sub(1));
             let (mut kind, mut shape) = c.shape().gpu();
             let mut lat = UVec4::ZERO;
+            let mut pad = 0.0;
             if let Some(s) = self.solids.iter().find(|s| s.k == k) {
+                pad = s.lattice.pad as f32;
                 kind = MESH_KIND;
                 shape = s.lattice.origin.extend(s.lattice.h).to_array();
                 lat = s.lattice.dims.extend(s.offset);
@@ -290,7 +311,7 @@ impl ColliderScene {
                 prev0: prow(0),
                 prev1: prow(1),
                 prev2: prow(2),
-                scale: Vec4::new(now.scale, 0.0, 0.0, 0.0),
+                scale: Vec4::new(now.scale, pad, 0.0, 0.0),
                 lat,
             };
         }
@@ -352,10 +373,16 @@ pub fn collider_local(kind: u32, s: Vec4, p: Vec3) -> (f32, Vec3) {
     }
 }
 
+/// A node of `c`'s lattice (far outside, [`LATTICE_UNSET`], where `csdf`
+/// has no such node: no lattice given, as for a twin of analytic colliders).
 fn lattice_node(c: &ColliderGpu, csdf: &[Vec4], i: UVec3) -> Vec4 {
     let d = c.lat;
-    csdf[(d.w + i.x + d.x * (i.y + d.y * i.z)) as usize]
+    let at = d.w as usize + (i.x + d.x * (i.y + d.y * i.z)) as usize;
+    csdf.get(at).copied().unwrap_or(Vec4::new(LATTICE_UNSET, 0.0, 0.0, 0.0))
 }
+
+/// What a lattice node holds before its first build: far outside.
+pub const LATTICE_UNSET: f32 = 1.0e30;
 
 /// WGSL `mix`: a (1 − t) + b t.
 fn mix<T: std::ops::Mul<f32, Output = T> + std::ops::Add<Output = T>>(a: T, b: T, t: f32) -> T {
@@ -371,7 +398,7 @@ pub fn collider_mesh(c: &ColliderGpu, csdf: &[Vec4], p: Vec3) -> (f32, Vec3, Vec
     let dims = c.lat.truncate();
     let u = (p - o) / h;
     let top = (dims - UVec3::ONE).as_vec3();
-    let pad = LATTICE_PAD as f32;
+    let pad = c.scale.y;
     if u.cmplt(Vec3::ZERO).any() || u.cmpgt(top).any() {
         let lo = o + pad * h;
         let hi = o + (top - pad) * h;
@@ -433,7 +460,7 @@ pub fn collider_escape(c: &ColliderGpu, csdf: &[Vec4], x: Vec3, eps: f32) -> Vec
     let l = to_local(c, x);
     let (o, h) = (c.shape.truncate(), c.shape.w);
     let dims = c.lat.truncate().as_ivec3();
-    let at = ((l - o) / h).round().as_ivec3();
+    let at = ((l - o) / h + 0.5).floor().as_ivec3();
     let need = eps / c.scale.x;
     let r = LATTICE_ESCAPE;
     let mut best = (3.0e38f32, l);
@@ -460,6 +487,28 @@ pub fn collider_escape(c: &ColliderGpu, csdf: &[Vec4], x: Vec3, eps: f32) -> Vec
     }
     let v = best.1 - Vec3::new(c.inv0.w, c.inv1.w, c.inv2.w);
     (c.inv0.truncate() * v.x + c.inv1.truncate() * v.y + c.inv2.truncate() * v.z) * (c.scale.x * c.scale.x)
+}
+
+/// WGSL `collider_in_reach`: whether the flow is corrected against `c` at
+/// `x` (a mesh: only within its lattice, where its distance is its own and
+/// not its box's).
+pub fn collider_in_reach(c: &ColliderGpu, x: Vec3) -> bool {
+    if c.kind.x != MESH_KIND {
+        return true;
+    }
+    let u = (to_local(c, x) - c.shape.truncate()) / c.shape.w;
+    let top = (c.lat.truncate() - UVec3::ONE).as_vec3();
+    !(u.cmplt(Vec3::ZERO).any() || u.cmpgt(top).any())
+}
+
+/// WGSL `collider_push`: how far a push moves a particle at `x`, `d` from
+/// `c`: eps − d for an analytic collider (onto φ = eps); on a mesh's lattice
+/// a Newton step (eps − d) / |∇φ|, at most a lattice cell more than that.
+pub fn collider_push(c: &ColliderGpu, csdf: &[Vec4], x: Vec3, d: f32, eps: f32) -> f32 {
+    if c.kind.x != MESH_KIND {
+        return eps - d;
+    }
+    ((eps - d) / collider_gain(c, csdf, x)).min(eps - d + c.shape.w * c.scale.x)
 }
 
 /// WGSL `collider_gain`: 1 for an analytic collider; a mesh's lattice
@@ -518,7 +567,7 @@ fn flow_one(cp: &ColliderParams, csdf: &[Vec4], sim: &SimParams, i: usize, v: &m
     let mut u = v3(*v);
     for c in &cp.colliders[..cp.count.x as usize] {
         let (d, n) = collider_sdf(c, csdf, x);
-        if d < cp.tune.x {
+        if d < cp.tune.x && collider_in_reach(c, x) {
             u = collider_slip(c, csdf, cp.tune.z, x, n, u);
         }
     }
@@ -581,7 +630,7 @@ fn collide_one(
         if d.0 >= 0.5 * eps {
             break;
         }
-        x += d.1 * ((eps - d.0) / collider_gain(&cp.colliders[d.2], csdf, x));
+        x += d.1 * collider_push(&cp.colliders[d.2], csdf, x, d.0, eps);
         contact = true;
         d = union_sdf(cp, csdf, x);
     }
@@ -737,7 +786,7 @@ pub fn collider_mesh_sdf(
     });
 }
 
-/// One mesh collider's tree and vertices, on either executor: what its
+/// One mesh collider's tree and vertices, on the CPU: what its
 /// lattice is rebuilt from, and the blend it was last built for.
 #[derive(Debug)]
 pub struct SolidCpu {
@@ -752,7 +801,7 @@ pub struct SolidCpu {
     pub levels: Vec<(u32, u32)>,
     pub nodes: Vec<BvhNode>,
     /// (this frame's blend, the frame before's) the lattice holds.
-    pub built: Option<(Vec4, Vec4)>,
+    pub built: Option<Blends>,
 }
 
 impl SolidCpu {
@@ -858,7 +907,11 @@ impl CollidersCpu {
             control_start: vec![Vec4::NAN; sim.n_controls as usize],
             counts: [0; 4],
             params: cs.at(0),
-            csdf: crate::host::try_vec("colliders.sdf", cs.lattice_nodes().max(1), Vec4::ZERO)?,
+            csdf: crate::host::try_vec(
+                "colliders.sdf",
+                cs.lattice_nodes().max(1),
+                Vec4::new(LATTICE_UNSET, 0.0, 0.0, 0.0),
+            )?,
             solids: cs.solids.iter().map(SolidCpu::new).collect(),
             scene: cs,
         })
@@ -993,6 +1046,9 @@ impl MeshPipelines {
     }
 }
 
+/// (this frame's vertex blend, the frame before's): what a lattice is built for.
+pub type Blends = (Vec4, Vec4);
+
 /// One mesh collider's buffers and bind groups on the GPU.
 #[derive(Debug)]
 struct SolidGpu {
@@ -1005,9 +1061,10 @@ struct SolidGpu {
     n_tris: u32,
     faces: wgpu::BindGroup,
     sdf: wgpu::BindGroup,
-    /// (the blends its parameters hold, whether the lattice still has to be
-    /// rebuilt for them): set at the frame's start, cleared by the stage.
-    state: std::sync::Mutex<(Option<(Vec4, Vec4)>, bool)>,
+    /// (the blends the lattice was built for, the blends the frame's start
+    /// put in its parameters for the stage to build): the build is marked
+    /// done only when the stage records it.
+    state: std::sync::Mutex<(Option<Blends>, Option<Blends>)>,
     _buffers: Vec<wgpu::Buffer>,
 }
 
@@ -1101,7 +1158,7 @@ impl SolidGpu {
             n_tris: m.bvh.tris.len() as u32,
             faces,
             sdf,
-            state: std::sync::Mutex::new((None, false)),
+            state: std::sync::Mutex::new((None, None)),
             _buffers: buffers,
         })
     }
@@ -1158,6 +1215,11 @@ impl CollidersGpu {
         let cs = ColliderScene::of(scene);
         let params_u = ctx.uniform("wisp.colliders", &cs.at(0));
         let csdf = ctx.storage_buffer("colliders.sdf", cs.lattice_nodes().max(1) as u64 * 16)?;
+        if !cs.solids.is_empty() {
+            // Far outside until the first build (only the collider sdf runs before it in a frame).
+            let unset = vec![Vec4::new(LATTICE_UNSET, 0.0, 0.0, 0.0); cs.lattice_nodes()];
+            crate::twin::write(ctx, &csdf, &unset);
+        }
         let solids = match meshes {
             Some(mp) => (0..cs.solids.len())
                 .map(|j| SolidGpu::new(ctx, mp, &cs, j, &csdf))
@@ -1257,9 +1319,11 @@ impl CollidersGpu {
         for (j, s) in self.solids.iter().enumerate() {
             let sp = self.scene.solid_params(j, frame);
             let mut st = s.state.lock().unwrap_or_else(|e| e.into_inner());
-            if st.0 != Some((sp.now, sp.before)) {
+            let tag = (sp.now, sp.before);
+            st.1 = None;
+            if st.0 != Some(tag) {
                 ctx.copy_uniform(enc, &s.sp_u, &sp, "collider mesh parameters")?;
-                *st = (Some((sp.now, sp.before)), true);
+                st.1 = Some(tag);
             }
         }
         for (src, dst) in core.marker_pos.buffers().iter().zip(self.marker_start.buffers()) {
@@ -1277,16 +1341,14 @@ impl CollidersGpu {
     pub fn record_sdf(&self, p: &MeshPipelines, enc: &mut wgpu::CommandEncoder) {
         for s in &self.solids {
             let mut st = s.state.lock().unwrap_or_else(|e| e.into_inner());
-            if !st.1 {
-                continue;
-            }
+            let Some(tag) = st.1.take() else { continue };
             ColliderMeshPoseBinds::KERNEL.dispatch(enc, &p.pose, &s.pose, s.n_verts as usize);
             for (count, bg) in &s.refit {
                 super::mesh_targets::RefitBinds::KERNEL.dispatch(enc, &p.refit, bg, *count as usize);
             }
             ColliderMeshFacesBinds::KERNEL.dispatch(enc, &p.faces, &s.faces, s.n_tris as usize);
             ColliderMeshSdfBinds::KERNEL.dispatch(enc, &p.sdf, &s.sdf, s.nodes as usize);
-            st.1 = false;
+            st.0 = Some(tag);
         }
     }
 
